@@ -97,6 +97,89 @@ def test_jis_is_the_gillijns_de_moor_recursion():
     assert result.details["converged_at"] > 0
 
 
+def _gillijns_de_moor_delayed(A, B, C, y, R, Q, P0):
+    """GDM (2007, Automatica 43(1)) for J = 0, literally: u_(k-1) from y_k, then the constrained update.
+
+    Their Section 4: time update without the input, input from the innovation through F = C B,
+    x* = x_(k|k-1) + B u, and the minimum-variance gain K = (P* C^T - B M R) R*^+ on y_k - C x*.
+    y_0 (no input reaches it) updates the prior as in an ordinary Kalman filter.
+    """
+    n = A.shape[0]
+    S = C @ P0 @ C.T + R
+    K = P0 @ C.T @ np.linalg.inv(S)
+    x, P = K @ y[0], P0 - K @ S @ K.T
+    states, inputs, input_var = [x], [], []
+    F = C @ B
+    for yk in y[1:]:
+        x_pred, P_pred = A @ x, A @ P @ A.T + Q
+        R_inv = np.linalg.inv(C @ P_pred @ C.T + R)
+        P_u = np.linalg.inv(F.T @ R_inv @ F)
+        M = P_u @ F.T @ R_inv
+        u = M @ (yk - C @ x_pred)
+        x_star = x_pred + B @ u
+        I_BMC = np.eye(n) - B @ M @ C
+        P_star = I_BMC @ P_pred @ I_BMC.T + B @ M @ R @ M.T @ B.T
+        R_star = C @ P_star @ C.T + R - C @ B @ M @ R - R @ M.T @ B.T @ C.T
+        K = (P_star @ C.T - B @ M @ R) @ np.linalg.pinv(R_star, rcond=1e-10, hermitian=True)
+        x, P = x_star + K @ (yk - C @ x_star), P_star - K @ R_star @ K.T
+        states.append(x)
+        inputs.append(u)
+        input_var.append(np.diag(P_u))
+    return np.array(states), np.array(inputs), np.sqrt(np.array(input_var))
+
+
+def test_jis_without_feedthrough_is_the_delayed_gillijns_de_moor_recursion():
+    # J = 0: jis takes the one-sample-delay form; Q_x != 0 makes the shifted measurement noise
+    # correlated with the process noise, which the reduced model removes (module notes).
+    A, B, C, _, rng = _random_system()
+    D = np.zeros((3, 2))
+    y, R = _simulate(A, B, C, D, rng.standard_normal((3000, 2)), rng, relative_noise=0.1, state_noise=0.01)
+    states, reference, reference_std = _gillijns_de_moor_delayed(A, B, C, y, R, 1e-4 * np.eye(4), np.eye(4))
+    for method in ("jis", "jis-smoother"):
+        result = estimate((A, B, C, D), y, method=method, measurement_variance=R, state_variance=1e-4, P0=np.eye(4))
+        assert result.details["form"] == "delayed"
+        interval = result.details["interval_inputs"]
+        # The sample instants are the means of the two intervals that meet there; the last input is held.
+        np.testing.assert_array_equal(result.input_estimate[1:], 0.5 * (interval[:-1] + interval[1:]))
+        np.testing.assert_array_equal(interval[-1], interval[-2])
+    filtered = estimate((A, B, C, D), y, method="jis", measurement_variance=R, state_variance=1e-4, P0=np.eye(4))
+    # Same estimator computed two ways (shifted reduced Kalman filter + fast path vs the literal loop).
+    interval = filtered.details["interval_inputs"][:-1]
+    np.testing.assert_allclose(interval, reference, rtol=0, atol=1e-9 * np.abs(reference).max())
+    np.testing.assert_allclose(filtered.states, states, rtol=0, atol=1e-9 * np.abs(states).max())
+    np.testing.assert_allclose(filtered.details["interval_input_std"][:-1], reference_std, rtol=1e-8)
+
+
+def _sprung_mass_zoh():
+    # Body acceleration, zero-order hold: J_d = 0, and the body acceleration reaches the contact
+    # acceleration with relative degree 1 (suspension damping), so G_d B_d has full rank and the
+    # ZOH model has no sampling zero (Astrom, Hagander & Sternby, Automatica 20(1) (1984) 31-38).
+    return contact_model.discretize(contact_model.contact_point_model(
+        vehicles.sprung_mass(), accelerations=["body"]), 1e-3, method="zoh")
+
+
+def test_delayed_jis_input_is_unbiased_and_its_std_is_the_error_std():
+    # Deterministic input (offset, ramp and a 3 Hz sine) held over each sample through the ZOH sprung
+    # mass (so the model is exact), 40 000 samples.
+    sys_d = _sprung_mass_zoh()
+    A, B, C, D = (np.array(getattr(sys_d, name)) for name in "ABCD")
+    t = np.arange(40_000) * 1e-3
+    u = (2.0 + 0.5 * t + 3.0 * np.sin(2 * np.pi * 3.0 * t))[:, None]
+    y, R = _simulate(A, B, C, D, u, np.random.default_rng(11), relative_noise=1e-5)
+    at_instants = 0.5 * (u[:-1] + u[1:])       # the input at t_k of the sequence the intervals hold
+    for method in ("jis", "jis-smoother"):
+        result = estimate(sys_d, y, method=method, measurement_variance=R)
+        for error, std in (((result.details["interval_inputs"] - u)[400:-1, 0],
+                            result.details["interval_input_std"][20_000, 0]),
+                           ((result.input_estimate[1:] - at_instants)[400:-1, 0], result.input_std[20_001, 0])):
+            # Mean error within 3 standard errors (batch means over 40 batches: the errors are correlated).
+            batches = error[: error.size // 40 * 40].reshape(40, -1).mean(axis=1)
+            assert abs(error.mean()) <= 3 * batches.std(ddof=1) / np.sqrt(40), method
+            # The estimator's own std is the spread of its error (10 %); at the instants it needs the
+            # correlation of consecutive interval errors (about -0.5 here: without it, 2x too large).
+            assert std == pytest.approx(error.std(), rel=0.1), method
+
+
 def test_jis_input_is_unbiased_and_its_std_is_the_error_std():
     # Deterministic input (offset, ramp and a 3 Hz sine) through the FOH sprung mass, 40 000 samples.
     sys_d = _sprung_mass_foh()
@@ -148,11 +231,30 @@ def test_akf_tends_to_jis_as_the_input_variance_grows():
     assert 50 <= differences[1] / differences[2] <= 200
 
 
-def test_jis_needs_a_full_rank_feedthrough():
+def test_jis_needs_a_feedthrough_of_full_column_rank():
+    A, B, C, _, _ = _random_system(seed=4)
+    y = np.ones((50, 3))
+    # 0 < rank J_d < n_u: neither the direct form (rank J_d = n_u) nor the delayed one (J_d = 0) applies.
+    D = np.zeros((3, 2))
+    D[0, 0] = 1.0
+    with pytest.raises(ValueError, match="full column rank"):
+        estimate((A, B, C, D), y, method="jis", measurement_variance=1e-2)
+    # J_d = 0 and G_d B_d of rank 1 (two equal input columns): the delayed form does not apply either.
+    with pytest.raises(ValueError, match="full column rank"):
+        estimate((A, np.hstack([B[:, :1], B[:, :1]]), C, np.zeros((3, 2))), y, method="jis",
+                 measurement_variance=1e-2)
+
+
+def test_jis_on_a_zoh_model_without_axle_accelerations_warns_of_the_sampling_zero():
+    # Body and pitch accelerations reach the inputs with relative degree 2: the ZOH model has a sampling
+    # zero near z = -1 (Astrom, Hagander & Sternby, Automatica 20(1) (1984) 31-38: -1 for degree 2 as
+    # dt -> 0) and G_d B_d of order dt^2, so the delayed form exists but is unstable.
     sys_d = contact_model.discretize(contact_model.contact_point_model(
         vehicles.two_axle(), accelerations=["body", "pitch"]), 1e-3, method="zoh")  # J_d = 0
-    with pytest.raises(ValueError, match="full column rank"):
-        estimate(sys_d, np.ones((50, 2)), method="jis", measurement_variance=1e-8)
+    with pytest.warns(UnstableInversionWarning, match="one sample of delay"):
+        result = estimate(sys_d, np.ones((50, 2)), method="jis", measurement_variance=1e-8)
+    assert result.details["form"] == "delayed"
+    assert np.min(np.abs(result.details["filter_poles"] + 1.0)) < 0.2
 
 
 def test_jis_warns_of_the_tustin_zero_at_minus_one():
@@ -285,26 +387,49 @@ def test_jis_holds_the_input_where_the_present_channels_do_not_determine_it():
     np.testing.assert_allclose(result.input_estimate[1100:], complete.input_estimate[1100:], atol=1e-6 * 3.0)
 
 
+def test_delayed_jis_holds_the_input_where_the_next_sample_is_missing():
+    # J_d = 0: u_k comes from y_(k+1), so three whole samples missing from 1000 hold u_999 .. u_1001.
+    sys_d = _sprung_mass_zoh()
+    A, B, C, D = (np.array(getattr(sys_d, name)) for name in "ABCD")
+    t = np.arange(2000) * 1e-3
+    u = (2.0 + np.sin(2 * np.pi * 3.0 * t))[:, None]
+    y, R = _simulate(A, B, C, D, u, np.random.default_rng(2), relative_noise=1e-6)
+    complete = estimate(sys_d, y, method="jis", measurement_variance=R)
+    y[1000:1003] = np.nan
+    y[0] = np.nan                              # and the first sample: the prior is then not updated
+    result = estimate(sys_d, y, method="jis", measurement_variance=R)
+    interval = result.details["interval_inputs"]
+    assert result.details["held_samples"] == 3 + 1      # the gap and the last sample
+    np.testing.assert_array_equal(interval[999:1002], interval[[998, 998, 998]])
+    # After the gap the filter forgets it (stable poles): 0.1 s later the gap-free estimate to 1e-6 of
+    # the input's scale.
+    np.testing.assert_allclose(interval[1100:], complete.details["interval_inputs"][1100:], atol=1e-6 * 3.0)
+    assert np.all(np.isnan(result.innovations[1000:1003]))
+
+
 # ------------------------------------------------------------------- paper two-axle accuracy
 
 # Settings of each family member for the noise-free paper-two-axle case (scenario noise floor Q_y):
-# measured 0.84 / 1.15 % (jis-smoother, FOH), 1.26 / 1.25 % (dkf), 0.71 / 0.71 % (gplfm),
+# measured 1.00 / 0.95 % (jis, ZOH: the one-sample-delay form), 1.00 / 0.94 % (jis-smoother, ZOH),
+# 0.84 / 1.15 % (jis-smoother, FOH: the direct form), 1.26 / 1.25 % (dkf), 0.71 / 0.71 % (gplfm),
 # 0.55 / 0.64 % (gplfm-smoother); see docs/estimation.md.
 NOISE_FREE = {
-    "jis-smoother": (["model.discretization=foh"], {"state_variance": 0.0}),
-    "dkf": ([], {"input_variance": 1.0}),
-    "gplfm": ([], {"length_scale": 5e-4, "force_variance": 1e6}),
-    "gplfm-smoother": ([], {"length_scale": 2e-3, "force_variance": 1e3}),
+    "jis": ("jis", ["model.discretization=zoh"], {}),
+    "jis-smoother": ("jis-smoother", ["model.discretization=zoh"], {}),
+    "jis-smoother-foh": ("jis-smoother", ["model.discretization=foh"], {"state_variance": 0.0}),
+    "dkf": ("dkf", [], {"input_variance": 1.0}),
+    "gplfm": ("gplfm", [], {"length_scale": 5e-4, "force_variance": 1e6}),
+    "gplfm-smoother": ("gplfm-smoother", [], {"length_scale": 2e-3, "force_variance": 1e3}),
 }
 
 
-@pytest.mark.parametrize("method", list(NOISE_FREE))
-def test_noise_free_paper_two_axle_within_three_percent(method):
+@pytest.mark.parametrize("case", list(NOISE_FREE))
+def test_noise_free_paper_two_axle_within_three_percent(case):
     from vbitools.analysis import relative_rms_error
     from vbitools.scenario import load_scenario
     from vbitools.workflow import ERROR_START, measurement_covariance
 
-    overrides, settings = NOISE_FREE[method]
+    method, overrides, settings = NOISE_FREE[case]
     problem = prepare_estimation(load_scenario("paper-two-axle", overrides))
     result = estimate(problem.system, problem.measurements.values, method=method,
                       measurement_variance=measurement_covariance(problem.measurements, "noise"),
@@ -316,8 +441,9 @@ def test_noise_free_paper_two_axle_within_three_percent(method):
 
 
 def test_noise_free_jis_filter_on_the_sprung_mass_within_three_percent():
-    # The filter (not the smoother) meets 3 % on the sprung mass with a stable inverse (FOH, body
-    # acceleration + elongation: 0.68 %); on the two-axle truck it reaches 16-23 % (docs/estimation.md).
+    # The direct form of the filter meets 3 % on the sprung mass with a stable inverse (FOH, body
+    # acceleration + elongation: 0.68 %); on the two-axle truck FOH leaves a filter pole near -1 and
+    # 16-23 %, so there the ZOH model and the delayed form are the choice (docs/estimation.md).
     from vbitools.scenario import load_scenario
 
     scenario = load_scenario("paper-sprung-mass", ["model.discretization=foh", 'sensors.elongations=["suspension0"]',

@@ -49,6 +49,11 @@ class FamilyProblem:
         :math:`\\mathbf Q_y`, (output unit)^2.
     Q_x : ndarray, shape (n_states, n_states)
         :math:`\\mathbf Q_x`, (state unit)^2.
+    cross_covariance : ndarray, shape (n_states, n_outputs), optional
+        :math:`\\mathbf S = E[\\mathbf w_k\\mathbf v_k^T]`, the covariance of the
+        process and measurement noises of the same sample, (state unit)(output
+        unit); None: uncorrelated (the joint input-state filter's one-sample-delay
+        form builds a problem with it, :mod:`vbitools.estimation.jis`).
     """
 
     A: np.ndarray
@@ -60,6 +65,7 @@ class FamilyProblem:
     y: np.ndarray
     R: np.ndarray
     Q_x: np.ndarray
+    cross_covariance: np.ndarray | None = None
 
     @property
     def n_states(self) -> int:

@@ -1,8 +1,11 @@
-"""Joint input-state estimation with direct feedthrough (Gillijns & De Moor 2007): ``jis``, ``jis-smoother``.
+"""Joint input-state estimation (Gillijns & De Moor 2007): ``jis``, ``jis-smoother``.
 
 No model of the input: at every sample the input is the minimum-variance
 unbiased (generalised least-squares) estimate from the measurement, given the
-predicted state. For
+predicted state. The system takes one of two forms (:func:`feedthrough_form`):
+with a feedthrough of full column rank the input of sample k is estimated from
+y_k ("direct", Automatica 43(5)); without one (J_d = 0, a zero-order-hold
+model) from y_(k+1) ("delayed", Automatica 43(1)). For the direct form,
 
 .. math::
 
@@ -65,6 +68,36 @@ with :math:`\\mathbf r_k = \\hat{\\mathbf x}_{k+1|N} - \\hat{\\mathbf x}_{k+1|k}
 because :math:`\\mathbf M_0\\bar{\\mathbf v}_k` reaches later data only
 through :math:`\\mathbf x_{k+1}`.
 
+The delayed form (J_d = 0)
+--------------------------
+With :math:`\\mathbf J_d = \\mathbf 0` the input first shows in the next
+sample, :math:`\\mathbf y_{k+1} = \\mathbf G\\mathbf A\\mathbf x_k + \\mathbf G\\mathbf B\\mathbf u_k
++ \\mathbf G\\mathbf w_k + \\mathbf v_{k+1}`, and Gillijns & De Moor's filter for
+systems without feedthrough estimates :math:`\\mathbf u_{k}` from it
+(:math:`\\operatorname{rank}\\mathbf G\\mathbf B = n_u`). Here it is the direct
+form on the shifted problem :math:`(\\mathbf A, \\mathbf B, \\mathbf G\\mathbf A,
+\\mathbf G\\mathbf B)` with measurements :math:`\\mathbf y_{1\\ldots N-1}`, measurement
+noise :math:`\\mathbf G\\mathbf Q_x\\mathbf G^T + \\mathbf Q_y` and its correlation
+:math:`\\mathbf S = \\mathbf Q_x\\mathbf G^T` with the process noise, removed by
+rewriting the state equation with :math:`\\mathbf T = \\mathbf S\\tilde{\\mathbf Q}_y^{-1}`
+(:math:`\\mathbf A - \\mathbf T\\mathbf G\\mathbf A`, :math:`\\mathbf B - \\mathbf T\\mathbf G\\mathbf B`,
+known input :math:`\\mathbf T\\mathbf y_{k+1}`, process noise
+:math:`\\mathbf Q_x - \\mathbf T\\mathbf S^T`); the prior is first updated with
+:math:`\\mathbf y_0`, which no input reaches (tested against the literal
+recursion to round-off). The filtered state at sample k uses
+:math:`\\mathbf y_0\\ldots\\mathbf y_k`, the input :math:`\\mathbf u_k` also
+:math:`\\mathbf y_{k+1}`; the last input is held.
+
+In a zero-order-hold model :math:`\\mathbf u_k` is the value held over
+:math:`[t_k, t_{k+1})`, close to the mean of a smooth input over that interval.
+``input_estimate`` is the input at the sample instants, the mean of the two
+intervals that meet there, :math:`(\\hat{\\mathbf u}_{k-1} + \\hat{\\mathbf u}_k)/2`
+(second-order accurate; it has no f_s/2 component, which interval values do
+not determine); its std uses the correlation of the two errors
+(:func:`_consecutive_correlation`, the filter's also for the smoother). The
+interval values and their std are ``details["interval_inputs"]`` and
+``details["interval_input_std"]``.
+
 Missing samples
 ---------------
 A sample with missing channels uses the reduced model of the channels
@@ -76,16 +109,25 @@ counts them.
 
 When it fails
 -------------
-* :math:`\\operatorname{rank}\\mathbf J_d < n_u`: not defined (``ValueError``).
+* :math:`0 < \\operatorname{rank}\\mathbf J_d < n_u`, or :math:`\\mathbf J_d = \\mathbf 0`
+  and :math:`\\operatorname{rank}\\mathbf G_d\\mathbf B_d < n_u`: not defined
+  (``ValueError``).
 * Invariant zeros of :math:`(\\mathbf A_d, \\mathbf B_d, \\mathbf G_d, \\mathbf J_d)`
   on or outside the unit circle are poles of the filter: the estimate then
   drifts or diverges (:class:`UnstableInversionWarning`). The Tustin model of
   a vehicle has such zeros at z = -1 (an input alternating at the Nyquist
   rate leaves no trace in its outputs), so on Tustin models the input
-  estimate is dominated by an undamped f_s/2 oscillation; the first-order-hold
-  model of the paper's vehicles has none for the acceleration sensor sets.
+  estimate is dominated by an undamped f_s/2 oscillation. Sampling zeros
+  depend on the relative degree r of the channels that see the input: a
+  zero-order hold gives none for r = 1 (axle accelerations, through the tyre
+  damping) and one near -1 for r = 2 (body accelerations, elongations); a
+  first-order hold gives zeros on the negative real axis even for r = 1
+  (-0.88 on the paper's two-axle truck: a lightly damped f_s/2 mode that
+  model mismatch excites). So the ZOH model with the acceleration of every
+  axle is the stable and accurate choice for the paper's vehicles.
 * Noise: the input is the inverse of a feedthrough of order Δt, so the
-  sensor noise is amplified by about 1/σ_min(L^-1 J_d).
+  sensor noise is amplified by about 1/σ_min(L^-1 J_d) (delayed form:
+  1/σ_min of the whitened G_d B_d, also of order Δt).
 
 References
 ----------
@@ -100,6 +142,11 @@ References
    estimation in structural dynamics", Mechanical Systems and Signal
    Processing 70-71 (2016) 445-466 (stability and the invariant zeros).
 .. [4] H. E. Rauch, F. Tung and C. T. Striebel, AIAA Journal 3(8) (1965) 1445-1450.
+.. [5] S. Gillijns and B. De Moor, "Unbiased minimum-variance input and state
+   estimation for linear discrete-time systems", Automatica 43(1) (2007)
+   111-116 (the form without feedthrough).
+.. [6] K. J. Astrom, P. Hagander and J. Sternby, "Zeros of sampled systems",
+   Automatica 20(1) (1984) 31-38.
 """
 
 from __future__ import annotations
@@ -127,8 +174,8 @@ from vbitools.estimation.registry import register_estimator
 from vbitools.estimation.result import EstimationResult
 
 __all__ = ["joint_input_state_filter", "joint_input_state_smoother", "JointInputStateModel",
-           "joint_input_state_model", "UnstableInversionWarning", "FEEDTHROUGH_RANK_RTOL",
-           "UNIT_CIRCLE_MARGIN"]
+           "joint_input_state_model", "feedthrough_form", "delayed_problem", "UnstableInversionWarning",
+           "FEEDTHROUGH_RANK_RTOL", "UNIT_CIRCLE_MARGIN"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 #: A singular value of the whitened feedthrough below this times the largest
@@ -156,7 +203,9 @@ class JointInputStateModel:
     F : ndarray, shape (n, n)
         :math:`\\mathbf A - \\mathbf B\\mathbf M_0\\bar{\\mathbf G}`.
     input_gain : ndarray, shape (n, p)
-        :math:`\\mathbf B\\mathbf M_0`, applied to the whitened measurement.
+        :math:`\\mathbf B\\mathbf M_0`, applied to the whitened measurement
+        (with correlated noises, ``cross_covariance`` S, the decorrelated
+        :math:`(\\mathbf B - \\mathbf S\\mathbf Q_y^{-1}\\mathbf J)\\mathbf M_0 + \\mathbf S\\mathbf Q_y^{-1}\\mathbf L`).
     H : ndarray, shape (p - n_u, n)
         :math:`\\mathbf U_2^T\\bar{\\mathbf G}`, the input-free measurement.
     Q : ndarray, shape (n, n)
@@ -173,6 +222,10 @@ class JointInputStateModel:
         :math:`\\mathbf M_0\\mathbf M_0^T = (\\mathbf J^T\\mathbf Q_y^{-1}\\mathbf J)^{-1}`, (input unit)^2.
     feedthrough_singular_values : ndarray
         Singular values of :math:`\\mathbf L^{-1}\\mathbf J_d`.
+    noise_gain : ndarray, shape (n, p)
+        :math:`\\mathbf B\\mathbf M_0`: how the noise of the input equation
+        reaches the next state (equal to ``input_gain`` unless the process
+        and measurement noises are correlated).
     """
 
     F: np.ndarray
@@ -185,6 +238,7 @@ class JointInputStateModel:
     G_white: np.ndarray
     input_noise: np.ndarray
     feedthrough_singular_values: np.ndarray
+    noise_gain: np.ndarray
 
 
 def joint_input_state_model(problem: FamilyProblem, channels=None) -> JointInputStateModel:
@@ -210,29 +264,115 @@ def joint_input_state_model(problem: FamilyProblem, channels=None) -> JointInput
     channels = np.arange(problem.n_outputs) if channels is None else np.asarray(channels, dtype=int)
     L = np.linalg.cholesky(problem.R[np.ix_(channels, channels)])
     whitening = np.linalg.inv(L)
-    G_white = whitening @ problem.C[channels]
-    J_white = whitening @ problem.D[channels]
+    C, D = problem.C[channels], problem.D[channels]
+    A, B, Q_x = problem.A, problem.B, problem.Q_x
+    correlation = np.zeros((problem.n_states, channels.size))
+    if problem.cross_covariance is not None:
+        # Decorrelate: x_{k+1} = A x_k + B u_k + w_k - T (y_k - C x_k - D u_k - v_k) with
+        # T = S R^-1, whose noise w_k - T v_k is uncorrelated with v_k (cov Q_x - T S^T).
+        S = problem.cross_covariance[:, channels]
+        correlation = S @ whitening.T @ whitening               # T = S R^-1
+        A, B = A - correlation @ C, B - correlation @ D
+        Q_x = Q_x - correlation @ S.T
+    G_white = whitening @ C
+    J_white = whitening @ D
     m, p = problem.n_inputs, channels.size
     if p == 0:
         raise ValueError("jis needs at least one measured channel")
     if p < m:
         raise ValueError(f"jis needs at least as many measured channels as inputs: {p} channels, {m} inputs")
     U, singular, Vt = np.linalg.svd(J_white)
-    if singular[-1] <= FEEDTHROUGH_RANK_RTOL * max(singular[0], np.finfo(float).tiny):
+    if singular[-1] <= FEEDTHROUGH_RANK_RTOL * _feedthrough_scale(singular, G_white, B):
         raise ValueError(
-            f"jis needs a feedthrough J_d of full column rank ({m}): its whitened singular values are "
-            f"{', '.join(f'{s:.3g}' for s in singular)}; some input reaches no measured channel in the "
-            "same sample (e.g. elongations only, or a 'zoh' model); use discretization 'tustin' or 'foh' "
-            "with accelerations, or an estimator with an input model (akf, dkf, gplfm)")
+            f"jis needs a feedthrough of full column rank ({m}) in one of its two forms (J_d, or G_d B_d "
+            f"where J_d = 0): its whitened singular values are {', '.join(f'{s:.3g}' for s in singular)}; "
+            "some input reaches no measured channel within one sample (e.g. body accelerations or "
+            "elongations only); measure the acceleration of every axle, or use an estimator with an input "
+            "model (akf, dkf, gplfm)")
     M0 = Vt.T @ (U[:, :m] / singular).T
     U2 = U[:, m:]
-    F = problem.A - problem.B @ M0 @ G_white
-    input_gain = problem.B @ M0
+    F = A - B @ M0 @ G_white
+    noise_gain = B @ M0
     input_noise = M0 @ M0.T
-    Q = problem.Q_x + input_gain @ input_gain.T
-    return JointInputStateModel(F=F, input_gain=input_gain, H=U2.T @ G_white, Q=0.5 * (Q + Q.T), M0=M0, U2=U2,
-                                whitening=whitening, G_white=G_white, input_noise=input_noise,
-                                feedthrough_singular_values=singular)
+    Q = Q_x + noise_gain @ noise_gain.T
+    return JointInputStateModel(F=F, input_gain=noise_gain + correlation @ L, H=U2.T @ G_white, Q=0.5 * (Q + Q.T),
+                                M0=M0, U2=U2, whitening=whitening, G_white=G_white, input_noise=input_noise,
+                                feedthrough_singular_values=singular, noise_gain=noise_gain)
+
+
+def _feedthrough_scale(singular: np.ndarray, G_white: np.ndarray, B: np.ndarray) -> float:
+    """Reference for the rank of a whitened feedthrough: its largest singular value or |G||B|.
+
+    The second is the size of a feedthrough that one sample of the state
+    equation produces (G_d B_d, or J_d of a Tustin or FOH model), so a
+    feedthrough of round-off size against it counts as zero.
+    """
+    return max(float(singular.max(initial=0.0)), float(np.linalg.norm(G_white, 2) * np.linalg.norm(B, 2)),
+               np.finfo(float).tiny)
+
+
+def feedthrough_form(problem: FamilyProblem) -> str:
+    """Which form of the joint input-state filter the system takes.
+
+    Parameters
+    ----------
+    problem : FamilyProblem
+        Checked system and covariances.
+
+    Returns
+    -------
+    str
+        ``"direct"`` where the whitened :math:`\\mathbf J_d` has full column
+        rank (Gillijns & De Moor 2007, Automatica 43(5)); ``"delayed"`` where
+        :math:`\\mathbf J_d = \\mathbf 0` (rank 0, e.g. a zero-order-hold
+        model): then :math:`\\mathbf u_{k}` is estimated from
+        :math:`\\mathbf y_{k+1}` through :math:`\\mathbf G_d\\mathbf B_d`
+        (Gillijns & De Moor 2007, Automatica 43(1)).
+
+    Raises
+    ------
+    ValueError
+        If :math:`0 < \\operatorname{rank}\\mathbf J_d < n_u` (neither form applies).
+    """
+    whitening = np.linalg.inv(np.linalg.cholesky(problem.R))
+    direct = np.linalg.svd(whitening @ problem.D, compute_uv=False)
+    scale = _feedthrough_scale(direct, whitening @ problem.C, problem.B)
+    rank = int(np.count_nonzero(direct > FEEDTHROUGH_RANK_RTOL * scale))
+    if rank == problem.n_inputs:
+        return "direct"
+    if rank == 0:
+        return "delayed"
+    raise ValueError(
+        f"jis needs a feedthrough J_d of full column rank ({problem.n_inputs}) or J_d = 0; its whitened singular "
+        f"values are {', '.join(f'{s:.3g}' for s in direct)} (rank {rank}): the general-rank extension is not "
+        "implemented; use an estimator with an input model (akf, dkf, gplfm)")
+
+
+def delayed_problem(problem: FamilyProblem) -> FamilyProblem:
+    """The one-sample-delay form as a direct-feedthrough problem.
+
+    With :math:`\\mathbf J_d = \\mathbf 0` the next measurement is
+    :math:`\\tilde{\\mathbf y}_k = \\mathbf y_{k+1} = \\mathbf G\\mathbf A\\mathbf x_k
+    + \\mathbf G\\mathbf B\\mathbf u_k + \\mathbf G\\mathbf w_k + \\mathbf v_{k+1}`:
+    a system :math:`(\\mathbf A, \\mathbf B, \\mathbf G\\mathbf A, \\mathbf G\\mathbf B)`
+    with measurement noise covariance :math:`\\mathbf G\\mathbf Q_x\\mathbf G^T + \\mathbf Q_y`
+    correlated with the process noise by :math:`\\mathbf S = \\mathbf Q_x\\mathbf G^T`.
+
+    Parameters
+    ----------
+    problem : FamilyProblem
+        Checked system with :math:`\\mathbf J_d = \\mathbf 0`, at least two samples.
+
+    Returns
+    -------
+    FamilyProblem
+        Measurements ``y[1:]``; its filter at index k is the estimate from
+        :math:`\\mathbf y_0 \\ldots \\mathbf y_{k+1}`.
+    """
+    A, B, C, Q_x = problem.A, problem.B, problem.C, problem.Q_x
+    R = C @ Q_x @ C.T + problem.R
+    return FamilyProblem(A=A, B=B, C=C @ A, D=C @ B, dt=problem.dt, names=problem.names, y=problem.y[1:],
+                         R=0.5 * (R + R.T), Q_x=Q_x, cross_covariance=Q_x @ C.T)
 
 
 @dataclass(frozen=True)
@@ -362,42 +502,165 @@ def _forward(problem: FamilyProblem, x0: np.ndarray, P0: np.ndarray, *, toleranc
                     covariance_converged=covariance_converged, poles=poles, held_samples=held)
 
 
-def _check_stability(forward: _Forward, *, stacklevel: int) -> None:
+def _check_stability(forward: _Forward, form: str, *, stacklevel: int) -> None:
     poles = forward.poles
     outside = poles[np.abs(poles) >= 1.0 - UNIT_CIRCLE_MARGIN]
     if outside.size:
         pole = outside[np.argmax(np.abs(outside))]
+        system = "(A_d, B_d, G_d, J_d)" if form == "direct" else "(A_d, B_d, G_d A_d, G_d B_d) (one sample of delay)"
         warnings.warn(
             f"jis: the filter has {outside.size} pole(s) on or outside the unit circle (largest "
-            f"z = {pole.real:.5g}{pole.imag:+.3g}j): the system (A_d, B_d, G_d, J_d) has invariant zeros there, "
+            f"z = {pole.real:.5g}{pole.imag:+.3g}j): the system {system} has invariant zeros there, "
             "so the input estimate drifts or diverges (Tustin models put such zeros at z = -1); use "
-            "discretization 'foh' with accelerations of every axle, or an estimator with an input model "
+            "discretization 'zoh' with accelerations of every axle, or an estimator with an input model "
             "(akf, dkf, gplfm)", UnstableInversionWarning, stacklevel=stacklevel)
 
 
-def _solve_reduced(problem: FamilyProblem, x0, P0, *, stacklevel: int) -> _Forward:
-    joint_input_state_model(problem)   # the checks (full-rank feedthrough) on all channels
+@dataclass(frozen=True)
+class _Solution:
+    states: np.ndarray
+    state_std: np.ndarray
+    inputs: np.ndarray
+    input_std: np.ndarray
+    innovations: np.ndarray
+    log_likelihood: float
+    details: dict
+
+
+def _prior(problem: FamilyProblem, x0, P0) -> tuple[np.ndarray, np.ndarray]:
     x0_state, _, P0_state, _ = split_prior(problem, x0, P0)
     if P0_state is None:
-        # Without a prior: a unit-variance state prior; the record's first samples absorb it.
+        # Without a prior: a wide state prior; the record's first samples absorb it.
         P0_state = _DEFAULT_PRIOR_VARIANCE * np.eye(problem.n_states)
-    forward = _forward(problem, x0_state, P0_state)
-    _check_stability(forward, stacklevel=stacklevel)
-    return forward
+    return x0_state, P0_state
 
 
-def _innovations(problem: FamilyProblem, predicted: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-    return problem.y - predicted[: problem.y.shape[0]] @ problem.C.T - inputs @ problem.D.T
+def _first_update(problem: FamilyProblem, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Kalman update of the prior with y_0, which (J_d = 0) no input reaches."""
+    present = np.isfinite(problem.y[0])
+    if not present.any():
+        return x, P, 0.0
+    C, R = problem.C[present], problem.R[np.ix_(present, present)]
+    innovation_cov = C @ P @ C.T + R
+    innovation = problem.y[0, present] - C @ x
+    K = np.linalg.solve(innovation_cov, C @ P).T
+    I_KC = np.eye(x.size) - K @ C
+    P = I_KC @ P @ I_KC.T + K @ R @ K.T                      # Joseph form
+    _, log_det = np.linalg.slogdet(innovation_cov)
+    log_likelihood = -0.5 * (present.sum() * _LOG_2PI + log_det
+                             + innovation @ np.linalg.solve(innovation_cov, innovation))
+    return x + K @ innovation, 0.5 * (P + P.T), float(log_likelihood)
 
 
-def _details(problem: FamilyProblem, forward: _Forward) -> dict:
-    return {"converged_at": forward.converged_at, "covariance_converged": forward.covariance_converged,
-            "filter_poles": forward.poles, "held_samples": forward.held_samples,
-            "feedthrough_singular_values": joint_input_state_model(problem).feedthrough_singular_values}
+def _state_std(covariances: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.maximum(np.diagonal(covariances, axis1=1, axis2=2), 0.0))
 
 
-@register_estimator("jis", summary="joint input-state filter with direct feedthrough (Gillijns & De Moor 2007), "
-                    "no input model", settings=COMMON_SETTINGS)
+def _details(forward: _Forward, model: JointInputStateModel, form: str, held: int) -> dict:
+    return {"form": form, "converged_at": forward.converged_at, "covariance_converged": forward.covariance_converged,
+            "filter_poles": forward.poles, "held_samples": held,
+            "feedthrough_singular_values": model.feedthrough_singular_values}
+
+
+def _consecutive_correlation(forward: _Forward) -> np.ndarray:
+    """Correlation of the filter's errors of consecutive inputs, shape (n_time - 1, n_inputs).
+
+    With :math:`\\boldsymbol\\epsilon_k = \\hat{\\mathbf x}_{k|k} - \\mathbf x_k` on the
+    reduced model the input error is :math:`-\\mathbf M_0\\bar{\\mathbf G}\\boldsymbol\\epsilon_k
+    + \\mathbf M_0\\bar{\\mathbf v}_k`, and
+
+    .. math::
+
+        \\operatorname{cov}(\\tilde{\\mathbf u}_{k+1}, \\tilde{\\mathbf u}_k)
+        = (\\mathbf M_0\\bar{\\mathbf G})_{k+1}(\\mathbf I - \\mathbf K_{k+1}\\mathbf H)
+          (\\mathbf F\\mathbf P_{k|k}\\bar{\\mathbf G}^T\\mathbf M_0^T - \\mathbf B\\mathbf M_0\\mathbf M_0^T)_k .
+
+    Samples with a held input get 0.
+    """
+    index = forward.index
+    m = forward.input_std.shape[1]
+    if index.size < 2:
+        return np.zeros((0, m))
+    pairs, inverse = np.unique(np.stack([index[:-1], index[1:]], axis=1), axis=0, return_inverse=True)
+    rho = np.zeros((pairs.shape[0], m))
+    for j, (now, following) in enumerate(pairs):
+        model, next_model = forward.models[now], forward.models[following]
+        if model is None or next_model is None:
+            continue
+        P_pred = forward.P_next[now]
+        H = next_model.H
+        K = np.linalg.solve(H @ P_pred @ H.T + np.eye(H.shape[0]), H @ P_pred).T
+        cross = (next_model.M0 @ next_model.G_white @ (np.eye(P_pred.shape[0]) - K @ H)
+                 @ (model.F @ forward.P_filtered[now] @ (model.M0 @ model.G_white).T - model.noise_gain @ model.M0.T))
+        scale = forward.input_std[now] * forward.input_std[following]
+        rho[j] = np.clip(np.diagonal(cross) / np.maximum(scale, np.finfo(float).tiny), -1.0, 1.0)
+    return rho[np.reshape(inverse, -1)]
+
+
+def _solve(problem: FamilyProblem, x0, P0, *, smooth: bool, stacklevel: int) -> _Solution:
+    """The filter (or smoother) in the form the system takes (:func:`feedthrough_form`)."""
+    form = feedthrough_form(problem)
+    x0, P0 = _prior(problem, x0, P0)
+    if form == "direct":
+        model = joint_input_state_model(problem)   # the checks on all channels
+        forward = _forward(problem, x0, P0)
+        _check_stability(forward, form, stacklevel=stacklevel)
+        innovations = problem.y - forward.predicted[:-1] @ problem.C.T - forward.inputs @ problem.D.T
+        if smooth:
+            states, inputs, state_std, input_std = _backward(problem, forward)
+        else:
+            states, inputs = forward.filtered, forward.inputs
+            state_std = _state_std(forward.P_filtered)[forward.index]
+            input_std = forward.input_std[forward.index]
+        return _Solution(states=states, state_std=state_std, inputs=inputs, input_std=input_std,
+                         innovations=innovations, log_likelihood=forward.log_likelihood,
+                         details=_details(forward, model, form, forward.held_samples))
+
+    # J_d = 0: u_k from y_{k+1} (Gillijns & De Moor 2007, Automatica 43(1)), as the direct form on the
+    # shifted problem; its filter at index k holds x_{k|k} in `predicted[k]` and u_k in `inputs[k]`.
+    N = problem.y.shape[0]
+    if N < 2:
+        raise ValueError(f"jis: without feedthrough (J_d = 0) the input u_k is estimated from y_(k+1), so at "
+                         f"least 2 samples are needed, got {N}")
+    x00, P00, log_likelihood = _first_update(problem, x0, P0)
+    shifted = delayed_problem(problem)
+    model = joint_input_state_model(shifted)
+    forward = _forward(shifted, x00, P00)
+    _check_stability(forward, form, stacklevel=stacklevel)
+    next_std = _state_std(forward.P_next)
+    filtered = forward.predicted                                  # x_{k|k}, k = 0 .. N-1
+    if smooth:
+        states, interval, state_std, interval_std = _backward(shifted, forward)
+        states = np.vstack([states, filtered[-1:]])
+        state_std = np.vstack([state_std, next_std[forward.index[-1:]]])
+    else:
+        states, interval = filtered, forward.inputs
+        state_std = np.vstack([np.sqrt(np.maximum(np.diag(P00), 0.0))[None], next_std[forward.index]])
+        interval_std = forward.input_std[forward.index]
+    # The last input acts only on the unmeasured x_N: hold the one before.
+    interval = np.vstack([interval, interval[-1:]])
+    interval_std = np.vstack([interval_std, interval_std[-1:]])
+    # Interval values (the hold model's u_k, acting over [t_k, t_k+1)) to the sample instants: the mean of
+    # the two intervals that meet there, second-order accurate for a smooth input. Its variance needs the
+    # correlation of the two errors (the filter's; the smoother's is taken equal to it).
+    inputs = np.array(interval)
+    inputs[1:] = 0.5 * (interval[:-1] + interval[1:])
+    rho = np.vstack([_consecutive_correlation(forward), np.ones((1, problem.n_inputs))])
+    input_std = np.array(interval_std)
+    input_std[1:] = 0.5 * np.sqrt(np.maximum(interval_std[:-1] ** 2 + interval_std[1:] ** 2
+                                             + 2.0 * rho * interval_std[:-1] * interval_std[1:], 0.0))
+    innovations = np.empty_like(problem.y)
+    innovations[0] = problem.y[0] - problem.C @ x0
+    innovations[1:] = problem.y[1:] - (filtered[:-1] @ problem.A.T + forward.inputs @ problem.B.T) @ problem.C.T
+    details = _details(forward, model, form, forward.held_samples + 1)
+    details.update(interval_inputs=interval, interval_input_std=interval_std)
+    return _Solution(states=states, state_std=state_std, inputs=inputs, input_std=input_std,
+                     innovations=innovations, log_likelihood=log_likelihood + forward.log_likelihood,
+                     details=details)
+
+
+@register_estimator("jis", summary="joint input-state filter (Gillijns & De Moor 2007), no input model; direct "
+                    "or, where J_d = 0 (zoh), one-sample-delay form", settings=COMMON_SETTINGS)
 def joint_input_state_filter(system, measurements, *, time=None, crossing=None, **settings) -> EstimationResult:
     """Joint input-state filter of Gillijns & De Moor (2007): :math:`\\hat{\\mathbf u}_{k}`, :math:`\\hat{\\mathbf x}_{k|k}`.
 
@@ -406,7 +669,8 @@ def joint_input_state_filter(system, measurements, *, time=None, crossing=None, 
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d); J_d must have full column rank.
+        Discrete system (A_d, B_d, G_d, J_d); J_d of full column rank (direct
+        form), or J_d = 0 with G_d B_d of full column rank (delayed form).
     measurements : array_like, shape (n_time, n_outputs)
         Measurements, output units; NaN marks a missing sample of a channel
         (the sample then uses the reduced model of the channels present; where
@@ -427,23 +691,29 @@ def joint_input_state_filter(system, measurements, *, time=None, crossing=None, 
         ``log_likelihood`` is that of the input-free part of the data
         (:math:`\\mathbf z_k`), comparable between runs of this estimator on
         the same channels; ``innovations`` are
-        :math:`\\mathbf y_k - \\mathbf G\\hat{\\mathbf x}_{k|k-1} - \\mathbf J\\hat{\\mathbf u}_k`;
-        ``input_variance`` is NaN (no input model).
+        :math:`\\mathbf y_k - \\mathbf G\\hat{\\mathbf x}_{k|k-1} - \\mathbf J\\hat{\\mathbf u}_k`
+        (delayed form: :math:`\\mathbf y_k - \\mathbf G(\\mathbf A\\hat{\\mathbf x}_{k-1|k-1}
+        + \\mathbf B\\hat{\\mathbf u}_{k-1})`); ``input_variance`` is NaN (no input
+        model). ``details["form"]`` is ``"direct"`` or ``"delayed"``; the
+        delayed form reports the input at the sample instants and keeps the
+        interval values in ``details["interval_inputs"]`` (module notes).
 
     References
     ----------
     .. [1] S. Gillijns and B. De Moor, Automatica 43(5) (2007) 934-937.
+    .. [2] S. Gillijns and B. De Moor, Automatica 43(1) (2007) 111-116.
     """
     problem = family_problem(system, measurements, method="jis",
                              **{k: settings[k] for k in ("state_variance", "measurement_variance", "measurement_std")})
-    forward = _solve_reduced(problem, settings["x0"], settings["P0"], stacklevel=5)  # the caller of estimate()
-    state_std = np.sqrt(np.maximum(np.diagonal(forward.P_filtered, axis1=1, axis2=2), 0.0))[forward.index]
-    return family_result(problem, method="jis", time=time, input_estimate=forward.inputs,
-                         input_std=forward.input_std[forward.index], states=forward.filtered, state_std=state_std,
-                         innovations=_innovations(problem, forward.predicted, forward.inputs),
-                         log_likelihood=forward.log_likelihood,
-                         input_variance=np.full((problem.n_inputs,) * 2, np.nan),
-                         details=_details(problem, forward))
+    solution = _solve(problem, settings["x0"], settings["P0"], smooth=False, stacklevel=5)  # the caller of estimate()
+    return _result(problem, "jis", time, solution)
+
+
+def _result(problem: FamilyProblem, method: str, time, solution: _Solution) -> EstimationResult:
+    return family_result(problem, method=method, time=time, input_estimate=solution.inputs,
+                         input_std=solution.input_std, states=solution.states, state_std=solution.state_std,
+                         innovations=solution.innovations, log_likelihood=solution.log_likelihood,
+                         input_variance=np.full((problem.n_inputs,) * 2, np.nan), details=solution.details)
 
 
 @register_estimator("jis-smoother", summary="joint input-state smoother: Gillijns-De Moor filter and an RTS pass, "
@@ -454,7 +724,8 @@ def joint_input_state_smoother(system, measurements, *, time=None, crossing=None
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d); J_d must have full column rank.
+        Discrete system (A_d, B_d, G_d, J_d); J_d of full column rank (direct
+        form), or J_d = 0 with G_d B_d of full column rank (delayed form).
     measurements : array_like, shape (n_time, n_outputs)
         Measurements, output units; NaN marks a missing sample of a channel
         (the sample then uses the reduced model of the channels present; where
@@ -473,19 +744,13 @@ def joint_input_state_smoother(system, measurements, *, time=None, crossing=None
 
     References
     ----------
-    .. [1] S. Gillijns and B. De Moor, Automatica 43(5) (2007) 934-937.
+    .. [1] S. Gillijns and B. De Moor, Automatica 43(5) (2007) 934-937 and 43(1) (2007) 111-116.
     .. [2] H. E. Rauch, F. Tung and C. T. Striebel, AIAA Journal 3(8) (1965) 1445-1450.
     """
     problem = family_problem(system, measurements, method="jis-smoother",
                              **{k: settings[k] for k in ("state_variance", "measurement_variance", "measurement_std")})
-    forward = _solve_reduced(problem, settings["x0"], settings["P0"], stacklevel=5)  # the caller of estimate()
-    states, inputs, state_std, input_std = _backward(problem, forward)
-    return family_result(problem, method="jis-smoother", time=time, input_estimate=inputs, input_std=input_std,
-                         states=states, state_std=state_std,
-                         innovations=_innovations(problem, forward.predicted, forward.inputs),
-                         log_likelihood=forward.log_likelihood,
-                         input_variance=np.full((problem.n_inputs,) * 2, np.nan),
-                         details=_details(problem, forward))
+    solution = _solve(problem, settings["x0"], settings["P0"], smooth=True, stacklevel=5)  # the caller of estimate()
+    return _result(problem, "jis-smoother", time, solution)
 
 
 def _backward(problem: FamilyProblem, forward: _Forward, *, tolerance: float = 1e-14):
@@ -510,7 +775,7 @@ def _backward(problem: FamilyProblem, forward: _Forward, *, tolerance: float = 1
                 cache[i] = (np.linalg.solve(P_n, problem.A @ P_f).T, np.zeros((m, n)))
             else:
                 C = np.linalg.solve(P_n, model.F @ P_f).T                          # P_f F^T P_n^-1
-                Gamma = np.linalg.solve(P_n, model.input_gain @ model.M0.T).T      # M0 M0^T B^T P_n^-1
+                Gamma = np.linalg.solve(P_n, model.noise_gain @ model.M0.T).T      # M0 M0^T B^T P_n^-1
                 cache[i] = (C, Gamma - model.M0 @ model.G_white @ C)               # input gain on r_k
         return cache[i]
 
