@@ -5,9 +5,10 @@ both suspension elongations (8 states, 2 inputs, 6 outputs), sampled at
 1 kHz. Data: the model driven by a Matérn-5/2 contact acceleration (length
 scale 6 ms, variance 400 (m/s^2)^2, about what the latent force model finds
 on the paper's road) plus white noise of 2 % of each channel's RMS. The
-joint input-state estimators run on the first-order-hold model (the Tustin
-model has invariant zeros at z = -1, see docs/estimation.md), the others on
-the Tustin model.
+joint input-state estimators run on the zero-order-hold model (their
+one-sample-delay form) and on the first-order-hold model (the direct form;
+the Tustin model has invariant zeros at z = -1, see docs/estimation.md), the
+others on the Tustin model.
 
 Run on one core::
 
@@ -82,9 +83,12 @@ def timed(function, repeats: int = 3):
 ESTIMATORS = (
     ("akf", "tustin", {"input_variance": 100.0}),
     ("aks", "tustin", {"input_variance": 100.0}),
-    ("jis", "foh", {}),
+    ("jis", "zoh", {}),            # the one-sample-delay form (J_d = 0)
+    ("jis-smoother", "zoh", {}),
+    ("jis", "foh", {}),            # the direct form
     ("jis-smoother", "foh", {}),
-    ("dkf", "tustin", {"input_variance": 30.0, "state_variance": 1e-8}),  # unstable at Q_x = 1e-12 here
+    # the dual filter diverges here below Q_x of about 1e-7 (basis coordinates of the contact-point model)
+    ("dkf", "tustin", {"input_variance": 30.0, "state_variance": 1e-6}),
     ("gplfm", "tustin", {"length_scale": LENGTH_SCALE, "force_variance": FORCE_VARIANCE}),
     ("gplfm-smoother", "tustin", {"length_scale": LENGTH_SCALE, "force_variance": FORCE_VARIANCE}),
 )
@@ -96,7 +100,7 @@ def main() -> None:
     parser.add_argument("--search-samples", type=int, default=10_000)
     args = parser.parse_args()
     rng = np.random.default_rng(1)
-    systems = {method: paper_two_axle_system(method) for method in ("tustin", "foh")}
+    systems = {method: paper_two_axle_system(method) for method in ("tustin", "zoh", "foh")}
     inputs = matern_input(args.samples, 2, rng)
     data = {method: measurements(sys_d, inputs, rng) for method, sys_d in systems.items()}
     print(f"paper two-axle model, {args.samples} samples, 2 % noise, OMP_NUM_THREADS="

@@ -11,9 +11,11 @@ registered estimator of the Kalman family except the moving-horizon estimator
   variance by maximum likelihood (``"auto"``);
 * without noise, where the likelihood has nothing to balance, the settings of
   the accuracy tests (:data:`NOISE_FREE_SETTINGS`);
-* ``jis``, ``jis-smoother``: no input model, on the first-order-hold model
-  (the Tustin model has invariant zeros at z = -1, where the joint input-state
-  filter cannot work; docs/estimation.md) and Q_x = 0.
+* ``jis``, ``jis-smoother``: no input model, on the zero-order-hold model, where
+  they take the one-sample-delay form (the Tustin model has invariant zeros at
+  z = -1, where the joint input-state filter cannot work; docs/estimation.md).
+  On the body+elongations set the ZOH model has a sampling zero near -1 too
+  (relative degree 2), and the errors show it.
 
 Prints the larger of the two wheels' relative RMS errors (after the first
 second) per estimator and noise level, and draws error against noise, one
@@ -57,13 +59,13 @@ def errors_for(sensor_set: str, noise: float, *, quick: bool) -> dict[str, float
                  f"sensors.noise={noise}", "sensors.seed=1"] + (["run.entry_time=2.0"] if quick else [])
     errors: dict[str, float] = {}
     tuned: dict[str, dict] = {}
-    for discretization in ("tustin", "foh"):
+    for discretization in ("tustin", "zoh"):
         problem = prepare_estimation(load_scenario("paper-two-axle",
                                                    overrides + [f"model.discretization={discretization}"]))
         R = measurement_covariance(problem.measurements, "noise")
         window = problem.simulation.time >= problem.simulation.time[0] + ERROR_START
         actual = problem.simulation.contact_acceleration[window]
-        names = ("jis", "jis-smoother") if discretization == "foh" else \
+        names = ("jis", "jis-smoother") if discretization == "zoh" else \
             tuple(name for name in ESTIMATORS if not name.startswith("jis"))
         for name in names:
             if noise == 0.0:
@@ -81,7 +83,7 @@ def errors_for(sensor_set: str, noise: float, *, quick: bool) -> dict[str, float
                 try:
                     result = estimate(problem.system, problem.measurements.values, method=name,
                                       measurement_variance=R,
-                                      state_variance=0.0 if name.startswith("jis") else STATE_VARIANCE,
+                                      state_variance=STATE_VARIANCE,
                                       **settings)
                 except ValueError:
                     errors[name] = np.inf   # e.g. the dual filter diverges

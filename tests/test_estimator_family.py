@@ -407,6 +407,20 @@ def test_delayed_jis_holds_the_input_where_the_next_sample_is_missing():
     assert np.all(np.isnan(result.innovations[1000:1003]))
 
 
+def test_jis_smoother_refuses_a_backward_pass_that_overflows():
+    # Body accelerations and elongations only, ZOH: the inputs reach the outputs with relative degree 2,
+    # G_d B_d is of order dt^2 and the forward covariance reaches a condition number of 1e19; the RTS
+    # pass overflows, which must be an error, not an estimate full of NaN.
+    from vbitools.scenario import load_scenario
+    from vbitools.workflow import measurement_covariance
+
+    problem = prepare_estimation(load_scenario("paper-two-axle", [
+        'sensors.accelerations=["body", "pitch"]', "sensors.noise=0.0", "model.discretization=zoh"]))
+    with pytest.raises(ValueError, match="backward pass overflowed"):
+        estimate(problem.system, problem.measurements.values, method="jis-smoother", state_variance=4e-11,
+                 measurement_variance=measurement_covariance(problem.measurements, "noise"))
+
+
 # ------------------------------------------------------------------- paper two-axle accuracy
 
 # Settings of each family member for the noise-free paper-two-axle case (scenario noise floor Q_y):

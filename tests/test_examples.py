@@ -86,9 +86,9 @@ def test_estimator_family_example(capsys):
             for line in out.splitlines() if line.startswith("  ") and line.split()[0] in
             ("akf", "aks", "dkf", "jis", "jis-smoother", "gplfm", "gplfm-smoother")}
     assert len(rows) == 7 and all(len(values) == 2 for values in rows.values())
-    # Noise-free: the 3 % target for every member tuned as in the accuracy tests but the jis filter
-    # (16-23 %, docs/estimation.md); 2 % noise: the best within the noisy-smoother target, 15 %.
-    assert all(values[0] <= 3.0 for name, values in rows.items() if name != "jis")
+    # Noise-free: the 3 % target for every member tuned as in the accuracy tests (jis on the ZOH model);
+    # 2 % noise: the best within the noisy-smoother target, 15 %.
+    assert all(values[0] <= 3.0 for values in rows.values())
     assert min(values[1] for values in rows.values()) <= 15.0
 
 

@@ -562,6 +562,21 @@ def _details(forward: _Forward, model: JointInputStateModel, form: str, held: in
             "feedthrough_singular_values": model.feedthrough_singular_values}
 
 
+def _smooth(problem: FamilyProblem, forward: _Forward) -> tuple:
+    """The backward pass (:func:`_backward`), or a ValueError where it overflowed."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        smoothed = _backward(problem, forward)
+    if all(np.all(np.isfinite(array)) for array in smoothed):
+        return smoothed
+    worst = max(float(np.linalg.cond(P)) for P in forward.P_next[:: max(1, len(forward.P_next) // 50)])
+    raise ValueError(
+        "jis-smoother: the backward pass overflowed (forward covariance "
+        f"{'converged' if forward.covariance_converged else 'not converged'}, condition number up to "
+        f"{worst:.3g}): the measured channels barely determine the inputs within one sample (e.g. no axle "
+        "acceleration); measure the acceleration of every axle, or use an estimator with an input model "
+        "(aks, gplfm-smoother)")
+
+
 def _consecutive_correlation(forward: _Forward) -> np.ndarray:
     """Correlation of the filter's errors of consecutive inputs, shape (n_time - 1, n_inputs).
 
@@ -607,7 +622,7 @@ def _solve(problem: FamilyProblem, x0, P0, *, smooth: bool, stacklevel: int) -> 
         _check_stability(forward, form, stacklevel=stacklevel)
         innovations = problem.y - forward.predicted[:-1] @ problem.C.T - forward.inputs @ problem.D.T
         if smooth:
-            states, inputs, state_std, input_std = _backward(problem, forward)
+            states, inputs, state_std, input_std = _smooth(problem, forward)
         else:
             states, inputs = forward.filtered, forward.inputs
             state_std = _state_std(forward.P_filtered)[forward.index]
@@ -630,7 +645,7 @@ def _solve(problem: FamilyProblem, x0, P0, *, smooth: bool, stacklevel: int) -> 
     next_std = _state_std(forward.P_next)
     filtered = forward.predicted                                  # x_{k|k}, k = 0 .. N-1
     if smooth:
-        states, interval, state_std, interval_std = _backward(shifted, forward)
+        states, interval, state_std, interval_std = _smooth(shifted, forward)
         states = np.vstack([states, filtered[-1:]])
         state_std = np.vstack([state_std, next_std[forward.index[-1:]]])
     else:
