@@ -44,6 +44,36 @@ def test_compare_writes_table_csv_and_figure_on_the_two_axle_case(tmp_path, caps
     assert not list(out.glob("*.tmp*"))
 
 
+def test_compare_refuses_an_output_it_may_not_replace_before_any_work(tmp_path, capsys, monkeypatch):
+    import vbitools.comparison
+
+    out = tmp_path / "cmp"
+    out.mkdir()
+    (tmp_path / "elsewhere.csv").write_text("keep\n")
+    (out / "comparison.csv").symlink_to(tmp_path / "elsewhere.csv")
+    called = []
+    monkeypatch.setattr(vbitools.comparison, "compare_estimators", lambda *a, **k: called.append(1))
+    status = main(["compare", "paper-sprung-mass", "--estimators", "akf", "--out", str(out)])
+    assert status == 2 and not called
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "symbolic link" in err
+    assert (tmp_path / "elsewhere.csv").read_text() == "keep\n"
+
+
+def test_compare_lists_the_whole_family_with_two_percent_noise(capsys):
+    # The estimator-family issue's check: every registered estimator is a row of `compare` on the noisy
+    # paper two-axle case (2 % noise), each with finite errors, and the best within 15 %.
+    from vbitools.estimation import estimator_names
+
+    status = main(["compare", "paper-two-axle", "--set", "sensors.noise=0.02", "--json"])
+    assert status == 0
+    rows = json.loads(capsys.readouterr().out)["estimators"]
+    assert [row["name"] for row in rows] == list(estimator_names())
+    assert all("error" not in row and None not in row["relative_rms_error"] for row in rows), rows
+    assert all(np.all(np.isfinite(row["relative_rms_error"])) for row in rows)
+    assert min(max(row["relative_rms_error"]) for row in rows) <= 0.15
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--estimators", "akf,ukf"], "ukf"),
     (["--estimators", "akf,akf"], "twice"),

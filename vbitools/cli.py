@@ -533,6 +533,11 @@ def _cmd_compare(args) -> int:
             raise UsageError(f"--out {args.out}: exists and is not a folder")
         if not out.parent.is_dir():
             raise UsageError(f"--out {args.out}: folder {out.parent} does not exist")
+        if out.is_dir():
+            from vbitools._io import check_output_path
+
+            for name in ("comparison.csv", "comparison.png"):   # refused before the work, not after it
+                check_output_path(out / name, name="--out")
     scenario = _load(args)
     with ProgressBar(f"compare {scenario.name}") as bar:
         comparison = compare_estimators(scenario, names, progress=bar)
