@@ -369,12 +369,17 @@ def test_a_channel_missing_throughout_equals_the_system_without_it():
         assert np.all(np.isnan(full.innovations[:, 2])), method
 
 
-def test_jis_holds_the_input_where_the_present_channels_do_not_determine_it():
-    sys_d = _sprung_mass_foh()
+def _offset_sine_record(sys_d):
+    """2 s of the input 2 + sin(2 pi 3 t) m/s^2 through sys_d, noise 1e-6 of each channel's RMS."""
     A, B, C, D = (np.array(getattr(sys_d, name)) for name in "ABCD")
     t = np.arange(2000) * 1e-3
-    u = (2.0 + np.sin(2 * np.pi * 3.0 * t))[:, None]
-    y, R = _simulate(A, B, C, D, u, np.random.default_rng(2), relative_noise=1e-6)
+    return _simulate(A, B, C, D, (2.0 + np.sin(2 * np.pi * 3.0 * t))[:, None], np.random.default_rng(2),
+                     relative_noise=1e-6)
+
+
+def test_jis_holds_the_input_where_the_present_channels_do_not_determine_it():
+    sys_d = _sprung_mass_foh()
+    y, R = _offset_sine_record(sys_d)
     complete = estimate(sys_d, y, method="jis", measurement_variance=R)
     y[1000:1003] = np.nan                      # three whole samples missing
     result = estimate(sys_d, y, method="jis", measurement_variance=R)
@@ -390,10 +395,7 @@ def test_jis_holds_the_input_where_the_present_channels_do_not_determine_it():
 def test_delayed_jis_holds_the_input_where_the_next_sample_is_missing():
     # J_d = 0: u_k comes from y_(k+1), so three whole samples missing from 1000 hold u_999 .. u_1001.
     sys_d = _sprung_mass_zoh()
-    A, B, C, D = (np.array(getattr(sys_d, name)) for name in "ABCD")
-    t = np.arange(2000) * 1e-3
-    u = (2.0 + np.sin(2 * np.pi * 3.0 * t))[:, None]
-    y, R = _simulate(A, B, C, D, u, np.random.default_rng(2), relative_noise=1e-6)
+    y, R = _offset_sine_record(sys_d)
     complete = estimate(sys_d, y, method="jis", measurement_variance=R)
     y[1000:1003] = np.nan
     y[0] = np.nan                              # and the first sample: the prior is then not updated
