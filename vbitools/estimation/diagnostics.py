@@ -89,5 +89,6 @@ def warn_if_ringing(model: AugmentedModel, steady: SteadyState, *, radius: float
             f"the filter has a pole at z = {pole.real:.5g} near -1: the input estimate will ring at "
             f"the Nyquist frequency{where}, decaying over {decay:.0f} samples, because the model "
             f"cannot see inputs there (transmission zero at z = -1); lower input_variance relative "
-            f"to measurement_variance, or use discretization 'zoh'", RingingWarning, stacklevel=stacklevel)
+            f"to measurement_variance, or use discretization 'zoh' (its input is the value held over "
+            f"each sample interval, half a sample after the sample instant)", RingingWarning, stacklevel=stacklevel)
     return near
