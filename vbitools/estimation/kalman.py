@@ -76,7 +76,7 @@ from vbitools.estimation.covariances import (
     covariance_matrix,
 )
 from vbitools.estimation.recursion import linear_recursion
-from vbitools.estimation.steady import SteadyState, steady_state
+from vbitools.estimation.steady import SteadyState, _stationary_prior, steady_state
 
 __all__ = [
     "predict",
@@ -87,6 +87,16 @@ __all__ = [
 ]
 
 _LOG_2PI = math.log(2.0 * math.pi)
+# Runs of one missing-channel pattern shorter than this are stepped sample by
+# sample; longer ones (after the first run) use the closed-form transient.
+_TRANSIENT_MIN_RUN = 4
+# Samples of a run computed by the closed-form transient at most; a run that
+# has not converged by then continues sample by sample.
+_TRANSIENT_MAX_OFFSETS = 2048
+# Runs at least this long are checked for convergence of the closed-form transient.
+_CONVERGENCE_CHECK_MIN_RUN = 256
+# Samples of a pattern's stationary-filter trajectory computed at once.
+_TRAJECTORY_STRETCH = 16384
 
 
 def predict(x, P, A, Q) -> tuple[np.ndarray, np.ndarray]:
@@ -252,7 +262,9 @@ def kalman_filter(model: AugmentedModel, measurements, *, x0=None, P0=None, fast
     """
     y = _measurements(measurements, model.n_outputs)
     x0, P0 = _prior(model, x0, P0)
-    return _forward(model, y, x0, P0, tolerance=tolerance, converge=fast, steady_prior=None)
+    if fast:
+        return _forward_transients(model, y, x0, P0, tolerance=tolerance)
+    return _forward(model, y, x0, P0, tolerance=tolerance, converge=False, steady_prior=None)
 
 
 def steady_state_filter(model: AugmentedModel, measurements, *, x0=None,
@@ -362,6 +374,261 @@ def _forward(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0: np.ndarra
         following = np.array(next_list)
     else:
         filtered = following = np.zeros((0, n, n))
+    return ForwardPass(predicted_states=x_pred, filtered_states=x_filt, innovations=innovations,
+                       covariance_index=covariance_index, filtered_covariances=filtered,
+                       next_predicted_covariances=following, log_likelihood=float(log_likelihood),
+                       converged_at=converged_at)
+
+
+class _PatternTransient:
+    """Stationary filter of one set of channels and the tables of its closed-form transient.
+
+    With :math:`\\bar{\\mathbf P}` the fixed point of the covariance step for
+    these channels, :math:`\\bar{\\mathbf K}` its gain,
+    :math:`\\bar{\\mathbf F} = \\mathbf A(\\mathbf I - \\bar{\\mathbf K}\\mathbf G)`,
+    the tables hold :math:`\\mathbf V_j = \\bar{\\mathbf F}^j`,
+    :math:`\\mathbf W_j = (\\mathbf I - \\bar{\\mathbf K}\\mathbf G)\\mathbf V_j` and the
+    Gramians :math:`\\mathbf O_j = \\sum_{i<j}\\mathbf V_i^T\\mathbf G^T
+    \\bar{\\mathbf S}^{-1}\\mathbf G\\mathbf V_i`.
+    """
+
+    def __init__(self, A, G_s, R_s, Q, P_bar, channels):
+        n = A.shape[0]
+        K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P_bar, A, G_s, R_s, Q)
+        self.channels = channels
+        self.G = G_s
+        self.P = P_bar
+        self.P_filtered = P_filt
+        self.P_next = P_next
+        self.K = K
+        self.S_inv = S_inv
+        self.log_det = log_det
+        self.I_KG = np.eye(n) - K @ G_s
+        self.F = A @ self.I_KG
+        self.AK = A @ K
+        self.S_inv_G = S_inv @ G_s
+        self.H = G_s.T @ self.S_inv_G
+        self.powers = np.eye(n)[None]
+        self.filtered_powers = self.I_KG[None]
+        self.gramians = np.zeros((1, n, n))
+        self.entry = -1           # table entry of the stationary covariances, once used
+        self.trajectory = None    # (start, stop, x_pred, x_filt, innovations) of the stationary filter
+
+    def extend(self, T: int) -> None:
+        """Make the tables hold offsets 0..T."""
+        have = self.powers.shape[0] - 1
+        if have >= T:
+            return
+        T = max(T, 2 * have)
+        n = self.F.shape[0]
+        powers = np.empty((T + 1, n, n))
+        gramians = np.empty((T + 1, n, n))
+        powers[:have + 1] = self.powers
+        gramians[:have + 1] = self.gramians
+        for j in range(have, T):
+            powers[j + 1] = self.F @ powers[j]
+            term = powers[j].T @ self.H @ powers[j]
+            gramians[j + 1] = gramians[j] + 0.5 * (term + term.T)
+        self.powers, self.gramians = powers, gramians
+        self.filtered_powers = self.I_KG @ powers
+
+    def trajectory_for(self, y, start: int, end: int, x_start):
+        """The stationary filter's trajectory over samples start..end (any initial state)."""
+        if self.trajectory is not None and self.trajectory[0] <= start and end <= self.trajectory[1]:
+            return self.trajectory
+        stop = min(y.shape[0], max(end, start + _TRAJECTORY_STRETCH))
+        y_seg = np.array(y[start:stop][:, self.channels])
+        # Outside this pattern's runs its channels may be missing: hold the last
+        # value (the trajectory there only needs to stay finite; each run
+        # restarts it from the filter's own state).
+        finite = np.isfinite(y_seg)
+        if not np.all(finite):
+            rows = np.where(finite, np.arange(y_seg.shape[0])[:, None], 0)
+            np.maximum.accumulate(rows, axis=0, out=rows)
+            y_seg = y_seg[rows, np.arange(y_seg.shape[1])]
+            y_seg[~np.isfinite(y_seg)] = 0.0
+        x_pred = linear_recursion(self.F, y_seg @ self.AK.T, x_start)
+        innovation = y_seg - x_pred[:-1] @ self.G.T
+        x_filt = x_pred[:-1] + innovation @ self.K.T
+        self.trajectory = (start, stop, x_pred, x_filt, innovation)
+        return self.trajectory
+
+
+def _transient_run(pattern: _PatternTransient, y, start: int, length: int, x_start, P_start, *,
+                   tolerance: float, x_pred, x_filt, A, Q):
+    """Closed-form time-varying filter over (a prefix of) one run.
+
+    For a run whose stationary filter is known, with :math:`\\boldsymbol\\delta_0 =
+    \\mathbf P_{s|s-1} - \\bar{\\mathbf P}` and the stationary filter restarted from
+    the run's prior mean (trajectory :math:`\\bar{\\mathbf x}_j`, innovations
+    :math:`\\boldsymbol\\varepsilon_j`), the time-varying filter is exactly
+
+    .. math::
+
+        \\mathbf X_j = (\\mathbf I + \\boldsymbol\\delta_0\\mathbf O_j)^{-1}\\boldsymbol\\delta_0, \\quad
+        \\boldsymbol\\xi_j = \\sum_{i<j}\\mathbf V_i^T\\mathbf G^T\\bar{\\mathbf S}^{-1}\\boldsymbol\\varepsilon_i,
+
+        \\mathbf P_{s+j|s+j-1} = \\bar{\\mathbf P} + \\mathbf V_j\\mathbf X_j\\mathbf V_j^T, \\quad
+        \\hat{\\mathbf x}_{s+j|s+j-1} = \\bar{\\mathbf x}_j + \\mathbf V_j\\mathbf X_j\\boldsymbol\\xi_j,
+
+    (the initial-covariance correction of the stationary filter: its error from
+    the extra prior uncertainty is :math:`\\mathbf V_j\\boldsymbol\\eta`, and
+    :math:`\\mathbf X_j\\boldsymbol\\xi_j` is the least-squares estimate of
+    :math:`\\boldsymbol\\eta` from the innovations). Returns the number of
+    samples done (all, or up to convergence), the index of convergence (-1:
+    none), the covariance chunks, the log-likelihood of the samples done and
+    the prior covariance after them.
+    """
+    n = pattern.F.shape[0]
+    t_start, _, xg, xfg, eg = pattern.trajectory_for(y, start, start + length, x_start)
+    o = start - t_start
+    J = min(length, _TRANSIENT_MAX_OFFSETS)
+    pattern.extend(J)
+    V = pattern.powers[:J + 1]
+    W = pattern.filtered_powers[:J]
+    O = pattern.gramians[1:J + 1]
+    delta0 = P_start - pattern.P
+    shift = x_start - xg[o]
+    innovation = eg[o:o + J] - (V[:J] @ shift) @ pattern.G.T
+    h = innovation @ pattern.S_inv_G
+    xi = np.zeros((J + 1, n))
+    np.cumsum(np.matmul(V[:J].transpose(0, 2, 1), h[:, :, None])[:, :, 0], axis=0, out=xi[1:])
+    M = np.eye(n) + delta0 @ O
+    X = np.empty((J + 1, n, n))
+    X[0] = delta0
+    X[1:] = np.linalg.solve(M, np.broadcast_to(delta0, M.shape))
+    X = 0.5 * (X + X.transpose(0, 2, 1))
+    P_filt = pattern.P_filtered + W @ X[1:] @ W.transpose(0, 2, 1)
+    # Each entry's prediction from its own filtered covariance, as the per-sample step
+    # (the smoother's gain needs the pair consistent: the stationary P is a fixed point
+    # only to the round-off floor of the covariance step).
+    P_following = A @ P_filt @ A.T + Q
+    P_following = 0.5 * (P_following + P_following.transpose(0, 2, 1))
+    converged = -1
+    if length > _CONVERGENCE_CHECK_MIN_RUN:
+        # Convergence, the rule of the per-sample path: change of the prior per step
+        # (a shorter run ends before a transient started at a gap has decayed).
+        previous = np.concatenate([P_start[None], P_following[:-1]])
+        scale = np.sqrt(np.maximum(np.diagonal(P_following, axis1=1, axis2=2), np.finfo(float).tiny))
+        change = np.max(np.abs(P_following - previous) / (scale[:, :, None] * scale[:, None, :]), axis=(1, 2))
+        below = np.flatnonzero(change <= tolerance)
+        if below.size and below[0] + 1 < length:
+            converged = int(below[0])
+    done = converged if converged >= 0 else J
+    correction = shift + np.matmul(X[:done + 1], xi[:done + 1, :, None])[:, :, 0]
+    x_pred[start:start + done + 1] = xg[o:o + done + 1] + np.matmul(V[:done + 1], correction[:, :, None])[:, :, 0]
+    x_filt[start:start + done] = xfg[o:o + done] + np.matmul(W[:done], correction[1:, :, None])[:, :, 0]
+    # Log-likelihood of the samples done: the stationary filter's innovations, corrected
+    # for the extra prior covariance (determinant lemma and Woodbury identity).
+    m_s = pattern.channels.size
+    quadratic = float(np.sum(innovation[:done] * (innovation[:done] @ pattern.S_inv)))
+    sign, log_det_M = np.linalg.slogdet(M[done - 1]) if done else (1.0, 0.0)
+    log_likelihood = (-0.5 * (done * (m_s * _LOG_2PI + pattern.log_det) + quadratic)
+                      - 0.5 * log_det_M + 0.5 * float(xi[done] @ X[done] @ xi[done]))
+    if not (sign > 0 and np.all(np.isfinite(P_following)) and np.all(np.isfinite(x_pred[start:start + done + 1]))):
+        raise np.linalg.LinAlgError("closed-form transient is not well defined")
+    prior_after = P_following[done - 1] if done else P_start
+    return done, converged, P_filt[:done], P_following[:done], log_likelihood, prior_after
+
+
+def _forward_transients(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0: np.ndarray, *,
+                        tolerance: float) -> ForwardPass:
+    """The fast path of :func:`kalman_filter` (see the module notes)."""
+    A, G, Q, R = model.A, model.G, model.Q, model.R
+    N, m = y.shape
+    n = A.shape[0]
+    present = np.isfinite(y)
+    x_pred = np.empty((N + 1, n))
+    x_filt = np.empty((N, n))
+    innovations = np.empty((N, m))   # scratch of the constant-gain runs; recomputed at the end
+    covariance_index = np.empty(N, dtype=np.intp)
+    filtered_chunks: list[np.ndarray] = []
+    next_chunks: list[np.ndarray] = []
+    n_entries = 0
+    patterns: dict[bytes, _PatternTransient | None] = {}
+    log_likelihood = 0.0
+    x_pred[0] = x0
+    P = np.array(P0, dtype=float)
+    starts, ends = _pattern_runs(present)
+    converged_at = np.full(len(starts), -1, dtype=np.intp)
+
+    def add_entries(P_filt, P_next) -> int:
+        nonlocal n_entries
+        filtered_chunks.append(P_filt)
+        next_chunks.append(P_next)
+        first = n_entries
+        n_entries += P_filt.shape[0]
+        return first
+
+    for run, (start, end) in enumerate(zip(starts, ends)):
+        channels = np.flatnonzero(present[start])
+        key = present[start].tobytes()
+        G_s = G[channels]
+        R_s = R[np.ix_(channels, channels)]
+        k = start
+        if run > 0 and end - start >= _TRANSIENT_MIN_RUN:
+            if key not in patterns:
+                P_bar = _stationary_prior(A, G_s, Q, R_s, tolerance=tolerance)
+                patterns[key] = None if P_bar is None else _PatternTransient(A, G_s, R_s, Q, P_bar, channels)
+            pattern = patterns[key]
+            if pattern is not None:
+                try:
+                    done, converged, P_filt, P_next, run_likelihood, P_after = _transient_run(
+                        pattern, y, start, end - start, x_pred[start], P, tolerance=tolerance,
+                        x_pred=x_pred, x_filt=x_filt, A=A, Q=Q)
+                except np.linalg.LinAlgError:
+                    patterns[key] = None
+                else:
+                    if done:
+                        first = add_entries(P_filt, P_next)
+                        covariance_index[start:start + done] = np.arange(first, first + done)
+                    log_likelihood += run_likelihood
+                    P = P_after
+                    k = start + done
+                    if converged >= 0:
+                        # The converged sample and the rest of the run: its gain held, as
+                        # in the per-sample path.
+                        K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P, A, G_s, R_s, Q)
+                        index = add_entries(P_filt[None], P_next[None])
+                        converged_at[run] = k + 1
+                        log_likelihood += _constant_gain_run(A, G_s, K, S_inv, log_det, y[k:end][:, channels],
+                                                             x_pred, x_filt, innovations, k, end, channels)
+                        covariance_index[k:end] = index
+                        P = P_next
+                        k = end
+        # Sample by sample (the first run, short runs, and what the closed form left).
+        smallest_change, since_smallest = np.inf, 0
+        while k < end:
+            K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P, A, G_s, R_s, Q)
+            index = add_entries(P_filt[None], P_next[None])
+            innovation = y[k, channels] - G_s @ x_pred[k]
+            x_filt[k] = x_pred[k] + K @ innovation
+            x_pred[k + 1] = A @ x_filt[k]
+            log_likelihood -= 0.5 * (channels.size * _LOG_2PI + log_det + innovation @ S_inv @ innovation)
+            covariance_index[k] = index
+            change = _scaled_change(P_next, P)
+            if change < smallest_change:
+                smallest_change, since_smallest = change, 0
+            else:
+                since_smallest += 1
+            converged = change <= tolerance or (change <= _FLOOR_TOLERANCE and since_smallest >= _FLOOR_STEPS)
+            P = P_next
+            k += 1
+            if converged and k < end:
+                converged_at[run] = k
+                if patterns.get(key) is None and channels.size:
+                    patterns[key] = _PatternTransient(A, G_s, R_s, Q, P, channels)
+                y_run = y[k:end][:, channels]
+                log_likelihood += _constant_gain_run(A, G_s, K, S_inv, log_det, y_run, x_pred, x_filt,
+                                                     innovations, k, end, channels)
+                covariance_index[k:end] = index
+                k = end
+    if filtered_chunks:
+        filtered = np.concatenate(filtered_chunks)
+        following = np.concatenate(next_chunks)
+    else:
+        filtered = following = np.zeros((0, n, n))
+    innovations = y - x_pred[:N] @ G.T
     return ForwardPass(predicted_states=x_pred, filtered_states=x_filt, innovations=innovations,
                        covariance_index=covariance_index, filtered_covariances=filtered,
                        next_predicted_covariances=following, log_likelihood=float(log_likelihood),

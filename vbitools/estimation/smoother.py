@@ -43,11 +43,11 @@ import numpy as np
 from vbitools.estimation.augmented import AugmentedModel
 from vbitools.estimation.covariances import FLOOR_STEPS, FLOOR_TOLERANCE, _scaled_change
 from vbitools.estimation.kalman import ForwardPass
-from vbitools.estimation.recursion import linear_recursion
+from vbitools.estimation.recursion import linear_recursion, smoothed_covariance_recursion, time_varying_recursion
 
 __all__ = ["SmoothedPass", "rts_smoother"]
 
-# Runs of constant smoother gain shorter than this are stepped one by one.
+# Runs of constant smoother gain shorter than this join the time-varying segments.
 _VECTORISE_MIN_RUN = 64
 
 
@@ -103,20 +103,20 @@ def rts_smoother(model: AugmentedModel, forward: ForwardPass, *, tolerance: floa
     std = np.empty((N, n))
     if N == 0:
         return SmoothedPass(x_smooth, std, np.zeros((n, n)))
-    gains: dict[int, np.ndarray] = {}
-
-    def gain(i: int) -> np.ndarray:
-        # C = P_f A^T P_n^{-1}, from the solve P_n C^T = A P_f (P_n, P_f symmetric)
-        if i not in gains:
-            P_f = forward.filtered_covariances[i]
-            P_n = forward.next_predicted_covariances[i]
-            gains[i] = np.linalg.solve(P_n, A @ P_f).T
-        return gains[i]
+    # C = P_f A^T P_n^{-1}, from the solve P_n C^T = A P_f (P_n, P_f symmetric), for every
+    # distinct forward covariance at once. The solve is equilibrated, D^-1 P_n D^-1 with
+    # D = diag(P_n)^(1/2): its condition is that of the correlation matrix (~1e7 for the
+    # two-axle model) instead of cond(P_n) (~1e16), which makes C about 50 times more accurate.
+    P_filtered = forward.filtered_covariances
+    P_next = forward.next_predicted_covariances
+    gains = _smoother_gains(A, P_filtered, P_next)
 
     x_smooth[N - 1] = x_filt[N - 1]
-    P_smooth = np.array(forward.filtered_covariances[index[N - 1]])
+    P_smooth = np.array(P_filtered[index[N - 1]])
     std[N - 1] = np.sqrt(np.maximum(np.diagonal(P_smooth), 0.0))
-    # Runs of equal covariance index over k = 0..N-2.
+    # Runs of equal covariance index over k = 0..N-2; short runs next to each other
+    # (a time-varying stretch, e.g. between scattered missing samples) form one
+    # segment of the time-varying blocked recursions.
     if N > 1:
         body = index[: N - 1]
         change = np.flatnonzero(body[1:] != body[:-1]) + 1
@@ -124,20 +124,34 @@ def rts_smoother(model: AugmentedModel, forward: ForwardPass, *, tolerance: floa
         run_ends = np.concatenate([change, [N - 1]])
     else:
         run_starts = run_ends = np.zeros(0, dtype=int)
-    for start, end in zip(run_starts[::-1], run_ends[::-1]):  # samples start..end-1, backwards
-        i = int(index[start])
-        C = gain(i)
-        P_f = forward.filtered_covariances[i]
-        P_n = forward.next_predicted_covariances[i]
-        length = end - start
-        if length >= _VECTORISE_MIN_RUN:
-            # x_{k|N} = C x_{k+1|N} + (x_{k|k} - C x_{k+1|k}), k = end-1 .. start
-            forcing = x_filt[start:end][::-1] - x_pred[start + 1:end + 1][::-1] @ C.T
-            backward = linear_recursion(C, forcing, x_smooth[end])
-            x_smooth[start:end] = backward[1:][::-1]
+    segments: list[tuple[int, int, bool]] = []
+    for start, end in zip(run_starts, run_ends):
+        constant = end - start >= _VECTORISE_MIN_RUN
+        if segments and not constant and not segments[-1][2]:
+            segments[-1] = (segments[-1][0], end, False)
         else:
-            for k in range(end - 1, start - 1, -1):
-                x_smooth[k] = x_filt[k] + C @ (x_smooth[k + 1] - x_pred[k + 1])
+            segments.append((start, end, constant))
+    # The state recursion runs on the smoothing correction of the prediction,
+    # e_k = x_{k|N} - x_{k|k-1} = C_k e_{k+1} + (x_{k|k} - x_{k|k-1}): its forcing is the
+    # filter's update. (The textbook form x_{k|N} = C_k x_{k+1|N} + (x_{k|k} - C_k x_{k+1|k})
+    # has a forcing of the order of |C| |x|, 10^3 times the states on the two-axle model,
+    # which costs the blocked recursions 10^-8 of accuracy in cancellation.)
+    correction = x_filt - x_pred[:N]
+    for start, end, constant in segments[::-1]:  # samples start..end-1, backwards
+        if not constant:
+            rows = index[start:end][::-1]
+            backward = time_varying_recursion(gains, rows, correction[start:end][::-1],
+                                              x_smooth[end] - x_pred[end])
+            x_smooth[start:end] = x_pred[start:end] + backward[1:][::-1]
+            segment_std, P_smooth = smoothed_covariance_recursion(gains, P_filtered, P_next, rows, P_smooth)
+            std[start:end] = segment_std[::-1]
+            continue
+        i = int(index[start])
+        C = gains[i]
+        P_f = P_filtered[i]
+        P_n = P_next[i]
+        backward = linear_recursion(C, correction[start:end][::-1], x_smooth[end] - x_pred[end])
+        x_smooth[start:end] = x_pred[start:end] + backward[1:][::-1]
         k = end - 1
         smallest, since_smallest = np.inf, 0
         while k >= start:
@@ -157,3 +171,12 @@ def rts_smoother(model: AugmentedModel, forward: ForwardPass, *, tolerance: floa
                 std[start:k + 1] = std[k + 1]
                 k = start - 1
     return SmoothedPass(smoothed_states=x_smooth, smoothed_std=std, final_covariance=P_smooth)
+
+
+def _smoother_gains(A, P_filtered, P_next) -> np.ndarray:
+    """:math:`\\mathbf C = \\mathbf P_f\\mathbf A^T\\mathbf P_n^{-1}` for stacks of covariances (equilibrated solve)."""
+    scale = np.sqrt(np.maximum(np.diagonal(P_next, axis1=-2, axis2=-1), np.finfo(float).tiny))
+    inverse = 1.0 / scale
+    equilibrated = P_next * inverse[..., :, None] * inverse[..., None, :]
+    right = (A @ P_filtered) * inverse[..., :, None]
+    return (np.linalg.solve(equilibrated, right) * inverse[..., :, None]).swapaxes(-1, -2)

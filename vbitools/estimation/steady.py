@@ -140,6 +140,45 @@ def steady_state(model: AugmentedModel, *, tolerance: float = 1e-13,
 
 # --------------------------------------------------------------------------- internals
 
+def _stationary_prior(A, G, Q, R, *, tolerance: float, max_steps: int = 5_000) -> np.ndarray | None:
+    """Fixed point of the Joseph-form covariance step for one set of channels, or None.
+
+    The DARE solution (accepted on the same residual and PSD checks as
+    :func:`steady_state`), polished by ordinary covariance steps until the
+    unit-free change per step is below ``tolerance`` or stalls below
+    FLOOR_TOLERANCE for FLOOR_STEPS steps (the rule of the filter's own
+    convergence test). None when the DARE solver fails, its residual is large,
+    or the polishing does not converge within ``max_steps``; the caller then
+    steps the covariance sample by sample.
+    """
+    if G.shape[0] == 0:
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            P = scipy.linalg.solve_discrete_are(A.T, G.T, Q, R)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    P = 0.5 * (P + P.T)
+    if not np.all(np.isfinite(P)) or _riccati_residual(P, A, G, Q, R) > 1e-9 or not _is_psd(P):
+        return None
+    smallest, since_smallest = np.inf, 0
+    for _ in range(max_steps):
+        _, _, P_next, _, _, _ = _covariance_step(P, A, G, R, Q)
+        change = _scaled_change(P_next, P)
+        P = P_next
+        if change <= tolerance:
+            return P
+        if change < smallest:
+            smallest, since_smallest = change, 0
+        else:
+            since_smallest += 1
+            if change <= _FLOOR_TOLERANCE and since_smallest >= _FLOOR_STEPS:
+                return P
+    return None
+
+
+
 def _riccati_doubling(A, G, Q, R, *, tolerance: float, max_iterations: int):
     """Filter Riccati recursion to convergence by the structured doubling algorithm.
 
