@@ -497,7 +497,6 @@ def _transient_run(pattern: _PatternTransient, y, start: int, length: int, x_sta
     X = np.empty((J + 1, n, n))
     X[0] = delta0
     X[1:] = np.linalg.solve(M, np.broadcast_to(delta0, M.shape))
-    X = 0.5 * (X + X.transpose(0, 2, 1))
     P_filt = pattern.P_filtered + W @ X[1:] @ W.transpose(0, 2, 1)
     # Each entry's prediction from its own filtered covariance, as the per-sample step
     # (the smoother's gain needs the pair consistent: the stationary P is a fixed point
@@ -525,7 +524,7 @@ def _transient_run(pattern: _PatternTransient, y, start: int, length: int, x_sta
     sign, log_det_M = np.linalg.slogdet(M[done - 1]) if done else (1.0, 0.0)
     log_likelihood = (-0.5 * (done * (m_s * _LOG_2PI + pattern.log_det) + quadratic)
                       - 0.5 * log_det_M + 0.5 * float(xi[done] @ X[done] @ xi[done]))
-    if not (sign > 0 and np.all(np.isfinite(P_following)) and np.all(np.isfinite(x_pred[start:start + done + 1]))):
+    if not (sign > 0 and np.isfinite(log_likelihood) and np.all(np.isfinite(P_following[-1]))):
         raise np.linalg.LinAlgError("closed-form transient is not well defined")
     prior_after = P_following[done - 1] if done else P_start
     return done, converged, P_filt[:done], P_following[:done], log_likelihood, prior_after

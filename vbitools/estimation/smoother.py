@@ -49,6 +49,8 @@ __all__ = ["SmoothedPass", "rts_smoother"]
 
 # Runs of constant smoother gain shorter than this join the time-varying segments.
 _VECTORISE_MIN_RUN = 64
+# Covariances per batch of the gain computation.
+_GAIN_CHUNK = 2048
 
 
 @dataclass(frozen=True)
@@ -175,8 +177,15 @@ def rts_smoother(model: AugmentedModel, forward: ForwardPass, *, tolerance: floa
 
 def _smoother_gains(A, P_filtered, P_next) -> np.ndarray:
     """:math:`\\mathbf C = \\mathbf P_f\\mathbf A^T\\mathbf P_n^{-1}` for stacks of covariances (equilibrated solve)."""
-    scale = np.sqrt(np.maximum(np.diagonal(P_next, axis1=-2, axis2=-1), np.finfo(float).tiny))
-    inverse = 1.0 / scale
-    equilibrated = P_next * inverse[..., :, None] * inverse[..., None, :]
-    right = (A @ P_filtered) * inverse[..., :, None]
-    return (np.linalg.solve(equilibrated, right) * inverse[..., :, None]).swapaxes(-1, -2)
+    gains = np.empty(P_next.shape)
+    for first in range(0, P_next.shape[0], _GAIN_CHUNK):  # chunks: small temporaries
+        P_n = P_next[first:first + _GAIN_CHUNK]
+        inverse = 1.0 / np.sqrt(np.maximum(np.diagonal(P_n, axis1=1, axis2=2), np.finfo(float).tiny))
+        equilibrated = P_n * inverse[:, :, None]
+        equilibrated *= inverse[:, None, :]
+        right = A @ P_filtered[first:first + _GAIN_CHUNK]
+        right *= inverse[:, :, None]
+        solution = np.linalg.solve(equilibrated, right)
+        solution *= inverse[:, :, None]
+        gains[first:first + _GAIN_CHUNK] = solution.transpose(0, 2, 1)
+    return gains
