@@ -90,6 +90,11 @@ _LOG_2PI = math.log(2.0 * math.pi)
 # Runs of one missing-channel pattern shorter than this are stepped sample by
 # sample; longer ones (after the first run) use the closed-form transient.
 _TRANSIENT_MIN_RUN = 4
+# Largest deviation of a run's start covariance from the stationary one, each entry
+# relative to sqrt(P_ii P_jj), for the closed form: after a long outage (deviations of
+# 1e10) the closed form loses digits (1e-5 of the covariance; 1e-10 at 1e4, 1e-14 at the
+# 1e-1 of a one-sample gap), so the first samples after it are stepped one by one.
+_TRANSIENT_MAX_DEVIATION = 1.0
 # Samples of a run computed by the closed-form transient at most; a run that
 # has not converged by then continues sample by sample.
 _TRANSIENT_MAX_OFFSETS = 2048
@@ -408,11 +413,17 @@ class _PatternTransient:
         self.AK = A @ K
         self.S_inv_G = S_inv @ G_s
         self.H = G_s.T @ self.S_inv_G
+        scale = np.sqrt(np.maximum(np.diagonal(P_bar), np.finfo(float).tiny))
+        self.inverse_scale = 1.0 / np.outer(scale, scale)
         self.powers = np.eye(n)[None]
         self.filtered_powers = self.I_KG[None]
         self.gramians = np.zeros((1, n, n))
         self.entry = -1           # table entry of the stationary covariances, once used
         self.trajectory = None    # (start, stop, x_pred, x_filt, innovations) of the stationary filter
+
+    def near(self, P) -> bool:
+        """Whether P is within _TRANSIENT_MAX_DEVIATION of the stationary covariance (unit-free)."""
+        return bool(np.max(np.abs(P - self.P) * self.inverse_scale) <= _TRANSIENT_MAX_DEVIATION)
 
     def extend(self, T: int) -> None:
         """Make the tables hold offsets 0..T."""
@@ -559,45 +570,52 @@ def _forward_transients(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0
         n_entries += P_filt.shape[0]
         return first
 
+    selections: dict[bytes, tuple] = {}
     for run, (start, end) in enumerate(zip(starts, ends)):
-        channels = np.flatnonzero(present[start])
         key = present[start].tobytes()
-        G_s = G[channels]
-        R_s = R[np.ix_(channels, channels)]
+        if key not in selections:
+            channels = np.flatnonzero(present[start])
+            selections[key] = (channels, G[channels], R[np.ix_(channels, channels)])
+        channels, G_s, R_s = selections[key]
         k = start
+        pattern = None
         if run > 0 and end - start >= _TRANSIENT_MIN_RUN:
             if key not in patterns:
                 P_bar = _stationary_prior(A, G_s, Q, R_s, tolerance=tolerance)
                 patterns[key] = None if P_bar is None else _PatternTransient(A, G_s, R_s, Q, P_bar, channels)
             pattern = patterns[key]
-            if pattern is not None:
-                try:
-                    done, converged, P_filt, P_next, run_likelihood, P_after = _transient_run(
-                        pattern, y, start, end - start, x_pred[start], P, tolerance=tolerance,
-                        x_pred=x_pred, x_filt=x_filt, A=A, Q=Q)
-                except np.linalg.LinAlgError:
-                    patterns[key] = None
-                else:
-                    if done:
-                        first = add_entries(P_filt, P_next)
-                        covariance_index[start:start + done] = np.arange(first, first + done)
-                    log_likelihood += run_likelihood
-                    P = P_after
-                    k = start + done
-                    if converged >= 0:
-                        # The converged sample and the rest of the run: its gain held, as
-                        # in the per-sample path.
-                        K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P, A, G_s, R_s, Q)
-                        index = add_entries(P_filt[None], P_next[None])
-                        converged_at[run] = k + 1
-                        log_likelihood += _constant_gain_run(A, G_s, K, S_inv, log_det, y[k:end][:, channels],
-                                                             x_pred, x_filt, innovations, k, end, channels)
-                        covariance_index[k:end] = index
-                        P = P_next
-                        k = end
-        # Sample by sample (the first run, short runs, and what the closed form left).
         smallest_change, since_smallest = np.inf, 0
         while k < end:
+            if pattern is not None and end - k >= _TRANSIENT_MIN_RUN and pattern.near(P):
+                # The closed form, once per run (a run it leaves unconverged goes on per sample).
+                try:
+                    done, converged, P_filt, P_next, run_likelihood, P_after = _transient_run(
+                        pattern, y, k, end - k, x_pred[k], P, tolerance=tolerance,
+                        x_pred=x_pred, x_filt=x_filt, A=A, Q=Q)
+                except np.linalg.LinAlgError:
+                    patterns[key] = pattern = None
+                    continue
+                pattern = None
+                if done:
+                    first = add_entries(P_filt, P_next)
+                    covariance_index[k:k + done] = np.arange(first, first + done)
+                log_likelihood += run_likelihood
+                P = P_after
+                k += done
+                if converged >= 0:
+                    # The converged sample and the rest of the run: its gain held, as in
+                    # the per-sample path.
+                    K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P, A, G_s, R_s, Q)
+                    index = add_entries(P_filt[None], P_next[None])
+                    converged_at[run] = k + 1
+                    log_likelihood += _constant_gain_run(A, G_s, K, S_inv, log_det, y[k:end][:, channels],
+                                                         x_pred, x_filt, innovations, k, end, channels)
+                    covariance_index[k:end] = index
+                    P = P_next
+                    k = end
+                continue
+            # Sample by sample: the first run, short runs, a covariance still far from the
+            # stationary one (after a long outage), and what the closed form left.
             K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P, A, G_s, R_s, Q)
             index = add_entries(P_filt[None], P_next[None])
             innovation = y[k, channels] - G_s @ x_pred[k]
@@ -605,15 +623,17 @@ def _forward_transients(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0
             x_pred[k + 1] = A @ x_filt[k]
             log_likelihood -= 0.5 * (channels.size * _LOG_2PI + log_det + innovation @ S_inv @ innovation)
             covariance_index[k] = index
-            change = _scaled_change(P_next, P)
+            P_prior, P = P, P_next
+            k += 1
+            if k == end:      # (convergence at the run's last sample changes nothing)
+                break
+            change = _scaled_change(P_next, P_prior)
             if change < smallest_change:
                 smallest_change, since_smallest = change, 0
             else:
                 since_smallest += 1
             converged = change <= tolerance or (change <= _FLOOR_TOLERANCE and since_smallest >= _FLOOR_STEPS)
-            P = P_next
-            k += 1
-            if converged and k < end:
+            if converged:
                 converged_at[run] = k
                 if patterns.get(key) is None and channels.size:
                     patterns[key] = _PatternTransient(A, G_s, R_s, Q, P, channels)
