@@ -212,3 +212,16 @@ def test_pattern_runs_keeps_its_meaning():
     assert starts.tolist() == [0, 2, 3] and ends.tolist() == [2, 3, 6]
     starts, ends = _pattern_runs(np.zeros((0, 2), dtype=bool))
     assert starts.size == 0 and ends.size == 0
+
+
+def test_long_outage_then_scattered_gaps(two_axle_system):
+    # 600 samples without data, then 600 without the elongations: the covariance after the
+    # outage is 1e10 times the stationary one in some directions; those first samples are
+    # stepped one by one before the closed form takes over. (Q_x = 1e-10: with Q_x = 0 the
+    # covariance after the outage is so ill-conditioned that two per-sample implementations,
+    # Cholesky- and inverse-based, already differ by 1e-7.)
+    model = augmented_model(two_axle_system, input_variance=0.5, state_variance=1e-10, measurement_variance=1e-6)
+    y = scattered_record(two_axle_system, 3000, fraction=0.01, seed=23)
+    y[1000:1600, :] = np.nan
+    y[2000:2600, [4, 5]] = np.nan
+    check_against_textbook(model, y)
