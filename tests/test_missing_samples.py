@@ -225,3 +225,39 @@ def test_long_outage_then_scattered_gaps(two_axle_system):
     y[1000:1600, :] = np.nan
     y[2000:2600, [4, 5]] = np.nan
     check_against_textbook(model, y)
+
+
+@pytest.mark.parametrize("N", [10, 1000])
+def test_time_varying_recursions_equal_plain_loops(N):
+    # z_{k+1} = F_{i_k} z_k + b_k and P_{t+1} = Pf_i + C_i (P_t - Pp_i) C_i^T written out as
+    # loops; N = 10 takes the short path, N = 1000 the blocked one (blocks of 31).
+    from vbitools.estimation.recursion import smoothed_covariance_recursion, time_varying_recursion
+
+    rng = np.random.default_rng(17)
+    n, table = 4, 7
+    F = rng.normal(size=(table, n, n))
+    F *= 0.9 / np.max(np.abs(np.linalg.eigvals(F)), axis=1)[:, None, None]
+    index = rng.integers(0, table, size=N)
+    forcing = rng.normal(size=(N, n))
+    z0 = rng.normal(size=n)
+    expected = [z0]
+    for k in range(N):
+        expected.append(F[index[k]] @ expected[-1] + forcing[k])
+    np.testing.assert_allclose(time_varying_recursion(F, index, forcing, z0), np.array(expected),
+                               rtol=1e-12, atol=1e-12)
+    # RTS-consistent entries (P_p = A P_f A^T + Q, C = P_f A^T P_p^-1), so that every
+    # step maps a covariance to a covariance (P_f - C P_p C^T is a Schur complement).
+    roots = rng.normal(size=(table, n, n))
+    filtered = roots @ roots.transpose(0, 2, 1)
+    A = F[0]
+    predicted = A @ filtered @ A.T + np.eye(n)
+    gains = np.linalg.solve(predicted, A @ filtered).transpose(0, 2, 1)
+    P = filtered[0].copy()
+    std = []
+    for k in range(N):
+        i = index[k]
+        P = filtered[i] + gains[i] @ (P - predicted[i]) @ gains[i].T
+        std.append(np.sqrt(np.diag(P)))
+    result_std, last = smoothed_covariance_recursion(gains, filtered, predicted, index, filtered[0])
+    np.testing.assert_allclose(result_std, np.array(std), rtol=1e-10)
+    np.testing.assert_allclose(last, P, rtol=1e-10, atol=1e-12)

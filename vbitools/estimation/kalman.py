@@ -44,8 +44,20 @@ time-invariant filter
 \\hat{\\mathbf x}_{k|k-1} + \\mathbf A^a\\mathbf K\\mathbf y_k`, which is run
 for the whole run at once by a blocked recursion (:func:`linear_recursion`).
 The result is the time-varying filter up to round-off and the convergence
-tolerance. A change of the missing-channel pattern restarts the covariance
-recursion from the current covariance.
+tolerance.
+
+A change of the missing-channel pattern starts a new transient, and with
+scattered missing samples the next change comes before it has decayed. After
+the first run, a run of at least 4 samples whose start covariance is within
+1 (each entry relative to :math:`\\sqrt{P_{ii}P_{jj}}`) of the stationary
+covariance :math:`\\bar{\\mathbf P}` of its channels is computed in closed
+form, vectorised over the run (:func:`_transient_run`: the stationary filter
+restarted from the run's prior mean, corrected for the extra prior covariance
+:math:`\\boldsymbol\\delta_0 = \\mathbf P_{s|s-1} - \\bar{\\mathbf P}`);
+:math:`\\bar{\\mathbf P}` is the covariance an earlier run of the same channels
+converged to, or the DARE solution polished by covariance steps. The missing
+samples themselves, the first run and the first samples after a long outage
+are stepped one by one.
 
 References
 ----------

@@ -1,8 +1,11 @@
-"""Fast evaluation of a linear time-invariant recursion.
+"""Fast evaluation of linear recursions.
 
 Where a Kalman gain has converged, the filter's (and the smoother's) state
 recursion is time-invariant; :func:`linear_recursion` runs it for a whole
-record at once.
+record at once. Where it has not (transients between scattered missing
+samples), :func:`time_varying_recursion` and
+:func:`smoothed_covariance_recursion` run the smoother's time-varying state
+and covariance recursions, blocked in the same way.
 """
 
 from __future__ import annotations

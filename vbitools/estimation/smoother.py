@@ -22,10 +22,18 @@ Fast path: where the forward covariance has converged, :math:`\\mathbf C_k`
 is constant and the backward state recursion is a linear time-invariant
 recursion, evaluated for the run at once by
 :func:`vbitools.estimation.recursion.linear_recursion`; the backward covariance
-recursion is iterated until it stops changing and then held. Memory: the
+recursion is iterated until it stops changing and then held. Stretches of
+distinct forward covariances (transients between scattered missing samples)
+run through the blocked time-varying recursions
+(:func:`~vbitools.estimation.recursion.time_varying_recursion`,
+:func:`~vbitools.estimation.recursion.smoothed_covariance_recursion`), all
+gains coming from one batched, equilibrated solve. The state recursion runs
+on the smoothing correction :math:`\\mathbf e_k = \\hat{\\mathbf x}^a_{k|N} -
+\\hat{\\mathbf x}^a_{k|k-1} = \\mathbf C_k\\mathbf e_{k+1} + (\\hat{\\mathbf
+x}^a_{k|k} - \\hat{\\mathbf x}^a_{k|k-1})`, whose forcing is small. Memory: the
 forward states (prior and posterior), the covariance index, and the outputs,
 about ``(3 n + 2 n_u + m + 1) * 8`` bytes per sample, plus one covariance
-pair per distinct forward covariance.
+pair and one gain per distinct forward covariance (every sample of a transient).
 
 References
 ----------
