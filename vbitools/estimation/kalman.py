@@ -416,7 +416,6 @@ class _PatternTransient:
         self.G = G_s
         self.P = P_bar
         self.P_filtered = P_filt
-        self.P_next = P_next
         self.K = K
         self.S_inv = S_inv
         self.log_det = log_det
@@ -430,7 +429,6 @@ class _PatternTransient:
         self.powers = np.eye(n)[None]
         self.filtered_powers = self.I_KG[None]
         self.gramians = np.zeros((1, n, n))
-        self.entry = -1           # table entry of the stationary covariances, once used
         self.trajectory = None    # (start, stop, x_pred, x_filt, innovations) of the stationary filter
 
     def near(self, P) -> bool:
