@@ -411,7 +411,7 @@ class _PatternTransient:
 
     def __init__(self, A, G_s, R_s, Q, P_bar, channels):
         n = A.shape[0]
-        K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P_bar, A, G_s, R_s, Q)
+        K, P_filt, _, _, S_inv, log_det = _covariance_step(P_bar, A, G_s, R_s, Q)
         self.channels = channels
         self.G = G_s
         self.P = P_bar
