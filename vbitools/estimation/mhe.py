@@ -71,6 +71,7 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
+from vbitools.estimation._active_set import ACTIVE_SET_ITERATIONS, SchurActiveSet
 from vbitools.estimation.akf import KalmanSetup, kalman_setup, result_from_estimates
 from vbitools.estimation.covariances import _scaled_change
 from vbitools.estimation.kalman import kalman_filter
@@ -85,8 +86,6 @@ DEFAULT_HORIZON = 50
 #: Solvers of the bounded windows: the active-set method on the window's KKT system, or a
 #: CasADi conic solver.
 MHE_SOLVERS = ("active-set", "proxqp", "osqp", "qrqp", "ipopt")
-# Iterations of the active-set method before the window goes to ProxQP instead.
-_ACTIVE_SET_ITERATIONS = 30
 #: Default solver of the bounded windows, chosen by measurement (benchmarks/bench_mhe.py,
 #: docs/performance.md): the active-set method on the window's own KKT system reaches the optimum
 #: exactly (same objective as ProxQP to 12 digits) in about 5 ms per bounded window of the two-axle
@@ -305,6 +304,7 @@ class _Structure:
                                             shape=(n_x, self.n_z))
         self.covariance = self.covariance_key = None
         self._lu = None
+        self._active_set = None
         self._conic = None
 
     def vectors(self, y_window: np.ndarray, prior_mean: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -328,20 +328,17 @@ class _Structure:
         return solution[: self.n_z]
 
     def solve_active_set(self, g, b, lower, upper, start, warm=None):
-        """Bounded minimiser by the primal-dual active-set method on the window's KKT system.
+        """Bounded minimiser by the primal-dual active-set method on the cached KKT factors.
 
-        Each iteration fixes the variables of the current active set at
-        their bounds, solves the reduced KKT system exactly (sparse LU),
-        takes the bound multipliers :math:`\\mu = \\mathbf H\\mathbf z +
-        \\mathbf g + \\mathbf A_{eq}^T\\boldsymbol\\lambda` and updates the
-        set to :math:`\\{i: \\mu_i + c_i(l_i - z_i) > 0\\}` (lower) and
-        :math:`\\{i: \\mu_i + c_i(u_i - z_i) < 0\\}` (upper), with
-        :math:`c_i = \\max(H_{ii}, 1)`; an unchanged set is optimal (the KKT
-        conditions hold exactly). Hintermueller, Ito & Kunisch, SIAM J. Optim.
-        13 (2003) 865-888.
+        The active bounds enter through a Schur complement on the factors of
+        the window's equality-constrained KKT matrix
+        (:class:`vbitools.estimation._active_set.SchurActiveSet`), whose
+        columns are kept with the structure, so windows of the same shape
+        share them.
 
-        Returns ``(z, (lower_set, upper_set))``, or ``None`` if the set
-        does not settle within :data:`_ACTIVE_SET_ITERATIONS` iterations.
+        Returns ``(z, (lower_set, upper_set))`` (the sets as masks over
+        ``z``), or ``None`` if the set does not settle within
+        :data:`ACTIVE_SET_ITERATIONS` iterations.
         """
         if self._lu is None:
             self.solve_unconstrained(g, b)
@@ -349,39 +346,21 @@ class _Structure:
         lbx, ubx = np.full(n_z, -np.inf), np.full(n_z, np.inf)
         lbx[self.x_slice] = np.tile(lower, self.L + 1)
         ubx[self.x_slice] = np.tile(upper, self.L + 1)
-        if not hasattr(self, "_c"):
-            self._c = np.maximum(np.abs(self.H.diagonal()), 1.0)
-            self._n_eq = self.A_eq.shape[0]
+        bounded = np.flatnonzero(np.isfinite(lbx) | np.isfinite(ubx))
+        if self._active_set is None or not np.array_equal(self._active_set.bounded, bounded):
+            self._active_set = SchurActiveSet(self._kkt, self._lu, bounded)
         rhs = np.concatenate([-g, b])
-        z = start
-        if warm is None:
-            low, high = z < lbx, z > ubx
-        else:
-            low, high = warm
-            low, high = low & np.isfinite(lbx), high & np.isfinite(ubx)
-        for _ in range(_ACTIVE_SET_ITERATIONS):
-            fixed = low | high
-            values = np.where(low, lbx, ubx)[fixed]
-            keep = np.concatenate([~fixed, np.ones(self._n_eq, dtype=bool)])
-            columns = self._kkt[:, np.flatnonzero(keep)]
-            reduced = columns[np.flatnonzero(keep)]
-            reduced_rhs = rhs[keep] - self._kkt[np.flatnonzero(keep)][:, np.flatnonzero(fixed)] @ values
-            lu = scipy.sparse.linalg.splu(reduced.tocsc())
-            solution = lu.solve(reduced_rhs)
-            solution += lu.solve(reduced_rhs - reduced @ solution)
-            n_free = int(np.count_nonzero(~fixed))
-            z = np.empty(n_z)
-            z[fixed] = values
-            z[~fixed] = solution[:n_free]
-            multiplier = solution[n_free:]
-            gradient = self.H @ z + g + self.A_eq.T @ multiplier
-            mu = np.where(fixed, gradient, 0.0)
-            new_low = np.isfinite(lbx) & (mu + self._c * (lbx - z) > 0)
-            new_high = np.isfinite(ubx) & (mu + self._c * (ubx - z) < 0)
-            if np.array_equal(new_low, low) and np.array_equal(new_high, high):
-                return z, (low, high)
-            low, high = new_low, new_high
-        return None
+        solved = self._active_set.solve(rhs, start, lbx[bounded], ubx[bounded],
+                                        None if warm is None else (warm[0][bounded], warm[1][bounded]))
+        if solved is None:
+            return None
+        w, (low, high) = solved
+        masks = []
+        for mask in (low, high):
+            full = np.zeros(n_z, dtype=bool)
+            full[bounded] = mask
+            masks.append(full)
+        return w[:n_z], tuple(masks)
 
     def solve_bounded(self, g, b, lower, upper, start, solver: str) -> np.ndarray:
         import casadi
@@ -451,18 +430,23 @@ class _WindowSolver:
             self.cache.popitem(last=False)
         return built
 
-    def _warm(self, structure: _Structure, start: int):
-        """The previous bounded window's active set, moved to this window's samples."""
+    def _warm(self, structure: _Structure, start: int, unconstrained: np.ndarray):
+        """The previous bounded window's active set, moved to this window's samples.
+
+        Samples the previous window did not hold (the new last sample) start
+        with the bounds that the unconstrained minimiser violates there.
+        """
         if self._active is None:
             return None
         previous_start, previous, (low, high) = self._active
         shift = start - previous_start
         n = structure.n
+        x = unconstrained[structure.x_slice].reshape(-1, n)
         result = []
-        for mask in (low, high):
+        for mask, violated in ((low, x < self.lower), (high, x > self.upper)):
             x_old = mask[previous.x_slice].reshape(-1, n)
-            x_new = np.zeros((structure.L + 1, n), dtype=bool)
-            kept = x_old[shift:shift + structure.L + 1]
+            x_new = violated.copy()
+            kept = x_old[max(shift, 0):shift + structure.L + 1]
             x_new[:kept.shape[0]] = kept
             full = np.zeros(structure.n_z, dtype=bool)
             full[structure.x_slice] = x_new.ravel()
@@ -486,7 +470,8 @@ class _WindowSolver:
             self.constrained += 1
             solved = None
             if self.solver == "active-set":
-                solved = structure.solve_active_set(g, b, self.lower, self.upper, z, self._warm(structure, start))
+                solved = structure.solve_active_set(g, b, self.lower, self.upper, z,
+                                                    self._warm(structure, start, z))
             if solved is not None:
                 z, active = solved
                 self._active = (start, structure, active)

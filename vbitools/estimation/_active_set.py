@@ -1,0 +1,371 @@
+"""Bound-constrained QP on a fixed KKT factorisation: a primal-dual active-set method with a Schur complement.
+
+The problem is
+
+.. math::
+
+    \\min_{\\mathbf z}\\; \\tfrac12\\mathbf z^T\\mathbf H\\mathbf z + \\mathbf g^T\\mathbf z
+    \\quad\\text{s.t.}\\quad \\mathbf A\\mathbf z = \\mathbf b,\\qquad
+    l_i \\le z_i \\le u_i \\;(i \\in \\mathcal B),
+
+whose equality-constrained KKT matrix :math:`\\mathbf K = [\\mathbf H,\\,
+\\mathbf A^T;\\, \\mathbf A,\\, \\mathbf 0]` is factorised once (sparse LU).
+Fixing the variables of an active set :math:`\\mathcal W \\subseteq
+\\mathcal B` at their bounds :math:`\\mathbf v` adds the rows
+:math:`\\mathbf E_{\\mathcal W}\\mathbf z = \\mathbf v`; with
+:math:`\\mathbf w = [\\mathbf z; \\boldsymbol\\lambda]` the extended system
+
+.. math::
+
+    \\begin{bmatrix}\\mathbf K & \\mathbf E_{\\mathcal W}^T\\\\ \\mathbf E_{\\mathcal W} & \\mathbf 0\\end{bmatrix}
+    \\begin{bmatrix}\\mathbf w\\\\ \\boldsymbol\\nu\\end{bmatrix}
+    = \\begin{bmatrix}\\mathbf r\\\\ \\mathbf v\\end{bmatrix}
+
+is solved through the Schur complement :math:`\\mathbf S_{\\mathcal W} =
+\\mathbf E_{\\mathcal W}\\mathbf K^{-1}\\mathbf E_{\\mathcal W}^T` (the
+:math:`|\\mathcal W| \\times |\\mathcal W|` block of the posterior covariance
+of the bounded variables): :math:`\\mathbf S_{\\mathcal W}\\boldsymbol\\nu =
+\\mathbf E_{\\mathcal W}\\mathbf w_0 - \\mathbf v` with :math:`\\mathbf w_0 =
+\\mathbf K^{-1}\\mathbf r` (the unconstrained minimiser), then
+:math:`\\mathbf w = \\mathbf w_0 - \\mathbf K^{-1}\\mathbf E_{\\mathcal W}^T
+\\boldsymbol\\nu`. The columns :math:`\\mathbf K^{-1}\\mathbf e_i` are
+computed from the cached factors the first time variable :math:`i` enters
+an active set and kept (only their rows in :math:`\\mathcal B`), so a
+sequence of problems with the same :math:`\\mathbf K` (the windows of a
+stationary record) pays for each column once; an iteration of the
+active-set method is then a dense solve of size :math:`|\\mathcal W|`.
+
+The active set is updated by the primal-dual active-set rule of
+Hintermueller, Ito & Kunisch [1]_ with the bound multipliers
+:math:`\\mu_{\\mathcal W} = -\\boldsymbol\\nu` (:math:`\\mu = \\mathbf
+H\\mathbf z + \\mathbf g + \\mathbf A^T\\boldsymbol\\lambda`, zero off the
+set), in its limit of a large weight :math:`c`: a free variable that
+violates a bound enters the set at that bound, a fixed one whose multiplier
+has the wrong sign (:math:`\\mu_i \\le 0` at a lower bound, :math:`\\mu_i
+\\ge 0` at an upper one) leaves it, and an unchanged set is optimal (the
+KKT conditions hold). (With a weight :math:`c \\sim 1` a variable can jump
+between its two bounds for ever; measured on the two-axle windows.) From a
+warm start the rule settles in one or two iterations; where it cycles
+(windows with nearly every variable at one of its bounds), the dual
+active-set method of Goldfarb and Idnani (:meth:`SchurActiveSet.dual_active_set`)
+continues from its last set and terminates. The answer of the final set is
+computed once more from the factors, with one step of iterative refinement
+of the multipliers on the extended system.
+
+References
+----------
+.. [1] M. Hintermueller, K. Ito and K. Kunisch, "The primal-dual active set
+   strategy as a semismooth Newton method", SIAM J. Optim. 13 (2003) 865-888.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import lapack
+
+__all__ = ["ACTIVE_SET_ITERATIONS", "SchurActiveSet"]
+
+#: Iterations of the active-set method after which it gives up (the caller then uses another solver).
+ACTIVE_SET_ITERATIONS = 30
+# The dual method stops when no bound is violated by more than this fraction of the bound
+# interval (its round-off; an interval without a finite width counts as 1).
+_VIOLATION_TOLERANCE = 1e-12
+# Refinement steps of the bound multipliers on the extended system after the set is final.
+_REFINEMENTS = 1
+
+
+class SchurActiveSet:
+    """Bounded minimiser on a factorised KKT matrix, for one matrix and many right-hand sides.
+
+    Parameters
+    ----------
+    kkt : scipy.sparse matrix, shape (n_kkt, n_kkt)
+        The KKT matrix :math:`\\mathbf K` of the equality-constrained problem
+        (variables first, then the equality multipliers).
+    factors : scipy.sparse.linalg.SuperLU
+        Its LU factorisation.
+    bounded : ndarray of int
+        Indices :math:`\\mathcal B` of the variables that have a finite bound.
+    """
+
+    def __init__(self, kkt, factors, bounded: np.ndarray):
+        self.kkt, self.factors = kkt, factors
+        self.bounded = np.asarray(bounded, dtype=np.intp)
+        size = self.bounded.size
+        # Rows B of K^-1 e_i, one column per bounded variable, filled when first needed.
+        self._columns = np.empty((size, size))
+        self._known = np.zeros(size, dtype=bool)
+        self._precision_matrix = None
+        self.columns_computed = 0
+
+    def solve_kkt(self, rhs: np.ndarray) -> np.ndarray:
+        """:math:`\\mathbf K^{-1}` times ``rhs`` (a vector or columns), with one step of iterative refinement.
+
+        Parameters
+        ----------
+        rhs : ndarray, shape (n_kkt,) or (n_kkt, k)
+            Right-hand side(s).
+
+        Returns
+        -------
+        ndarray
+            The solution(s), same shape as ``rhs``.
+        """
+        solution = self.factors.solve(rhs)
+        # The window KKT matrices span many decades; a plain LU solve loses digits.
+        solution += self.factors.solve(rhs - self.kkt @ solution)
+        return solution
+
+    def _schur_columns(self, positions: np.ndarray) -> np.ndarray:
+        """Rows B of K^-1 e_i for the bounded variables at ``positions`` (indices into B)."""
+        missing = positions[~self._known[positions]]
+        if missing.size:
+            unit = np.zeros((self.kkt.shape[0], missing.size))
+            unit[self.bounded[missing], np.arange(missing.size)] = 1.0
+            self._columns[:, missing] = self.factors.solve(unit)[self.bounded]
+            self._known[missing] = True
+            self.columns_computed += missing.size
+        return self._columns[:, positions]
+
+    def _precision(self):
+        """Inverse of the matrix of all columns (the precision of the bounded variables), or None."""
+        if self._precision_matrix is None:
+            factor = _cholesky(self._schur_columns(np.arange(self.bounded.size)))
+            self._precision_matrix = (False if factor is None
+                                      else _symmetric(_cholesky_solve(factor, np.eye(self.bounded.size))))
+        return None if self._precision_matrix is False else self._precision_matrix
+
+    def _schur_solver(self, active: np.ndarray):
+        """A function r -> S_W^-1 r for the set ``active`` (indices into B), or None if S_W is singular.
+
+        With more than half the bounded variables fixed, S_W^-1 comes from
+        the precision matrix :math:`\\boldsymbol\\Lambda = \\mathbf
+        S_{\\mathcal B}^{-1}` (computed once per matrix) and the small block
+        of the free variables :math:`\\mathcal F`: :math:`\\mathbf
+        S_{\\mathcal W}^{-1} = \\boldsymbol\\Lambda_{\\mathcal W\\mathcal W} -
+        \\boldsymbol\\Lambda_{\\mathcal W\\mathcal F}\\boldsymbol\\Lambda_{\\mathcal
+        F\\mathcal F}^{-1}\\boldsymbol\\Lambda_{\\mathcal F\\mathcal W}`; else
+        from the Cholesky factor of :math:`\\mathbf S_{\\mathcal W}` itself.
+        """
+        size = self.bounded.size
+        if 2 * active.size > size:
+            precision = self._precision()
+            if precision is not None:
+                free = np.ones(size, dtype=bool)
+                free[active] = False
+                free = np.flatnonzero(free)
+                fixed_block = precision[np.ix_(active, active)]
+                if not free.size:
+                    return lambda r: fixed_block @ r
+                coupling = precision[np.ix_(active, free)]
+                free_factor = _cholesky(precision[np.ix_(free, free)])
+                if free_factor is not None:
+                    return lambda r: fixed_block @ r - coupling @ _cholesky_solve(free_factor, coupling.T @ r)
+        factor = _cholesky(self._schur_columns(active)[active])
+        if factor is None:
+            return None
+        return lambda r: _cholesky_solve(factor, r)
+
+    def _fixed(self, z0: np.ndarray, active: np.ndarray, values: np.ndarray):
+        """Bounded variables and multipliers nu with the variables ``active`` fixed at ``values``.
+
+        Returns ``(z, nu, schur_solve)`` (``schur_solve``: r -> S_W^-1 r), or ``None`` if S_W is
+        not positive definite (the fixed variables are dependent on the equalities).
+        """
+        z = z0.copy()
+        if not active.size:
+            return z, np.empty(0), None
+        schur_solve = self._schur_solver(active)
+        if schur_solve is None:
+            return None
+        nu = schur_solve(z0[active] - values)
+        z -= self._schur_columns(active) @ nu
+        z[active] = values
+        return z, nu, schur_solve
+
+    def solve(self, rhs: np.ndarray, unconstrained: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              warm: tuple[np.ndarray, np.ndarray] | None = None):
+        """Minimiser with the bounds.
+
+        The primal-dual active-set iteration runs from ``warm``; if its set
+        repeats (it can cycle on windows where most variables sit at one of
+        their bounds) or does not settle within :data:`ACTIVE_SET_ITERATIONS`
+        iterations, the dual active-set method (:meth:`dual_active_set`)
+        continues from its last set, which terminates.
+
+        Parameters
+        ----------
+        rhs : ndarray, shape (n_kkt,)
+            Right-hand side :math:`\\mathbf r = [-\\mathbf g; \\mathbf b]` of the KKT system.
+        unconstrained : ndarray, shape (n_z,) or longer
+            The minimiser without bounds, :math:`\\mathbf K^{-1}\\mathbf r` (its first n_z entries).
+        lower, upper : ndarray, shape (len(bounded),)
+            Bounds of the bounded variables (infinite on a side without bound).
+        warm : tuple of two bool ndarrays, optional
+            Starting lower and upper active sets over the bounded variables; without it, the bounds
+            the unconstrained minimiser violates.
+
+        Returns
+        -------
+        tuple or None
+            ``(w, (low, high))``: the solution :math:`[\\mathbf z; \\boldsymbol\\lambda]` with the
+            active variables exactly at their bounds, and the final lower and upper sets (bool over
+            the bounded variables); ``None`` if the active bounds are linearly dependent on the
+            equalities (:math:`\\mathbf S_{\\mathcal W}` not positive definite) or the dual
+            method exceeds its iteration limit.
+        """
+        z0 = np.asarray(unconstrained)[self.bounded]
+        has_lower, has_upper = np.isfinite(lower), np.isfinite(upper)
+        if warm is None:
+            low, high = z0 < lower, z0 > upper
+        else:
+            low, high = warm[0] & has_lower, warm[1] & has_upper
+        seen = set()
+        settled = False
+        for _ in range(ACTIVE_SET_ITERATIONS):
+            key = low.tobytes() + high.tobytes()
+            if key in seen:
+                break
+            seen.add(key)
+            active = np.flatnonzero(low | high)
+            values = np.where(low, lower, upper)[active]
+            fixed = self._fixed(z0, active, values)
+            if fixed is None:
+                return None
+            z, nu, schur_solve = fixed
+            mu = np.zeros(z0.size)
+            mu[active] = -nu
+            # A variable at one bound with the wrong multiplier sign is released, never moved to
+            # the other bound (the rule with c = inf): with c ~ 1 a variable can flip between
+            # its two bounds for ever.
+            new_low = has_lower & ~high & ((mu > 0) | (~low & (z < lower)))
+            new_high = has_upper & ~low & ((mu < 0) | (~high & (z > upper)))
+            if np.array_equal(new_low, low) and np.array_equal(new_high, high):
+                settled = True
+                break
+            low, high = new_low, new_high
+        if not settled:
+            sets = self.dual_active_set(z0, lower, upper, low, high)
+            if sets is None:
+                return None
+            low, high = sets
+            active = np.flatnonzero(low | high)
+            values = np.where(low, lower, upper)[active]
+            fixed = self._fixed(z0, active, values)
+            if fixed is None:
+                return None
+            z, nu, schur_solve = fixed
+        if not active.size:
+            return self.solve_kkt(rhs), (low, high)
+        # The answer of the final set from the factors, then one refinement step of the
+        # multipliers on the extended system: S d = E_W w - v, nu += d.
+        index = self.bounded[active]
+        w = None
+        for _ in range(_REFINEMENTS + 1):
+            extended = rhs.copy()
+            extended[index] -= nu
+            w = self.solve_kkt(extended)
+            nu = nu + schur_solve(w[index] - values)
+        w[index] = values
+        return w, (low, high)
+
+    def dual_active_set(self, z0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                        low: np.ndarray, high: np.ndarray):
+        """Optimal active sets by the dual active-set method of Goldfarb and Idnani [2]_.
+
+        From the given sets, the bounds whose multipliers have the wrong
+        sign are released until all signs are right (a dual-feasible start);
+        then the most violated bound :math:`p` is enforced by moving
+        :math:`z_p` to it along the minimisers with the set fixed and
+        :math:`z_p` prescribed, releasing on the way any bound whose
+        multiplier reaches zero. The dual objective increases at every step,
+        so no set repeats and the method terminates.
+
+        Parameters
+        ----------
+        z0 : ndarray, shape (len(bounded),)
+            Bounded variables of the unconstrained minimiser.
+        lower, upper : ndarray, shape (len(bounded),)
+            Their bounds.
+        low, high : bool ndarray, shape (len(bounded),)
+            Starting lower and upper sets.
+
+        Returns
+        -------
+        tuple or None
+            The optimal ``(low, high)``, or ``None`` if :math:`\\mathbf S_{\\mathcal W}` is not
+            positive definite or the method takes more than ``10 len(bounded) + 100`` steps.
+
+        References
+        ----------
+        .. [2] D. Goldfarb and A. Idnani, "A numerically stable dual method for solving strictly
+           convex quadratic programs", Math. Program. 27 (1983) 1-33.
+        """
+        side = np.where(low, 1, np.where(high, -1, 0))   # +1: at the lower bound, -1: at the upper
+        target = np.where(side > 0, lower, upper)
+        while True:
+            active = np.flatnonzero(side)
+            fixed = self._fixed(z0, active, target[active])
+            if fixed is None:
+                return None
+            z, nu, _ = fixed
+            wrong = -side[active] * nu < 0      # bound multipliers lambda = -side nu >= 0
+            if not np.any(wrong):
+                break
+            side[active[wrong]] = 0
+        scale = np.where(np.isfinite(upper - lower), upper - lower, 1.0)
+        tolerance = _VIOLATION_TOLERANCE * scale
+        for _ in range(10 * z0.size + 100):
+            violation = np.maximum(lower - z, z - upper)
+            violation[side != 0] = -np.inf
+            p = int(np.argmax(violation / scale))
+            if violation[p] <= tolerance[p]:
+                return side > 0, side < 0
+            sigma = 1 if z[p] < lower[p] else -1
+            goal = lower[p] if sigma > 0 else upper[p]
+            prescribed = z[p]
+            while True:
+                active = np.flatnonzero(side)
+                with_p = np.append(active, p)
+                values = np.append(target[active], prescribed)
+                schur_solve = self._schur_solver(with_p)
+                if schur_solve is None:
+                    return None
+                nu = schur_solve(z0[with_p] - values)
+                unit = np.zeros(with_p.size)
+                unit[-1] = -sigma                # d nu / d tau, z_p = prescribed + sigma tau
+                slope = schur_solve(unit)
+                multiplier = -side[active] * nu[:-1]
+                decrease = side[active] * slope[:-1]   # -d lambda / d tau
+                full_step = abs(goal - prescribed)
+                blocking = np.flatnonzero(decrease > 0)
+                steps = np.maximum(multiplier[blocking], 0.0) / decrease[blocking]
+                if blocking.size and np.min(steps) < full_step:
+                    j = int(np.argmin(steps))
+                    prescribed += sigma * steps[j]
+                    side[active[blocking[j]]] = 0
+                    continue
+                side[p] = sigma
+                target[p] = goal
+                break
+            active = np.flatnonzero(side)
+            fixed = self._fixed(z0, active, target[active])
+            if fixed is None:
+                return None
+            z = fixed[0]
+        return None
+
+
+def _cholesky(matrix: np.ndarray):
+    """Lower Cholesky factor of the symmetric part of ``matrix``, or ``None`` if it is not positive definite."""
+    factor, info = lapack.dpotrf(_symmetric(matrix), lower=1, clean=0)
+    return factor if info == 0 else None
+
+
+def _cholesky_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    solution, info = lapack.dpotrs(factor, rhs, lower=1)
+    return solution
+
+
+def _symmetric(matrix: np.ndarray) -> np.ndarray:
+    return 0.5 * (matrix + matrix.T)
