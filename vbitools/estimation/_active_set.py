@@ -49,8 +49,10 @@ warm start the rule settles in one or two iterations; where it cycles
 (windows with nearly every variable at one of its bounds), the dual
 active-set method of Goldfarb and Idnani (:meth:`SchurActiveSet.dual_active_set`)
 continues from its last set and terminates. The answer of the final set is
-computed once more from the factors, with one step of iterative refinement
-of the multipliers on the extended system.
+:math:`\\mathbf w = \\mathbf K^{-1}(\\mathbf r - \\mathbf E_{\\mathcal
+W}^T\\boldsymbol\\nu)` from the factors. Every solve with the factors
+(the columns too) takes one step of iterative refinement: the window KKT
+matrices span many decades.
 
 References
 ----------
@@ -70,8 +72,6 @@ ACTIVE_SET_ITERATIONS = 30
 # The dual method stops when no bound is violated by more than this fraction of the bound
 # interval (its round-off; an interval without a finite width counts as 1).
 _VIOLATION_TOLERANCE = 1e-12
-# Refinement steps of the bound multipliers on the extended system after the set is final.
-_REFINEMENTS = 1
 
 
 class SchurActiveSet:
@@ -92,8 +92,9 @@ class SchurActiveSet:
         self.kkt, self.factors = kkt, factors
         self.bounded = np.asarray(bounded, dtype=np.intp)
         size = self.bounded.size
-        # Rows B of K^-1 e_i, one column per bounded variable, filled when first needed.
-        self._columns = np.empty((size, size))
+        # Rows B of K^-1 e_i, stored as row i (K is symmetric: a row per variable keeps the memory
+        # touched to the variables that were ever active), filled when first needed.
+        self._rows = np.empty((size, size))
         self._known = np.zeros(size, dtype=bool)
         self._precision_matrix = None
         self.columns_computed = 0
@@ -122,10 +123,10 @@ class SchurActiveSet:
         if missing.size:
             unit = np.zeros((self.kkt.shape[0], missing.size))
             unit[self.bounded[missing], np.arange(missing.size)] = 1.0
-            self._columns[:, missing] = self.factors.solve(unit)[self.bounded]
+            self._rows[missing] = self.solve_kkt(unit)[self.bounded].T
             self._known[missing] = True
             self.columns_computed += missing.size
-        return self._columns[:, positions]
+        return self._rows[positions].T
 
     def _precision(self):
         """Inverse of the matrix of all columns (the precision of the bounded variables), or None."""
@@ -154,13 +155,17 @@ class SchurActiveSet:
                 free = np.ones(size, dtype=bool)
                 free[active] = False
                 free = np.flatnonzero(free)
-                fixed_block = precision[np.ix_(active, active)]
-                if not free.size:
-                    return lambda r: fixed_block @ r
-                coupling = precision[np.ix_(active, free)]
-                free_factor = _cholesky(precision[np.ix_(free, free)])
-                if free_factor is not None:
-                    return lambda r: fixed_block @ r - coupling @ _cholesky_solve(free_factor, coupling.T @ r)
+                free_rows = precision[free]
+                free_factor = _cholesky(free_rows[:, free]) if free.size else None
+                if free_factor is not None or not free.size:
+                    def solve(r):
+                        # delta = S_B nu padded: r on W, -Lambda_FF^-1 Lambda_FW r on F; nu = (Lambda delta)_W.
+                        delta = np.zeros((size,) + r.shape[1:])
+                        delta[active] = r
+                        if free.size:
+                            delta[free] = -_cholesky_solve(free_factor, free_rows @ delta)
+                        return (precision @ delta)[active]
+                    return solve
         factor = _cholesky(self._schur_columns(active)[active])
         if factor is None:
             return None
@@ -169,19 +174,23 @@ class SchurActiveSet:
     def _fixed(self, z0: np.ndarray, active: np.ndarray, values: np.ndarray):
         """Bounded variables and multipliers nu with the variables ``active`` fixed at ``values``.
 
-        Returns ``(z, nu, schur_solve)`` (``schur_solve``: r -> S_W^-1 r), or ``None`` if S_W is
-        not positive definite (the fixed variables are dependent on the equalities).
+        Returns ``(z, nu)``, or ``None`` if S_W is not positive definite (the fixed variables are
+        dependent on the equalities).
         """
         z = z0.copy()
         if not active.size:
-            return z, np.empty(0), None
+            return z, np.empty(0)
         schur_solve = self._schur_solver(active)
         if schur_solve is None:
             return None
+        columns = self._schur_columns(active)
         nu = schur_solve(z0[active] - values)
-        z -= self._schur_columns(active) @ nu
+        # One refinement step on S_W nu = z0_W - v with S_W from the columns themselves (the
+        # solve from the precision matrix loses digits to its explicit inverse).
+        nu += schur_solve(z0[active] - values - columns[active] @ nu)
+        z -= columns @ nu
         z[active] = values
-        return z, nu, schur_solve
+        return z, nu
 
     def solve(self, rhs: np.ndarray, unconstrained: np.ndarray, lower: np.ndarray, upper: np.ndarray,
               warm: tuple[np.ndarray, np.ndarray] | None = None):
@@ -232,7 +241,7 @@ class SchurActiveSet:
             fixed = self._fixed(z0, active, values)
             if fixed is None:
                 return None
-            z, nu, schur_solve = fixed
+            z, nu = fixed
             mu = np.zeros(z0.size)
             mu[active] = -nu
             # A variable at one bound with the wrong multiplier sign is released, never moved to
@@ -254,18 +263,14 @@ class SchurActiveSet:
             fixed = self._fixed(z0, active, values)
             if fixed is None:
                 return None
-            z, nu, schur_solve = fixed
+            z, nu = fixed
         if not active.size:
             return self.solve_kkt(rhs), (low, high)
-        # The answer of the final set from the factors, then one refinement step of the
-        # multipliers on the extended system: S d = E_W w - v, nu += d.
+        # The answer of the final set from the factors: w = K^-1 (r - E_W^T nu).
         index = self.bounded[active]
-        w = None
-        for _ in range(_REFINEMENTS + 1):
-            extended = rhs.copy()
-            extended[index] -= nu
-            w = self.solve_kkt(extended)
-            nu = nu + schur_solve(w[index] - values)
+        extended = rhs.copy()
+        extended[index] -= nu
+        w = self.solve_kkt(extended)
         w[index] = values
         return w, (low, high)
 
@@ -308,7 +313,7 @@ class SchurActiveSet:
             fixed = self._fixed(z0, active, target[active])
             if fixed is None:
                 return None
-            z, nu, _ = fixed
+            z, nu = fixed
             wrong = -side[active] * nu < 0      # bound multipliers lambda = -side nu >= 0
             if not np.any(wrong):
                 break

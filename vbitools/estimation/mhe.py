@@ -285,10 +285,17 @@ class _Structure:
                 shared[key] = (weight, weight @ G)
             weights[j], blocks[j] = shared[key]
         self.weight_stack = weights
-        H_x = scipy.sparse.bsr_matrix((blocks, np.arange(L + 1), np.arange(L + 2)), shape=(n_x, n_x))
-        self.H = scipy.sparse.block_diag([scipy.sparse.identity(n_xi + n_e, format="csc"), H_x], format="csc")
-        # Equalities: x_0 - S xi = x_bar; x_{j+1} - A x_j - L_Q e_j = 0 (COO, all at once).
+        # Hessian: identity on [xi, e], the blocks on x (COO, all at once).
         x0 = n_xi + n_e
+        block_rows = (x0 + np.arange(L + 1)[:, None, None] * n + np.arange(n)[None, :, None]
+                      + np.zeros((1, 1, n), dtype=int)).ravel()
+        block_cols = (x0 + np.arange(L + 1)[:, None, None] * n + np.arange(n)[None, None, :]
+                      + np.zeros((1, n, 1), dtype=int)).ravel()
+        h_rows = np.concatenate([np.arange(x0), block_rows])
+        h_cols = np.concatenate([np.arange(x0), block_cols])
+        h_vals = np.concatenate([np.ones(x0), blocks.ravel()])
+        self.H = scipy.sparse.csc_matrix((h_vals, (h_rows, h_cols)), shape=(self.n_z, self.n_z))
+        # Equalities: x_0 - S xi = x_bar; x_{j+1} - A x_j - L_Q e_j = 0 (COO, all at once).
         i_n, k_n = np.divmod(np.arange(n * n), n)
         i_r, k_r = np.divmod(np.arange(n * r), r)
         i_s, k_s = np.divmod(np.arange(n * n_xi), max(n_xi, 1))
@@ -300,8 +307,13 @@ class _Structure:
                 (x0 + stage * n + k_n).ravel(), (x0 + (stage + 1) * n + np.arange(n)).ravel(),
                 (n_xi + stage * r + k_r).ravel()]
         vals = [-S.ravel(), np.ones(n), np.tile(-A.ravel(), L), np.ones(L * n), np.tile(-L_Q.ravel(), L)]
-        self.A_eq = scipy.sparse.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                                            shape=(n_x, self.n_z))
+        a_rows, a_cols, a_vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+        self.A_eq = scipy.sparse.csc_matrix((a_vals, (a_rows, a_cols)), shape=(n_x, self.n_z))
+        # KKT matrix [[H, A_eq^T], [A_eq, 0]], from the same entries.
+        self._kkt = scipy.sparse.csc_matrix(
+            (np.concatenate([h_vals, a_vals, a_vals]),
+             (np.concatenate([h_rows, self.n_z + a_rows, a_cols]), np.concatenate([h_cols, a_cols, self.n_z + a_rows]))),
+            shape=(self.n_z + n_x, self.n_z + n_x))
         self.covariance = self.covariance_key = None
         self._lu = None
         self._active_set = None
@@ -318,7 +330,6 @@ class _Structure:
     def solve_unconstrained(self, g: np.ndarray, b: np.ndarray) -> np.ndarray:
         """The minimiser with the equalities only (no bound), from the cached LU factors."""
         if self._lu is None:
-            self._kkt = scipy.sparse.bmat([[self.H, self.A_eq.T], [self.A_eq, None]], format="csc")
             self._lu = scipy.sparse.linalg.splu(self._kkt)
         rhs = np.concatenate([-g, b])
         solution = self._lu.solve(rhs)
