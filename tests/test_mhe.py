@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -112,6 +113,85 @@ def test_two_qp_solvers_agree_on_the_bounded_batch_problem(sprung_record):
     assert relative(np.clip(free, lo, hi), estimates["proxqp"]) > 1e-3
     unbounded = estimate(system, y, method="mhe", horizon="full", **SETTINGS).details["mhe"].objective
     assert unbounded < objectives["proxqp"]
+
+
+def _window_qp_with_input_bounds(system, y, lo, hi):
+    """The batch window QP of the record (vbitools.estimation.mhe.window_problem) and its variable bounds."""
+    from vbitools.estimation.akf import kalman_setup
+    from vbitools.estimation.mhe import window_problem
+
+    setup = kalman_setup(system, y, **SETTINGS)
+    prior_mean = np.zeros(setup.model.n_augmented)
+    H, g, A_eq, b, x_slice = window_problem(setup, 0, y.shape[0] - 1, prior_mean, setup.P0)
+    n = setup.model.n_augmented
+    lower, upper = np.full(H.shape[0], -np.inf), np.full(H.shape[0], np.inf)
+    lower[x_slice] = np.tile(np.r_[np.full(n - 1, -np.inf), lo], y.shape[0])
+    upper[x_slice] = np.tile(np.r_[np.full(n - 1, np.inf), hi], y.shape[0])
+    return H, g, A_eq, b, x_slice, lower, upper
+
+
+@pytest.mark.parametrize("quantile", [0.1, 0.3])
+def test_bounded_window_equals_qpoases_and_the_kkt_system_of_its_active_set(sprung_record, quantile):
+    # The default solver of a bounded window (active-set iterations through a Schur complement on
+    # the unconstrained KKT factors) against two independent answers on an 80-sample batch window:
+    # 1. qpOASES (CasADi), an exact active-set QP solver: same objective and minimiser;
+    # 2. the KKT system with the active bounds as equalities, assembled densely and solved by
+    #    scipy.linalg.solve (the system the previous active-set method solved, by sparse LU): same
+    #    minimiser, and its bound multipliers have the signs that make the active set optimal.
+    # Bounds at the 10/90 % quantiles fix 23 of the 80 inputs, at 30/70 % 59 of 80: the two ways
+    # the Schur system is solved (its own Cholesky factor; the precision of all bounded variables
+    # with the few free ones eliminated).
+    import casadi
+    import scipy.linalg
+
+    from vbitools.estimation.mhe import _to_dm
+
+    system, y, _ = sprung_record
+    y = y[:80]
+    free = estimate(system, y, method="mhe", horizon="full", **SETTINGS).input_estimate
+    lo, hi = np.quantile(free, [quantile, 1.0 - quantile])
+    ours = estimate(system, y, method="mhe", horizon="full", input_bounds=[lo, hi], **SETTINGS)
+    x_ours = np.column_stack([ours.states, ours.input_estimate])
+    at_lower, at_upper = ours.input_estimate[:, 0] == lo, ours.input_estimate[:, 0] == hi
+    n_active = int(np.count_nonzero(at_lower | at_upper))
+    assert (n_active > 40) == (quantile == 0.3) and n_active >= 10
+    H, g, A_eq, b, x_slice, lower, upper = _window_qp_with_input_bounds(system, y, lo, hi)
+    n = x_ours.shape[1]
+
+    # 1. qpOASES stops at its own KKT tolerance: the objective agrees to 1e-13 and the minimiser
+    #    to 5e-11 relative (measured); 1e-10 and 1e-8 leave room for other platforms.
+    qpoases = casadi.conic("window", "qpoases", {"h": _to_dm(H).sparsity(), "a": _to_dm(A_eq).sparsity()},
+                           {"printLevel": "none", "sparse": True})
+    z = np.asarray(qpoases(h=_to_dm(H), g=g, a=_to_dm(A_eq), lba=b, uba=b, lbx=lower, ubx=upper)["x"]).ravel()
+    assert qpoases.stats()["success"]
+    objective = 0.5 * z @ (H @ z) + g @ z
+    assert ours.details["mhe"].objective == pytest.approx(objective, rel=1e-10)
+    assert relative(x_ours, z[x_slice].reshape(-1, n)) < 1e-8
+
+    # 2. The KKT system of our active set. Both are direct solves of one linear system (one step of
+    #    refinement each); they agree to 1e-14 relative (measured), the tolerance is 1e-10.
+    inputs = np.flatnonzero(np.isfinite(lower))
+    active = np.r_[inputs[at_lower], inputs[at_upper]]
+    fixed = np.zeros((active.size, H.shape[0]))
+    fixed[np.arange(active.size), active] = 1.0
+    n_eq = A_eq.shape[0]
+    kkt = np.block([[H.toarray(), A_eq.T.toarray(), fixed.T],
+                    [A_eq.toarray(), np.zeros((n_eq, n_eq + active.size))],
+                    [fixed, np.zeros((active.size, n_eq + active.size))]])
+    rhs = np.r_[-g, b, np.full(np.count_nonzero(at_lower), lo), np.full(np.count_nonzero(at_upper), hi)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)   # unscaled: rcond ~ 1e-19, refined below
+        solution = scipy.linalg.solve(kkt, rhs)
+        solution += scipy.linalg.solve(kkt, rhs - kkt @ solution)
+    z_kkt = solution[:H.shape[0]]
+    assert relative(x_ours, z_kkt[x_slice].reshape(-1, n)) < 1e-10
+    # Optimality of the set: gradient H z + g + A^T lambda = -nu points into the box (>= 0 at a
+    # lower bound, <= 0 at an upper one); the free inputs meet the bounds.
+    gradient = -solution[H.shape[0] + n_eq:]
+    lower_count = np.count_nonzero(at_lower)
+    assert np.all(gradient[:lower_count] > 0) and np.all(gradient[lower_count:] < 0)
+    free_inputs = z_kkt[inputs][~(at_lower | at_upper)]
+    assert np.all((free_inputs > lo) & (free_inputs < hi))
 
 
 def test_a_solver_answer_that_violates_the_bounds_is_an_error(sprung_record):

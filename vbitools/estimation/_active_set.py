@@ -240,7 +240,9 @@ class SchurActiveSet:
             values = np.where(low, lower, upper)[active]
             fixed = self._fixed(z0, active, values)
             if fixed is None:
-                return None
+                # Too many bounds for the equalities (S_W singular): start the dual method afresh.
+                low, high = np.zeros_like(low), np.zeros_like(high)
+                break
             z, nu = fixed
             mu = np.zeros(z0.size)
             mu[active] = -nu
@@ -279,7 +281,8 @@ class SchurActiveSet:
         """Optimal active sets by the dual active-set method of Goldfarb and Idnani [2]_.
 
         From the given sets, the bounds whose multipliers have the wrong
-        sign are released until all signs are right (a dual-feasible start);
+        sign are released until all signs are right (a dual-feasible start;
+        from no bound at all if the given bounds are dependent);
         then the most violated bound :math:`p` is enforced by moving
         :math:`z_p` to it along the minimisers with the set fixed and
         :math:`z_p` prescribed, releasing on the way any bound whose
@@ -298,8 +301,10 @@ class SchurActiveSet:
         Returns
         -------
         tuple or None
-            The optimal ``(low, high)``, or ``None`` if :math:`\\mathbf S_{\\mathcal W}` is not
-            positive definite or the method takes more than ``10 len(bounded) + 100`` steps.
+            The optimal ``(low, high)``, or ``None`` if a bound to be added is linearly dependent
+            on the equalities and the active bounds (:math:`\\mathbf S_{\\mathcal W}` singular; this
+            simple form of the method does not handle that case) or the method takes more than
+            ``10 len(bounded) + 100`` steps.
 
         References
         ----------
@@ -312,7 +317,8 @@ class SchurActiveSet:
             active = np.flatnonzero(side)
             fixed = self._fixed(z0, active, target[active])
             if fixed is None:
-                return None
+                side[:] = 0             # a start with dependent bounds: from the unconstrained minimiser
+                continue
             z, nu = fixed
             wrong = -side[active] * nu < 0      # bound multipliers lambda = -side nu >= 0
             if not np.any(wrong):
