@@ -96,6 +96,10 @@ class SchurActiveSet:
         # touched to the variables that were ever active), filled when first needed.
         self._rows = np.empty((size, size))
         self._known = np.zeros(size, dtype=bool)
+        # Columns from a plain LU solve (first problem with this matrix); a later problem
+        # recomputes them with refinement, so a matrix used once pays half.
+        self._rough = np.zeros(size, dtype=bool)
+        self._problems = 0
         self._precision_matrix = None
         self.columns_computed = 0
 
@@ -119,12 +123,16 @@ class SchurActiveSet:
 
     def _schur_columns(self, positions: np.ndarray) -> np.ndarray:
         """Rows B of K^-1 e_i for the bounded variables at ``positions`` (indices into B)."""
-        missing = positions[~self._known[positions]]
+        missing = positions[~self._known[positions] | (self._rough[positions] & (self._problems > 1))]
         if missing.size:
             unit = np.zeros((self.kkt.shape[0], missing.size))
             unit[self.bounded[missing], np.arange(missing.size)] = 1.0
-            self._rows[missing] = self.solve_kkt(unit)[self.bounded].T
+            rough = self._problems <= 1
+            columns = self.factors.solve(unit) if rough else self.solve_kkt(unit)
+            self._rows[missing] = columns[self.bounded].T
             self._known[missing] = True
+            self._rough[missing] = rough
+            self._precision_matrix = None         # from the new columns when next needed
             self.columns_computed += missing.size
         return self._rows[positions].T
 
@@ -223,6 +231,7 @@ class SchurActiveSet:
             equalities (:math:`\\mathbf S_{\\mathcal W}` not positive definite) or the dual
             method exceeds its iteration limit.
         """
+        self._problems += 1
         z0 = np.asarray(unconstrained)[self.bounded]
         has_lower, has_upper = np.isfinite(lower), np.isfinite(upper)
         if warm is None:
@@ -273,6 +282,11 @@ class SchurActiveSet:
         extended = rhs.copy()
         extended[index] -= nu
         w = self.solve_kkt(extended)
+        if np.any(self._rough[active]):
+            # Columns without refinement: one refinement step of nu on the extended system,
+            # S_W d = E_W w - v.
+            extended[index] -= self._schur_solver(active)(w[index] - values)
+            w = self.solve_kkt(extended)
         w[index] = values
         return w, (low, high)
 

@@ -43,13 +43,17 @@ Solution: the equality-constrained problem (no bound active) is solved by a
 sparse LU factorisation of its KKT matrix, kept while the window length,
 arrival covariance and missing-channel pattern stay the same (in a
 stationary record: one factorisation for all windows). Only where that
-solution violates a bound is the QP with the bounds solved: by default by a
-primal-dual active-set method on the same KKT system (exact, warm-started
-from the previous window's active set), or by a CasADi conic solver
+solution violates a bound is the QP with the bounds solved: by default by an
+active-set method on the same factors (exact, warm-started from the previous
+window's active set shifted by one sample), which adds the active bounds
+through a Schur complement :math:`\\mathbf E_W\\mathbf K^{-1}\\mathbf E_W^T`
+whose columns are kept with the factorisation
+(:mod:`vbitools.estimation._active_set`); or by a CasADi conic solver
 (``solver``) built once per window structure and warm-started from the
 projected unconstrained solution. A CasADi answer is checked against the
 bounds and equalities and projected onto the bounds to remove the solver's
-tolerance; a window whose active set does not settle goes to ProxQP.
+tolerance; a window the active-set method cannot finish (active bounds
+linearly dependent on the equalities) goes to ProxQP.
 
 References
 ----------
@@ -71,7 +75,7 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from vbitools.estimation._active_set import ACTIVE_SET_ITERATIONS, SchurActiveSet
+from vbitools.estimation._active_set import SchurActiveSet
 from vbitools.estimation.akf import KalmanSetup, kalman_setup, result_from_estimates
 from vbitools.estimation.covariances import _scaled_change
 from vbitools.estimation.kalman import kalman_filter
@@ -87,12 +91,12 @@ DEFAULT_HORIZON = 50
 #: CasADi conic solver.
 MHE_SOLVERS = ("active-set", "proxqp", "osqp", "qrqp", "ipopt")
 #: Default solver of the bounded windows, chosen by measurement (benchmarks/bench_mhe.py,
-#: docs/performance.md): the active-set method on the window's own KKT system reaches the optimum
-#: exactly (same objective as ProxQP to 12 digits) in about 5 ms per bounded window of the two-axle
-#: model at N = 10, where ProxQP, the fastest CasADi solver whose answers pass the check, takes
-#: about 900 ms (the windows span twelve decades); CasADi's qrqp reports success with violated
-#: bounds, and OSQP needs tolerances of 1e-10. A window whose active set does not settle goes to
-#: ProxQP.
+#: docs/performance.md): the active-set method on the window's cached KKT factors reaches the
+#: optimum exactly (the objective of qpOASES to 1e-13, tests/test_mhe.py) in well under 1 ms per
+#: full-length bounded window of the two-axle model at N = 50, where ProxQP, the fastest CasADi
+#: solver whose answers pass the check, takes seconds (the windows span twelve decades); CasADi's
+#: qrqp reports success with violated bounds, and OSQP needs tolerances of 1e-10. A window the
+#: active-set method cannot finish goes to ProxQP.
 DEFAULT_SOLVER = "active-set"
 # The solver's answer must meet the bounds and equalities to these (relative) tolerances,
 # else the window is an error naming the solver.
@@ -310,10 +314,10 @@ class _Structure:
         a_rows, a_cols, a_vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
         self.A_eq = scipy.sparse.csc_matrix((a_vals, (a_rows, a_cols)), shape=(n_x, self.n_z))
         # KKT matrix [[H, A_eq^T], [A_eq, 0]], from the same entries.
-        self._kkt = scipy.sparse.csc_matrix(
-            (np.concatenate([h_vals, a_vals, a_vals]),
-             (np.concatenate([h_rows, self.n_z + a_rows, a_cols]), np.concatenate([h_cols, a_cols, self.n_z + a_rows]))),
-            shape=(self.n_z + n_x, self.n_z + n_x))
+        kkt_rows = np.concatenate([h_rows, self.n_z + a_rows, a_cols])
+        kkt_cols = np.concatenate([h_cols, a_cols, self.n_z + a_rows])
+        self._kkt = scipy.sparse.csc_matrix((np.concatenate([h_vals, a_vals, a_vals]), (kkt_rows, kkt_cols)),
+                                            shape=(self.n_z + n_x, self.n_z + n_x))
         self.covariance = self.covariance_key = None
         self._lu = None
         self._active_set = None
@@ -348,8 +352,8 @@ class _Structure:
         share them.
 
         Returns ``(z, (lower_set, upper_set))`` (the sets as masks over
-        ``z``), or ``None`` if the set does not settle within
-        :data:`ACTIVE_SET_ITERATIONS` iterations.
+        ``z``), or ``None`` if the active bounds are linearly dependent on
+        the equalities or the dual active-set method exceeds its step limit.
         """
         if self._lu is None:
             self.solve_unconstrained(g, b)
@@ -487,7 +491,7 @@ class _WindowSolver:
                 z, active = solved
                 self._active = (start, structure, active)
             else:
-                # The active set did not settle (or a CasADi solver was asked for).
+                # Dependent active bounds or the dual method's step limit (or a CasADi solver was asked for).
                 solver = "proxqp" if self.solver == "active-set" else self.solver
                 self.fallbacks += self.solver == "active-set"
                 z = structure.solve_bounded(g, b, self.lower, self.upper, z, solver)
