@@ -123,6 +123,11 @@ class SchurActiveSet:
 
     def _schur_columns(self, positions: np.ndarray) -> np.ndarray:
         """Rows B of K^-1 e_i for the bounded variables at ``positions`` (indices into B)."""
+        self._compute_columns(positions)
+        return self._rows[positions].T
+
+    def _compute_columns(self, positions: np.ndarray) -> None:
+        """Compute the columns of ``positions`` not yet known (or known without refinement only)."""
         missing = positions[~self._known[positions] | (self._rough[positions] & (self._problems > 1))]
         if missing.size:
             unit = np.zeros((self.kkt.shape[0], missing.size))
@@ -134,7 +139,6 @@ class SchurActiveSet:
             self._rough[missing] = rough
             self._precision_matrix = None         # from the new columns when next needed
             self.columns_computed += missing.size
-        return self._rows[positions].T
 
     def _precision(self):
         """Inverse of the matrix of all columns (the precision of the bounded variables), or None."""
@@ -174,7 +178,8 @@ class SchurActiveSet:
                             delta[free] = -_cholesky_solve(free_factor, free_rows @ delta)
                         return (precision @ delta)[active]
                     return solve
-        factor = _cholesky(self._schur_columns(active)[active])
+        self._compute_columns(active)
+        factor = _cholesky(self._rows[np.ix_(active, active)])
         if factor is None:
             return None
         return lambda r: _cholesky_solve(factor, r)
@@ -191,14 +196,23 @@ class SchurActiveSet:
         schur_solve = self._schur_solver(active)
         if schur_solve is None:
             return None
-        columns = self._schur_columns(active)
+        self._compute_columns(active)
         nu = schur_solve(z0[active] - values)
         # One refinement step on S_W nu = z0_W - v with S_W from the columns themselves (the
         # solve from the precision matrix loses digits to its explicit inverse).
-        nu += schur_solve(z0[active] - values - columns[active] @ nu)
-        z -= columns @ nu
+        nu += schur_solve(z0[active] - values - self._times_columns(active, nu)[active])
+        z -= self._times_columns(active, nu)
         z[active] = values
         return z, nu
+
+    def _times_columns(self, active: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        """Rows B of K^-1 E_W^T nu (the columns of ``active`` already computed)."""
+        if self._known.all():
+            # All columns known: one product with the whole matrix is cheaper than gathering.
+            full = np.zeros(self.bounded.size)
+            full[active] = nu
+            return full @ self._rows
+        return nu @ self._rows[active]
 
     def solve(self, rhs: np.ndarray, unconstrained: np.ndarray, lower: np.ndarray, upper: np.ndarray,
               warm: tuple[np.ndarray, np.ndarray] | None = None):
