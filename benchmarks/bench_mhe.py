@@ -10,13 +10,17 @@ Run on one core::
     OMP_NUM_THREADS=1 python benchmarks/bench_mhe.py
 
 Prints, for N = 10, 50, 200: the time per window without an active bound
-(cached KKT factorisation) and with input bounds active in most windows,
-for the active-set method and each CasADi solver (all on the same N + 40
-windows; the CasADi solvers at N = 10 only: ProxQP took over 5 minutes for
-the 90 windows at N = 50), with the objective each
-solver reaches (a solver
-whose answer is rejected by the MHE's check is reported as such); and the
-whole noise-free `paper-two-axle` MHE run (7,781 samples) next to the AKF.
+(cached KKT factorisation) and with input bounds active in nearly every
+window, for the active-set method and (at N = 10 only: ProxQP took over 5
+minutes for 90 windows at N = 50) each CasADi solver, with the objective each
+solver reaches (a solver whose answer is rejected by the MHE's check is
+reported as such). The bounded figures are given twice: per full-length
+window (N + 1 samples), as the difference of two runs over N + 200 and N
+samples divided by 200 -- the steady state of a long record; and per window
+over the N + 200 windows of one run, whose first N start-up windows
+(0 ... N - 1 samples before them) each have a KKT matrix of their own to
+factorise. Last, the whole noise-free `paper-two-axle` MHE run (7,781
+samples) next to the AKF.
 """
 
 from __future__ import annotations
@@ -36,6 +40,8 @@ from vbitools import vehicles  # noqa: E402
 from vbitools.estimation import estimate  # noqa: E402
 
 SETTINGS = dict(input_variance=1.0, state_variance=0.0, measurement_std=1e-3)
+# Full-length windows (N + 1 samples) after the N start-up windows in the bounded runs.
+FULL_WINDOWS = 200
 
 
 def record(n_time: int, seed: int = 0):
@@ -65,18 +71,25 @@ def main() -> None:
               f"({info.factorisations} factorisations over {info.windows} windows)")
         # Bounds that bind in every window: the 30th-70th percentile of the free estimate.
         lo, hi = np.quantile(result.input_estimate[200:], [0.3, 0.7])
-        # Every solver on the same windows: the first N (growing) and 40 full ones.
-        short = y[: horizon + 40]
+        # Every solver on the same windows: the first N (growing) and FULL_WINDOWS full-length ones.
         for solver in ("active-set", "proxqp", "osqp", "qrqp"):
             if solver != "active-set" and horizon > 10:
                 continue   # ProxQP took over 5 minutes for the 90 windows at N = 50 (2026-12-15)
             try:
-                seconds, info, _ = per_window(system, short, horizon, input_bounds=[lo, hi], solver=solver)
+                started = time.perf_counter()
+                per_start_up, _, _ = per_window(system, y[:horizon], horizon, input_bounds=[lo, hi], solver=solver)
+                start_up = time.perf_counter() - started
+                started = time.perf_counter()
+                seconds, info, _ = per_window(system, y[: horizon + FULL_WINDOWS], horizon, input_bounds=[lo, hi],
+                                              solver=solver)
+                full_length = (time.perf_counter() - started - start_up) / FULL_WINDOWS
             except FloatingPointError as error:
-                print(f"          {solver:>6}: answer rejected ({str(error)[:70]}...)")
+                print(f"          {solver:>10}: answer rejected ({str(error)[:70]}...)")
                 continue
-            print(f"          {solver:>6}: bounds active {1e3 * seconds:7.2f} ms/window "
-                  f"({info.constrained_windows}/{info.windows} bounded), last objective {info.objective:.10g}")
+            print(f"          {solver:>10}: bounds active {1e3 * full_length:7.2f} ms per full-length window, "
+                  f"{1e3 * seconds:7.2f} ms/window over all {info.windows} ({1e3 * per_start_up:.2f} ms per "
+                  f"start-up window); {info.constrained_windows}/{info.windows} bounded, last objective "
+                  f"{info.objective:.10g}")
 
     from vbitools.scenario import load_scenario
     from vbitools.workflow import prepare_estimation, solve_estimation

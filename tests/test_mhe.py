@@ -115,7 +115,7 @@ def test_two_qp_solvers_agree_on_the_bounded_batch_problem(sprung_record):
     assert unbounded < objectives["proxqp"]
 
 
-def _window_qp_with_input_bounds(system, y, lo, hi):
+def _window_qp(system, y, lower_per_sample, upper_per_sample):
     """The batch window QP of the record (vbitools.estimation.mhe.window_problem) and its variable bounds."""
     from vbitools.estimation.akf import kalman_setup
     from vbitools.estimation.mhe import window_problem
@@ -125,9 +125,43 @@ def _window_qp_with_input_bounds(system, y, lo, hi):
     H, g, A_eq, b, x_slice = window_problem(setup, 0, y.shape[0] - 1, prior_mean, setup.P0)
     n = setup.model.n_augmented
     lower, upper = np.full(H.shape[0], -np.inf), np.full(H.shape[0], np.inf)
-    lower[x_slice] = np.tile(np.r_[np.full(n - 1, -np.inf), lo], y.shape[0])
-    upper[x_slice] = np.tile(np.r_[np.full(n - 1, np.inf), hi], y.shape[0])
+    lower[x_slice] = np.tile(lower_per_sample, y.shape[0])
+    upper[x_slice] = np.tile(upper_per_sample, y.shape[0])
     return H, g, A_eq, b, x_slice, lower, upper
+
+
+def _dense_kkt_solution(H, g, A_eq, b, active, values):
+    """Minimiser with the variables ``active`` fixed at ``values``, and the gradient H z + g + A^T lambda there.
+
+    The KKT system assembled densely and solved by scipy.linalg.solve with one refinement step
+    (the system the previous active-set method solved by sparse LU).
+    """
+    import scipy.linalg
+
+    fixed = np.zeros((active.size, H.shape[0]))
+    fixed[np.arange(active.size), active] = 1.0
+    n_eq = A_eq.shape[0]
+    kkt = np.block([[H.toarray(), A_eq.T.toarray(), fixed.T],
+                    [A_eq.toarray(), np.zeros((n_eq, n_eq + active.size))],
+                    [fixed, np.zeros((active.size, n_eq + active.size))]])
+    rhs = np.r_[-g, b, values]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)   # unscaled: rcond ~ 1e-19, refined below
+        solution = scipy.linalg.solve(kkt, rhs)
+        solution += scipy.linalg.solve(kkt, rhs - kkt @ solution)
+    return solution[:H.shape[0]], -solution[H.shape[0] + n_eq:]
+
+
+def _qpoases_solution(H, g, A_eq, b, lower, upper):
+    import casadi
+
+    from vbitools.estimation.mhe import _to_dm
+
+    qpoases = casadi.conic("window", "qpoases", {"h": _to_dm(H).sparsity(), "a": _to_dm(A_eq).sparsity()},
+                           {"printLevel": "none", "sparse": True})
+    z = np.asarray(qpoases(h=_to_dm(H), g=g, a=_to_dm(A_eq), lba=b, uba=b, lbx=lower, ubx=upper)["x"]).ravel()
+    assert qpoases.stats()["success"]
+    return z
 
 
 @pytest.mark.parametrize("quantile", [0.1, 0.3])
@@ -141,11 +175,6 @@ def test_bounded_window_equals_qpoases_and_the_kkt_system_of_its_active_set(spru
     # Bounds at the 10/90 % quantiles fix 23 of the 80 inputs, at 30/70 % 59 of 80: the two ways
     # the Schur system is solved (its own Cholesky factor; the precision of all bounded variables
     # with the few free ones eliminated).
-    import casadi
-    import scipy.linalg
-
-    from vbitools.estimation.mhe import _to_dm
-
     system, y, _ = sprung_record
     y = y[:80]
     free = estimate(system, y, method="mhe", horizon="full", **SETTINGS).input_estimate
@@ -155,15 +184,13 @@ def test_bounded_window_equals_qpoases_and_the_kkt_system_of_its_active_set(spru
     at_lower, at_upper = ours.input_estimate[:, 0] == lo, ours.input_estimate[:, 0] == hi
     n_active = int(np.count_nonzero(at_lower | at_upper))
     assert (n_active > 40) == (quantile == 0.3) and n_active >= 10
-    H, g, A_eq, b, x_slice, lower, upper = _window_qp_with_input_bounds(system, y, lo, hi)
     n = x_ours.shape[1]
+    H, g, A_eq, b, x_slice, lower, upper = _window_qp(system, y, np.r_[np.full(n - 1, -np.inf), lo],
+                                                      np.r_[np.full(n - 1, np.inf), hi])
 
     # 1. qpOASES stops at its own KKT tolerance: the objective agrees to 1e-13 and the minimiser
     #    to 5e-11 relative (measured); 1e-10 and 1e-8 leave room for other platforms.
-    qpoases = casadi.conic("window", "qpoases", {"h": _to_dm(H).sparsity(), "a": _to_dm(A_eq).sparsity()},
-                           {"printLevel": "none", "sparse": True})
-    z = np.asarray(qpoases(h=_to_dm(H), g=g, a=_to_dm(A_eq), lba=b, uba=b, lbx=lower, ubx=upper)["x"]).ravel()
-    assert qpoases.stats()["success"]
+    z = _qpoases_solution(H, g, A_eq, b, lower, upper)
     objective = 0.5 * z @ (H @ z) + g @ z
     assert ours.details["mhe"].objective == pytest.approx(objective, rel=1e-10)
     assert relative(x_ours, z[x_slice].reshape(-1, n)) < 1e-8
@@ -171,27 +198,42 @@ def test_bounded_window_equals_qpoases_and_the_kkt_system_of_its_active_set(spru
     # 2. The KKT system of our active set. Both are direct solves of one linear system (one step of
     #    refinement each); they agree to 1e-14 relative (measured), the tolerance is 1e-10.
     inputs = np.flatnonzero(np.isfinite(lower))
-    active = np.r_[inputs[at_lower], inputs[at_upper]]
-    fixed = np.zeros((active.size, H.shape[0]))
-    fixed[np.arange(active.size), active] = 1.0
-    n_eq = A_eq.shape[0]
-    kkt = np.block([[H.toarray(), A_eq.T.toarray(), fixed.T],
-                    [A_eq.toarray(), np.zeros((n_eq, n_eq + active.size))],
-                    [fixed, np.zeros((active.size, n_eq + active.size))]])
-    rhs = np.r_[-g, b, np.full(np.count_nonzero(at_lower), lo), np.full(np.count_nonzero(at_upper), hi)]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)   # unscaled: rcond ~ 1e-19, refined below
-        solution = scipy.linalg.solve(kkt, rhs)
-        solution += scipy.linalg.solve(kkt, rhs - kkt @ solution)
-    z_kkt = solution[:H.shape[0]]
+    z_kkt, gradient = _dense_kkt_solution(H, g, A_eq, b, np.r_[inputs[at_lower], inputs[at_upper]],
+                                          np.r_[np.full(np.count_nonzero(at_lower), lo),
+                                                np.full(np.count_nonzero(at_upper), hi)])
     assert relative(x_ours, z_kkt[x_slice].reshape(-1, n)) < 1e-10
-    # Optimality of the set: gradient H z + g + A^T lambda = -nu points into the box (>= 0 at a
-    # lower bound, <= 0 at an upper one); the free inputs meet the bounds.
-    gradient = -solution[H.shape[0] + n_eq:]
+    # Optimality of the set: gradient H z + g + A^T lambda points into the box (> 0 at a lower
+    # bound, < 0 at an upper one); the free inputs meet the bounds.
     lower_count = np.count_nonzero(at_lower)
     assert np.all(gradient[:lower_count] > 0) and np.all(gradient[lower_count:] < 0)
     free_inputs = z_kkt[inputs][~(at_lower | at_upper)]
     assert np.all((free_inputs > lo) & (free_inputs < hi))
+
+
+def test_state_bounds_give_the_qp_optimum(sprung_record):
+    # Bounds on the vehicle states (suspension displacement and velocity at their 10/90 % quantiles;
+    # the previous active-set method stopped here with "Factor is exactly singular"). qpOASES fails
+    # on this window, so the reference is the dense KKT system of the active bounds, as above: same
+    # minimiser (tolerance 1e-10, as above), and multipliers that make the set optimal.
+    system, y, _ = sprung_record
+    y = y[:80]
+    free = estimate(system, y, method="mhe", horizon="full", **SETTINGS)
+    state_bounds = np.quantile(free.states, [0.1, 0.9], axis=0).T
+    ours = estimate(system, y, method="mhe", horizon="full", state_bounds=state_bounds.tolist(), **SETTINGS)
+    x_ours = np.column_stack([ours.states, ours.input_estimate])
+    H, g, A_eq, b, x_slice, lower, upper = _window_qp(system, y, np.r_[state_bounds[:, 0], -np.inf],
+                                                      np.r_[state_bounds[:, 1], np.inf])
+    z_ours = np.zeros(H.shape[0])
+    z_ours[x_slice] = x_ours.ravel()
+    at_lower, at_upper = z_ours == lower, z_ours == upper
+    assert np.count_nonzero(at_lower | at_upper) >= 10
+    z_kkt, gradient = _dense_kkt_solution(H, g, A_eq, b, np.r_[np.flatnonzero(at_lower), np.flatnonzero(at_upper)],
+                                          np.r_[lower[at_lower], upper[at_upper]])
+    assert relative(x_ours, z_kkt[x_slice].reshape(y.shape[0], -1)) < 1e-10
+    lower_count = np.count_nonzero(at_lower)
+    assert np.all(gradient[:lower_count] > 0) and np.all(gradient[lower_count:] < 0)
+    free_states = ~(at_lower | at_upper) & np.isfinite(lower)
+    assert np.all((z_kkt[free_states] > lower[free_states]) & (z_kkt[free_states] < upper[free_states]))
 
 
 def test_a_solver_answer_that_violates_the_bounds_is_an_error(sprung_record):
