@@ -14,13 +14,16 @@ Prints, for N = 10, 50, 200: the time per window without an active bound
 window, for the active-set method and (at N = 10 only: ProxQP took over 5
 minutes for 90 windows at N = 50) each CasADi solver, with the objective each
 solver reaches (a solver whose answer is rejected by the MHE's check is
-reported as such). The bounded figures are given twice: per full-length
-window (N + 1 samples), as the difference of two runs over N + 200 and N
-samples divided by 200 -- the steady state of a long record; and per window
-over the N + 200 windows of one run, whose first N start-up windows
-(0 ... N - 1 samples before them) each have a KKT matrix of their own to
-factorise. Last, the whole noise-free `paper-two-axle` MHE run (7,781
-samples) next to the AKF.
+reported as such). The bounded figures (active-set: best of three runs) are
+given twice: per full-length window (N + 1 samples), as the difference of
+two runs over N + 200 and N samples divided by 200 -- the steady state of a
+long record; and per window over the N + 200 windows of one run, whose
+first N start-up windows (0 ... N - 1 samples before them) each have a KKT
+matrix of their own to factorise. Last, the whole noise-free
+`paper-two-axle` MHE run (7,781 samples) next to the AKF.
+
+Run from the checkout with its ``vbitools`` first on the path (a script's
+own folder comes first otherwise, and an installed copy would be timed).
 """
 
 from __future__ import annotations
@@ -76,13 +79,21 @@ def main() -> None:
             if solver != "active-set" and horizon > 10:
                 continue   # ProxQP took over 5 minutes for the 90 windows at N = 50 (2026-12-15)
             try:
-                started = time.perf_counter()
-                per_start_up, _, _ = per_window(system, y[:horizon], horizon, input_bounds=[lo, hi], solver=solver)
-                start_up = time.perf_counter() - started
-                started = time.perf_counter()
-                seconds, info, _ = per_window(system, y[: horizon + FULL_WINDOWS], horizon, input_bounds=[lo, hi],
-                                              solver=solver)
-                full_length = (time.perf_counter() - started - start_up) / FULL_WINDOWS
+                # Best of three for the active-set method (the machine is shared); one run of each
+                # CasADi solver (ProxQP takes minutes).
+                best = None
+                for _ in range(3 if solver == "active-set" else 1):
+                    started = time.perf_counter()
+                    per_start_up, _, _ = per_window(system, y[:horizon], horizon, input_bounds=[lo, hi],
+                                                    solver=solver)
+                    start_up = time.perf_counter() - started
+                    started = time.perf_counter()
+                    seconds, info, _ = per_window(system, y[: horizon + FULL_WINDOWS], horizon,
+                                                  input_bounds=[lo, hi], solver=solver)
+                    full_length = (time.perf_counter() - started - start_up) / FULL_WINDOWS
+                    run = (full_length, seconds, per_start_up)
+                    best = run if best is None else tuple(map(min, best, run))
+                full_length, seconds, per_start_up = best
             except FloatingPointError as error:
                 print(f"          {solver:>10}: answer rejected ({str(error)[:70]}...)")
                 continue

@@ -33,7 +33,9 @@ computed from the cached factors the first time variable :math:`i` enters
 an active set and kept (only their rows in :math:`\\mathcal B`), so a
 sequence of problems with the same :math:`\\mathbf K` (the windows of a
 stationary record) pays for each column once; an iteration of the
-active-set method is then a dense solve of size :math:`|\\mathcal W|`.
+active-set method is then a dense solve of size :math:`|\\mathcal W|`, or,
+with most bounded variables fixed, of the size of the free ones (from the
+inverse of the whole block, :meth:`SchurActiveSet._schur_solver`).
 
 The active set is updated by the primal-dual active-set rule of
 Hintermueller, Ito & Kunisch [1]_ with the bound multipliers
@@ -45,14 +47,18 @@ has the wrong sign (:math:`\\mu_i \\le 0` at a lower bound, :math:`\\mu_i
 \\ge 0` at an upper one) leaves it, and an unchanged set is optimal (the
 KKT conditions hold). (With a weight :math:`c \\sim 1` a variable can jump
 between its two bounds for ever; measured on the two-axle windows.) From a
-warm start the rule settles in one or two iterations; where it cycles
+warm start the rule settles in a few iterations; where it cycles
 (windows with nearly every variable at one of its bounds), the dual
 active-set method of Goldfarb and Idnani (:meth:`SchurActiveSet.dual_active_set`)
 continues from its last set and terminates. The answer of the final set is
 :math:`\\mathbf w = \\mathbf K^{-1}(\\mathbf r - \\mathbf E_{\\mathcal
 W}^T\\boldsymbol\\nu)` from the factors. Every solve with the factors
-(the columns too) takes one step of iterative refinement: the window KKT
-matrices span many decades.
+takes one step of iterative refinement (the window KKT matrices span many
+decades), except the columns for the first problem with a matrix: the
+start-up windows of a record each have a matrix of their own, so those
+columns come from a plain solve and the multipliers take one refinement
+step on the extended system instead; a second problem with the matrix
+recomputes the columns it uses with refinement.
 
 References
 ----------
@@ -67,7 +73,7 @@ from scipy.linalg import lapack
 
 __all__ = ["ACTIVE_SET_ITERATIONS", "SchurActiveSet"]
 
-#: Iterations of the active-set method after which it gives up (the caller then uses another solver).
+#: Iterations of the primal-dual active-set rule after which the dual method takes over.
 ACTIVE_SET_ITERATIONS = 30
 # The dual method stops when no bound is violated by more than this fraction of the bound
 # interval (its round-off; an interval without a finite width counts as 1).
@@ -97,11 +103,10 @@ class SchurActiveSet:
         self._rows = np.empty((size, size))
         self._known = np.zeros(size, dtype=bool)
         # Columns from a plain LU solve (first problem with this matrix); a later problem
-        # recomputes them with refinement, so a matrix used once pays half.
+        # recomputes those it uses with refinement, so a matrix used once pays half.
         self._rough = np.zeros(size, dtype=bool)
         self._problems = 0
         self._precision_matrix = None
-        self.columns_computed = 0
 
     def solve_kkt(self, rhs: np.ndarray) -> np.ndarray:
         """:math:`\\mathbf K^{-1}` times ``rhs`` (a vector or columns), with one step of iterative refinement.
@@ -138,7 +143,6 @@ class SchurActiveSet:
             self._known[missing] = True
             self._rough[missing] = rough
             self._precision_matrix = None         # from the new columns when next needed
-            self.columns_computed += missing.size
 
     def _precision(self):
         """Inverse of the matrix of all columns (the precision of the bounded variables), or None."""
