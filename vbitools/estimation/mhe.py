@@ -343,7 +343,7 @@ class _Structure:
         return solution[: self.n_z]
 
     def solve_active_set(self, g, b, lower, upper, start, warm=None):
-        """Bounded minimiser by the primal-dual active-set method on the cached KKT factors.
+        """Bounded minimiser by the active-set method on the cached KKT factors.
 
         The active bounds enter through a Schur complement on the factors of
         the window's equality-constrained KKT matrix
