@@ -43,13 +43,17 @@ Solution: the equality-constrained problem (no bound active) is solved by a
 sparse LU factorisation of its KKT matrix, kept while the window length,
 arrival covariance and missing-channel pattern stay the same (in a
 stationary record: one factorisation for all windows). Only where that
-solution violates a bound is the QP with the bounds solved: by default by a
-primal-dual active-set method on the same KKT system (exact, warm-started
-from the previous window's active set), or by a CasADi conic solver
+solution violates a bound is the QP with the bounds solved: by default by an
+active-set method on the same factors (exact, warm-started from the previous
+window's active set shifted by one sample), which adds the active bounds
+through a Schur complement :math:`\\mathbf E_W\\mathbf K^{-1}\\mathbf E_W^T`
+whose columns are kept with the factorisation
+(:mod:`vbitools.estimation._active_set`); or by a CasADi conic solver
 (``solver``) built once per window structure and warm-started from the
 projected unconstrained solution. A CasADi answer is checked against the
 bounds and equalities and projected onto the bounds to remove the solver's
-tolerance; a window whose active set does not settle goes to ProxQP.
+tolerance; a window the active-set method cannot finish (active bounds
+linearly dependent on the equalities) goes to ProxQP.
 
 References
 ----------
@@ -71,6 +75,7 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
+from vbitools.estimation._active_set import SchurActiveSet
 from vbitools.estimation.akf import KalmanSetup, kalman_setup, result_from_estimates
 from vbitools.estimation.covariances import _scaled_change
 from vbitools.estimation.kalman import kalman_filter
@@ -85,15 +90,13 @@ DEFAULT_HORIZON = 50
 #: Solvers of the bounded windows: the active-set method on the window's KKT system, or a
 #: CasADi conic solver.
 MHE_SOLVERS = ("active-set", "proxqp", "osqp", "qrqp", "ipopt")
-# Iterations of the active-set method before the window goes to ProxQP instead.
-_ACTIVE_SET_ITERATIONS = 30
 #: Default solver of the bounded windows, chosen by measurement (benchmarks/bench_mhe.py,
-#: docs/performance.md): the active-set method on the window's own KKT system reaches the optimum
-#: exactly (same objective as ProxQP to 12 digits) in about 5 ms per bounded window of the two-axle
-#: model at N = 10, where ProxQP, the fastest CasADi solver whose answers pass the check, takes
-#: about 900 ms (the windows span twelve decades); CasADi's qrqp reports success with violated
-#: bounds, and OSQP needs tolerances of 1e-10. A window whose active set does not settle goes to
-#: ProxQP.
+#: docs/performance.md): the active-set method on the window's cached KKT factors reaches the
+#: optimum exactly (the objective of qpOASES to 1e-13, tests/test_mhe.py) in well under 1 ms per
+#: full-length bounded window of the two-axle model at N = 50, where ProxQP, the fastest CasADi
+#: solver whose answers pass the check, takes seconds (the windows span twelve decades); CasADi's
+#: qrqp reports success with violated bounds, and OSQP needs tolerances of 1e-10. A window the
+#: active-set method cannot finish goes to ProxQP.
 DEFAULT_SOLVER = "active-set"
 # The solver's answer must meet the bounds and equalities to these (relative) tolerances,
 # else the window is an error naming the solver.
@@ -286,10 +289,17 @@ class _Structure:
                 shared[key] = (weight, weight @ G)
             weights[j], blocks[j] = shared[key]
         self.weight_stack = weights
-        H_x = scipy.sparse.bsr_matrix((blocks, np.arange(L + 1), np.arange(L + 2)), shape=(n_x, n_x))
-        self.H = scipy.sparse.block_diag([scipy.sparse.identity(n_xi + n_e, format="csc"), H_x], format="csc")
-        # Equalities: x_0 - S xi = x_bar; x_{j+1} - A x_j - L_Q e_j = 0 (COO, all at once).
+        # Hessian: identity on [xi, e], the blocks on x (COO, all at once).
         x0 = n_xi + n_e
+        block_rows = (x0 + np.arange(L + 1)[:, None, None] * n + np.arange(n)[None, :, None]
+                      + np.zeros((1, 1, n), dtype=int)).ravel()
+        block_cols = (x0 + np.arange(L + 1)[:, None, None] * n + np.arange(n)[None, None, :]
+                      + np.zeros((1, n, 1), dtype=int)).ravel()
+        h_rows = np.concatenate([np.arange(x0), block_rows])
+        h_cols = np.concatenate([np.arange(x0), block_cols])
+        h_vals = np.concatenate([np.ones(x0), blocks.ravel()])
+        self.H = scipy.sparse.csc_matrix((h_vals, (h_rows, h_cols)), shape=(self.n_z, self.n_z))
+        # Equalities: x_0 - S xi = x_bar; x_{j+1} - A x_j - L_Q e_j = 0 (COO, all at once).
         i_n, k_n = np.divmod(np.arange(n * n), n)
         i_r, k_r = np.divmod(np.arange(n * r), r)
         i_s, k_s = np.divmod(np.arange(n * n_xi), max(n_xi, 1))
@@ -301,10 +311,16 @@ class _Structure:
                 (x0 + stage * n + k_n).ravel(), (x0 + (stage + 1) * n + np.arange(n)).ravel(),
                 (n_xi + stage * r + k_r).ravel()]
         vals = [-S.ravel(), np.ones(n), np.tile(-A.ravel(), L), np.ones(L * n), np.tile(-L_Q.ravel(), L)]
-        self.A_eq = scipy.sparse.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                                            shape=(n_x, self.n_z))
+        a_rows, a_cols, a_vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+        self.A_eq = scipy.sparse.csc_matrix((a_vals, (a_rows, a_cols)), shape=(n_x, self.n_z))
+        # KKT matrix [[H, A_eq^T], [A_eq, 0]], from the same entries.
+        kkt_rows = np.concatenate([h_rows, self.n_z + a_rows, a_cols])
+        kkt_cols = np.concatenate([h_cols, a_cols, self.n_z + a_rows])
+        self._kkt = scipy.sparse.csc_matrix((np.concatenate([h_vals, a_vals, a_vals]), (kkt_rows, kkt_cols)),
+                                            shape=(self.n_z + n_x, self.n_z + n_x))
         self.covariance = self.covariance_key = None
         self._lu = None
+        self._active_set = None
         self._conic = None
 
     def vectors(self, y_window: np.ndarray, prior_mean: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -318,7 +334,6 @@ class _Structure:
     def solve_unconstrained(self, g: np.ndarray, b: np.ndarray) -> np.ndarray:
         """The minimiser with the equalities only (no bound), from the cached LU factors."""
         if self._lu is None:
-            self._kkt = scipy.sparse.bmat([[self.H, self.A_eq.T], [self.A_eq, None]], format="csc")
             self._lu = scipy.sparse.linalg.splu(self._kkt)
         rhs = np.concatenate([-g, b])
         solution = self._lu.solve(rhs)
@@ -328,20 +343,17 @@ class _Structure:
         return solution[: self.n_z]
 
     def solve_active_set(self, g, b, lower, upper, start, warm=None):
-        """Bounded minimiser by the primal-dual active-set method on the window's KKT system.
+        """Bounded minimiser by the active-set method on the cached KKT factors.
 
-        Each iteration fixes the variables of the current active set at
-        their bounds, solves the reduced KKT system exactly (sparse LU),
-        takes the bound multipliers :math:`\\mu = \\mathbf H\\mathbf z +
-        \\mathbf g + \\mathbf A_{eq}^T\\boldsymbol\\lambda` and updates the
-        set to :math:`\\{i: \\mu_i + c_i(l_i - z_i) > 0\\}` (lower) and
-        :math:`\\{i: \\mu_i + c_i(u_i - z_i) < 0\\}` (upper), with
-        :math:`c_i = \\max(H_{ii}, 1)`; an unchanged set is optimal (the KKT
-        conditions hold exactly). Hintermueller, Ito & Kunisch, SIAM J. Optim.
-        13 (2003) 865-888.
+        The active bounds enter through a Schur complement on the factors of
+        the window's equality-constrained KKT matrix
+        (:class:`vbitools.estimation._active_set.SchurActiveSet`), whose
+        columns are kept with the structure, so windows of the same shape
+        share them.
 
-        Returns ``(z, (lower_set, upper_set))``, or ``None`` if the set
-        does not settle within :data:`_ACTIVE_SET_ITERATIONS` iterations.
+        Returns ``(z, (lower_set, upper_set))`` (the sets as masks over
+        ``z``), or ``None`` if the active bounds are linearly dependent on
+        the equalities or the dual active-set method exceeds its step limit.
         """
         if self._lu is None:
             self.solve_unconstrained(g, b)
@@ -349,39 +361,21 @@ class _Structure:
         lbx, ubx = np.full(n_z, -np.inf), np.full(n_z, np.inf)
         lbx[self.x_slice] = np.tile(lower, self.L + 1)
         ubx[self.x_slice] = np.tile(upper, self.L + 1)
-        if not hasattr(self, "_c"):
-            self._c = np.maximum(np.abs(self.H.diagonal()), 1.0)
-            self._n_eq = self.A_eq.shape[0]
+        bounded = np.flatnonzero(np.isfinite(lbx) | np.isfinite(ubx))
+        if self._active_set is None or not np.array_equal(self._active_set.bounded, bounded):
+            self._active_set = SchurActiveSet(self._kkt, self._lu, bounded)
         rhs = np.concatenate([-g, b])
-        z = start
-        if warm is None:
-            low, high = z < lbx, z > ubx
-        else:
-            low, high = warm
-            low, high = low & np.isfinite(lbx), high & np.isfinite(ubx)
-        for _ in range(_ACTIVE_SET_ITERATIONS):
-            fixed = low | high
-            values = np.where(low, lbx, ubx)[fixed]
-            keep = np.concatenate([~fixed, np.ones(self._n_eq, dtype=bool)])
-            columns = self._kkt[:, np.flatnonzero(keep)]
-            reduced = columns[np.flatnonzero(keep)]
-            reduced_rhs = rhs[keep] - self._kkt[np.flatnonzero(keep)][:, np.flatnonzero(fixed)] @ values
-            lu = scipy.sparse.linalg.splu(reduced.tocsc())
-            solution = lu.solve(reduced_rhs)
-            solution += lu.solve(reduced_rhs - reduced @ solution)
-            n_free = int(np.count_nonzero(~fixed))
-            z = np.empty(n_z)
-            z[fixed] = values
-            z[~fixed] = solution[:n_free]
-            multiplier = solution[n_free:]
-            gradient = self.H @ z + g + self.A_eq.T @ multiplier
-            mu = np.where(fixed, gradient, 0.0)
-            new_low = np.isfinite(lbx) & (mu + self._c * (lbx - z) > 0)
-            new_high = np.isfinite(ubx) & (mu + self._c * (ubx - z) < 0)
-            if np.array_equal(new_low, low) and np.array_equal(new_high, high):
-                return z, (low, high)
-            low, high = new_low, new_high
-        return None
+        solved = self._active_set.solve(rhs, start, lbx[bounded], ubx[bounded],
+                                        None if warm is None else (warm[0][bounded], warm[1][bounded]))
+        if solved is None:
+            return None
+        w, (low, high) = solved
+        masks = []
+        for mask in (low, high):
+            full = np.zeros(n_z, dtype=bool)
+            full[bounded] = mask
+            masks.append(full)
+        return w[:n_z], tuple(masks)
 
     def solve_bounded(self, g, b, lower, upper, start, solver: str) -> np.ndarray:
         import casadi
@@ -451,18 +445,23 @@ class _WindowSolver:
             self.cache.popitem(last=False)
         return built
 
-    def _warm(self, structure: _Structure, start: int):
-        """The previous bounded window's active set, moved to this window's samples."""
+    def _warm(self, structure: _Structure, start: int, unconstrained: np.ndarray):
+        """The previous bounded window's active set, moved to this window's samples.
+
+        Samples the previous window did not hold (the new last sample) start
+        with the bounds that the unconstrained minimiser violates there.
+        """
         if self._active is None:
             return None
         previous_start, previous, (low, high) = self._active
         shift = start - previous_start
         n = structure.n
+        x = unconstrained[structure.x_slice].reshape(-1, n)
         result = []
-        for mask in (low, high):
+        for mask, violated in ((low, x < self.lower), (high, x > self.upper)):
             x_old = mask[previous.x_slice].reshape(-1, n)
-            x_new = np.zeros((structure.L + 1, n), dtype=bool)
-            kept = x_old[shift:shift + structure.L + 1]
+            x_new = violated.copy()
+            kept = x_old[max(shift, 0):shift + structure.L + 1]
             x_new[:kept.shape[0]] = kept
             full = np.zeros(structure.n_z, dtype=bool)
             full[structure.x_slice] = x_new.ravel()
@@ -486,12 +485,13 @@ class _WindowSolver:
             self.constrained += 1
             solved = None
             if self.solver == "active-set":
-                solved = structure.solve_active_set(g, b, self.lower, self.upper, z, self._warm(structure, start))
+                solved = structure.solve_active_set(g, b, self.lower, self.upper, z,
+                                                    self._warm(structure, start, z))
             if solved is not None:
                 z, active = solved
                 self._active = (start, structure, active)
             else:
-                # The active set did not settle (or a CasADi solver was asked for).
+                # Dependent active bounds or the dual method's step limit (or a CasADi solver was asked for).
                 solver = "proxqp" if self.solver == "active-set" else self.solver
                 self.fallbacks += self.solver == "active-set"
                 z = structure.solve_bounded(g, b, self.lower, self.upper, z, solver)
