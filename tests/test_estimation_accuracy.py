@@ -86,27 +86,26 @@ def test_ringing_warning_flags_a_real_nyquist_oscillation():
 
 
 def test_against_a_finer_simulation_the_foh_model_recovers_the_residual():
-    # The crossing integrated at 0.1 ms and sampled at 1 ms matches no 1 ms discrete model exactly (as a
-    # recording); the Tustin model is exact only for the trapezoidal rule at its own step. Residual (rear
-    # minus front, below 45 Hz) while both axles are on the bridge, 0.1 s in from each end (the deck-end
-    # impulses depend on the time step): measured 2.8 % on FOH, 9.1 % on Tustin (docs/estimation.md).
-    import dataclasses
-
+    # The crossing integrated at 0.1 ms and sampled at 1 ms (run.substeps = 10) matches no 1 ms discrete
+    # model exactly (as a recording); the Tustin model is exact only for the trapezoidal rule at its own
+    # step. Residual (rear minus front, below 45 Hz) while both axles are on the bridge, 0.1 s in from
+    # each end (the deck-end impulses depend on the time step): measured 2.8 % on FOH, 9.1 % on Tustin
+    # (docs/estimation.md).
     from vbitools.analysis import relative_rms_error, residual_metrics, residual_response
     from vbitools.scenario import load_scenario
     from vbitools.workflow import measurement_covariance, prepare_estimation
 
-    fine = prepare_estimation(load_scenario("paper-two-axle", ["run.time_step=1e-4"]))
-    run, step = fine.simulation, 10
-    time, actual = run.time[::step], run.contact_acceleration[::step]
-    measurements = dataclasses.replace(fine.measurements, time=time, values=fine.measurements.values[::step])
+    problem = prepare_estimation(load_scenario("paper-two-axle", ["run.substeps=10"]))
+    run, measurements = problem.simulation, problem.measurements
+    time, actual = run.time, run.contact_acceleration
+    assert time[1] - time[0] == pytest.approx(1e-3, rel=1e-12)
     speed, spacing = float(run.speed), float(run.axle_offsets[1] - run.axle_offsets[0])
     start = time[0] - float(run.axle_position[0, 1]) / speed + 0.1
     stop = time[0] + (30.0 - float(run.axle_position[0, 0])) / speed - 0.1
     residual_time, actual_residual = residual_response(time, actual, speed=speed, axle_spacing=spacing)
     errors = {}
     for method in ("tustin", "foh"):
-        result = estimate(contact_model.discretize(fine.model, 1e-3, method=method), measurements.values,
+        result = estimate(contact_model.discretize(problem.model, 1e-3, method=method), measurements.values,
                           method="aks", input_variance=1e6, state_variance=4e-11,
                           measurement_variance=measurement_covariance(measurements, "noise"))
         assert np.all(relative_rms_error(result.input_estimate[time >= 1.0], actual[time >= 1.0]) <= 0.03)

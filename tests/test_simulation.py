@@ -451,8 +451,8 @@ def _two_forces(force: float, spacing: float):
         suspension_names=(), elongation_matrix=np.zeros((0, 2)), axle_forces=np.array([force, force]))
 
 
-@pytest.mark.parametrize("method", ["modal", "direct"])
-def test_rear_wheel_entry_impulse_matches_static_support_slope(method):
+@pytest.mark.parametrize(("method", "substeps"), [("modal", 1), ("direct", 1), ("modal", 4)])
+def test_rear_wheel_entry_impulse_matches_static_support_slope(method, substeps):
     # A slowly moving pair of forces (quasi-static: v / (2 f1 L) = 1/250, heavy damping): when the rear
     # force reaches the left support, the deck there already has the slope of a simply supported beam
     # under the front force P at a = s, theta_A = P a b (L + b) / (6 EI L), b = L - a (any
@@ -461,7 +461,8 @@ def test_rear_wheel_entry_impulse_matches_static_support_slope(method):
     # and the contact acceleration must hold that jump as an impulse: h * sum(a) over the step.
     force, spacing, speed = 1e5, 5.6, 1.0
     bridge = paper_bridge(damping_ratio=0.5, elements=30)
-    run = RunSettings(speed=speed, time_step=5e-3, entry_time=0.1, tail_time=0.0)
+    # With substeps the impulse is sampled at the output step (its area must not depend on the substeps).
+    run = RunSettings(speed=speed, time_step=5e-3, entry_time=0.1, tail_time=0.0, substeps=substeps)
     result = simulate(bridge, _two_forces(force, spacing), SmoothRoad(), run, method=method)
     a, b = spacing, LENGTH - spacing
     theta = force * a * b * (LENGTH + b) / (6.0 * EI * LENGTH)
@@ -503,3 +504,42 @@ def test_contact_acceleration_integrates_to_contact_velocity_across_the_deck_end
     largest = np.max(np.abs(changes))
     assert largest > 5e-5             # rear entry and front exit: v * slope ~ 1.1e-4 m/s
     assert np.max(np.abs(increments - changes)) < 2e-2 * largest, increments - changes
+
+
+def test_substeps_integrate_finer_and_sample_at_the_time_step():
+    # run.substeps = 5 at 1 ms is the 0.2 ms integration sampled every fifth step: every output but the
+    # contact acceleration is that run decimated (same arithmetic: round-off only); the contact
+    # acceleration too, except at the deck-end impulses, which are sampled at the output step (their area
+    # is checked against the closed form in test_rear_wheel_entry_impulse_matches_static_support_slope), and
+    # where a wheel is on an FE node: the Hermite elements' curvature w'' jumps there, and the two runs'
+    # sample times differ by round-off (1180 * 1e-3 against 5900 * 2e-4), so each may take either side.
+    bridge = paper_bridge()
+    coarse = simulate(bridge, two_axle(), SmoothRoad(), RunSettings(speed=20.0, time_step=1e-3, entry_time=0.2,
+                                                                     tail_time=0.2, substeps=5))
+    fine = simulate(bridge, two_axle(), SmoothRoad(), RunSettings(speed=20.0, time_step=2e-4, entry_time=0.2,
+                                                                   tail_time=0.2))
+    assert coarse.time.size == (fine.time.size - 1) // 5 + 1
+    np.testing.assert_allclose(coarse.time, np.arange(coarse.time.size) * 1e-3, rtol=0, atol=1e-15)
+    for name in ("vehicle_acceleration", "vehicle_displacement", "contact_force", "contact_velocity",
+                 "suspension_elongation", "bridge_midspan_acceleration"):
+        reference = getattr(fine, name)[::5]
+        np.testing.assert_allclose(getattr(coarse, name), reference, rtol=0,
+                                   atol=1e-10 * np.abs(reference).max(), err_msg=name)
+    near_an_end = np.zeros(coarse.time.shape, dtype=bool)
+    for axle in range(2):
+        for x_end in (0.0, LENGTH):
+            crossing = 0.2 + (x_end + coarse.axle_offsets[axle]) / 20.0
+            near_an_end |= np.abs(coarse.time - crossing) <= 2e-3
+    on_a_node = np.any(np.abs(coarse.axle_position / (LENGTH / bridge.elements)
+                              - np.round(coarse.axle_position / (LENGTH / bridge.elements))) < 1e-9, axis=1)
+    assert 0 < on_a_node.sum() < 0.1 * on_a_node.size
+    near_an_end |= on_a_node
+    reference = fine.contact_acceleration[::5]
+    np.testing.assert_allclose(coarse.contact_acceleration[~near_an_end], reference[~near_an_end], rtol=0,
+                               atol=1e-10 * np.abs(reference).max())
+
+
+def test_substeps_must_be_a_positive_integer():
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="substeps must be an integer >= 1"):
+            RunSettings(speed=20.0, time_step=1e-3, substeps=bad)

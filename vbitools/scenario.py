@@ -31,6 +31,7 @@ the schema below: an unknown section or key is an error that names it.
     time_step = 1e-3           # s
     entry_time = 5.0           # s
     tail_time = 1.0            # s
+    substeps = 1               # integration steps per sample (default 1; 10 for a check against a finer world)
     [sensors]
     accelerations = ["body", "pitch", "axle0", "axle1"]
     elongations = ["suspension0", "suspension1"]
@@ -102,6 +103,7 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], str]] | None] = {
         "time_step": (_NUMBER, "s"),
         "entry_time": (_NUMBER, "s"),
         "tail_time": (_NUMBER, "s"),
+        "substeps": ((int,), "integration steps per sample"),
     },
     "sensors": {
         "accelerations": ((list,), "vehicle DOF names"),

@@ -62,7 +62,7 @@ import math
 import os
 import warnings
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Literal
 
 import numpy as np
@@ -71,6 +71,7 @@ import scipy.signal
 import scipy.sparse
 
 from vbitools._validation import check_choice, check_nonnegative, check_positive
+from vbitools.errors import ParameterError
 
 __all__ = [
     "SIMULATION_METHODS",
@@ -119,6 +120,12 @@ class RunSettings:
         Before that the vehicle runs on the approach road.
     tail_time : float
         Time simulated after the last axle leaves the bridge, s (>= 0).
+    substeps : int
+        Integration steps per sample (>= 1): the crossing is integrated at
+        ``time_step / substeps`` and sampled at ``time_step``. With 1 (the
+        default) the estimators' Tustin model is exactly the simulator's
+        trapezoidal rule, which flatters them; a finer integration stands for
+        the continuous world of a recording (docs/simulation.md).
 
     Raises
     ------
@@ -130,12 +137,22 @@ class RunSettings:
     time_step: float
     entry_time: float = 0.0
     tail_time: float = 0.0
+    substeps: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "speed", check_positive("speed", self.speed, "m/s"))
         object.__setattr__(self, "time_step", check_positive("time_step", self.time_step, "s"))
         object.__setattr__(self, "entry_time", check_nonnegative("entry_time", self.entry_time, "s"))
         object.__setattr__(self, "tail_time", check_nonnegative("tail_time", self.tail_time, "s"))
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
+            raise ParameterError(f"substeps must be an integer >= 1 (integration steps per sample), got "
+                                 f"{self.substeps!r}")
+        object.__setattr__(self, "substeps", int(self.substeps))
+
+    @property
+    def integration_step(self) -> float:
+        """The integration step ``time_step / substeps``, s."""
+        return self.time_step / self.substeps
 
 
 def end_time(bridge, vehicle, run: RunSettings) -> float:
@@ -444,7 +461,7 @@ def simulate(bridge, vehicle, road, run: RunSettings, *,
                          f"{beta!r}, {gamma!r}; use method='direct' for other Newmark schemes")
 
     setup = _Setup.build(bridge, vehicle, road, run)
-    _warn_if_coarse(bridge, vehicle, run.time_step)
+    _warn_if_coarse(bridge, vehicle, run.integration_step)
     _warn_if_unresolved(bridge, road, run)
     if method == "direct":
         return _simulate_direct(setup, beta, gamma, progress)
@@ -573,30 +590,45 @@ def modal_truncation_error(bridge, modes: int, positions) -> np.ndarray:
 class _Setup:
     bridge: object
     vehicle: object
-    run: RunSettings
+    run: RunSettings            # the integration grid: time_step is the integration step, substeps 1
     time: np.ndarray            # (n_time,)
     position: np.ndarray        # (n_time, n_axles)
     road: np.ndarray            # r   (n_time, n_axles)
     road_slope: np.ndarray      # r'
     road_curvature: np.ndarray  # r''
     initial_vehicle: np.ndarray  # u_v(0)
+    sample_every: int = 1       # integration steps per output sample (RunSettings.substeps)
 
     @classmethod
     def build(cls, bridge, vehicle, road, run: RunSettings) -> _Setup:
         dt = run.time_step
         t_end = end_time(bridge, vehicle, run)
-        n_steps = int(round(t_end / dt))
-        if n_steps < 1:
+        n_samples = int(round(t_end / dt))
+        if n_samples < 1:
             raise ValueError(f"time_step must be shorter than the run ({t_end!r} s), got {dt!r} s")
-        time = np.arange(n_steps + 1) * dt
+        every = run.substeps
+        step = run.integration_step
+        time = np.arange(n_samples * every + 1) * step
+        time[::every] = np.arange(n_samples + 1) * dt            # the samples exactly on the sampling grid
         position = (-run.speed * run.entry_time + run.speed * time)[:, None] - vehicle.axle_offsets[None, :]
         r, r1, r2 = (np.asarray(a, dtype=float).reshape(position.shape) for a in road.evaluate(position))
         initial_vehicle = np.asarray(vehicle.static_displacement(r[0]), dtype=float)
-        return cls(bridge, vehicle, run, time, position, r, r1, r2, initial_vehicle)
+        integration = replace(run, time_step=step, substeps=1)
+        return cls(bridge, vehicle, integration, time, position, r, r1, r2, initial_vehicle, every)
 
     @property
     def n_time(self) -> int:
         return self.time.shape[0]
+
+    def sampled(self) -> _Setup:
+        """The same set-up on the output samples (every ``sample_every``-th integration step)."""
+        if self.sample_every == 1:
+            return self
+        every = self.sample_every
+        run = replace(self.run, time_step=self.run.time_step * every)
+        return replace(self, run=run, time=self.time[::every], position=self.position[::every],
+                       road=self.road[::every], road_slope=self.road_slope[::every],
+                       road_curvature=self.road_curvature[::every], sample_every=1)
 
 
 def _midspan_rows(bridge, Phi: np.ndarray | None = None):
@@ -654,7 +686,17 @@ def _end_slope_impulses(setup: _Setup, end_slopes: np.ndarray) -> np.ndarray:
     return impulses
 
 
-def _result(setup: _Setup, u_v, du_v, ddu_v, u_cp, du_cp, ddu_cp, lam, midspan, midspan_acc) -> SimulationResult:
+def _result(setup: _Setup, u_v, du_v, ddu_v, u_cp, du_cp, ddu_cp, lam, midspan, midspan_acc,
+            end_slopes) -> SimulationResult:
+    """The result on the output samples; the deck-end impulses are added there (their sampled form
+    depends on the sampling step, :func:`_end_slope_impulses`)."""
+    if setup.sample_every > 1:
+        every = setup.sample_every
+        u_v, du_v, ddu_v, u_cp, du_cp, ddu_cp, lam, midspan, midspan_acc, end_slopes = (
+            np.ascontiguousarray(a[::every]) for a in
+            (u_v, du_v, ddu_v, u_cp, du_cp, ddu_cp, lam, midspan, midspan_acc, end_slopes))
+        setup = setup.sampled()
+    ddu_cp = ddu_cp + _end_slope_impulses(setup, end_slopes)
     vehicle, bridge = setup.vehicle, setup.bridge
     static = np.asarray(vehicle.static_axle_loads, dtype=float)
     elongation = np.concatenate([u_v, u_cp], axis=1) @ vehicle.elongation_matrix.T
@@ -748,13 +790,13 @@ def _simulate_direct(setup: _Setup, beta: float, gamma: float, progress) -> Simu
         u_cp[:, i] += at(u_b, N)                                              # Eq. 6
         du_cp[:, i] += at(du_b, N) + v * at(u_b, dN)                          # Eq. 7
         ddu_cp[:, i] += at(ddu_b, N) + 2 * v * at(du_b, dN) + v * v * at(u_b, d2N)   # Eq. 8
-    ddu_cp += _end_slope_impulses(setup, u_b @ _end_slope_rows(bridge).T)
     u_v, du_v, ddu_v = u[:, :n], du[:, :n], ddu[:, :n]
     lam = k_t * (u_cp - u_v @ W_v) + c_t * (du_cp - du_v @ W_v)              # Eq. 5
     mid = _midspan_rows(bridge)
     if progress is not None:
         progress(1.0)
-    return _result(setup, u_v, du_v, ddu_v, u_cp, du_cp, ddu_cp, lam, u_b @ mid, ddu_b @ mid)
+    return _result(setup, u_v, du_v, ddu_v, u_cp, du_cp, ddu_cp, lam, u_b @ mid, ddu_b @ mid,
+                   u_b @ _end_slope_rows(bridge).T)
 
 
 # ---------------------------------------------------------------------------
@@ -1075,7 +1117,6 @@ def _simulate_modal(setup: _Setup, bridge_modes, tolerance: float, max_iteration
                 + v * v * np.einsum("mk,mk->k", rows.S2, q[:, local]))                                 # Eq. 8
     end_slopes = np.zeros((n_time, 2))
     end_slopes[start:] = (_end_slope_rows(bridge) @ Phi @ q).T
-    ddu_cp += _end_slope_impulses(setup, end_slopes)
     mid = _midspan_rows(bridge, Phi)
     midspan = np.zeros(n_time)
     midspan_acc = np.zeros(n_time)
@@ -1083,4 +1124,5 @@ def _simulate_modal(setup: _Setup, bridge_modes, tolerance: float, max_iteration
     midspan_acc[start:] = mid @ ddq
     if progress is not None:
         progress(1.0)
-    return _result(setup, u_v, du_v, ddu_v, u_cp, du_cp, ddu_cp, lam, midspan, midspan_acc), iterations, change
+    return (_result(setup, u_v, du_v, ddu_v, u_cp, du_cp, ddu_cp, lam, midspan, midspan_acc, end_slopes),
+            iterations, change)
