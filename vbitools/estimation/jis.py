@@ -168,7 +168,7 @@ from vbitools.estimation._family import (
     split_prior,
 )
 from vbitools.estimation.covariances import FLOOR_STEPS, FLOOR_TOLERANCE, _covariance_step, _scaled_change
-from vbitools.estimation.kalman import _pattern_runs
+from vbitools.estimation.kalman import _pattern_runs, update
 from vbitools.estimation.recursion import linear_recursion
 from vbitools.estimation.registry import register_estimator
 from vbitools.estimation.result import EstimationResult
@@ -536,20 +536,14 @@ def _prior(problem: FamilyProblem, x0, P0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _first_update(problem: FamilyProblem, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Kalman update of the prior with y_0, which (J_d = 0) no input reaches."""
-    present = np.isfinite(problem.y[0])
+    """Kalman update of the prior with y_0, which (J_d = 0) no input reaches, and its log-likelihood."""
+    x, P, innovation, S = update(x, P, problem.y[0], problem.C, problem.R)
+    present = np.isfinite(innovation)
     if not present.any():
         return x, P, 0.0
-    C, R = problem.C[present], problem.R[np.ix_(present, present)]
-    innovation_cov = C @ P @ C.T + R
-    innovation = problem.y[0, present] - C @ x
-    K = np.linalg.solve(innovation_cov, C @ P).T
-    I_KC = np.eye(x.size) - K @ C
-    P = I_KC @ P @ I_KC.T + K @ R @ K.T                      # Joseph form
-    _, log_det = np.linalg.slogdet(innovation_cov)
-    log_likelihood = -0.5 * (present.sum() * _LOG_2PI + log_det
-                             + innovation @ np.linalg.solve(innovation_cov, innovation))
-    return x + K @ innovation, 0.5 * (P + P.T), float(log_likelihood)
+    _, log_det = np.linalg.slogdet(S)
+    e = innovation[present]
+    return x, P, float(-0.5 * (present.sum() * _LOG_2PI + log_det + e @ np.linalg.solve(S, e)))
 
 
 def _state_std(covariances: np.ndarray) -> np.ndarray:
@@ -650,7 +644,7 @@ def _solve(problem: FamilyProblem, x0, P0, *, smooth: bool, stacklevel: int) -> 
         state_std = np.vstack([state_std, next_std[forward.index[-1:]]])
     else:
         states, interval = filtered, forward.inputs
-        state_std = np.vstack([np.sqrt(np.maximum(np.diag(P00), 0.0))[None], next_std[forward.index]])
+        state_std = np.vstack([_state_std(P00[None]), next_std[forward.index]])
         interval_std = forward.input_std[forward.index]
     # The last input acts only on the unmeasured x_N: hold the one before.
     interval = np.vstack([interval, interval[-1:]])
