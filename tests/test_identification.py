@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.signal
 
 from vbitools.analysis import (
     BridgeIdentification,
@@ -224,3 +225,15 @@ def test_bad_input_is_a_value_error_naming_it():
                                   initial_frequencies=[-4.0])
     with pytest.raises(ValueError, match="needs an outcome"):
         identify_bridge_frequencies(time=time)
+
+
+@pytest.mark.parametrize("samples, padlen", [(2000, 27), (500, 0), (28, 27)])
+def test_the_fit_filter_is_scipys_zero_phase_filter(samples, padlen):
+    # The fit designs its low-pass once and filters every candidate column through it; it must be
+    # scipy.signal.sosfiltfilt (same operations in the same order, so equal to round-off).
+    from vbitools.identification import _zero_phase_filter
+
+    sos = scipy.signal.butter(4, 45.0, fs=1000.0, output="sos")
+    values = np.random.default_rng(3).normal(size=samples)
+    np.testing.assert_allclose(_zero_phase_filter(sos, padlen)(values),
+                               scipy.signal.sosfiltfilt(sos, values, padlen=padlen), rtol=0, atol=1e-12)

@@ -319,9 +319,7 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     sos = scipy.signal.butter(4, cutoff_value, btype="lowpass", fs=fs, output="sos")
     padlen = min(3 * (2 * sos.shape[0] + 1), local_t.size - 1)
 
-    def smooth(values: np.ndarray) -> np.ndarray:
-        """The zero-phase 4th-order Butterworth of vbitools.analysis.lowpass, designed once."""
-        return scipy.signal.sosfiltfilt(sos, values, padlen=padlen)
+    smooth = _zero_phase_filter(sos, padlen)
 
     decimation = max(int(fs / (4.0 * cutoff_value)), 1)
     rows = np.arange(fit_start - begin, stop + 1 - begin, decimation)
@@ -489,6 +487,28 @@ def _whitening_filter(t, a, x_obs, x_load, length, cutoff, decimation, fitted, *
 
     coefficients = solve_toeplitz(acov[:order], acov[1:order + 1])
     return np.concatenate([[1.0], -coefficients])
+
+
+def _zero_phase_filter(sos: np.ndarray, padlen: int):
+    """``values -> scipy.signal.sosfiltfilt(sos, values, padlen=padlen)`` for 1-D records, designed once.
+
+    The same steps as SciPy's (odd extension by ``padlen`` samples, forward
+    and backward passes started from the steady state of a step), with the
+    steady-state initial conditions computed once instead of at every call:
+    the fit filters hundreds of candidate columns through the same filter.
+    """
+    zi = scipy.signal.sosfilt_zi(sos)
+
+    def smooth(values: np.ndarray) -> np.ndarray:
+        x = np.asarray(values, dtype=float)
+        if padlen > 0:
+            x = np.concatenate([2 * x[0] - x[padlen:0:-1], x, 2 * x[-1] - x[-2:-(padlen + 2):-1]])
+        y, _ = scipy.signal.sosfilt(sos, x, zi=zi * x[0])
+        y, _ = scipy.signal.sosfilt(sos, y[::-1], zi=zi * y[-1])
+        y = y[::-1]
+        return y[padlen:y.size - padlen] if padlen > 0 else y
+
+    return smooth
 
 
 def _oscillator_response(forcing: np.ndarray, h: float, omega_d: float, sigma: float):
