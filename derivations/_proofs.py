@@ -31,6 +31,10 @@ def _is_zero(expression, how: str) -> bool:
         return sp.expand(expression) == 0
     if how == "cancel":
         return sp.cancel(sp.together(expression)) == 0
+    if how == "algebraic":
+        # A constant built from rationals and radicals is an algebraic number; it is zero
+        # exactly when its minimal polynomial over the rationals is x itself.
+        return sp.minimal_polynomial(expression, sp.Dummy("x")).is_Symbol
     return sp.simplify(expression) == 0
 
 
@@ -38,7 +42,9 @@ def prove(label: str, difference, *, how: str = "simplify") -> bool:
     """Prove that ``difference`` (a scalar or a matrix) is identically zero.
 
     ``how`` is the SymPy reduction used: ``"simplify"`` (sympy.simplify),
-    ``"cancel"`` (rational functions) or ``"expand"`` (polynomials).
+    ``"cancel"`` (rational functions), ``"expand"`` (polynomials) or
+    ``"algebraic"`` (constants in radicals: the minimal polynomial, an exact
+    test that is much faster than simplification there).
     """
     start = time.perf_counter()
     entries = list(difference) if isinstance(difference, sp.MatrixBase) else [difference]

@@ -6,7 +6,8 @@ The modified quarter car (body, axle, contact) has one rigid mode and two
 flexible modes; the 2x2 reduced eigenproblem is solved in closed form with
 the quadratic formula (route "modal").  Proves:
   Phi^T M Phi = I and Phi^T K Phi diagonal (checked at exact rational
-  parameter values: the radicals defeat sympy.simplify in reasonable time),
+  parameter values, where each entry is an algebraic number whose minimal
+  polynomial decides exactly whether it is zero),
   the basis route is free of epsilon and its A_c is the clamped quarter car,
   the basis-route transfer functions equal the independent base-excitation
   derivation, and the modal route agrees with the basis route.
@@ -32,10 +33,10 @@ for name in ("A_c", "B_c", "G", "J"):
 point = {m_b: 250, m_w: sp.Rational(75, 2), k_s: 15825, c_s: 1500, k_t: 163250, c_t: 10, eps: sp.Rational(1, 1000)}
 Phi = sp.Matrix(modal.Phi).subs(point)
 M, K = sp.Matrix(modal.M).subs(point), sp.Matrix(modal.K).subs(point)
-prove("Phi^T M Phi = I (exact, at rational values)", Phi.T * M * Phi - sp.eye(3))
+prove("Phi^T M Phi = I (exact, at rational values)", Phi.T * M * Phi - sp.eye(3), how="algebraic")
 modal_stiffness = Phi.T * K * Phi
 prove("Phi^T K Phi is diagonal (exact, at rational values)",
-      sp.Matrix([modal_stiffness[i, j] for i in range(3) for j in range(3) if i != j]))
+      sp.Matrix([modal_stiffness[i, j] for i in range(3) for j in range(3) if i != j]), how="algebraic")
 check("basis route: A_c, B_c, G, J do not contain epsilon", free_of(basis, eps))
 clamped_stiffness = sp.Matrix([[k_s, -k_s], [-k_s, k_s + k_t]])
 clamped_damping = sp.Matrix([[c_s, -c_s], [-c_s, c_s + c_t]])

@@ -10,7 +10,17 @@ import pytest
 DERIVATIONS = Path(__file__).resolve().parents[1] / "derivations"
 
 
+_OUTPUTS: dict[str, subprocess.CompletedProcess] = {}
+
+
 def run(script: str) -> subprocess.CompletedProcess:
+    """Run a derivation script once per test session (several tests read its output)."""
+    if script not in _OUTPUTS:
+        _OUTPUTS[script] = _run(script)
+    return _OUTPUTS[script]
+
+
+def _run(script: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(DERIVATIONS / script)], capture_output=True, text=True,
                           cwd=DERIVATIONS, timeout=300, env={**os.environ, "PYTHONHASHSEED": "0"})
 
@@ -32,12 +42,22 @@ def test_sprung_mass_script_proves_the_contact_mass_cancellation():
 
 def test_a_failing_identity_gives_a_nonzero_exit_status(tmp_path):
     script = tmp_path / "bad.py"
+    # Each reduction must report a non-zero difference: a polynomial, a rational function, and a
+    # constant in radicals that differs from zero by 1e-30 (no floating-point test would see it).
     script.write_text("import sympy as sp\nfrom _proofs import finish, prove\n"
-                      "x = sp.Symbol('x')\nprove('x = x + 1', sp.Integer(1))\nfinish()\n")
+                      "x = sp.Symbol('x')\nprove('x = x + 1', sp.Integer(1))\n"
+                      "prove('expand', (x + 1)**2 - x**2 - 2*x, how='expand')\n"
+                      "prove('cancel', 1 / (x + 1) - 1 / x, how='cancel')\n"
+                      "prove('radicals', sp.sqrt(2) * sp.sqrt(3) - sp.sqrt(6) + sp.Rational(1, 10**30), "
+                      "how='algebraic')\n"
+                      "prove('radicals hold', sp.sqrt(2) * sp.sqrt(3) - sp.sqrt(6), how='algebraic')\n"
+                      "finish()\n")
     result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60,
                             env={**os.environ, "PYTHONPATH": str(DERIVATIONS)})
     assert result.returncode == 1
-    assert "[FAILED] x = x + 1" in result.stdout
+    for label in ("x = x + 1", "expand", "cancel", "radicals"):
+        assert f"[FAILED] {label} (" in result.stdout
+    assert "[PROVED] radicals hold (" in result.stdout
 
 
 @pytest.mark.slow
