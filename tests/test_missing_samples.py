@@ -8,12 +8,21 @@ a plain per-sample Kalman filter and Rauch--Tung--Striebel smoother written
 out here from the textbook equations, independently of vbitools' own step
 functions.
 
-Tolerance: 1e-8 of each state's largest magnitude. The closed form and the
-recursion agree to ~1e-12 on these records; the margin covers the round-off
-of the smoother gain C = P_f A^T P_n^-1 (cond(P_n) ~ 1e16 on the two-axle
-model, which puts ~1e-10 relative error into C in either implementation).
-A wrong gain at one sample, or a transient started from the wrong
-covariance, changes the estimates by 1e-4 or more.
+Tolerances. The two implementations round differently at every one of
+thousands of steps of an ill-conditioned recursion (cond(P) ~ 1e16 on the
+two-axle model), so they cannot agree to machine precision. How far round-off
+alone can move the answer was measured by running the textbook filter again
+with P0 and R perturbed by one unit in the last place: the filtered stds move
+by up to 1.1e-9 relative. Between the two implementations the measured
+differences are: states 7.5e-10 of each state's largest magnitude, filtered
+stds 1.1e-8 relative, smoothed stds 6.2e-7 relative (the smoothed covariance
+subtracts nearly equal matrices, which costs about six digits in either
+implementation), log-likelihood 7e-12 relative. The tolerances are about a
+hundred times these (states 1e-7, filtered stds 1e-6, smoothed stds 1e-5,
+log-likelihood 1e-9), so that other CPUs and BLAS builds, which round
+differently, pass. A real defect is far larger: a wrong gain at one sample,
+or a transient started from the wrong covariance, changes the estimates and
+their stds by 1e-4 or more.
 """
 
 from __future__ import annotations
@@ -102,13 +111,13 @@ def textbook_smoother(A, filtered, predicted, P_filtered, P_next):
     return smoothed, variances
 
 
-def assert_states_close(actual, reference, relative=1e-8):
+def assert_states_close(actual, reference, relative=1e-7):
     scale = np.max(np.abs(reference), axis=0)
     np.testing.assert_array_less(np.max(np.abs(actual - reference), axis=0), relative * scale)
 
 
-def check_against_textbook(model, y, *, x0=None, P0=None, tolerance=1e-15, std_rtol=1e-8,
-                           smoothed_std_rtol=1e-6):
+def check_against_textbook(model, y, *, x0=None, P0=None, tolerance=1e-15, std_rtol=1e-6,
+                           smoothed_std_rtol=1e-5):
     n = model.n_augmented
     x0 = np.zeros(n) if x0 is None else x0
     P0 = steady_state(model).predicted_covariance if P0 is None else P0
@@ -125,16 +134,16 @@ def check_against_textbook(model, y, *, x0=None, P0=None, tolerance=1e-15, std_r
     # Relative to the measured signal (the innovations themselves are at the noise level).
     reference_innovations = y - predicted[:-1] @ model.G.T
     error = np.nanmax(np.abs(fast.innovations - reference_innovations), axis=0)
-    np.testing.assert_array_less(error, 1e-8 * np.nanmax(np.abs(y), axis=0))
-    # A relative 1e-10 of a likelihood of ~1e4-1e5 nats: far below any change of
-    # the estimates, far above the round-off of the sum.
-    assert fast.log_likelihood == pytest.approx(log_likelihood, rel=1e-10)
+    np.testing.assert_array_less(error, 1e-7 * np.nanmax(np.abs(y), axis=0))
+    # A relative 1e-9 of a likelihood of ~1e4-1e5 nats: far below any change of
+    # the estimates, far above the round-off of the sum (measured 7e-12).
+    assert fast.log_likelihood == pytest.approx(log_likelihood, rel=1e-9)
     smoothed = rts_smoother(model, fast)
     reference_states, reference_variances = textbook_smoother(model.A, filtered, predicted, P_filtered, P_next)
     assert_states_close(smoothed.smoothed_states, reference_states)
     # The smoothed covariance subtracts nearly equal matrices where the next sample carries
     # little information (P_k+1|N ~ P_k+1|k before a sample with no data), which costs
-    # ~6 digits in either implementation: 1e-6 relative there.
+    # ~6 digits in either implementation (see the module notes for the tolerance).
     np.testing.assert_allclose(smoothed.smoothed_std, np.sqrt(reference_variances), rtol=smoothed_std_rtol)
     return fast
 
