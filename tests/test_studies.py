@@ -1,8 +1,10 @@
 """Parameter studies: one row per run, resumable, deterministic on every executor (issue 13).
 
-The studies here use short runs of the paper's two-axle case (0.5 s approach,
-2 ms step: about 1300 samples, a few tenths of a second per run) so that the
-whole file runs in seconds.
+The studies here use short runs (0.5 s approach, 2 ms step: about 1300
+samples). Tests of the study machinery alone (resuming, failures, the summary
+table, columns) run the paper's sprung mass, about 0.2 s of CPU a run; the
+tests that read the residual or the identified bridge frequencies run the
+two-axle truck, about 1.5 s a run.
 """
 
 import csv
@@ -70,7 +72,7 @@ class _NoExecutor(Executor):
         raise AssertionError(f"a finished study executed {len(items)} run(s) again")
 
 
-def test_grid_study_rows_rerun_and_local_cluster(tmp_path):
+def test_grid_study_rows_and_rerun(tmp_path):
     study_file = _write(tmp_path / "grid.toml", GRID_2X2)
     out = tmp_path / "local"
     started = time.perf_counter()
@@ -110,19 +112,26 @@ def test_grid_study_rows_rerun_and_local_cluster(tmp_path):
     # "much faster": reading a table versus starting processes and running 4 crossings.
     assert rerun_time < first_time / 5
 
-    # The same study on a Dask LocalCluster with 2 worker processes gives the same rows.
+
+
+def test_a_dask_cluster_gives_the_rows_of_local_processes(tmp_path):
+    # The same study on a Dask LocalCluster with 2 worker processes and on this process gives
+    # the same rows (the study machinery only: the sprung mass's runs are the cheapest).
     distributed = pytest.importorskip("distributed")
+    study_file = _write(tmp_path / "grid.toml", GRID_2X2.replace("paper-two-axle", "paper-sprung-mass"))
+    run_study(load_study(study_file), tmp_path / "local", executor=SerialExecutor(), figure=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         report = run_study(load_study(study_file), tmp_path / "dask", scheduler=cluster.scheduler_address,
                            figure=False)
     assert report.complete and report.ran == 4
-    _same_rows(read_results(tmp_path / "dask"), rows)
+    _same_rows(read_results(tmp_path / "dask"), read_results(tmp_path / "local"))
 
 
 def test_sigkill_then_restart_loses_and_duplicates_nothing(tmp_path):
-    speeds = [10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 22.0, 24.0]
-    study_file = _write(tmp_path / "speeds.toml", 'scenario = "paper-two-axle"\n' + SHORT_TOML
+    # Twelve runs of ~0.2 s: the kill comes within 20 ms of the second row, long before the last.
+    speeds = [10.0 + i for i in range(12)]
+    study_file = _write(tmp_path / "speeds.toml", 'scenario = "paper-sprung-mass"\n' + SHORT_TOML
                         + f'[grid]\n"run.speed" = {speeds}\n')
     out = tmp_path / "out"
     results = out / RESULTS_FILE
@@ -196,7 +205,7 @@ def test_random_draws_are_reproducible_from_seed(tmp_path):
 
 
 def test_failed_run_is_a_row_with_its_error_and_retry(tmp_path):
-    study = Study(scenario="paper-two-axle", grid={"run.speed": [20.0, -5.0]}, fixed=SHORT)
+    study = Study(scenario="paper-sprung-mass", grid={"run.speed": [20.0, -5.0]}, fixed=SHORT)
     report = run_study(study, tmp_path, executor=SerialExecutor(), figure=False)
     assert report.complete and report.failed == 1
     assert "1 failed (first: ParameterError: speed must be positive, got -5.0 m/s)" in report.summary_line()
@@ -212,7 +221,7 @@ def test_failed_run_is_a_row_with_its_error_and_retry(tmp_path):
 
 
 def test_changed_study_is_refused_unless_forced(tmp_path, capsys):
-    study_file = _write(tmp_path / "s.toml", 'scenario = "paper-two-axle"\n' + SHORT_TOML
+    study_file = _write(tmp_path / "s.toml", 'scenario = "paper-sprung-mass"\n' + SHORT_TOML
                         + '[grid]\n"run.speed" = [20.0]\n')
     out = tmp_path / "out"
     run_study(load_study(study_file), out, executor=SerialExecutor(), figure=False)
@@ -234,7 +243,7 @@ def test_changed_study_is_refused_unless_forced(tmp_path, capsys):
 
 
 def test_summary_table_statistics(tmp_path, capsys):
-    study_file = _write(tmp_path / "s.toml", 'scenario = "paper-two-axle"\n' + SHORT_TOML
+    study_file = _write(tmp_path / "s.toml", 'scenario = "paper-sprung-mass"\n' + SHORT_TOML
                         + '[grid]\n"run.speed" = [15.0, 20.0]\n"sensors.noise" = [0.0, 0.02, 0.05]\n')
     run_study(load_study(study_file), tmp_path / "out", executor=SerialExecutor(), figure=False)
     assert main(["study", "--summary", str(tmp_path / "out")]) == 0
@@ -290,7 +299,7 @@ def test_bad_study_file_is_one_line_and_writes_nothing(tmp_path, capsys, text, m
 
 
 def test_results_file_has_one_column_per_key(tmp_path):
-    study = Study(scenario="paper-two-axle", grid={"run.speed": [20.0]}, fixed=SHORT,
+    study = Study(scenario="paper-sprung-mass", grid={"run.speed": [20.0]}, fixed=SHORT,
                   random={"sensors.noise": {"uniform": [0.0, 0.01]}}, samples=1, estimators=("akf", "aks"))
     run_study(study, tmp_path, executor=SerialExecutor(), figure=False)
     with open(tmp_path / RESULTS_FILE, newline="") as handle:
@@ -335,7 +344,8 @@ def test_progress_bar_shows_runs_and_eta():
 
 def test_repeated_runs_each_get_a_row(tmp_path):
     # A grid value listed twice (or equal random draws) is two runs: two rows, two ids, equal results.
-    study = Study(scenario="paper-two-axle", grid={"run.speed": [20.0, 20.0]}, fixed=SHORT, estimators=("akf", "aks"))
+    study = Study(scenario="paper-sprung-mass", grid={"run.speed": [20.0, 20.0]}, fixed=SHORT,
+                  estimators=("akf", "aks"))
     assert len({run.run_id for run in study.runs}) == 4
     report = run_study(study, tmp_path, executor=SerialExecutor(), figure=False)
     assert report.complete and report.ran == 4
