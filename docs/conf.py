@@ -8,8 +8,11 @@ import vbitools
 project = "vbitools"
 author = "vbitools developers"
 release = vbitools.__version__
-extensions = ["myst_parser", "sphinx.ext.autodoc", "sphinx.ext.mathjax", "numpydoc"]
+# "sphinx-mathjax-offline" copies MathJax 3 into the built pages, so equations render without
+# network access (Sphinx's default loads MathJax from a CDN).
+extensions = ["myst_parser", "sphinx.ext.autodoc", "sphinx.ext.mathjax", "sphinx-mathjax-offline", "numpydoc"]
 myst_enable_extensions = ["dollarmath", "amsmath"]
+myst_heading_anchors = 3     # links to sections of other pages: [text](page.md#section-title)
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}  # .rst: numpydoc loads autosummary
 root_doc = "index"
 exclude_patterns = ["_build"]
