@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 import warnings
 
 import numpy as np
@@ -181,15 +180,23 @@ def test_missing_required_key(tmp_path, capsys):
     _user_error(capsys, ["simulate", path, "--out", tmp_path / "s.npz"], "run.speed", "missing")
 
 
+def _must_not_run(what):
+    """A stand-in that fails the test if the work it replaces is started."""
+    def run(*args, **kwargs):
+        raise AssertionError(f"{what} ran although the input was refused first")
+    return run
+
+
 def test_mesh_too_large_for_memory_is_refused_before_allocating(tmp_path, capsys, monkeypatch):
     import vbitools.bridge
 
     # 2 GiB available: 10000 elements need 8 * 12 * 20002^2 B = 36 GiB (DENSE_WORKSPACE arrays)
     monkeypatch.setattr(vbitools.bridge, "available_memory", lambda: 2 * 2 ** 30)
-    started = time.perf_counter()
+    # Refused when the bridge model is built, before the simulation (which would assemble it).
+    monkeypatch.setattr("vbitools.simulation.simulate", _must_not_run("the simulation"))
     line = _user_error(capsys, ["simulate", "paper-two-axle", "--set", "bridge.elements=10000",
                                 "--out", tmp_path / "s.npz"], "bridge.elements = 10000", "GiB")
-    assert "35.8 GiB" in line and time.perf_counter() - started < 10.0
+    assert "35.8 GiB" in line
 
 
 # --- outputs -----------------------------------------------------------------------------
@@ -333,19 +340,19 @@ def test_killed_simulation_keeps_the_previous_output_and_leaves_no_temporary(tmp
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.npz"]
 
 
-def test_reproduce_checks_its_outputs_before_any_work(tmp_path, capsys):
+def test_reproduce_checks_its_outputs_before_any_work(tmp_path, capsys, monkeypatch):
     folder = tmp_path / "figures"
     folder.mkdir()
     locked = folder / "fig5_two_axle.png"
     locked.write_bytes(b"an earlier figure")
     locked.chmod(0o444)
-    started = time.perf_counter()
+    # refused before the two simulations (which take several seconds)
+    monkeypatch.setattr("vbitools.reproduce.reproduce", _must_not_run("reproduce"))
     try:
         _user_error(capsys, ["reproduce", "--out", folder], "fig5_two_axle.png", "read-only")
     finally:
         locked.chmod(0o644)
-    # refused before the two simulations (which take several seconds)
-    assert time.perf_counter() - started < 2.0 and sorted(p.name for p in folder.iterdir()) == [locked.name]
+    assert sorted(p.name for p in folder.iterdir()) == [locked.name]
     (tmp_path / "plain").write_text("x")
     _user_error(capsys, ["reproduce", "--out", tmp_path / "plain"], "not a folder")
 

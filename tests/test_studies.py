@@ -75,9 +75,7 @@ class _NoExecutor(Executor):
 def test_grid_study_rows_and_rerun(tmp_path):
     study_file = _write(tmp_path / "grid.toml", GRID_2X2)
     out = tmp_path / "local"
-    started = time.perf_counter()
     assert main(["study", str(study_file), "--out", str(out), "--workers", "2"]) == 0
-    first_time = time.perf_counter() - started
     rows = read_results(out)
 
     # 2 x 2 grid -> 4 rows, one per combination, in run order (first key slowest).
@@ -104,13 +102,9 @@ def test_grid_study_rows_and_rerun(tmp_path):
 
     # Re-running the finished study runs nothing and leaves the table as it was.
     before = (out / RESULTS_FILE).read_bytes()
-    started = time.perf_counter()
-    report = run_study(load_study(study_file), out, executor=_NoExecutor())
-    rerun_time = time.perf_counter() - started
+    report = run_study(load_study(study_file), out, executor=_NoExecutor())   # fails if anything runs
     assert (report.ran, report.resumed, report.complete) == (0, 4, True)
     assert (out / RESULTS_FILE).read_bytes() == before
-    # "much faster": reading a table versus starting processes and running 4 crossings.
-    assert rerun_time < first_time / 5
 
 
 
