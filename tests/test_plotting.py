@@ -68,7 +68,7 @@ def test_wheels_figure_has_one_row_per_wheel(tmp_path):
                          bridge_frequencies=BRIDGE_FREQUENCIES, fmax=60.0, path=path)
     assert len(figure.axes) == 4
     titles = [axis.get_title(loc="left") for axis in figure.axes]
-    assert titles[0].startswith("(a) wheel 1") and titles[2].startswith("(b) wheel 2")
+    assert titles[0].startswith("(a) wheel 0 (front)") and titles[2].startswith("(c) wheel 1 (rear)")
     assert figure.axes[3].get_xlabel() == "Frequency (Hz)"
     assert figure.axes[2].get_xlabel() == "Time (s)"
     assert path.read_bytes()[:8] == PNG_SIGNATURE and path.stat().st_size > 10_000

@@ -46,10 +46,16 @@ __all__ = [
     "plot_estimator_comparison",
     "plot_study_summary",
     "save_figure",
+    "wheel_names",
 ]
 
-_ACTUAL_STYLE = {"color": "black", "linewidth": 1.0, "zorder": 3}   # drawn over the estimate
-_ESTIMATE_STYLE = {"color": "tab:red", "linewidth": 0.9, "linestyle": "--", "zorder": 2}
+# The actual is a broad grey line under a thin red estimate: where they agree, a red line runs
+# inside a grey one; where they differ, both show (a thin line drawn under a broad one would vanish).
+_ACTUAL_STYLE = {"color": "0.55", "linewidth": 1.8, "zorder": 2}
+_ESTIMATE_STYLE = {"color": "tab:red", "linewidth": 0.7, "zorder": 3}
+_STARTUP_STYLE = {"color": "0.85", "alpha": 0.6, "linewidth": 0, "zorder": 0}
+#: Margin of the time-history y-range beyond the largest value of the scored window (fraction).
+_Y_MARGIN = 0.08
 _BRIDGE_STYLE = {"color": "tab:blue", "linewidth": 0.8, "linestyle": "--", "alpha": 0.8}
 
 
@@ -66,6 +72,8 @@ def plot_time_and_spectrum(
     quantity: str = "Acceleration",
     unit: str = "m/s²",
     window: str | None = "hann",
+    scored_from: float | None = None,
+    annotations: Sequence[tuple[float, str]] | None = None,
     path: str | os.PathLike | None = None,
     dpi: int = 150,
 ):
@@ -101,6 +109,16 @@ def plot_time_and_spectrum(
         Unit of the signals for the axis labels (default "m/s²").
     window : str or None
         Window of the spectrum (default "hann").
+    scored_from : float, optional
+        Start of the scored window, s (e.g. after the estimator's start-up,
+        :data:`vbitools.workflow.ERROR_START` after the first sample).  The
+        earlier part is shaded "start-up (not scored)" in (a), the y-range
+        of (a) is set by the scored window alone (a start-up transient does
+        not flatten the rest), and the spectrum (b) is of the scored window.
+        Default: the whole record is scored.
+    annotations : sequence of (float, str), optional
+        ``(frequency in Hz, text)`` marks drawn in (b) at the spectrum's
+        height there, e.g. to explain a peak that is not a bridge frequency.
     path : str or path-like, optional
         Where to save the figure (PNG, or the format given by the suffix);
         written atomically.  Not saved if None.
@@ -118,14 +136,17 @@ def plot_time_and_spectrum(
     """
     time_array, actual_array, estimate_array = _check_signals(time, actual, estimate, ndim=1)
     fmax_value = _check_fmax(fmax)
+    scored = _scored_window(time_array, scored_from)
     figure = _new_figure((8.0, 6.0))
     time_axis, spectrum_axis = figure.subplots(2, 1)
     _draw_time(time_axis, time_array, actual_array, estimate_array, label_actual, label_estimate,
-               quantity, unit)
-    _draw_spectrum(spectrum_axis, time_array, actual_array, estimate_array, label_actual, label_estimate,
-                   unit, window, bridge_frequencies, fmax_value)
+               quantity, unit, scored)
+    _draw_spectrum(spectrum_axis, time_array[scored], actual_array[scored],
+                   None if estimate_array is None else estimate_array[scored], label_actual, label_estimate,
+                   unit, window, bridge_frequencies, fmax_value, annotations)
     time_axis.set_title("(a) time history", loc="left", fontsize="medium")
-    spectrum_axis.set_title("(b) Fourier amplitude spectrum", loc="left", fontsize="medium")
+    spectrum_axis.set_title("(b) Fourier amplitude spectrum" + _window_note(time_array, scored),
+                            loc="left", fontsize="medium")
     if title:
         figure.suptitle(title)
     if path is not None:
@@ -147,6 +168,7 @@ def plot_wheels(
     quantity: str = "Acceleration",
     unit: str = "m/s²",
     window: str | None = "hann",
+    scored_from: float | None = None,
     path: str | os.PathLike | None = None,
     dpi: int = 150,
 ):
@@ -164,8 +186,9 @@ def plot_wheels(
     title : str, optional
         Figure title.
     wheel_labels : sequence of str, optional
-        One row label per wheel (default "wheel 1", "wheel 2", ... as in the
-        paper).
+        One row label per wheel (default "wheel 0 (front)", "wheel 1", ...,
+        "wheel n-1 (rear)": wheel i is the model's input
+        ``contact<i>_acceleration``, counted from the front from 0).
     label_actual, label_estimate : str
         Legend labels.
     bridge_frequencies : sequence of float, optional
@@ -178,6 +201,9 @@ def plot_wheels(
         Unit of the signals (default "m/s²").
     window : str or None
         Window of the spectra (default "hann").
+    scored_from : float, optional
+        Start of the scored window, s: shaded before, sets the y-range and
+        the spectra as in :func:`plot_time_and_spectrum`.
     path : str or path-like, optional
         Where to save the figure (atomic write); not saved if None.
     dpi : int
@@ -186,7 +212,8 @@ def plot_wheels(
     Returns
     -------
     matplotlib.figure.Figure
-        The figure, with axes ``(n_axles, 2)`` in row-major order.
+        The figure, with axes ``(n_axles, 2)`` in row-major order, labelled
+        (a), (b), ... in that order.
 
     References
     ----------
@@ -195,26 +222,33 @@ def plot_wheels(
     time_array, actual_array, estimate_array = _check_signals(time, actual, estimate, ndim=2)
     n_axles = actual_array.shape[1]
     if wheel_labels is None:
-        labels = [f"wheel {index + 1}" for index in range(n_axles)]
+        labels = wheel_names(n_axles)
     else:
         labels = [str(label) for label in wheel_labels]
         if len(labels) != n_axles:
             raise ValueError(f"wheel_labels must have {n_axles} entries (one per column), got {len(labels)}")
     fmax_value = _check_fmax(fmax)
+    scored = _scored_window(time_array, scored_from)
+    note = _window_note(time_array, scored)
     figure = _new_figure((10.0, 2.8 * n_axles + 0.6))
     axes = figure.subplots(n_axles, 2, squeeze=False)
     for row in range(n_axles):
         estimate_column = None if estimate_array is None else estimate_array[:, row]
         _draw_time(axes[row, 0], time_array, actual_array[:, row], estimate_column, label_actual,
-                   label_estimate, quantity, unit)
-        _draw_spectrum(axes[row, 1], time_array, actual_array[:, row], estimate_column, label_actual,
+                   label_estimate, quantity, unit, scored, legend=False)
+        _draw_spectrum(axes[row, 1], time_array[scored], actual_array[scored, row],
+                       None if estimate_column is None else estimate_column[scored], label_actual,
                        label_estimate, unit, window, bridge_frequencies, fmax_value)
-        letter = chr(ord("a") + row) if row < 26 else str(row + 1)
-        axes[row, 0].set_title(f"({letter}) {labels[row]}: time history", loc="left", fontsize="medium")
-        axes[row, 1].set_title(f"({letter}) {labels[row]}: Fourier spectrum", loc="left", fontsize="medium")
+        axes[row, 0].set_title(f"{_panel_letter(2 * row)} {labels[row]}: time history", loc="left",
+                               fontsize="medium")
+        axes[row, 1].set_title(f"{_panel_letter(2 * row + 1)} {labels[row]}: Fourier spectrum{note}", loc="left",
+                               fontsize="medium")
         if row < n_axles - 1:
             axes[row, 0].set_xlabel("")
             axes[row, 1].set_xlabel("")
+    # One legend of the time histories for the figure (the panels' titles leave no room beside them).
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    figure.legend(handles, names, loc="outside lower center", ncol=len(names), fontsize="small", frameon=False)
     if title:
         figure.suptitle(title)
     if path is not None:
@@ -619,19 +653,88 @@ def _check_fmax(fmax):
     return None if fmax is None else check_positive("fmax", fmax, "Hz")
 
 
-def _draw_time(axis, time, actual, estimate, label_actual, label_estimate, quantity, unit):
+def wheel_names(n_axles: int) -> list[str]:
+    """Labels of the wheels in figures and tables: "wheel 0 (front)", "wheel 1", ..., "wheel n-1 (rear)".
+
+    Wheel ``i`` is the model's input ``contact<i>_acceleration``, counted
+    from the front from 0, as in every CSV column and JSON key.
+
+    Parameters
+    ----------
+    n_axles : int
+        Number of wheels (axles).
+
+    Returns
+    -------
+    list of str
+    """
+    count = int(n_axles)
+    names = [f"wheel {index}" for index in range(count)]
+    if count > 1:
+        names[0] += " (front)"
+        names[-1] += " (rear)"
+    return names
+
+
+def _panel_letter(index: int) -> str:
+    """"(a)", "(b)", ... for panel ``index`` (0-based), then "(27)", ... beyond "z"."""
+    return f"({chr(ord('a') + index)})" if index < 26 else f"({index + 1})"
+
+
+def _scored_window(time: np.ndarray, scored_from) -> np.ndarray:
+    """Boolean mask of the samples at or after ``scored_from`` (all samples if None)."""
+    if scored_from is None:
+        return np.ones(time.size, dtype=bool)
+    try:
+        start = float(scored_from)
+    except (TypeError, ValueError):
+        raise ValueError(f"scored_from must be a time in s, got {scored_from!r}") from None
+    scored = time >= start
+    if np.count_nonzero(scored) < 2:
+        raise ValueError(f"scored_from must leave at least two samples of the record "
+                         f"{time[0]:g}..{time[-1]:g} s, got {scored_from!r} s")
+    return scored
+
+
+def _window_note(time: np.ndarray, scored: np.ndarray) -> str:
+    return "" if scored[0] else f" (t ≥ {time[scored][0]:g} s)"
+
+
+def _robust_limit(*signals) -> float:
+    """Half-height of a symmetric y-range holding every finite value of ``signals``, with a margin."""
+    peak = 0.0
+    for signal in signals:
+        if signal is not None:
+            values = np.abs(np.asarray(signal, dtype=float))
+            values = values[np.isfinite(values)]
+            if values.size:
+                peak = max(peak, float(values.max()))
+    return (1.0 + _Y_MARGIN) * peak if peak > 0 else 1.0
+
+
+def _draw_time(axis, time, actual, estimate, label_actual, label_estimate, quantity, unit, scored=None, *,
+               legend=True):
     axis.plot(time, actual, label=label_actual, **_ACTUAL_STYLE)
     if estimate is not None:
         axis.plot(time, estimate, label=label_estimate, **_ESTIMATE_STYLE)
+    if scored is not None and not scored[0]:
+        # The estimator's start-up is shaded and left out of the y-range: its transient (often ten
+        # times the signal) would otherwise flatten the scored part.
+        start = float(time[scored][0])
+        axis.axvspan(time[0], start, label="start-up (not scored)", **_STARTUP_STYLE)
+        limit = _robust_limit(actual[scored], None if estimate is None else estimate[scored])
+        axis.set_ylim(-limit, limit)
     axis.set_xlabel("Time (s)")
     axis.set_ylabel(f"{quantity} ({unit})")
     axis.set_xlim(time[0], time[-1])
     axis.grid(True, alpha=0.3)
-    axis.legend(loc="upper right", fontsize="small")
+    if legend:   # above the panel, right of its title: a dense time history leaves no free corner inside
+        axis.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize="small", frameon=False,
+                    borderaxespad=0.1)
 
 
 def _draw_spectrum(axis, time, actual, estimate, label_actual, label_estimate, unit, window,
-                   bridge_frequencies, fmax):
+                   bridge_frequencies, fmax, annotations=None):
     frequency, amplitude = _analysis.amplitude_spectrum(time, actual, window=window)
     axis.plot(frequency, amplitude, label=label_actual, **_ACTUAL_STYLE)
     if estimate is not None:
@@ -643,6 +746,14 @@ def _draw_spectrum(axis, time, actual, estimate, label_actual, label_estimate, u
             raise ValueError(f"bridge_frequencies must be finite and positive, got {bridge_frequencies!r} Hz")
         for index, value in enumerate(marks):
             axis.axvline(value, label="bridge frequencies" if index == 0 else None, **_BRIDGE_STYLE)
+    for index, (where, text) in enumerate(annotations or ()):
+        # The text in the upper middle of the panel (a spectrum is low there, away from its first peaks),
+        # an arrow to the spectrum's height at the marked frequency.
+        height = float(np.interp(float(where), frequency, amplitude))
+        axis.annotate(text, xy=(float(where), height), xytext=(0.4, 0.62 - 0.14 * index),
+                      textcoords="axes fraction",
+                      fontsize="small", arrowprops={"arrowstyle": "->", "color": "0.3", "linewidth": 0.8},
+                      bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "edgecolor": "0.7"})
     axis.set_xlabel("Frequency (Hz)")
     axis.set_ylabel(f"Fourier amplitude ({unit})")
     axis.set_xlim(0.0, frequency[-1] if fmax is None else min(fmax, frequency[-1]))

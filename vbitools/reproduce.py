@@ -5,14 +5,23 @@ estimator settings and writes into one folder:
 
 ``fig4_sprung_mass.png``
     §4.1: sprung mass, body accelerometer; actual vs estimated contact-point
-    acceleration, (a) time history, (b) Fourier spectrum.
+    acceleration, (a) time history, (b) Fourier spectrum.  The first
+    :data:`vbitools.workflow.ERROR_START` s (the filter's start-up, not
+    scored) are shaded and do not set the y-range; the spectrum is of the
+    scored part.
 ``fig5_two_axle.png``
     §4.2: two-axle truck (Table 1) with all four DOF accelerations and both
-    suspension elongations; both wheels.
+    suspension elongations; wheel 0 (front) and wheel 1 (rear), panels (a)
+    to (d), start-up shaded as in Fig. 4.
 ``fig6_residual.png``
     §4.2: residual contact-point acceleration (rear minus front wheel at the
-    same position), actual vs estimated, low-passed at 45 Hz, over the
-    crossing, with the bridge frequencies marked.
+    same position), actual vs estimated, low-passed at 45 Hz (the spectrum
+    is drawn up to 45 Hz), over the crossing, with the bridge frequencies
+    marked.  A spectral peak of the actual residual away from every bridge
+    frequency (6.26 Hz in the paper's case) is labelled: the road cancels
+    in the residual, so such a peak is the bridge's forced response to the
+    axle loads that the road roughness drives; it is absent on a smooth
+    road and moves with ``road.seed``, and it is no bridge mode.
 ``metrics.json``
     per-case metrics of :func:`vbitools.workflow.run_estimation` plus the
     peak frequencies of the estimated residual's spectrum
@@ -44,6 +53,8 @@ __all__ = ["reproduce", "PAPER_CASES", "RESIDUAL_CUTOFF"]
 PAPER_CASES = ("paper-sprung-mass", "paper-two-axle")
 #: Low-pass cutoff of the residual comparison and figure, Hz (above the third bridge mode, 37.5 Hz).
 RESIDUAL_CUTOFF = 45.0
+#: A residual spectral peak within this relative distance of a bridge frequency is that mode's.
+_MODE_TOLERANCE = 0.05
 
 
 def reproduce(out: str | os.PathLike = "vbitools-reproduce", *, overrides=()) -> str:
@@ -65,9 +76,9 @@ def reproduce(out: str | os.PathLike = "vbitools-reproduce", *, overrides=()) ->
     from vbitools._io import save_json
     from vbitools.analysis import identify_frequencies, lowpass, match_frequencies, residual_response
     from vbitools.identification import identify_bridge_frequencies
-    from vbitools.plotting import plot_identification, plot_time_and_spectrum, plot_wheels
+    from vbitools.plotting import plot_identification, plot_time_and_spectrum, plot_wheels, save_figure
     from vbitools.scenario import load_scenario
-    from vbitools.workflow import run_estimation
+    from vbitools.workflow import ERROR_START, run_estimation
 
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
@@ -82,12 +93,12 @@ def reproduce(out: str | os.PathLike = "vbitools-reproduce", *, overrides=()) ->
     plot_time_and_spectrum(
         sprung.simulation.time, sprung.simulation.contact_acceleration[:, 0], sprung.result.input_estimate[:, 0],
         title="Fig. 4: sprung mass, body accelerometer (72 km/h)", bridge_frequencies=frequencies,
-        fmax=100.0, path=folder / "fig4_sprung_mass.png")
+        fmax=100.0, scored_from=sprung.simulation.time[0] + ERROR_START, path=folder / "fig4_sprung_mass.png")
 
     truck = outcomes["paper-two-axle"]
     plot_wheels(truck.simulation.time, truck.simulation.contact_acceleration, truck.result.input_estimate,
                 title="Fig. 5: two-axle truck, all DOF accelerations and suspension elongations",
-                wheel_labels=["wheel 1 (front)", "wheel 2 (rear)"], bridge_frequencies=frequencies, fmax=100.0,
+                bridge_frequencies=frequencies, fmax=100.0, scored_from=truck.simulation.time[0] + ERROR_START,
                 path=folder / "fig5_two_axle.png")
 
     simulation = truck.simulation
@@ -103,9 +114,6 @@ def reproduce(out: str | os.PathLike = "vbitools-reproduce", *, overrides=()) ->
     enter = simulation.time[0] - simulation.axle_position[0, 0] / simulation.speed
     leave = simulation.time[0] + (length - simulation.axle_position[0, 1]) / simulation.speed
     shown = (time >= enter - 0.25) & (time <= leave + 0.25)
-    plot_time_and_spectrum(time[shown], actual[shown], estimated[shown],
-                           title=f"Fig. 6: residual contact-point acceleration (low-passed at {RESIDUAL_CUTOFF:g} Hz)",
-                           bridge_frequencies=frequencies, fmax=60.0, path=folder / "fig6_residual.png")
     identified = identify_frequencies(time[shown], estimated[shown], count=3, fmin=1.0, fmax=RESIDUAL_CUTOFF)
     residual["identified_frequencies"] = [float(f) for f in identified]
     residual["frequency_errors"] = [float(e) for e in match_frequencies(identified, frequencies)]
@@ -113,6 +121,17 @@ def reproduce(out: str | os.PathLike = "vbitools-reproduce", *, overrides=()) ->
     # what the short, rough-road crossing itself shows (e.g. peaks of the roughness-driven axle forces).
     actual_peaks = identify_frequencies(time[shown], actual[shown], count=3, fmin=1.0, fmax=RESIDUAL_CUTOFF)
     residual["identified_frequencies_actual"] = [float(f) for f in actual_peaks]
+    # A peak of the actual residual away from every bridge mode: the road cancels in the residual, so
+    # it is the bridge's forced response to the roughness-driven axle loads (gone on a smooth road).
+    forced = [float(f) for f in actual_peaks if _far_from_modes(f, frequencies)]
+    residual["forced_response_peaks"] = forced
+    figure = plot_time_and_spectrum(
+        time[shown], actual[shown], estimated[shown],
+        title=f"Fig. 6: residual contact-point acceleration (low-passed at {RESIDUAL_CUTOFF:g} Hz)",
+        bridge_frequencies=frequencies, fmax=RESIDUAL_CUTOFF,
+        annotations=[(f, f"{f:.2f} Hz: not a bridge mode; the bridge's forced\nresponse to the road-driven "
+                         f"axle loads") for f in forced])
+    save_figure(figure, folder / "fig6_residual.png")
     # Beyond peak picking: the moving-observer modal fit (vbitools.identification), the bridge
     # frequencies themselves with uncertainties.
     # Identification is offline: from the smoother on the same simulation and measurements (the
@@ -125,6 +144,11 @@ def reproduce(out: str | os.PathLike = "vbitools-reproduce", *, overrides=()) ->
     metrics["total_run_time"] = _time.perf_counter() - started
     save_json(folder / "metrics.json", metrics)
     return _summary(metrics, frequencies, folder)
+
+
+def _far_from_modes(frequency: float, modes) -> bool:
+    """True if ``frequency`` (Hz) lies more than :data:`_MODE_TOLERANCE` from every mode (Hz)."""
+    return bool(np.all(np.abs(np.asarray(modes, dtype=float) - frequency) > _MODE_TOLERANCE * np.asarray(modes)))
 
 
 def _summary(metrics: dict, frequencies, folder: Path) -> str:
@@ -140,6 +164,10 @@ def _summary(metrics: dict, frequencies, folder: Path) -> str:
     actual = ", ".join(f"{f:.2f}" for f in residual["identified_frequencies_actual"])
     lines.append(f"bridge frequencies {', '.join(f'{f:.2f}' for f in frequencies)} Hz; residual spectrum "
                  f"peaks: estimated {identified} Hz, actual {actual} Hz")
+    forced = residual.get("forced_response_peaks") or []
+    if forced:
+        lines.append(f"  {', '.join(f'{f:.2f}' for f in forced)} Hz: no bridge mode, the bridge's forced response "
+                     f"to the road-driven axle loads (in the actual residual too)")
     identification = metrics["paper-two-axle"]["identification"]
     found = ", ".join("not found" if f is None else f"{f:.3f} ± {u:.3f}"
                       for f, u in zip(identification["identified_hz"], identification["uncertainty_hz"]))
