@@ -39,7 +39,7 @@ def test_compare_writes_table_csv_and_figure_on_the_two_axle_case(tmp_path, caps
         rows = list(csv.DictReader(handle))
     assert [row["estimator"] for row in rows] == ["akf", "mhe"]
     for row in rows:
-        assert float(row["relative_rms_error_0"]) <= 0.03 and float(row["relative_rms_error_1"]) <= 0.03
+        assert float(row["relative_rms_error_contact0"]) <= 0.03 and float(row["relative_rms_error_contact1"]) <= 0.03
     assert (out / "comparison.png").stat().st_size > 10_000
     assert not list(out.glob("*.tmp*"))
 

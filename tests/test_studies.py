@@ -87,9 +87,9 @@ def test_grid_study_rows_rerun_and_local_cluster(tmp_path):
     direct = run_estimation(load_scenario("paper-two-axle", [
         "run.entry_time=0.5", "run.time_step=2e-3", "run.speed=20.0", "road.seed=2"])).metrics
     row = rows[3]
-    np.testing.assert_allclose([row["rel_rms_error_axle0"], row["rel_rms_error_axle1"]],
+    np.testing.assert_allclose([row["rel_rms_error_contact0"], row["rel_rms_error_contact1"]],
                                direct["relative_rms_error"], rtol=1e-12)
-    assert row["rel_rms_error"] == max(row["rel_rms_error_axle0"], row["rel_rms_error_axle1"])
+    assert row["rel_rms_error"] == max(row["rel_rms_error_contact0"], row["rel_rms_error_contact1"])
     np.testing.assert_allclose(row["residual_rel_rms_error"], direct["residual"]["relative_rms_error"], rtol=1e-12)
     # FE frequencies of the paper's bridge, f_n = n^2 pi / (2 L^2) sqrt(EI / m) = 4.165, 16.66, 37.48 Hz
     # (closed form of the simply supported beam; the 30-element model is within 0.1 %).
@@ -380,8 +380,8 @@ vehicle = [
     assert (two["vehicle.model"], three["vehicle.model"]) == ("two-axle", "three-axle")
     assert two["status"] == three["status"] == "ok"
     # One column per wheel of the largest vehicle; the two-axle truck has no third wheel.
-    assert math.isnan(two["rel_rms_error_axle2"]) and math.isfinite(three["rel_rms_error_axle2"])
-    assert three["rel_rms_error"] == max(three[f"rel_rms_error_axle{i}"] for i in range(3))
+    assert math.isnan(two["rel_rms_error_contact2"]) and math.isfinite(three["rel_rms_error_contact2"])
+    assert three["rel_rms_error"] == max(three[f"rel_rms_error_contact{i}"] for i in range(3))
 
 
 def test_linked_grid_errors():

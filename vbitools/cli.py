@@ -190,8 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     compare = commands.add_parser("compare", help="run several estimators on the same measurements and compare")
     _scenario_arguments(compare)
-    compare.add_argument("--estimators", default=None, metavar="NAMES",
-                         help=f"comma-separated estimators (default all: {','.join(estimator_names())})")
+    compare.add_argument("--estimators", nargs="+", default=None, metavar="NAME",
+                         help=f"estimators to run, separated by spaces or commas (default all: "
+                              f"{' '.join(estimator_names())})")
     compare.add_argument("--out", default=None, metavar="DIR",
                          help="write DIR/comparison.csv and DIR/comparison.png")
     compare.add_argument("--json", action="store_true", help="print the comparison as JSON only")
@@ -212,7 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--scheduler", metavar="ADDRESS", default=None,
                        help="run on an existing Dask scheduler, e.g. tcp://HOST:8786 (needs dask[distributed])")
     study.add_argument("--estimators", nargs="+", metavar="NAME", default=None,
-                       help="estimators to run (one run each; replaces the study file's list)")
+                       help="estimators to run, separated by spaces or commas (one run each; replaces the "
+                            "study file's list)")
     study.add_argument("--keep-arrays", action="store_true", help="also write each run's arrays to DIR/arrays/")
     study.add_argument("--force", action="store_true",
                        help="run even if DIR holds another study (its files move to DIR/previous-HASH/)")
@@ -523,9 +525,7 @@ def _cmd_compare(args) -> int:
 
     from vbitools.comparison import compare_estimators
 
-    names = None
-    if args.estimators is not None:
-        names = [name.strip() for name in args.estimators.split(",") if name.strip()]
+    names = _name_list(args.estimators)
     out = None
     if args.out is not None:
         out = Path(args.out)
@@ -556,9 +556,10 @@ def _cmd_compare(args) -> int:
             entry = simulation.time[0] - float(simulation.axle_position[0, 0]) / float(simulation.speed)
             first = max(entry, float(simulation.time[scored][0]))
             plot_estimator_comparison(simulation.time[scored], simulation.contact_acceleration[scored], estimates,
-                                      shown=(first, first + 1.0), path=out / "comparison.png",
-                                      title=f"{scenario.name}: estimators compared (error spectrum after "
-                                            f"the {ERROR_START:g} s start-up)")
+                                      errors=comparison.errors(), shown=(first, first + 1.0),
+                                      path=out / "comparison.png",
+                                      title=f"{scenario.name}: estimators compared (errors after the "
+                                            f"{ERROR_START:g} s start-up; wheel 0 from the front axle's entry)")
     if args.json:
         print(json.dumps(comparison.to_dict()))
     else:
@@ -566,8 +567,16 @@ def _cmd_compare(args) -> int:
         if out is not None:
             print(f"-> {out / 'comparison.csv'}, {out / 'comparison.png'}")
     if all(row.error for row in comparison.rows):
-        raise UsageError("every estimator failed on this record")
+        raise UsageError("every estimator failed on this record: "
+                         + "; ".join(f"{row.name}: {row.error}" for row in comparison.rows))
     return 0
+
+
+def _name_list(items) -> list[str] | None:
+    """``--estimators a b``, ``--estimators a,b`` and ``--estimators a, b`` alike: the names in order."""
+    if items is None:
+        return None
+    return [name.strip() for item in items for name in item.split(",") if name.strip()]
 
 
 def _scenario_file(args) -> str | None:
@@ -612,10 +621,7 @@ def _cmd_study(args) -> int:
         raise UsageError(f"--workers must be a positive number of processes, got {args.workers}")
     if args.workers is not None and args.scheduler is not None:
         raise UsageError("give --workers (local processes) or --scheduler (Dask), not both")
-    estimators = None
-    if args.estimators is not None:
-        estimators = [name for item in args.estimators for name in item.split(",") if name]
-    study = load_study(args.study, estimators=estimators)
+    study = load_study(args.study, estimators=_name_list(args.estimators))
     from vbitools.executors import WorkerLostError
 
     try:

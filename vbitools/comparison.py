@@ -77,6 +77,22 @@ class EstimatorComparison:
                 "wheels": list(self.problem.model.continuous.input_labels),
                 "estimators": [row.to_dict() for row in self.rows]}
 
+    def errors(self) -> dict:
+        """``{estimator: {"wheel 0 (front)": e, ..., "residual": e}}``, relative RMS errors (None if it failed).
+
+        The bars of :func:`vbitools.plotting.plot_estimator_comparison`.
+        """
+        from vbitools.plotting import wheel_names
+
+        names = wheel_names(len(self.problem.model.continuous.input_labels))
+        table = {}
+        for row in self.rows:
+            values = row.relative_rms_error if not row.error else [None] * len(names)
+            entry = {name: (None if value is None else float(value)) for name, value in zip(names, values)}
+            entry["residual"] = None if row.error or not np.isfinite(row.residual_error) else float(row.residual_error)
+            table[row.name] = entry
+        return table
+
     def table(self) -> str:
         """A text table: estimator, relative RMS error per wheel (%), residual error (%), run time (s)."""
         wheels = len(self.problem.model.continuous.input_labels)
@@ -97,11 +113,14 @@ class EstimatorComparison:
         return "\n".join(text)
 
     def save_csv(self, path: str | os.PathLike) -> Path:
-        """Write the table as CSV (``estimator``, ``relative_rms_error_<i>``, ``residual_error``, ``run_time``, ``error``), atomically."""
+        """Write the table as CSV (``estimator``, ``relative_rms_error_contact<i>``, ``residual_error``, ``run_time``, ``error``), atomically.
+
+        Wheel ``i`` is the model's input ``contact<i>_acceleration`` (front = 0).
+        """
         from vbitools._io import atomic_path
 
         wheels = len(self.problem.model.continuous.input_labels)
-        header = ["estimator"] + [f"relative_rms_error_{i}" for i in range(wheels)] + [
+        header = ["estimator"] + [f"relative_rms_error_contact{i}" for i in range(wheels)] + [
             "residual_error", "run_time", "error"]
         rows = [",".join(header)]
         for row in self.rows:

@@ -262,13 +262,25 @@ def plot_estimator_comparison(
     estimates,
     *,
     wheel: int = 0,
+    errors=None,
     title: str | None = None,
-    fmax: float | None = 100.0,
     shown: tuple[float, float] | None = None,
     path: str | os.PathLike | None = None,
     dpi: int = 150,
 ):
-    """Time history and error spectrum of several estimators against the actual response.
+    """Several estimators against the actual response: a bar panel of their errors and one panel each.
+
+    Top (when ``errors`` is given): the relative RMS error of every
+    estimator, grouped by estimator (log scale, %), one bar per wheel and
+    one for the residual response, the residual's value written on its bar
+    (it decides bridge identification); an estimator without a value is
+    marked "failed".  Below: small multiples, one panel per estimator, of
+    the wheel's time history, the actual (thin black) over the estimate
+    (broad red), so that the actual shows even in a panel a noisy estimate
+    fills.  All panels share one y-range set by the actual alone (its
+    largest magnitude within ``shown`` plus a margin), so an estimator that
+    diverges is clipped, with "off scale" and its peak in its panel's
+    title, instead of flattening the others.
 
     Parameters
     ----------
@@ -277,16 +289,22 @@ def plot_estimator_comparison(
     actual : array_like, shape (n_time, n_axles)
         Actual contact-point acceleration, m/s^2.
     estimates : mapping of str to array_like
-        Estimator name -> estimate of the shape of ``actual``, m/s^2.
+        Estimator name -> estimate of the shape of ``actual``, m/s^2, in
+        the order drawn.
     wheel : int
-        Wheel shown (0 = front).
+        Wheel shown in the time histories (0 = front, the model's
+        ``contact0_acceleration``).
+    errors : mapping of str to mapping of str to float, optional
+        Estimator name -> {bar label -> relative RMS error (fraction)}, e.g.
+        ``{"akf": {"wheel 0 (front)": 0.012, "wheel 1 (rear)": 0.013,
+        "residual": 0.18}}``; the bar labelled ``"residual"`` gets its
+        value written.  Names may include estimators that failed (no entry
+        in ``estimates``; NaN or None values).  No bar panel if None.
     title : str, optional
         Figure title.
-    fmax : float, optional
-        Upper limit of the spectrum axis, Hz.
     shown : tuple of float, optional
-        ``(start, stop)`` of the time history drawn, s (default: the whole
-        record); the spectrum always uses the whole record given.
+        ``(start, stop)`` of the time histories drawn, s (default: the
+        whole record).
     path : str or path-like, optional
         Save the figure here (atomically).
     dpi : int
@@ -295,44 +313,109 @@ def plot_estimator_comparison(
     Returns
     -------
     matplotlib.figure.Figure
-        Top: the wheel's actual and estimated time histories; bottom: the
-        Fourier amplitude of each estimator's error (estimate - actual).
+        Axes: the bar panel first (if any), then one per estimator in the
+        order of ``estimates``.
     """
     time_array, actual_array, _ = _check_signals(time, actual, None, ndim=2)
     if not 0 <= int(wheel) < actual_array.shape[1]:
         raise ValueError(f"wheel must lie in [0, {actual_array.shape[1] - 1}], got {wheel!r}")
-    if not estimates:
+    wheel = int(wheel)
+    if not estimates and not errors:
         raise ValueError("estimates must name at least one estimator")
-    figure = _new_figure((9.0, 6.5))
-    top, bottom = figure.subplots(2, 1)
     start, stop = (time_array[0], time_array[-1]) if shown is None else (float(shown[0]), float(shown[1]))
     drawn = (time_array >= start) & (time_array <= stop)
     if np.count_nonzero(drawn) < 2:
         raise ValueError(f"shown must cover at least two samples within {time_array[0]:g}..{time_array[-1]:g} s, "
                          f"got {shown!r} s")
-    top.plot(time_array[drawn], actual_array[drawn, wheel], label="actual", **_ACTUAL_STYLE)
-    for name, estimate in estimates.items():
-        _, _, estimate_array = _check_signals(time_array, actual_array, estimate, ndim=2)
-        top.plot(time_array[drawn], estimate_array[drawn, wheel], label=name, linewidth=0.8, alpha=0.85)
-        frequency, amplitude = _analysis.amplitude_spectrum(time_array, estimate_array[:, wheel]
-                                                            - actual_array[:, wheel])
-        bottom.semilogy(frequency, np.maximum(amplitude, np.finfo(float).tiny), label=name, linewidth=0.8)
-    top.set_xlabel("Time (s)")
-    top.set_ylabel(f"Contact acceleration, wheel {wheel} (m/s$^2$)")
-    top.set_xlim(time_array[drawn][0], time_array[drawn][-1])
-    top.grid(True, alpha=0.3)
-    top.legend(loc="upper right", fontsize="small")
-    bottom.set_xlabel("Frequency (Hz)")
-    bottom.set_ylabel("Fourier amplitude of the error (m/s$^2$)")
-    limit = frequency[-1] if fmax is None else min(_check_fmax(fmax), frequency[-1])
-    bottom.set_xlim(0.0, limit)
-    bottom.grid(True, alpha=0.3, which="both")
-    bottom.legend(loc="upper right", fontsize="small")
+    checked = {name: _check_signals(time_array, actual_array, estimate, ndim=2)[2]
+               for name, estimate in (estimates or {}).items()}
+    count = len(checked)
+    columns = min(max(count, 1), 4)
+    rows = -(-count // columns)
+    bars = 1 if errors else 0
+    figure = _new_figure((11.0, 2.9 * bars + 1.9 * rows + 0.5))
+    grid = figure.add_gridspec(bars + rows, columns, height_ratios=[1.5] * bars + [1.0] * rows)
+    if errors:
+        _draw_error_bars(figure.add_subplot(grid[0, :]), errors)
+    limit = _robust_limit(actual_array[drawn, wheel])
+    first = None
+    for index, (name, estimate) in enumerate(checked.items()):
+        row, column = divmod(index, columns)
+        axis = figure.add_subplot(grid[bars + row, column], sharex=first, sharey=first)
+        first = first or axis
+        # Here the actual is the thin line on top: a noisy or diverging estimate fills its panel, and
+        # the actual must stay visible in it.
+        axis.plot(time_array[drawn], estimate[drawn, wheel], label="estimate", color="tab:red", linewidth=1.3,
+                  alpha=0.8, zorder=2)
+        axis.plot(time_array[drawn], actual_array[drawn, wheel], label="actual", color="black", linewidth=0.6,
+                  zorder=3)
+        peak = float(np.nanmax(np.abs(estimate[drawn, wheel]))) if np.isfinite(estimate[drawn, wheel]).any() \
+            else float("nan")
+        note = f", off scale (peak {peak:.3g} m/s²)" if not peak <= limit else ""
+        axis.set_title(f"{name}{note}", loc="left", fontsize="small", color="tab:red" if note else "black")
+        axis.set_xlim(time_array[drawn][0], time_array[drawn][-1])
+        axis.set_ylim(-limit, limit)
+        axis.grid(True, alpha=0.3)
+        axis.tick_params(labelsize="small")
+        if row == rows - 1 or index + columns >= count:
+            axis.set_xlabel("Time (s)", fontsize="small")
+        if column == 0:
+            axis.set_ylabel(f"wheel {wheel} (m/s²)", fontsize="small")
+        if index == 0:
+            axis.legend(loc="upper right", fontsize="x-small", ncol=2)
     if title:
         figure.suptitle(title)
     if path is not None:
         save_figure(figure, path, dpi=dpi)
     return figure
+
+
+def _draw_error_bars(axis, errors) -> None:
+    """Grouped bars of relative RMS errors (%), log scale; the residual's value written, failures marked."""
+    names = list(errors)
+    labels = []
+    for name in names:
+        for label in errors[name] or {}:
+            if label not in labels:
+                labels.append(label)
+    width = 0.8 / max(len(labels), 1)
+    values = {}
+    for group, label in enumerate(labels):
+        heights = []
+        for name in names:
+            value = (errors[name] or {}).get(label)
+            heights.append(np.nan if value is None else 100.0 * float(value))
+        values[label] = np.asarray(heights, dtype=float)
+    finite = np.concatenate([v[np.isfinite(v) & (v > 0)] for v in values.values()] or [np.array([])])
+    low, high = (finite.min() / 3.0, finite.max() * 4.0) if finite.size else (0.1, 100.0)
+    positions = np.arange(len(names), dtype=float)
+    for group, label in enumerate(labels):
+        offset = (group - (len(labels) - 1) / 2) * width
+        heights = values[label]
+        shown = np.where(np.isfinite(heights) & (heights > 0), heights, np.nan)
+        colour = "black" if label == "residual" else f"C{group}"
+        axis.bar(positions + offset, shown, width=width, label=label, color=colour,
+                 alpha=0.85 if label == "residual" else 0.7)
+        if label == "residual":
+            for x, value in zip(positions + offset, shown):
+                if np.isfinite(value):
+                    text = f"{value:.0f}" if value >= 10 else f"{value:.2g}"
+                    axis.annotate(text, xy=(x, value), xytext=(0, 2), textcoords="offset points",
+                                  ha="center", va="bottom", fontsize="x-small")
+    for x, name in zip(positions, names):
+        if all(not np.isfinite(values[label][int(x)]) for label in labels):
+            axis.text(x, low * 1.5, "failed", ha="center", va="bottom", fontsize="small", color="tab:red",
+                      rotation=90)
+    axis.set_yscale("log")
+    axis.set_ylim(low, high)
+    axis.set_xticks(positions)
+    axis.set_xticklabels(names, rotation=20 if max(map(len, names)) > 6 and len(names) > 5 else 0,
+                         fontsize="small")
+    axis.set_xlim(-0.6, len(names) - 0.4)
+    axis.set_ylabel("relative RMS error (%)")
+    axis.grid(True, axis="y", which="both", alpha=0.3)
+    axis.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), fontsize="small", ncol=len(labels), frameon=False,
+                borderaxespad=0.1)
 
 
 def plot_study_summary(

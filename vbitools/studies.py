@@ -67,8 +67,10 @@ named exactly as the key (``run.speed``, ...), ``estimator``, then
     estimate, :math:`\max_i \lVert \hat{\ddot u}_i - \ddot u_i\rVert /
     \lVert \ddot u_i\rVert` after the filter start-up
     (:data:`vbitools.workflow.ERROR_START`), -;
-``rel_rms_error_axle<i>``, ``correlation_axle<i>``
-    per wheel, front (0) first;
+``rel_rms_error_contact<i>``, ``correlation_contact<i>``
+    per wheel, front (0) first, as the model's inputs
+    ``contact<i>_acceleration`` (results of older versions, with columns
+    ``..._axle<i>``, are read and resumed under these names);
 ``residual_rel_rms_error``, ``residual_correlation``
     of the residual response (rear minus front wheel, low-passed at 45 Hz,
     vehicles with two or more axles);
@@ -114,6 +116,7 @@ import itertools
 import json
 import math
 import os
+import re
 import shutil
 import time as _time
 import tomllib
@@ -645,7 +648,8 @@ def read_results(folder: str | os.PathLike) -> list[dict]:
         raise StudyError(f"no study results in {str(path.parent)!r} ({RESULTS_FILE} is missing)")
     with open(path, newline="") as handle:
         reader = csv.DictReader(handle)
-        rows = [_typed_row(row) for row in reader if None not in row.values()]
+        rows = [_typed_row({_current_column(name): text for name, text in row.items()})
+                for row in reader if None not in row.values()]
     return sorted(rows, key=lambda row: row["run"])
 
 
@@ -672,7 +676,8 @@ def summarize_study(folder: str | os.PathLike) -> str:
     keys = list(manifest.get("keys", []))
     if len({row["estimator"] for row in rows}) > 1:
         keys.append("estimator")
-    metrics = [name for name in manifest.get("columns", []) if name in _METRIC_ORDER or _is_metric(name)]
+    metrics = [_current_column(name) for name in manifest.get("columns", [])
+               if name in _METRIC_ORDER or _is_metric(name)]
     ok = [row for row in rows if row["status"] == "ok"]
     lines = [f"study {manifest.get('name', folder.name)}: {len(rows)} of {manifest.get('runs', len(rows))} runs "
              f"({len(ok)} ok, {len(rows) - len(ok)} failed) in {folder}"]
@@ -819,8 +824,8 @@ def _run_metrics(outcome, *, n_axles: int) -> dict:
     correlations = list(metrics["correlation"])
     values: dict[str, float] = {"rel_rms_error": max(errors)}
     for axle in range(n_axles):
-        values[f"rel_rms_error_axle{axle}"] = errors[axle] if axle < len(errors) else math.nan
-        values[f"correlation_axle{axle}"] = correlations[axle] if axle < len(correlations) else math.nan
+        values[f"rel_rms_error_contact{axle}"] = errors[axle] if axle < len(errors) else math.nan
+        values[f"correlation_contact{axle}"] = correlations[axle] if axle < len(correlations) else math.nan
     residual = metrics.get("residual")
     values["residual_rel_rms_error"] = residual["relative_rms_error"] if residual else math.nan
     values["residual_correlation"] = residual["correlation"] if residual else math.nan
@@ -843,8 +848,8 @@ _TEXT_COLUMNS = ("run_id", "estimator", "status", "error", "warnings")
 
 def _columns(keys: Sequence[str], n_axles: int) -> list[str]:
     columns = ["run", "run_id", *keys, "estimator", "rel_rms_error"]
-    columns += [f"rel_rms_error_axle{axle}" for axle in range(n_axles)]
-    columns += [f"correlation_axle{axle}" for axle in range(n_axles)]
+    columns += [f"rel_rms_error_contact{axle}" for axle in range(n_axles)]
+    columns += [f"correlation_contact{axle}" for axle in range(n_axles)]
     columns += ["residual_rel_rms_error", "residual_correlation"]
     for prefix in ("identified_f", "bridge_f", "frequency_error_f"):
         columns += [f"{prefix}{mode + 1}" for mode in range(IDENTIFIED_MODES)]
@@ -852,7 +857,18 @@ def _columns(keys: Sequence[str], n_axles: int) -> list[str]:
 
 
 def _is_metric(name: str) -> bool:
-    return name.startswith(("rel_rms_error_axle", "correlation_axle", "identified_f", "frequency_error_f"))
+    return _current_column(name).startswith(("rel_rms_error_contact", "correlation_contact", "identified_f",
+                                             "frequency_error_f"))
+
+
+#: Per-wheel columns of results written by older versions: ``rel_rms_error_axle<i>``, ``correlation_axle<i>``.
+_OLD_WHEEL_COLUMN = re.compile(r"(rel_rms_error|correlation)_axle(\d+)")
+
+
+def _current_column(name: str) -> str:
+    """A results column under its current name (``..._axle<i>`` of older versions -> ``..._contact<i>``)."""
+    match = _OLD_WHEEL_COLUMN.fullmatch(name)
+    return f"{match[1]}_contact{match[2]}" if match else name
 
 
 class _ResultsTable:
@@ -867,7 +883,7 @@ class _ResultsTable:
         """True if the file's header is this study's (or the file is empty)."""
         with open(self.path, newline="") as handle:
             header = next(csv.reader(handle), None)
-        return header is None or header == self.columns
+        return header is None or [_current_column(name) for name in header] == self.columns
 
     def load(self) -> dict[str, dict]:
         """Rows by run id; repairs a cut-off last line and writes the header of a new file."""
@@ -881,6 +897,10 @@ class _ResultsTable:
                 handle.truncate(len(data))
         reader = csv.reader(io.StringIO(data.decode()))
         header = next(reader, None)
+        renamed = header is not None and header != self.columns \
+            and [_current_column(name) for name in header] == self.columns   # an older version's names
+        if renamed:
+            header = self.columns
         if header != self.columns:
             raise StudyError(f"{self.path} has other columns than this study writes "
                              f"({', '.join(header or [])[:80]}...); use --force to start afresh")
@@ -896,7 +916,7 @@ class _ResultsTable:
                 continue
             rows[row["run_id"]] = row
         self.order = list(rows)
-        if duplicated:
+        if duplicated or renamed:
             self.rewrite(list(rows.values()))
         return rows
 
