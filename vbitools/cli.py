@@ -119,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
     road.add_argument("--profile", default="iso8608", choices=["iso8608", "sine", "smooth"])
     road.add_argument("--length", type=float, default=1000.0, help="profile length, m (default 1000)")
     road.add_argument("--dx", type=float, default=0.05, help="sample spacing, m (default 0.05)")
+    road.add_argument("--start", type=float, default=0.0,
+                      help="position of the first sample, m (default 0; negative to cover a scenario's "
+                           "approach when the file is its road.file)")
     road.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     road.add_argument("--band", type=float, nargs=2, default=(0.011, 2.83), metavar=("NMIN", "NMAX"),
                       help="wavenumber band, cycle/m (default 0.011 2.83)")
@@ -265,11 +268,14 @@ def _cmd_road(args) -> int:
         spec.update({"amplitude": args.amplitude, "wavelength": args.wavelength})
     profile = road_from_spec(spec)
     warn_if_undersampled(profile, dx)
-    x = np.arange(int(round(length / dx)) + 1) * dx
+    start = float(args.start)
+    if not np.isfinite(start):
+        raise UsageError(f"--start must be a finite position in m, got {args.start}")
+    x = start + np.arange(int(round(length / dx)) + 1) * dx
     elevation, slope, curvature = profile.evaluate(x)
     save_arrays(args.out, {"x": x, "elevation": elevation, "slope": slope, "curvature": curvature})
     label = f"class {args.road_class}" if args.profile == "iso8608" else args.profile
-    print(f"road {label}: {x.size} samples over {length:g} m, RMS elevation "
+    print(f"road {label}: {x.size} samples over {length:g} m from x = {start:g} m, RMS elevation "
           f"{1e3 * float(np.sqrt(np.mean(elevation ** 2))):.3f} mm -> {args.out}")
     return 0
 

@@ -408,11 +408,14 @@ class MeasuredRoad(RoadProfile):
 
     @classmethod
     def from_file(cls, path: str | os.PathLike, *, spline_degree: int = 5) -> "MeasuredRoad":
-        """Read a measured road from a two-column text or CSV file.
+        """Read a measured road from a two-column text or CSV file, or from an NPZ / MAT file.
 
-        Columns: position x (m), elevation r (m), separated by commas,
+        Text: columns position x (m), elevation r (m), separated by commas,
         semicolons, tabs or spaces.  Lines starting with ``#`` and a single
-        non-numeric header line are skipped.
+        non-numeric header line are skipped.  ``.npz`` and ``.mat``: the
+        arrays ``x`` (m) and ``elevation`` (m), as ``vbitools road --out``
+        writes them (other arrays, such as its ``slope`` and ``curvature``,
+        are ignored: the spline gives its own).
 
         Parameters
         ----------
@@ -425,6 +428,20 @@ class MeasuredRoad(RoadProfile):
         -------
         MeasuredRoad
         """
+        if os.fspath(path).lower().endswith((".npz", ".mat")):
+            from vbitools._io import load_arrays
+
+            arrays = load_arrays(path, name="road file")
+            missing = [key for key in ("x", "elevation") if key not in arrays]
+            if missing:
+                raise ValueError(f"file {os.fspath(path)!r} has no array {' or '.join(map(repr, missing))} "
+                                 f"(a road file holds x in m and elevation in m, as `vbitools road --out` "
+                                 f"writes; it has {', '.join(sorted(arrays))})")
+            positions, elevations = (np.ravel(arrays[key]) for key in ("x", "elevation"))
+            if positions.size != elevations.size:
+                raise ValueError(f"file {os.fspath(path)!r}: x has {positions.size} samples but elevation "
+                                 f"{elevations.size}")
+            return cls(positions, elevations, spline_degree=spline_degree)
         rows = []
         header_seen = False
         with open(path, encoding="utf-8") as stream:

@@ -95,7 +95,8 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], str]] | None] = {
         "amplitude": (_NUMBER, "m"),
         "wavelength": (_NUMBER, "m"),
         "frequency_jitter": (_NUMBER, "fraction of the wavenumber bin"),
-        "file": ((str,), "path of a two-column (x m, r m) text file"),
+        "file": ((str,), "path of a two-column (x m, r m) text file, or of an NPZ / MAT file with x and "
+                         "elevation (as `vbitools road --out` writes)"),
         "spline_degree": ((int,), "3 or 5 (measured)"),
     },
     "run": {
