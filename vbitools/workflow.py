@@ -310,12 +310,20 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
         "run_time": timings,
         "bridge_frequencies": _floats(simulation.bridge_frequencies),
         "estimate_quality": quality.to_dict(),
+        **_estimator_record(result),
     }
     if actual.shape[1] >= 2:
         metrics["residual"] = residual_comparison(simulation, result.input_estimate,
                                                   bridge_length=scenario["bridge"]["length"])
     return EstimationOutcome(scenario=scenario, simulation=simulation, measurements=measurements,
                              model=problem.model, system=problem.system, result=result, metrics=metrics)
+
+
+def _estimator_record(result) -> dict:
+    """What the estimator reports of its own run, for the metrics: ``{"mhe": ...}`` (solver, bounds, windows
+    with an active bound) for the moving-horizon estimator, else nothing."""
+    record = result.details.get("mhe")
+    return {"mhe": record.to_dict()} if record is not None and hasattr(record, "to_dict") else {}
 
 
 def run_estimation(scenario, *, method: str | None = None, simulation=None, progress=None) -> EstimationOutcome:
@@ -451,6 +459,7 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
         "noise": float(spec.noise),
         "log_likelihood": float(result.log_likelihood),
         "run_time": timings,
+        **_estimator_record(result),
     }
     return RecordingOutcome(scenario=scenario, recording=recording, measurements=measurements, model=model,
                             system=system, result=result, metrics=metrics)

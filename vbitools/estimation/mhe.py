@@ -140,12 +140,22 @@ class MovingHorizonRecord:
     windows : int
         Number of window problems solved.
     constrained_windows : int
-        Windows in which a bound was active (solved by the conic solver).
+        Windows in which a bound was active (solved by ``solvers_run``).
     factorisations : int
         KKT factorisations computed.
     objective : float
         Objective value of the last window problem (dimensionless; the
         whitened cost without its constant term).
+    input_bounds : tuple of (float or None, float or None), optional
+        The ``[lo, hi]`` applied to each contact-point acceleration, m/s^2,
+        front wheel first (None: unbounded on that side); None if no input
+        bound was given.
+    state_bounds : tuple of (float or None, float or None), optional
+        The ``[lo, hi]`` applied to each vehicle state (state units); None
+        if no state bound was given.
+    fallback_windows : int
+        Bounded windows the active-set method could not finish, solved by
+        ProxQP instead.
     """
 
     horizon: int | str
@@ -154,6 +164,30 @@ class MovingHorizonRecord:
     constrained_windows: int
     factorisations: int
     objective: float = float("nan")
+    input_bounds: tuple | None = None
+    state_bounds: tuple | None = None
+    fallback_windows: int = 0
+
+    @property
+    def solvers_run(self) -> tuple[str, ...]:
+        """The solvers that solved bounded windows: ``()`` if no bound was active, else
+        ``solver`` and, after a fallback, ``"proxqp"``."""
+        if self.constrained_windows == 0:
+            return ()
+        run = () if self.fallback_windows >= self.constrained_windows else (self.solver,)
+        return run + (("proxqp",) if self.fallback_windows and "proxqp" not in run else ())
+
+    def to_dict(self) -> dict:
+        """JSON-friendly fields (the workflow's metrics ``"mhe"``); bounds as ``[lo, hi]`` lists, ``null`` for
+        an open side."""
+        def pairs(bounds):
+            return None if bounds is None else [list(pair) for pair in bounds]
+
+        return {"horizon": self.horizon, "solver": self.solver, "solvers_run": list(self.solvers_run),
+                "windows": int(self.windows), "constrained_windows": int(self.constrained_windows),
+                "fallback_windows": int(self.fallback_windows), "factorisations": int(self.factorisations),
+                "objective": float(self.objective) if np.isfinite(self.objective) else None,
+                "input_bounds": pairs(self.input_bounds), "state_bounds": pairs(self.state_bounds)}
 
 
 @register_estimator("mhe", summary="moving-horizon estimator (CasADi QP) on the augmented model, optional bounds",
@@ -216,9 +250,13 @@ def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, h
         estimates = _sliding(windows, setup, forward, int(horizon))
         std = forward.filtered_std
         innovations = _innovations(setup, estimates)
+    ns = model.n_states
     record = MovingHorizonRecord(horizon=horizon if full else int(horizon), solver=solver,
                                  windows=windows.count, constrained_windows=windows.constrained,
-                                 factorisations=windows.factorisations, objective=windows.objective)
+                                 factorisations=windows.factorisations, objective=windows.objective,
+                                 input_bounds=None if input_bounds is None else _pairs(lower[ns:], upper[ns:]),
+                                 state_bounds=None if state_bounds is None else _pairs(lower[:ns], upper[:ns]),
+                                 fallback_windows=windows.fallbacks)
     log_likelihood = forward.log_likelihood if windows.constrained == 0 else float("nan")
     return result_from_estimates(setup, estimates, std, method="mhe", time=time, innovations=innovations,
                                  log_likelihood=log_likelihood, details={"mhe": record})
@@ -533,6 +571,12 @@ def _innovations(setup: KalmanSetup, filtered: np.ndarray) -> np.ndarray:
 
 def _output_residuals(setup: KalmanSetup, estimates: np.ndarray) -> np.ndarray:
     return setup.measurements - estimates @ setup.model.G.T
+
+
+def _pairs(lower: np.ndarray, upper: np.ndarray) -> tuple:
+    """((lo, hi), ...) of bound vectors, None for an infinite side (the record's JSON-friendly bounds)."""
+    return tuple((float(lo) if np.isfinite(lo) else None, float(hi) if np.isfinite(hi) else None)
+                 for lo, hi in zip(lower, upper))
 
 
 def _bounds(model, input_bounds, state_bounds) -> tuple[np.ndarray, np.ndarray]:
