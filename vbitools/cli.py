@@ -333,9 +333,17 @@ def _cmd_model(args) -> int:
     else:
         print(f"{scenario.name}: {len(document['states'])} states, inputs {', '.join(document['inputs'])}")
         print(f"outputs: {', '.join(document['outputs'])}")
-        print(f"discretisation {scenario['model']['discretization']}, dt {document['discrete']['dt']} s")
-        print(continuous)
+        method, dt = scenario["model"]["discretization"], document["discrete"]["dt"]
+        _print_models(continuous, discrete, method, dt)
     return 0
+
+
+def _print_models(continuous, discrete, method: str, dt: float) -> None:
+    """The continuous model, then the discrete one with its discretisation and step (``model``, ``derive``)."""
+    print(f"\n== continuous model: dx/dt = A x + B u, y = C x + D u ==")
+    print(continuous)
+    print(f"\n== discrete model ({method}, dt = {dt:g} s): x[k+1] = A x[k] + B u[k], y[k] = C x[k] + D u[k] ==")
+    print(discrete)
 
 
 def _cmd_derive(args) -> int:
@@ -364,7 +372,7 @@ def _cmd_derive(args) -> int:
         if args.json:
             print(json.dumps(derived.to_json()))
         else:
-            print(derived.latex() if args.latex else derived.pretty())
+            print(derived.latex() if args.latex else derived.pretty(width=_text_width()))
             print(f"\n% derived in {elapsed:.1f} s" if args.latex else f"\nderived in {elapsed:.1f} s")
         return 0
     scenario = source["scenario"]
@@ -377,8 +385,17 @@ def _cmd_derive(args) -> int:
         return 0
     note = "" if scenario is not None else " (no scenario: contact mass 1e-3 kg, dt 1e-3 s, tustin)"
     print(f"{derived.preset}: numeric model from the symbolic derivation{note}")
-    print(continuous)
+    _print_models(continuous, discrete, model_settings["discretization"], time_step)
     return 0
+
+
+def _text_width() -> int:
+    """Width of wrapped text output: the terminal's columns when stdout is one, else 100."""
+    import shutil
+
+    if sys.stdout.isatty():
+        return max(40, shutil.get_terminal_size((100, 24)).columns)
+    return 100
 
 
 def _derive_target(name: str, overrides) -> dict:

@@ -55,6 +55,7 @@ References
 from __future__ import annotations
 
 import itertools
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -659,23 +660,42 @@ class SymbolicContactPointModel:
                 lines.append(f"{symbol}_{{{i},{j}}} = {sp.latex(entry)}")
         return "\n".join(lines)
 
-    def pretty(self) -> str:
+    def pretty(self, width: int | None = 100) -> str:
         """The symbols with their descriptions, then the matrices in SymPy's plain-text form.
 
-        Matrices with more than :data:`PRINT_DENSE_MAX_ENTRIES` entries are
-        listed entry by entry (non-zero entries only).
+        Matrices with more than :data:`PRINT_DENSE_MAX_ENTRIES` entries, or
+        whose dense form is wider than ``width``, are listed entry by entry
+        (non-zero entries only).
+
+        Parameters
+        ----------
+        width : int or None
+            Longest line, characters (default 100; ``vbitools derive`` passes
+            the terminal's width); text and long entries are wrapped, with an
+            indented continuation.  None: no wrapping.
         """
-        blocks = [f"{self.preset} contact-point model ({self.route} route); inputs {', '.join(self.input_names)}; "
-                  f"outputs {', '.join(self.output_names)}; states {', '.join(self.state_names)}",
-                  self.route_note]
+        def wrap(text: str, indent: str = "    ") -> str:
+            if width is None or len(text) <= width:
+                return text
+            return textwrap.fill(text, width=max(int(width), 20), subsequent_indent=indent,
+                                 break_long_words=True, break_on_hyphens=False)
+
+        blocks = [wrap(f"{self.preset} contact-point model ({self.route} route); inputs "
+                       f"{', '.join(self.input_names)}; outputs {', '.join(self.output_names)}; states "
+                       f"{', '.join(self.state_names)}"),
+                  wrap(self.route_note, "")]
         descriptions = self.symbol_descriptions()
-        width = max(len(name) for name in descriptions)
-        blocks.append("symbols:\n" + "\n".join(f"  {name:<{width}}  {text}" for name, text in descriptions.items()))
+        column = max(len(name) for name in descriptions)
+        blocks.append("symbols:\n" + "\n".join(wrap(f"  {name:<{column}}  {text}", " " * (column + 4))
+                                                for name, text in descriptions.items()))
         for name, matrix in self._printed_matrices().items():
             if len(matrix) <= PRINT_DENSE_MAX_ENTRIES:
-                blocks.append(f"{name} =\n{sp.pretty(matrix, use_unicode=False, wrap_line=False)}")
-                continue
-            entries = "\n".join(f"  {name}[{i}, {j}] = {sp.sstr(entry)}" for (i, j), entry in _nonzero_entries(matrix))
+                dense = sp.pretty(matrix, use_unicode=False, wrap_line=False)
+                if width is None or max(map(len, dense.splitlines() or [""])) <= width:
+                    blocks.append(f"{name} =\n{dense}")
+                    continue
+            entries = "\n".join(wrap(f"  {name}[{i}, {j}] = {sp.sstr(entry)}", "      ")
+                                for (i, j), entry in _nonzero_entries(matrix))
             blocks.append(f"{name}: {matrix.shape[0]} x {matrix.shape[1]}, non-zero entries:\n{entries}")
         return "\n\n".join(blocks)
 
