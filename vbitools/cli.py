@@ -331,8 +331,8 @@ def _cmd_model(args) -> int:
     if args.json:
         print(json.dumps(document))
     else:
-        print(f"{scenario.name}: {len(document['states'])} states, inputs {', '.join(document['inputs'])}")
-        print(f"outputs: {', '.join(document['outputs'])}")
+        print(f"{scenario.name}: contact-point model, {len(document['states'])} states, "
+              f"{len(document['inputs'])} inputs, {len(document['outputs'])} outputs")
         method, dt = scenario["model"]["discretization"], document["discrete"]["dt"]
         _print_models(continuous, discrete, method, dt)
     return 0
@@ -340,10 +340,20 @@ def _cmd_model(args) -> int:
 
 def _print_models(continuous, discrete, method: str, dt: float) -> None:
     """The continuous model, then the discrete one with its discretisation and step (``model``, ``derive``)."""
-    print(f"\n== continuous model: dx/dt = A x + B u, y = C x + D u ==")
-    print(continuous)
-    print(f"\n== discrete model ({method}, dt = {dt:g} s): x[k+1] = A x[k] + B u[k], y[k] = C x[k] + D u[k] ==")
-    print(discrete)
+    import textwrap
+
+    width = _text_width()
+    for label, names in (("states", continuous.state_labels), ("inputs", continuous.input_labels),
+                         ("outputs", continuous.output_labels)):
+        print(textwrap.fill(f"{label} ({len(names)}): {', '.join(names)}", width=width, subsequent_indent="    "))
+    for heading, system in (("continuous model: dx/dt = A x + B u, y = C x + D u", continuous),
+                            (f"discrete model ({method}, dt = {dt:g} s): x[k+1] = A x[k] + B u[k], "
+                             f"y[k] = C x[k] + D u[k]", discrete)):
+        print(f"\n== {heading} ==")
+        for name in ("A", "B", "C", "D"):
+            matrix = np.asarray(getattr(system, name), dtype=float)
+            print(f"{name} = " + np.array2string(matrix, max_line_width=width, prefix=f"{name} = ",
+                                                 precision=6))
 
 
 def _cmd_derive(args) -> int:
