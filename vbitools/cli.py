@@ -37,12 +37,14 @@ import numpy as np
 
 from vbitools.errors import VbitoolsError
 
-__all__ = ["main", "build_parser", "UsageError", "EXIT_USER_ERROR", "EXIT_INTERNAL_ERROR"]
+__all__ = ["main", "build_parser", "UsageError", "EXIT_USER_ERROR", "EXIT_INTERNAL_ERROR", "EXIT_NOT_OBSERVABLE"]
 
 #: Exit status of a user mistake (one line on stderr).
 EXIT_USER_ERROR = 2
 #: Exit status of an internal error (a bug: traceback on stderr).
 EXIT_INTERNAL_ERROR = 1
+#: Exit status of `vbitools observability` when the scenario's sensor set is not observable.
+EXIT_NOT_OBSERVABLE = 3
 
 
 class UsageError(VbitoolsError):
@@ -159,6 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     observability = commands.add_parser("observability", help="observability of the augmented discrete system")
     _scenario_arguments(observability)
     observability.add_argument("--json", action="store_true", help="print the report as JSON only")
+    observability.add_argument("--survey", action="store_true",
+                               help="also list the minimal observable sets of the vehicle's accelerometers "
+                                    "(one per DOF) and elongation sensors (one per suspension)")
     observability.set_defaults(handler=_cmd_observability)
 
     estimate = commands.add_parser("estimate", help="estimate the contact-point acceleration of a scenario")
@@ -466,18 +471,56 @@ def _derive_target(name: str, overrides) -> dict:
 
 
 def _cmd_observability(args) -> int:
-    from vbitools.model import observability
+    from vbitools.model import minimal_observable_sensor_sets, observability
 
     scenario = _load(args)
     _, discrete = _scenario_state_space(scenario)
     report = observability(discrete)
+    survey = None
+    if args.survey:
+        with ProgressBar(f"observability survey {scenario.name}") as bar, _progress_listener(bar):
+            survey = minimal_observable_sensor_sets(scenario.vehicle_model(), scenario["run"]["time_step"],
+                                                    contact_mass=scenario["model"]["contact_mass"],
+                                                    method=scenario["model"]["discretization"])
     if args.json:
-        print(json.dumps(report.to_dict()))
+        document = report.to_dict()
+        if survey is not None:
+            document["survey"] = survey.to_dict()
+        print(json.dumps(document))
     else:
         print(f"{scenario.name}: {report.verdict}")
         print(f"rank {report.rank} of {report.n_states}, PBH rank at z=1 {report.pbh_rank_at_1}, "
               f"condition number {report.condition_number:.3g}")
-    return 0
+        if survey is not None:
+            _print_survey(survey)
+    return 0 if report.observable else EXIT_NOT_OBSERVABLE
+
+
+@contextlib.contextmanager
+def _progress_listener(bar):
+    """Send :func:`vbitools.progress.report` calls of the block to ``bar(fraction)``."""
+    from vbitools.progress import listening
+
+    with listening(lambda stage, fraction: bar(fraction)):
+        yield
+
+
+def _print_survey(survey) -> None:
+    import textwrap
+
+    width = _text_width()
+    available = (f"accelerometers {', '.join(survey.accelerations) or '(none)'}; elongation sensors "
+                 f"{', '.join(survey.elongations) or '(none)'}")
+    print(textwrap.fill(f"available sensors: {available}", width=width, subsequent_indent="    "))
+    if not survey.minimal:
+        print("no set of these sensors makes the augmented system observable")
+        return
+    print(f"{len(survey.minimal)} minimal observable sensor set(s) (observable, and no proper subset is; "
+          f"{survey.subsets_checked} subsets checked):")
+    for accelerations, elongations in survey.minimal:
+        parts = ([f"accelerations {', '.join(accelerations)}"] if accelerations else []) + (
+            [f"elongations {', '.join(elongations)}"] if elongations else [])
+        print(textwrap.fill("  " + "; ".join(parts), width=width, subsequent_indent="      "))
 
 
 def _cmd_estimate(args) -> int:

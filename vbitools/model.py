@@ -48,6 +48,7 @@ References
 from __future__ import annotations
 
 import itertools
+import math
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -66,6 +67,9 @@ __all__ = [
     "ModifiedVehicle",
     "ContactPointModel",
     "ObservabilityReport",
+    "SensorSetSurvey",
+    "SURVEY_MAX_SENSORS",
+    "minimal_observable_sensor_sets",
     "modified_vehicle",
     "rigid_mode_basis",
     "contact_point_model",
@@ -718,7 +722,7 @@ class ObservabilityReport:
     Attributes
     ----------
     observable : bool
-        ``rank == n_states``.
+        ``rank == n_states`` and ``pbh_rank_at_1 == n_states``.
     rank : int
         Rank of the observability matrix of ``(A^a, G^a)``, from the
         orthogonal staircase form (rank decisions by SVD with relative
@@ -793,6 +797,14 @@ def _staircase_rank(F: np.ndarray, G: np.ndarray, rtol: float) -> int:
         remaining_A = transformed[rank:, rank:]
         tolerance = rtol * max(F_scale, np.finfo(float).tiny)
     return min(observed, n)
+
+
+def _pbh_rank_at_1(F: np.ndarray, G: np.ndarray, rtol: float) -> int:
+    """Rank of [F; G] with each block scaled to unit 2-norm (the PBH test at z = 1, F = A^a - I)."""
+    F_norm = max(np.linalg.norm(F, 2), np.finfo(float).tiny)
+    G_norm = max(np.linalg.norm(G, 2), np.finfo(float).tiny)
+    singular = np.linalg.svd(np.vstack([F / F_norm, G / G_norm]), compute_uv=False)
+    return int(np.sum(singular > rtol * singular[0])) if singular.size else 0
 
 
 def _balanced_pair(F: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -882,16 +894,25 @@ def observability(sys_d, *, rtol: float = OBSERVABILITY_RTOL) -> ObservabilityRe
         condition = float("inf")
 
     n_inputs = int(np.asarray(sys_d.B).shape[1])
-    if rank == size:
+    # The PBH test at z = 1 is exact for that eigenvalue: a rank-deficient [A^a - I; G^a] proves
+    # unobservability, whatever the staircase decided on nearly parallel rows (fewer sensors than
+    # wheels can reach a numerically full staircase rank at a condition number of 1e18).
+    observable = rank == size and pbh_rank == size
+    if observable:
         verdict = (f"observable: the augmented system (states and {n_inputs} contact acceleration(s)) has "
                    f"full observability rank {rank} of {size}")
+    elif rank == size:
+        condition = float("inf")
+        verdict = (f"NOT observable: PBH rank at z = 1 is {pbh_rank} of {size} (the observability matrix is "
+                   f"numerically full, but some constant contact acceleration gives no steady output: too few "
+                   f"or ill-placed sensors for {n_inputs} input(s))")
     else:
         verdict = (f"NOT observable: observability rank {rank} of {size}, "
                    f"{size - rank} direction(s) of the augmented state cannot be seen in the outputs")
         if pbh_rank < size:
             verdict += (f"; PBH rank at z = 1 is {pbh_rank} of {size}: some constant contact acceleration "
                         f"gives no steady output (too few or ill-placed sensors for {n_inputs} input(s))")
-    return ObservabilityReport(observable=rank == size, rank=rank, n_states=size, pbh_rank_at_1=pbh_rank,
+    return ObservabilityReport(observable=observable, rank=rank, n_states=size, pbh_rank_at_1=pbh_rank,
                                condition_number=condition, singular_values=_readonly(singular_values),
                                rtol=rtol, verdict=verdict)
 
@@ -966,6 +987,130 @@ def observability_survey(vehicle, dt: float, *, contact_mass: float = 1e-3,
                                     contact_mass=contact_mass)
         reports[label] = observability(discretize(built, dt, method=method), rtol=rtol)
     return reports
+
+
+#: Most sensors :func:`minimal_observable_sensor_sets` surveys (2^n - 1 subsets at worst).
+SURVEY_MAX_SENSORS = 16
+
+
+@dataclass(frozen=True)
+class SensorSetSurvey:
+    """The minimal observable sensor sets of a vehicle (:func:`minimal_observable_sensor_sets`).
+
+    Attributes
+    ----------
+    accelerations : tuple of str
+        The accelerometers surveyed (DOF names).
+    elongations : tuple of str
+        The elongation sensors surveyed (suspension names).
+    minimal : tuple of (tuple of str, tuple of str)
+        Every minimal observable set as ``(accelerations, elongations)``:
+        the augmented system is observable with it and with none of its
+        proper subsets; fewest sensors first.
+    subsets_checked : int
+        Sensor subsets whose observability was computed (supersets of a
+        minimal set are observable and not checked).
+    """
+
+    accelerations: tuple[str, ...]
+    elongations: tuple[str, ...]
+    minimal: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]
+    subsets_checked: int
+
+    def to_dict(self) -> dict:
+        """``{"accelerations", "elongations", "minimal": [{"accelerations", "elongations"}], "subsets_checked"}``."""
+        return {"accelerations": list(self.accelerations), "elongations": list(self.elongations),
+                "minimal": [{"accelerations": list(a), "elongations": list(e)} for a, e in self.minimal],
+                "subsets_checked": int(self.subsets_checked)}
+
+
+def minimal_observable_sensor_sets(vehicle, dt: float, *, contact_mass: float = 1e-3,
+                                   method: Literal["tustin", "zoh", "foh"] = "tustin",
+                                   accelerations: Sequence[str] | None = None,
+                                   elongations: Sequence[str] | None = None,
+                                   rtol: float = OBSERVABILITY_RTOL) -> SensorSetSurvey:
+    """Every minimal set of accelerometers and elongation sensors that makes the augmented system observable.
+
+    A set is *minimal* when the augmented system (Eqs. 31-32) is
+    observable with it (:func:`observability`) and with none of its proper
+    subsets.  Adding an output never lowers the observability rank, so the
+    subsets are checked by increasing size and the supersets of a minimal
+    set are skipped: a set of size k that is observable and holds no smaller
+    minimal set is minimal.  Sets of fewer sensors than wheels are never
+    observable (the PBH rank at z = 1 is at most the number of vehicle
+    states plus the number of outputs) and are not checked.  The model is built and discretised once with
+    every sensor; a sensor subset is a subset of the discrete outputs (each
+    output row of ``G_d``, ``J_d`` depends on its own row of ``G``, ``J``
+    only, for every discretisation method).
+
+    Parameters
+    ----------
+    vehicle : VehicleModel
+        The vehicle.
+    dt : float
+        Sampling interval, s (> 0).
+    contact_mass : float
+        Contact mass eps, kg (> 0).
+    method : {"tustin", "zoh", "foh"}
+        Discretisation method.
+    accelerations : sequence of str, optional
+        Accelerometers available (DOF names); default every DOF.
+    elongations : sequence of str, optional
+        Elongation sensors available (suspension names); default every
+        suspension.
+    rtol : float
+        Relative rank tolerance, -.
+
+    Returns
+    -------
+    SensorSetSurvey
+
+    Raises
+    ------
+    vbitools.errors.ResourceLimitError
+        More than :data:`SURVEY_MAX_SENSORS` sensors to survey.
+    """
+    from vbitools.errors import ResourceLimitError
+    from vbitools.progress import report
+
+    rtol = check_positive("rtol", rtol, "")
+    dofs = tuple(vehicle.dof_names) if accelerations is None else tuple(accelerations)
+    suspensions = tuple(vehicle.suspension_names) if elongations is None else tuple(elongations)
+    count = len(dofs) + len(suspensions)
+    if count > SURVEY_MAX_SENSORS:
+        raise ResourceLimitError(f"the survey of {count} sensors would check up to {2 ** count - 1} subsets; "
+                                 f"at most {SURVEY_MAX_SENSORS} sensors are surveyed (name fewer in "
+                                 f"accelerations and elongations)")
+    built = contact_point_model(vehicle, accelerations=dofs, elongations=suspensions, contact_mass=contact_mass)
+    A_a, G_a = augmented_system(discretize(built, dt, method=method))
+    size = A_a.shape[0]
+    # The balancing depends on F alone and the output scaling row by row, so balancing once and
+    # selecting rows gives what observability() computes for each subset.
+    F, G_all = _balanced_pair(A_a - np.eye(size), G_a)
+    sensors = [("a", name) for name in dofs] + [("e", name) for name in suspensions]
+    minimal: list[tuple[int, ...]] = []
+    checked = 0
+    total = 2 ** count - 1
+    # Fewer sensors than wheels cannot be observable: rank [A^a - I; G^a] <= n_x + (number of outputs)
+    # (the last n_u rows of A^a - I are zero), below n_x + n_u (PBH at z = 1).
+    fewest = int(np.asarray(built.continuous.B).shape[1])
+    visited = sum(math.comb(count, k) for k in range(1, min(fewest, count + 1)))
+    for k in range(fewest, count + 1):
+        for rows in itertools.combinations(range(count), k):
+            visited += 1
+            chosen = set(rows)
+            if any(chosen.issuperset(found) for found in minimal):
+                continue
+            checked += 1
+            if _pbh_rank_at_1(F, G_all[list(rows)], rtol) == size and _staircase_rank(F, G_all[list(rows)],
+                                                                                       rtol) == size:
+                minimal.append(rows)
+            if checked % 64 == 0:
+                report("observability survey", visited / total)
+    report("observability survey", 1.0)
+    sets = tuple((tuple(sensors[i][1] for i in rows if sensors[i][0] == "a"),
+                  tuple(sensors[i][1] for i in rows if sensors[i][0] == "e")) for rows in minimal)
+    return SensorSetSurvey(accelerations=dofs, elongations=suspensions, minimal=sets, subsets_checked=checked)
 
 
 # ---------------------------------------------------------------------------
