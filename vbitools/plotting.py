@@ -528,9 +528,12 @@ def plot_identification(identification, *, title: str | None = None, fmax: float
     One line per pass: the zero-padded Hann amplitude spectrum of the
     residual contact-point acceleration while the rear wheel is on the span
     (:attr:`vbitools.identification.BridgeIdentification.spectrum_amplitude`).
-    Dashed blue lines: the finite-element frequencies; solid red lines with
-    a shaded band: the identified frequencies :math:`\pm 2\sigma`; crosses:
-    the raw spectral peaks of each pass.
+    Dashed blue lines: the finite-element frequencies, drawn over broad
+    solid red lines with a shaded band: the identified frequencies
+    :math:`\pm 2\sigma` (where the two agree, the red shows on both sides
+    of the blue dashes); crosses: the raw spectral peaks of each pass.
+    Each mode is labelled at the top with both values, or "not found" in
+    red when the fit found no frequency for it.
 
     Parameters
     ----------
@@ -557,7 +560,7 @@ def plot_identification(identification, *, title: str | None = None, fmax: float
     fmax_value = _check_fmax(fmax)
     if fmax_value is None:
         fmax_value = max(float(p.fit.cutoff) for p in passes)
-    figure = _new_figure((8.0, 4.5))
+    figure = _new_figure((9.5, 4.5))
     axis = figure.subplots(1, 1)
     for index, single in enumerate(passes):
         if single.spectrum_frequency.size:
@@ -567,20 +570,39 @@ def plot_identification(identification, *, title: str | None = None, fmax: float
             heights = np.interp(peaks, single.spectrum_frequency, single.spectrum_amplitude)
             axis.plot(peaks, heights, "x", color="gray", label="raw peaks" if index == 0 else None)
     for index, value in enumerate(reference):
-        axis.axvline(value, label="FE frequencies" if index == 0 else None, **{**_BRIDGE_STYLE, "zorder": 4})
+        axis.axvline(value, label="FE frequencies" if index == 0 else None,
+                     **{**_BRIDGE_STYLE, "linewidth": 1.0, "alpha": 1.0, "zorder": 4})
     first = True
     for value, std in zip(identified, uncertainty):
         if np.isfinite(value):
-            axis.axvline(value, color="tab:red", linewidth=1.0, label="identified ± 2σ" if first else None)
+            # Broad and under the FE line: an identified frequency equal to the FE one stays visible.
+            axis.axvline(value, color="tab:red", linewidth=3.0, alpha=0.6, zorder=3,
+                         label="identified ± 2σ" if first else None)
             if np.isfinite(std):
                 axis.axvspan(value - 2 * std, value + 2 * std, color="tab:red", alpha=0.15, linewidth=0)
             first = False
+    top = max([float(np.max(p.spectrum_amplitude)) for p in passes if p.spectrum_amplitude.size] or [1.0])
+    axis.set_ylim(0.0, 1.45 * top)    # room for the mode labels above the spectra
+    from matplotlib.transforms import blended_transform_factory
+
+    where = blended_transform_factory(axis.transData, axis.transAxes)
+    for mode, value in enumerate(reference):
+        if not 0.0 < value < fmax_value:
+            continue
+        found = mode < identified.size and np.isfinite(identified[mode])
+        text = (f"f{mode + 1}: FE {value:.2f} Hz, identified {identified[mode]:.2f} Hz" if found
+                else f"f{mode + 1}: FE {value:.2f} Hz, not found")
+        axis.annotate(text, xy=(value, 0.98), xycoords=where, xytext=(-5, 0), textcoords="offset points",
+                      rotation=90, ha="right", va="top", fontsize="x-small", color="black" if found else "tab:red")
     axis.set_xlabel("Frequency (Hz)")
     axis.set_ylabel("Fourier amplitude (m/s²)")
     axis.set_xlim(0.0, fmax_value)
-    axis.set_ylim(bottom=0.0)
     axis.grid(True, alpha=0.3)
-    axis.legend(loc="upper right", fontsize="small")
+    missing = int(np.sum(~np.isfinite(identified[:reference.size]))) + max(reference.size - identified.size, 0)
+    if missing:
+        axis.plot([], [], " ", label=f"{missing} of {reference.size} mode(s) not found")
+    # Outside, to the right: inside it would cover the labels of the high modes.
+    axis.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", borderaxespad=0.0)
     if title:
         axis.set_title(title)
     if path is not None:
