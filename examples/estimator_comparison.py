@@ -6,7 +6,9 @@ level ("auto"). The MHE runs twice: as the AKF's equivalent (no bounds) and
 with bounds on the contact-point acceleration of +-3 times its actual RMS
 (what a user who knows the road class could assume). Prints the worst
 wheel's relative RMS error per estimator and noise level, and draws error
-against noise (``estimator_comparison.png``).
+against noise (``estimator_comparison.png``): (a) the errors, each
+estimator with its own marker and line style and a small sideways offset
+(the unbounded MHE lies on the AKF), (b) each error relative to the AKF's.
 """
 
 from pathlib import Path
@@ -38,15 +40,35 @@ def main(noise_levels=(0.0, 0.01, 0.02, 0.05), out="estimator_comparison.png") -
     if out:
         from vbitools.plotting import _new_figure, save_figure
 
-        figure = _new_figure((6.5, 4.0))
-        axis = figure.subplots()
-        for name in ESTIMATORS:
-            axis.plot(100 * np.asarray(noise_levels), 100 * np.asarray(errors[name]), marker="o", label=name)
-        axis.set_xlabel("Sensor noise (% of channel RMS)")
-        axis.set_ylabel("Relative RMS error, worst wheel (%)")
-        axis.set_yscale("log")
-        axis.grid(True, alpha=0.3, which="both")
-        axis.legend()
+        # Estimators that agree (the MHE without bounds is the AKF) would hide one another: each gets
+        # its own marker and line style and a small sideways offset, and panel (b) shows how far each
+        # lies from the AKF.
+        styles = {"akf": ("o", "-", 7), "aks": ("s", "--", 6), "mhe": ("D", ":", 9), "mhe bounded": ("^", "-.", 7)}
+        figure = _new_figure((7.0, 6.5))
+        top, bottom = figure.subplots(2, 1, sharex=True)
+        levels = 100 * np.asarray(noise_levels, dtype=float)
+        step = 0.012 * max(float(np.ptp(levels)), 1.0)
+        reference = np.asarray(errors["akf"], dtype=float)
+        for index, name in enumerate(ESTIMATORS):
+            marker, line, size = styles[name]
+            x = levels + (index - (len(ESTIMATORS) - 1) / 2) * step
+            values = np.asarray(errors[name], dtype=float)
+            common = {"marker": marker, "linestyle": line, "markersize": size, "markerfacecolor": "none",
+                      "markeredgewidth": 1.3, "color": f"C{index}", "label": name}
+            top.plot(x, 100 * values, **common)
+            bottom.plot(x, 100 * (values / reference - 1.0), **common)
+        top.set_ylabel("Relative RMS error, worst wheel (%)")
+        top.set_yscale("log")
+        top.grid(True, alpha=0.3, which="both")
+        top.legend(title="markers offset sideways", fontsize="small", title_fontsize="small")
+        top.set_title("(a) error against noise", loc="left", fontsize="medium")
+        bottom.axhline(0.0, color="black", linewidth=0.6)
+        bottom.set_yscale("symlog", linthresh=0.1)   # linear within +-0.1 %: the MHE's small departures show
+        bottom.set_xlabel("Sensor noise (% of channel RMS)")
+        bottom.set_ylabel("Error relative to akf (%)")
+        bottom.grid(True, alpha=0.3)
+        bottom.set_title("(b) difference from the akf (the unbounded mhe is the akf: 0 %)", loc="left",
+                         fontsize="medium")
         save_figure(figure, Path(out))
         print(f"-> {out}")
     return errors
