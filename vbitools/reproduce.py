@@ -27,7 +27,8 @@ estimator settings and writes into one folder:
     peak frequencies of the estimated residual's spectrum
     (``identified_frequencies``, with ``frequency_errors`` against the
     bridge's) and, by the same peak picking, of the "actual" residual
-    (``identified_frequencies_actual``); and, beyond peak picking, the
+    (``identified_frequencies_actual``, with those more than 5 % from every
+    bridge frequency in ``forced_response_peaks``); and, beyond peak picking, the
     moving-observer identification of the bridge frequencies with their
     uncertainties, from the smoother (``aks``) on the same measurements
     (``identification``, see
