@@ -115,6 +115,17 @@ def test_comparison_figure_plots_the_errors_and_keeps_the_actual_in_range():
     assert "off scale" in diverging.get_title(loc="left") and "off scale" not in good.get_title(loc="left")
 
 
+def test_comparison_bars_leave_out_a_quantity_no_estimator_has():
+    # A one-axle vehicle has no residual: no bar slot and no legend entry for it.
+    time = np.arange(0.0, 1.0, DT)
+    actual = np.sin(2 * np.pi * 3.0 * time)[:, None]
+    errors = {"a": {"wheel 0": 0.02, "residual": None}, "b": {"wheel 0": 0.5, "residual": None}}
+    bars = plot_estimator_comparison(time, actual, {"a": actual, "b": 2 * actual}, errors=errors).axes[0]
+    assert [container.get_label() for container in bars.containers] == ["wheel 0"]
+    assert [patch.get_height() for patch in bars.containers[0]] == pytest.approx([2.0, 50.0])
+    assert "failed" not in {text.get_text() for text in bars.texts}
+
+
 def test_compare_lists_every_estimators_error_when_all_fail(monkeypatch, capsys):
     import vbitools.comparison as comparison
 

@@ -378,14 +378,17 @@ def _draw_error_bars(axis, errors) -> None:
         for label in errors[name] or {}:
             if label not in labels:
                 labels.append(label)
-    width = 0.8 / max(len(labels), 1)
     values = {}
-    for group, label in enumerate(labels):
+    for label in labels:
         heights = []
         for name in names:
             value = (errors[name] or {}).get(label)
             heights.append(np.nan if value is None else 100.0 * float(value))
         values[label] = np.asarray(heights, dtype=float)
+    # A quantity no estimator has (the residual of a one-axle vehicle) gets no bar slot.
+    labels = [label for label in labels if np.isfinite(values[label]).any()] or labels
+    values = {label: values[label] for label in labels}
+    width = 0.8 / max(len(labels), 1)
     finite = np.concatenate([v[np.isfinite(v) & (v > 0)] for v in values.values()] or [np.array([])])
     low, high = (finite.min() / 3.0, finite.max() * 4.0) if finite.size else (0.1, 100.0)
     positions = np.arange(len(names), dtype=float)
