@@ -488,7 +488,9 @@ def _cmd_observability(args) -> int:
             document["survey"] = survey.to_dict()
         print(json.dumps(document))
     else:
-        print(f"{scenario.name}: {report.verdict}")
+        import textwrap
+
+        print(textwrap.fill(f"{scenario.name}: {report.verdict}", width=_text_width(), subsequent_indent="    "))
         print(f"rank {report.rank} of {report.n_states}, PBH rank at z=1 {report.pbh_rank_at_1}, "
               f"condition number {report.condition_number:.3g}")
         if survey is not None:
