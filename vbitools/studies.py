@@ -1125,7 +1125,7 @@ def _archive(folder: Path, tag: str) -> list[dict]:
     if not (archive / RESULTS_FILE).exists():
         return []
     with open(archive / RESULTS_FILE, newline="") as handle:
-        return [row for row in csv.DictReader(handle)
+        return [{_current_column(name): text for name, text in row.items()} for row in csv.DictReader(handle)
                 if None not in row.values() and row.get("status") == "ok" and row.get("run_id")]
 
 
