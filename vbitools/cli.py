@@ -519,10 +519,16 @@ def _print_survey(survey) -> None:
         return
     print(f"{len(survey.minimal)} minimal observable sensor set(s) (observable, and no proper subset is; "
           f"{survey.subsets_checked} subsets checked):")
-    for accelerations, elongations in survey.minimal:
+    for accelerations, elongations in survey.minimal[:_SURVEY_LINES]:
         parts = ([f"accelerations {', '.join(accelerations)}"] if accelerations else []) + (
             [f"elongations {', '.join(elongations)}"] if elongations else [])
         print(textwrap.fill("  " + "; ".join(parts), width=width, subsequent_indent="      "))
+    if len(survey.minimal) > _SURVEY_LINES:
+        print(f"  ... and {len(survey.minimal) - _SURVEY_LINES} more (--json lists them all)")
+
+
+#: Minimal sensor sets `vbitools observability --survey` prints as text (--json gives every one).
+_SURVEY_LINES = 40
 
 
 def _cmd_estimate(args) -> int:
