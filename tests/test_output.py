@@ -286,6 +286,19 @@ def test_derive_wraps_to_100_columns_off_a_terminal(capsys):
     lines = capsys.readouterr().out.splitlines()
     assert max(map(len, lines)) <= 100
     assert any(line.startswith("A_c") for line in lines) and any(line.startswith("symbols:") for line in lines)
+    # LaTeX: broken only where TeX reads a newline as a space (after \\ and &), comments as comments.
+    from vbitools import symbolic
+
+    assert main(["derive", "quarter-car", "--latex"]) == 0
+    wrapped = capsys.readouterr().out.splitlines()
+    assert max(map(len, wrapped)) <= 100 and all(len(line) <= 100 for line in wrapped)
+    original = symbolic.derive_contact_point_model("quarter-car").latex().splitlines()
+    assert max(map(len, original)) > 100          # the case the wrapping is for
+
+    def body(text_lines):
+        return "".join("".join(line.split()) for line in text_lines if not line.startswith("%"))
+
+    assert body(wrapped) == body(original)
 
 
 # --- observability: exit status and survey ---------------------------------------------------------------------

@@ -387,7 +387,7 @@ def _cmd_derive(args) -> int:
         if args.json:
             print(json.dumps(derived.to_json()))
         else:
-            print(derived.latex() if args.latex else derived.pretty(width=_text_width()))
+            print(_wrap_latex(derived.latex(), _text_width()) if args.latex else derived.pretty(width=_text_width()))
             print(f"\n% derived in {elapsed:.1f} s" if args.latex else f"\nderived in {elapsed:.1f} s")
         return 0
     scenario = source["scenario"]
@@ -402,6 +402,36 @@ def _cmd_derive(args) -> int:
     print(f"{derived.preset}: numeric model from the symbolic derivation{note}")
     _print_models(continuous, discrete, model_settings["discretization"], time_step)
     return 0
+
+
+def _wrap_latex(text: str, width: int) -> str:
+    """LaTeX lines longer than ``width`` broken where TeX reads a newline as a space.
+
+    A matrix breaks after each row separator ``\\\\`` and, where a row is still too
+    long, after column separators ``&``; a ``%`` comment continues as a new comment
+    line.  Nothing else is changed, so the result typesets as before.
+    """
+    import textwrap
+
+    lines = []
+    for line in text.splitlines():
+        if len(line) <= width:
+            lines.append(line)
+        elif line.lstrip().startswith("%"):
+            lines.extend(textwrap.wrap(line, width=width, subsequent_indent="% ", break_long_words=False,
+                                       break_on_hyphens=False))
+        else:
+            for row in line.replace("\\\\", "\\\\\n").splitlines():
+                current = ""
+                for cell in row.split(" & "):      # then after column separators, if still too long
+                    piece = cell if not current else " & " + cell
+                    if current and len(current) + len(piece) + 2 > width:   # room for the " &"
+                        lines.append(current + " &")
+                        current = cell
+                    else:
+                        current += piece
+                lines.append(current)
+    return "\n".join(lines)
 
 
 def _text_width() -> int:
