@@ -37,12 +37,14 @@ import numpy as np
 
 from vbitools.errors import VbitoolsError
 
-__all__ = ["main", "build_parser", "UsageError", "EXIT_USER_ERROR", "EXIT_INTERNAL_ERROR"]
+__all__ = ["main", "build_parser", "UsageError", "EXIT_USER_ERROR", "EXIT_INTERNAL_ERROR", "EXIT_NOT_OBSERVABLE"]
 
 #: Exit status of a user mistake (one line on stderr).
 EXIT_USER_ERROR = 2
 #: Exit status of an internal error (a bug: traceback on stderr).
 EXIT_INTERNAL_ERROR = 1
+#: Exit status of `vbitools observability` when the scenario's sensor set is not observable.
+EXIT_NOT_OBSERVABLE = 3
 
 
 class UsageError(VbitoolsError):
@@ -119,6 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
     road.add_argument("--profile", default="iso8608", choices=["iso8608", "sine", "smooth"])
     road.add_argument("--length", type=float, default=1000.0, help="profile length, m (default 1000)")
     road.add_argument("--dx", type=float, default=0.05, help="sample spacing, m (default 0.05)")
+    road.add_argument("--start", type=float, default=0.0,
+                      help="position of the first sample, m (default 0; negative to cover a scenario's "
+                           "approach when the file is its road.file)")
     road.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     road.add_argument("--band", type=float, nargs=2, default=(0.011, 2.83), metavar=("NMIN", "NMAX"),
                       help="wavenumber band, cycle/m (default 0.011 2.83)")
@@ -156,6 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     observability = commands.add_parser("observability", help="observability of the augmented discrete system")
     _scenario_arguments(observability)
     observability.add_argument("--json", action="store_true", help="print the report as JSON only")
+    observability.add_argument("--survey", action="store_true",
+                               help="also list the minimal observable sets of the vehicle's accelerometers "
+                                    "(one per DOF) and elongation sensors (one per suspension)")
     observability.set_defaults(handler=_cmd_observability)
 
     estimate = commands.add_parser("estimate", help="estimate the contact-point acceleration of a scenario")
@@ -190,8 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     compare = commands.add_parser("compare", help="run several estimators on the same measurements and compare")
     _scenario_arguments(compare)
-    compare.add_argument("--estimators", default=None, metavar="NAMES",
-                         help=f"comma-separated estimators (default all: {','.join(estimator_names())})")
+    compare.add_argument("--estimators", nargs="+", default=None, metavar="NAME",
+                         help=f"estimators to run, separated by spaces or commas (default all: "
+                              f"{' '.join(estimator_names())})")
     compare.add_argument("--out", default=None, metavar="DIR",
                          help="write DIR/comparison.csv and DIR/comparison.png")
     compare.add_argument("--json", action="store_true", help="print the comparison as JSON only")
@@ -212,7 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--scheduler", metavar="ADDRESS", default=None,
                        help="run on an existing Dask scheduler, e.g. tcp://HOST:8786 (needs dask[distributed])")
     study.add_argument("--estimators", nargs="+", metavar="NAME", default=None,
-                       help="estimators to run (one run each; replaces the study file's list)")
+                       help="estimators to run, separated by spaces or commas (one run each; replaces the "
+                            "study file's list)")
     study.add_argument("--keep-arrays", action="store_true", help="also write each run's arrays to DIR/arrays/")
     study.add_argument("--force", action="store_true",
                        help="run even if DIR holds another study (its files move to DIR/previous-HASH/)")
@@ -263,11 +273,14 @@ def _cmd_road(args) -> int:
         spec.update({"amplitude": args.amplitude, "wavelength": args.wavelength})
     profile = road_from_spec(spec)
     warn_if_undersampled(profile, dx)
-    x = np.arange(int(round(length / dx)) + 1) * dx
+    start = float(args.start)
+    if not np.isfinite(start):
+        raise UsageError(f"--start must be a finite position in m, got {args.start}")
+    x = start + np.arange(int(round(length / dx)) + 1) * dx
     elevation, slope, curvature = profile.evaluate(x)
     save_arrays(args.out, {"x": x, "elevation": elevation, "slope": slope, "curvature": curvature})
     label = f"class {args.road_class}" if args.profile == "iso8608" else args.profile
-    print(f"road {label}: {x.size} samples over {length:g} m, RMS elevation "
+    print(f"road {label}: {x.size} samples over {length:g} m from x = {start:g} m, RMS elevation "
           f"{1e3 * float(np.sqrt(np.mean(elevation ** 2))):.3f} mm -> {args.out}")
     return 0
 
@@ -323,11 +336,29 @@ def _cmd_model(args) -> int:
     if args.json:
         print(json.dumps(document))
     else:
-        print(f"{scenario.name}: {len(document['states'])} states, inputs {', '.join(document['inputs'])}")
-        print(f"outputs: {', '.join(document['outputs'])}")
-        print(f"discretisation {scenario['model']['discretization']}, dt {document['discrete']['dt']} s")
-        print(continuous)
+        print(f"{scenario.name}: contact-point model, {len(document['states'])} states, "
+              f"{len(document['inputs'])} inputs, {len(document['outputs'])} outputs")
+        method, dt = scenario["model"]["discretization"], document["discrete"]["dt"]
+        _print_models(continuous, discrete, method, dt)
     return 0
+
+
+def _print_models(continuous, discrete, method: str, dt: float) -> None:
+    """The continuous model, then the discrete one with its discretisation and step (``model``, ``derive``)."""
+    import textwrap
+
+    width = _text_width()
+    for label, names in (("states", continuous.state_labels), ("inputs", continuous.input_labels),
+                         ("outputs", continuous.output_labels)):
+        print(textwrap.fill(f"{label} ({len(names)}): {', '.join(names)}", width=width, subsequent_indent="    "))
+    for heading, system in (("continuous model: dx/dt = A x + B u, y = C x + D u", continuous),
+                            (f"discrete model ({method}, dt = {dt:g} s): x[k+1] = A x[k] + B u[k], "
+                             f"y[k] = C x[k] + D u[k]", discrete)):
+        print(f"\n== {heading} ==")
+        for name in ("A", "B", "C", "D"):
+            matrix = np.asarray(getattr(system, name), dtype=float)
+            print(f"{name} = " + np.array2string(matrix, max_line_width=width, prefix=f"{name} = ",
+                                                 precision=6))
 
 
 def _cmd_derive(args) -> int:
@@ -356,7 +387,7 @@ def _cmd_derive(args) -> int:
         if args.json:
             print(json.dumps(derived.to_json()))
         else:
-            print(derived.latex() if args.latex else derived.pretty())
+            print(_wrap_latex(derived.latex(), _text_width()) if args.latex else derived.pretty(width=_text_width()))
             print(f"\n% derived in {elapsed:.1f} s" if args.latex else f"\nderived in {elapsed:.1f} s")
         return 0
     scenario = source["scenario"]
@@ -369,8 +400,47 @@ def _cmd_derive(args) -> int:
         return 0
     note = "" if scenario is not None else " (no scenario: contact mass 1e-3 kg, dt 1e-3 s, tustin)"
     print(f"{derived.preset}: numeric model from the symbolic derivation{note}")
-    print(continuous)
+    _print_models(continuous, discrete, model_settings["discretization"], time_step)
     return 0
+
+
+def _wrap_latex(text: str, width: int) -> str:
+    """LaTeX lines longer than ``width`` broken where TeX reads a newline as a space.
+
+    A matrix breaks after each row separator ``\\\\`` and, where a row is still too
+    long, after column separators ``&``; a ``%`` comment continues as a new comment
+    line.  Nothing else is changed, so the result typesets as before.
+    """
+    import textwrap
+
+    lines = []
+    for line in text.splitlines():
+        if len(line) <= width:
+            lines.append(line)
+        elif line.lstrip().startswith("%"):
+            lines.extend(textwrap.wrap(line, width=width, subsequent_indent="% ", break_long_words=False,
+                                       break_on_hyphens=False))
+        else:
+            for row in line.replace("\\\\", "\\\\\n").splitlines():
+                current = ""
+                for cell in row.split(" & "):      # then after column separators, if still too long
+                    piece = cell if not current else " & " + cell
+                    if current and len(current) + len(piece) + 2 > width:   # room for the " &"
+                        lines.append(current + " &")
+                        current = cell
+                    else:
+                        current += piece
+                lines.append(current)
+    return "\n".join(lines)
+
+
+def _text_width() -> int:
+    """Width of wrapped text output: the terminal's columns when stdout is one, else 100."""
+    import shutil
+
+    if sys.stdout.isatty():
+        return max(40, shutil.get_terminal_size((100, 24)).columns)
+    return 100
 
 
 def _derive_target(name: str, overrides) -> dict:
@@ -431,18 +501,64 @@ def _derive_target(name: str, overrides) -> dict:
 
 
 def _cmd_observability(args) -> int:
-    from vbitools.model import observability
+    from vbitools.model import minimal_observable_sensor_sets, observability
 
     scenario = _load(args)
     _, discrete = _scenario_state_space(scenario)
     report = observability(discrete)
+    survey = None
+    if args.survey:
+        with ProgressBar(f"observability survey {scenario.name}") as bar, _progress_listener(bar):
+            survey = minimal_observable_sensor_sets(scenario.vehicle_model(), scenario["run"]["time_step"],
+                                                    contact_mass=scenario["model"]["contact_mass"],
+                                                    method=scenario["model"]["discretization"])
     if args.json:
-        print(json.dumps(report.to_dict()))
+        document = report.to_dict()
+        if survey is not None:
+            document["survey"] = survey.to_dict()
+        print(json.dumps(document))
     else:
-        print(f"{scenario.name}: {report.verdict}")
+        import textwrap
+
+        print(textwrap.fill(f"{scenario.name}: {report.verdict}", width=_text_width(), subsequent_indent="    "))
         print(f"rank {report.rank} of {report.n_states}, PBH rank at z=1 {report.pbh_rank_at_1}, "
               f"condition number {report.condition_number:.3g}")
-    return 0
+        if survey is not None:
+            _print_survey(survey)
+    return 0 if report.observable else EXIT_NOT_OBSERVABLE
+
+
+@contextlib.contextmanager
+def _progress_listener(bar):
+    """Send :func:`vbitools.progress.report` calls of the block to ``bar(fraction)``."""
+    from vbitools.progress import listening
+
+    with listening(lambda stage, fraction: bar(fraction)):
+        yield
+
+
+def _print_survey(survey) -> None:
+    import textwrap
+
+    width = _text_width()
+    available = (f"accelerometers {', '.join(survey.accelerations) or '(none)'}; elongation sensors "
+                 f"{', '.join(survey.elongations) or '(none)'}")
+    print(textwrap.fill(f"available sensors: {available}", width=width, subsequent_indent="    "))
+    if not survey.minimal:
+        print("no set of these sensors makes the augmented system observable")
+        return
+    print(f"{len(survey.minimal)} minimal observable sensor set(s) (observable, and no proper subset is; "
+          f"{survey.subsets_checked} subsets checked):")
+    for accelerations, elongations in survey.minimal[:_SURVEY_LINES]:
+        parts = ([f"accelerations {', '.join(accelerations)}"] if accelerations else []) + (
+            [f"elongations {', '.join(elongations)}"] if elongations else [])
+        print(textwrap.fill("  " + "; ".join(parts), width=width, subsequent_indent="      "))
+    if len(survey.minimal) > _SURVEY_LINES:
+        print(f"  ... and {len(survey.minimal) - _SURVEY_LINES} more (--json lists them all)")
+
+
+#: Minimal sensor sets `vbitools observability --survey` prints as text (--json gives every one).
+_SURVEY_LINES = 40
 
 
 def _cmd_estimate(args) -> int:
@@ -523,9 +639,7 @@ def _cmd_compare(args) -> int:
 
     from vbitools.comparison import compare_estimators
 
-    names = None
-    if args.estimators is not None:
-        names = [name.strip() for name in args.estimators.split(",") if name.strip()]
+    names = _name_list(args.estimators)
     out = None
     if args.out is not None:
         out = Path(args.out)
@@ -556,9 +670,10 @@ def _cmd_compare(args) -> int:
             entry = simulation.time[0] - float(simulation.axle_position[0, 0]) / float(simulation.speed)
             first = max(entry, float(simulation.time[scored][0]))
             plot_estimator_comparison(simulation.time[scored], simulation.contact_acceleration[scored], estimates,
-                                      shown=(first, first + 1.0), path=out / "comparison.png",
-                                      title=f"{scenario.name}: estimators compared (error spectrum after "
-                                            f"the {ERROR_START:g} s start-up)")
+                                      errors=comparison.errors(), shown=(first, first + 1.0),
+                                      path=out / "comparison.png",
+                                      title=f"{scenario.name}: estimators compared (errors after the "
+                                            f"{ERROR_START:g} s start-up; wheel 0 from the front axle's entry)")
     if args.json:
         print(json.dumps(comparison.to_dict()))
     else:
@@ -566,8 +681,16 @@ def _cmd_compare(args) -> int:
         if out is not None:
             print(f"-> {out / 'comparison.csv'}, {out / 'comparison.png'}")
     if all(row.error for row in comparison.rows):
-        raise UsageError("every estimator failed on this record")
+        raise UsageError("every estimator failed on this record: "
+                         + "; ".join(f"{row.name}: {row.error}" for row in comparison.rows))
     return 0
+
+
+def _name_list(items) -> list[str] | None:
+    """``--estimators a b``, ``--estimators a,b`` and ``--estimators a, b`` alike: the names in order."""
+    if items is None:
+        return None
+    return [name.strip() for item in items for name in item.split(",") if name.strip()]
 
 
 def _scenario_file(args) -> str | None:
@@ -612,10 +735,7 @@ def _cmd_study(args) -> int:
         raise UsageError(f"--workers must be a positive number of processes, got {args.workers}")
     if args.workers is not None and args.scheduler is not None:
         raise UsageError("give --workers (local processes) or --scheduler (Dask), not both")
-    estimators = None
-    if args.estimators is not None:
-        estimators = [name for item in args.estimators for name in item.split(",") if name]
-    study = load_study(args.study, estimators=estimators)
+    study = load_study(args.study, estimators=_name_list(args.estimators))
     from vbitools.executors import WorkerLostError
 
     try:

@@ -46,10 +46,16 @@ __all__ = [
     "plot_estimator_comparison",
     "plot_study_summary",
     "save_figure",
+    "wheel_names",
 ]
 
-_ACTUAL_STYLE = {"color": "black", "linewidth": 1.0, "zorder": 3}   # drawn over the estimate
-_ESTIMATE_STYLE = {"color": "tab:red", "linewidth": 0.9, "linestyle": "--", "zorder": 2}
+# The actual is a broad grey line under a thin red estimate: where they agree, a red line runs
+# inside a grey one; where they differ, both show (a thin line drawn under a broad one would vanish).
+_ACTUAL_STYLE = {"color": "0.55", "linewidth": 1.8, "zorder": 2}
+_ESTIMATE_STYLE = {"color": "tab:red", "linewidth": 0.7, "zorder": 3}
+_STARTUP_STYLE = {"color": "0.85", "alpha": 0.6, "linewidth": 0, "zorder": 0}
+#: Margin of the time-history y-range beyond the largest value of the scored window (fraction).
+_Y_MARGIN = 0.08
 _BRIDGE_STYLE = {"color": "tab:blue", "linewidth": 0.8, "linestyle": "--", "alpha": 0.8}
 
 
@@ -66,6 +72,8 @@ def plot_time_and_spectrum(
     quantity: str = "Acceleration",
     unit: str = "m/s²",
     window: str | None = "hann",
+    scored_from: float | None = None,
+    annotations: Sequence[tuple[float, str]] | None = None,
     path: str | os.PathLike | None = None,
     dpi: int = 150,
 ):
@@ -101,6 +109,16 @@ def plot_time_and_spectrum(
         Unit of the signals for the axis labels (default "m/s²").
     window : str or None
         Window of the spectrum (default "hann").
+    scored_from : float, optional
+        Start of the scored window, s (e.g. after the estimator's start-up,
+        :data:`vbitools.workflow.ERROR_START` after the first sample).  The
+        earlier part is shaded "start-up (not scored)" in (a), the y-range
+        of (a) is set by the scored window alone (a start-up transient does
+        not flatten the rest), and the spectrum (b) is of the scored window.
+        Default: the whole record is scored.
+    annotations : sequence of (float, str), optional
+        ``(frequency in Hz, text)`` marks drawn in (b) at the spectrum's
+        height there, e.g. to explain a peak that is not a bridge frequency.
     path : str or path-like, optional
         Where to save the figure (PNG, or the format given by the suffix);
         written atomically.  Not saved if None.
@@ -118,14 +136,17 @@ def plot_time_and_spectrum(
     """
     time_array, actual_array, estimate_array = _check_signals(time, actual, estimate, ndim=1)
     fmax_value = _check_fmax(fmax)
+    scored = _scored_window(time_array, scored_from)
     figure = _new_figure((8.0, 6.0))
     time_axis, spectrum_axis = figure.subplots(2, 1)
     _draw_time(time_axis, time_array, actual_array, estimate_array, label_actual, label_estimate,
-               quantity, unit)
-    _draw_spectrum(spectrum_axis, time_array, actual_array, estimate_array, label_actual, label_estimate,
-                   unit, window, bridge_frequencies, fmax_value)
+               quantity, unit, scored)
+    _draw_spectrum(spectrum_axis, time_array[scored], actual_array[scored],
+                   None if estimate_array is None else estimate_array[scored], label_actual, label_estimate,
+                   unit, window, bridge_frequencies, fmax_value, annotations)
     time_axis.set_title("(a) time history", loc="left", fontsize="medium")
-    spectrum_axis.set_title("(b) Fourier amplitude spectrum", loc="left", fontsize="medium")
+    spectrum_axis.set_title("(b) Fourier amplitude spectrum" + _window_note(time_array, scored),
+                            loc="left", fontsize="medium")
     if title:
         figure.suptitle(title)
     if path is not None:
@@ -147,6 +168,7 @@ def plot_wheels(
     quantity: str = "Acceleration",
     unit: str = "m/s²",
     window: str | None = "hann",
+    scored_from: float | None = None,
     path: str | os.PathLike | None = None,
     dpi: int = 150,
 ):
@@ -164,8 +186,9 @@ def plot_wheels(
     title : str, optional
         Figure title.
     wheel_labels : sequence of str, optional
-        One row label per wheel (default "wheel 1", "wheel 2", ... as in the
-        paper).
+        One row label per wheel (default "wheel 0 (front)", "wheel 1", ...,
+        "wheel n-1 (rear)": wheel i is the model's input
+        ``contact<i>_acceleration``, counted from the front from 0).
     label_actual, label_estimate : str
         Legend labels.
     bridge_frequencies : sequence of float, optional
@@ -178,6 +201,9 @@ def plot_wheels(
         Unit of the signals (default "m/s²").
     window : str or None
         Window of the spectra (default "hann").
+    scored_from : float, optional
+        Start of the scored window, s: shaded before, sets the y-range and
+        the spectra as in :func:`plot_time_and_spectrum`.
     path : str or path-like, optional
         Where to save the figure (atomic write); not saved if None.
     dpi : int
@@ -186,7 +212,8 @@ def plot_wheels(
     Returns
     -------
     matplotlib.figure.Figure
-        The figure, with axes ``(n_axles, 2)`` in row-major order.
+        The figure, with axes ``(n_axles, 2)`` in row-major order, labelled
+        (a), (b), ... in that order.
 
     References
     ----------
@@ -195,26 +222,33 @@ def plot_wheels(
     time_array, actual_array, estimate_array = _check_signals(time, actual, estimate, ndim=2)
     n_axles = actual_array.shape[1]
     if wheel_labels is None:
-        labels = [f"wheel {index + 1}" for index in range(n_axles)]
+        labels = wheel_names(n_axles)
     else:
         labels = [str(label) for label in wheel_labels]
         if len(labels) != n_axles:
             raise ValueError(f"wheel_labels must have {n_axles} entries (one per column), got {len(labels)}")
     fmax_value = _check_fmax(fmax)
+    scored = _scored_window(time_array, scored_from)
+    note = _window_note(time_array, scored)
     figure = _new_figure((10.0, 2.8 * n_axles + 0.6))
     axes = figure.subplots(n_axles, 2, squeeze=False)
     for row in range(n_axles):
         estimate_column = None if estimate_array is None else estimate_array[:, row]
         _draw_time(axes[row, 0], time_array, actual_array[:, row], estimate_column, label_actual,
-                   label_estimate, quantity, unit)
-        _draw_spectrum(axes[row, 1], time_array, actual_array[:, row], estimate_column, label_actual,
+                   label_estimate, quantity, unit, scored, legend=False)
+        _draw_spectrum(axes[row, 1], time_array[scored], actual_array[scored, row],
+                       None if estimate_column is None else estimate_column[scored], label_actual,
                        label_estimate, unit, window, bridge_frequencies, fmax_value)
-        letter = chr(ord("a") + row) if row < 26 else str(row + 1)
-        axes[row, 0].set_title(f"({letter}) {labels[row]}: time history", loc="left", fontsize="medium")
-        axes[row, 1].set_title(f"({letter}) {labels[row]}: Fourier spectrum", loc="left", fontsize="medium")
+        axes[row, 0].set_title(f"{_panel_letter(2 * row)} {labels[row]}: time history", loc="left",
+                               fontsize="medium")
+        axes[row, 1].set_title(f"{_panel_letter(2 * row + 1)} {labels[row]}: Fourier spectrum{note}", loc="left",
+                               fontsize="medium")
         if row < n_axles - 1:
             axes[row, 0].set_xlabel("")
             axes[row, 1].set_xlabel("")
+    # One legend of the time histories for the figure (the panels' titles leave no room beside them).
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    figure.legend(handles, names, loc="outside lower center", ncol=len(names), fontsize="small", frameon=False)
     if title:
         figure.suptitle(title)
     if path is not None:
@@ -228,13 +262,25 @@ def plot_estimator_comparison(
     estimates,
     *,
     wheel: int = 0,
+    errors=None,
     title: str | None = None,
-    fmax: float | None = 100.0,
     shown: tuple[float, float] | None = None,
     path: str | os.PathLike | None = None,
     dpi: int = 150,
 ):
-    """Time history and error spectrum of several estimators against the actual response.
+    """Several estimators against the actual response: a bar panel of their errors and one panel each.
+
+    Top (when ``errors`` is given): the relative RMS error of every
+    estimator, grouped by estimator (log scale, %), one bar per wheel and
+    one for the residual response, the residual's value written on its bar
+    (it decides bridge identification); an estimator without a value is
+    marked "failed".  Below: small multiples, one panel per estimator, of
+    the wheel's time history, the actual (thin black) over the estimate
+    (broad red), so that the actual shows even in a panel a noisy estimate
+    fills.  All panels share one y-range set by the actual alone (its
+    largest magnitude within ``shown`` plus a margin), so an estimator that
+    diverges is clipped, with "off scale" and its peak in its panel's
+    title, instead of flattening the others.
 
     Parameters
     ----------
@@ -243,16 +289,22 @@ def plot_estimator_comparison(
     actual : array_like, shape (n_time, n_axles)
         Actual contact-point acceleration, m/s^2.
     estimates : mapping of str to array_like
-        Estimator name -> estimate of the shape of ``actual``, m/s^2.
+        Estimator name -> estimate of the shape of ``actual``, m/s^2, in
+        the order drawn.
     wheel : int
-        Wheel shown (0 = front).
+        Wheel shown in the time histories (0 = front, the model's
+        ``contact0_acceleration``).
+    errors : mapping of str to mapping of str to float, optional
+        Estimator name -> {bar label -> relative RMS error (fraction)}, e.g.
+        ``{"akf": {"wheel 0 (front)": 0.012, "wheel 1 (rear)": 0.013,
+        "residual": 0.18}}``; the bar labelled ``"residual"`` gets its
+        value written.  Names may include estimators that failed (no entry
+        in ``estimates``; NaN or None values).  No bar panel if None.
     title : str, optional
         Figure title.
-    fmax : float, optional
-        Upper limit of the spectrum axis, Hz.
     shown : tuple of float, optional
-        ``(start, stop)`` of the time history drawn, s (default: the whole
-        record); the spectrum always uses the whole record given.
+        ``(start, stop)`` of the time histories drawn, s (default: the
+        whole record).
     path : str or path-like, optional
         Save the figure here (atomically).
     dpi : int
@@ -261,44 +313,112 @@ def plot_estimator_comparison(
     Returns
     -------
     matplotlib.figure.Figure
-        Top: the wheel's actual and estimated time histories; bottom: the
-        Fourier amplitude of each estimator's error (estimate - actual).
+        Axes: the bar panel first (if any), then one per estimator in the
+        order of ``estimates``.
     """
     time_array, actual_array, _ = _check_signals(time, actual, None, ndim=2)
     if not 0 <= int(wheel) < actual_array.shape[1]:
         raise ValueError(f"wheel must lie in [0, {actual_array.shape[1] - 1}], got {wheel!r}")
-    if not estimates:
+    wheel = int(wheel)
+    if not estimates and not errors:
         raise ValueError("estimates must name at least one estimator")
-    figure = _new_figure((9.0, 6.5))
-    top, bottom = figure.subplots(2, 1)
     start, stop = (time_array[0], time_array[-1]) if shown is None else (float(shown[0]), float(shown[1]))
     drawn = (time_array >= start) & (time_array <= stop)
     if np.count_nonzero(drawn) < 2:
         raise ValueError(f"shown must cover at least two samples within {time_array[0]:g}..{time_array[-1]:g} s, "
                          f"got {shown!r} s")
-    top.plot(time_array[drawn], actual_array[drawn, wheel], label="actual", **_ACTUAL_STYLE)
-    for name, estimate in estimates.items():
-        _, _, estimate_array = _check_signals(time_array, actual_array, estimate, ndim=2)
-        top.plot(time_array[drawn], estimate_array[drawn, wheel], label=name, linewidth=0.8, alpha=0.85)
-        frequency, amplitude = _analysis.amplitude_spectrum(time_array, estimate_array[:, wheel]
-                                                            - actual_array[:, wheel])
-        bottom.semilogy(frequency, np.maximum(amplitude, np.finfo(float).tiny), label=name, linewidth=0.8)
-    top.set_xlabel("Time (s)")
-    top.set_ylabel(f"Contact acceleration, wheel {wheel} (m/s$^2$)")
-    top.set_xlim(time_array[drawn][0], time_array[drawn][-1])
-    top.grid(True, alpha=0.3)
-    top.legend(loc="upper right", fontsize="small")
-    bottom.set_xlabel("Frequency (Hz)")
-    bottom.set_ylabel("Fourier amplitude of the error (m/s$^2$)")
-    limit = frequency[-1] if fmax is None else min(_check_fmax(fmax), frequency[-1])
-    bottom.set_xlim(0.0, limit)
-    bottom.grid(True, alpha=0.3, which="both")
-    bottom.legend(loc="upper right", fontsize="small")
+    checked = {name: _check_signals(time_array, actual_array, estimate, ndim=2)[2]
+               for name, estimate in (estimates or {}).items()}
+    count = len(checked)
+    columns = min(max(count, 1), 4)
+    rows = -(-count // columns)
+    bars = 1 if errors else 0
+    figure = _new_figure((11.0, 2.9 * bars + 1.9 * rows + 0.5))
+    grid = figure.add_gridspec(bars + rows, columns, height_ratios=[1.5] * bars + [1.0] * rows)
+    if errors:
+        _draw_error_bars(figure.add_subplot(grid[0, :]), errors)
+    limit = _robust_limit(actual_array[drawn, wheel])
+    first = None
+    for index, (name, estimate) in enumerate(checked.items()):
+        row, column = divmod(index, columns)
+        axis = figure.add_subplot(grid[bars + row, column], sharex=first, sharey=first)
+        first = first or axis
+        # Here the actual is the thin line on top: a noisy or diverging estimate fills its panel, and
+        # the actual must stay visible in it.
+        axis.plot(time_array[drawn], estimate[drawn, wheel], label="estimate", color="tab:red", linewidth=1.3,
+                  alpha=0.8, zorder=2)
+        axis.plot(time_array[drawn], actual_array[drawn, wheel], label="actual", color="black", linewidth=0.6,
+                  zorder=3)
+        peak = float(np.nanmax(np.abs(estimate[drawn, wheel]))) if np.isfinite(estimate[drawn, wheel]).any() \
+            else float("nan")
+        note = f", off scale (peak {peak:.3g} m/s²)" if not peak <= limit else ""
+        axis.set_title(f"{name}{note}", loc="left", fontsize="small", color="tab:red" if note else "black")
+        axis.set_xlim(time_array[drawn][0], time_array[drawn][-1])
+        axis.set_ylim(-limit, limit)
+        axis.grid(True, alpha=0.3)
+        axis.tick_params(labelsize="small")
+        if row == rows - 1 or index + columns >= count:
+            axis.set_xlabel("Time (s)", fontsize="small")
+        if column == 0:
+            axis.set_ylabel(f"wheel {wheel} (m/s²)", fontsize="small")
+        if index == 0:
+            axis.legend(loc="upper right", fontsize="x-small", ncol=2)
     if title:
         figure.suptitle(title)
     if path is not None:
         save_figure(figure, path, dpi=dpi)
     return figure
+
+
+def _draw_error_bars(axis, errors) -> None:
+    """Grouped bars of relative RMS errors (%), log scale; the residual's value written, failures marked."""
+    names = list(errors)
+    labels = []
+    for name in names:
+        for label in errors[name] or {}:
+            if label not in labels:
+                labels.append(label)
+    values = {}
+    for label in labels:
+        heights = []
+        for name in names:
+            value = (errors[name] or {}).get(label)
+            heights.append(np.nan if value is None else 100.0 * float(value))
+        values[label] = np.asarray(heights, dtype=float)
+    # A quantity no estimator has (the residual of a one-axle vehicle) gets no bar slot.
+    labels = [label for label in labels if np.isfinite(values[label]).any()] or labels
+    values = {label: values[label] for label in labels}
+    width = 0.8 / max(len(labels), 1)
+    finite = np.concatenate([v[np.isfinite(v) & (v > 0)] for v in values.values()] or [np.array([])])
+    low, high = (finite.min() / 3.0, finite.max() * 4.0) if finite.size else (0.1, 100.0)
+    positions = np.arange(len(names), dtype=float)
+    for group, label in enumerate(labels):
+        offset = (group - (len(labels) - 1) / 2) * width
+        heights = values[label]
+        shown = np.where(np.isfinite(heights) & (heights > 0), heights, np.nan)
+        colour = "black" if label == "residual" else f"C{group}"
+        axis.bar(positions + offset, shown, width=width, label=label, color=colour,
+                 alpha=0.85 if label == "residual" else 0.7)
+        if label == "residual":
+            for x, value in zip(positions + offset, shown):
+                if np.isfinite(value):
+                    text = f"{value:.0f}" if value >= 10 else f"{value:.2g}"
+                    axis.annotate(text, xy=(x, value), xytext=(0, 2), textcoords="offset points",
+                                  ha="center", va="bottom", fontsize="x-small")
+    for x, name in zip(positions, names):
+        if all(not np.isfinite(values[label][int(x)]) for label in labels):
+            axis.text(x, low * 1.5, "failed", ha="center", va="bottom", fontsize="small", color="tab:red",
+                      rotation=90)
+    axis.set_yscale("log")
+    axis.set_ylim(low, high)
+    axis.set_xticks(positions)
+    axis.set_xticklabels(names, rotation=20 if max(map(len, names)) > 6 and len(names) > 5 else 0,
+                         fontsize="small")
+    axis.set_xlim(-0.6, len(names) - 0.4)
+    axis.set_ylabel("relative RMS error (%)")
+    axis.grid(True, axis="y", which="both", alpha=0.3)
+    axis.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), fontsize="small", ncol=len(labels), frameon=False,
+                borderaxespad=0.1)
 
 
 def plot_study_summary(
@@ -411,9 +531,12 @@ def plot_identification(identification, *, title: str | None = None, fmax: float
     One line per pass: the zero-padded Hann amplitude spectrum of the
     residual contact-point acceleration while the rear wheel is on the span
     (:attr:`vbitools.identification.BridgeIdentification.spectrum_amplitude`).
-    Dashed blue lines: the finite-element frequencies; solid red lines with
-    a shaded band: the identified frequencies :math:`\pm 2\sigma`; crosses:
-    the raw spectral peaks of each pass.
+    Dashed blue lines: the finite-element frequencies, drawn over broad
+    solid red lines with a shaded band: the identified frequencies
+    :math:`\pm 2\sigma` (where the two agree, the red shows on both sides
+    of the blue dashes); crosses: the raw spectral peaks of each pass.
+    Each mode is labelled at the top with both values, or "not found" in
+    red when the fit found no frequency for it.
 
     Parameters
     ----------
@@ -440,7 +563,7 @@ def plot_identification(identification, *, title: str | None = None, fmax: float
     fmax_value = _check_fmax(fmax)
     if fmax_value is None:
         fmax_value = max(float(p.fit.cutoff) for p in passes)
-    figure = _new_figure((8.0, 4.5))
+    figure = _new_figure((9.5, 4.5))
     axis = figure.subplots(1, 1)
     for index, single in enumerate(passes):
         if single.spectrum_frequency.size:
@@ -450,20 +573,39 @@ def plot_identification(identification, *, title: str | None = None, fmax: float
             heights = np.interp(peaks, single.spectrum_frequency, single.spectrum_amplitude)
             axis.plot(peaks, heights, "x", color="gray", label="raw peaks" if index == 0 else None)
     for index, value in enumerate(reference):
-        axis.axvline(value, label="FE frequencies" if index == 0 else None, **{**_BRIDGE_STYLE, "zorder": 4})
+        axis.axvline(value, label="FE frequencies" if index == 0 else None,
+                     **{**_BRIDGE_STYLE, "linewidth": 1.0, "alpha": 1.0, "zorder": 4})
     first = True
     for value, std in zip(identified, uncertainty):
         if np.isfinite(value):
-            axis.axvline(value, color="tab:red", linewidth=1.0, label="identified ± 2σ" if first else None)
+            # Broad and under the FE line: an identified frequency equal to the FE one stays visible.
+            axis.axvline(value, color="tab:red", linewidth=3.0, alpha=0.6, zorder=3,
+                         label="identified ± 2σ" if first else None)
             if np.isfinite(std):
                 axis.axvspan(value - 2 * std, value + 2 * std, color="tab:red", alpha=0.15, linewidth=0)
             first = False
+    top = max([float(np.max(p.spectrum_amplitude)) for p in passes if p.spectrum_amplitude.size] or [1.0])
+    axis.set_ylim(0.0, 1.45 * top)    # room for the mode labels above the spectra
+    from matplotlib.transforms import blended_transform_factory
+
+    where = blended_transform_factory(axis.transData, axis.transAxes)
+    for mode, value in enumerate(reference):
+        if not 0.0 < value < fmax_value:
+            continue
+        found = mode < identified.size and np.isfinite(identified[mode])
+        text = (f"f{mode + 1}: FE {value:.2f} Hz, identified {identified[mode]:.2f} Hz" if found
+                else f"f{mode + 1}: FE {value:.2f} Hz, not found")
+        axis.annotate(text, xy=(value, 0.98), xycoords=where, xytext=(-5, 0), textcoords="offset points",
+                      rotation=90, ha="right", va="top", fontsize="x-small", color="black" if found else "tab:red")
     axis.set_xlabel("Frequency (Hz)")
     axis.set_ylabel("Fourier amplitude (m/s²)")
     axis.set_xlim(0.0, fmax_value)
-    axis.set_ylim(bottom=0.0)
     axis.grid(True, alpha=0.3)
-    axis.legend(loc="upper right", fontsize="small")
+    missing = int(np.sum(~np.isfinite(identified[:reference.size]))) + max(reference.size - identified.size, 0)
+    if missing:
+        axis.plot([], [], " ", label=f"{missing} of {reference.size} mode(s) not found")
+    # Outside, to the right: inside it would cover the labels of the high modes.
+    axis.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", borderaxespad=0.0)
     if title:
         axis.set_title(title)
     if path is not None:
@@ -619,19 +761,88 @@ def _check_fmax(fmax):
     return None if fmax is None else check_positive("fmax", fmax, "Hz")
 
 
-def _draw_time(axis, time, actual, estimate, label_actual, label_estimate, quantity, unit):
+def wheel_names(n_axles: int) -> list[str]:
+    """Labels of the wheels in figures and tables: "wheel 0 (front)", "wheel 1", ..., "wheel n-1 (rear)".
+
+    Wheel ``i`` is the model's input ``contact<i>_acceleration``, counted
+    from the front from 0, as in every CSV column and JSON key.
+
+    Parameters
+    ----------
+    n_axles : int
+        Number of wheels (axles).
+
+    Returns
+    -------
+    list of str
+    """
+    count = int(n_axles)
+    names = [f"wheel {index}" for index in range(count)]
+    if count > 1:
+        names[0] += " (front)"
+        names[-1] += " (rear)"
+    return names
+
+
+def _panel_letter(index: int) -> str:
+    """"(a)", "(b)", ... for panel ``index`` (0-based), then "(27)", ... beyond "z"."""
+    return f"({chr(ord('a') + index)})" if index < 26 else f"({index + 1})"
+
+
+def _scored_window(time: np.ndarray, scored_from) -> np.ndarray:
+    """Boolean mask of the samples at or after ``scored_from`` (all samples if None)."""
+    if scored_from is None:
+        return np.ones(time.size, dtype=bool)
+    try:
+        start = float(scored_from)
+    except (TypeError, ValueError):
+        raise ValueError(f"scored_from must be a time in s, got {scored_from!r}") from None
+    scored = time >= start
+    if np.count_nonzero(scored) < 2:
+        raise ValueError(f"scored_from must leave at least two samples of the record "
+                         f"{time[0]:g}..{time[-1]:g} s, got {scored_from!r} s")
+    return scored
+
+
+def _window_note(time: np.ndarray, scored: np.ndarray) -> str:
+    return "" if scored[0] else f" (t ≥ {time[scored][0]:g} s)"
+
+
+def _robust_limit(*signals) -> float:
+    """Half-height of a symmetric y-range holding every finite value of ``signals``, with a margin."""
+    peak = 0.0
+    for signal in signals:
+        if signal is not None:
+            values = np.abs(np.asarray(signal, dtype=float))
+            values = values[np.isfinite(values)]
+            if values.size:
+                peak = max(peak, float(values.max()))
+    return (1.0 + _Y_MARGIN) * peak if peak > 0 else 1.0
+
+
+def _draw_time(axis, time, actual, estimate, label_actual, label_estimate, quantity, unit, scored=None, *,
+               legend=True):
     axis.plot(time, actual, label=label_actual, **_ACTUAL_STYLE)
     if estimate is not None:
         axis.plot(time, estimate, label=label_estimate, **_ESTIMATE_STYLE)
+    if scored is not None and not scored[0]:
+        # The estimator's start-up is shaded and left out of the y-range: its transient (often ten
+        # times the signal) would otherwise flatten the scored part.
+        start = float(time[scored][0])
+        axis.axvspan(time[0], start, label="start-up (not scored)", **_STARTUP_STYLE)
+        limit = _robust_limit(actual[scored], None if estimate is None else estimate[scored])
+        axis.set_ylim(-limit, limit)
     axis.set_xlabel("Time (s)")
     axis.set_ylabel(f"{quantity} ({unit})")
     axis.set_xlim(time[0], time[-1])
     axis.grid(True, alpha=0.3)
-    axis.legend(loc="upper right", fontsize="small")
+    if legend:   # above the panel, right of its title: a dense time history leaves no free corner inside
+        axis.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize="small", frameon=False,
+                    borderaxespad=0.1)
 
 
 def _draw_spectrum(axis, time, actual, estimate, label_actual, label_estimate, unit, window,
-                   bridge_frequencies, fmax):
+                   bridge_frequencies, fmax, annotations=None):
     frequency, amplitude = _analysis.amplitude_spectrum(time, actual, window=window)
     axis.plot(frequency, amplitude, label=label_actual, **_ACTUAL_STYLE)
     if estimate is not None:
@@ -643,6 +854,14 @@ def _draw_spectrum(axis, time, actual, estimate, label_actual, label_estimate, u
             raise ValueError(f"bridge_frequencies must be finite and positive, got {bridge_frequencies!r} Hz")
         for index, value in enumerate(marks):
             axis.axvline(value, label="bridge frequencies" if index == 0 else None, **_BRIDGE_STYLE)
+    for index, (where, text) in enumerate(annotations or ()):
+        # The text in the upper middle of the panel (a spectrum is low there, away from its first peaks),
+        # an arrow to the spectrum's height at the marked frequency.
+        height = float(np.interp(float(where), frequency, amplitude))
+        axis.annotate(text, xy=(float(where), height), xytext=(0.4, 0.62 - 0.14 * index),
+                      textcoords="axes fraction",
+                      fontsize="small", arrowprops={"arrowstyle": "->", "color": "0.3", "linewidth": 0.8},
+                      bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "edgecolor": "0.7"})
     axis.set_xlabel("Frequency (Hz)")
     axis.set_ylabel(f"Fourier amplitude ({unit})")
     axis.set_xlim(0.0, frequency[-1] if fmax is None else min(fmax, frequency[-1]))
