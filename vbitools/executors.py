@@ -36,6 +36,9 @@ import abc
 import contextlib
 import os
 import signal
+import sys
+import threading
+import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -197,7 +200,8 @@ class ProcessExecutor(Executor):
         if self._pool is None:
             self._pool = ProcessPoolExecutor(max_workers=min(self.workers, len(items)),
                                              mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_ignore_interrupt)
+                                             initializer=_start_worker,
+                                             initargs=(os.getpid(), _spawns_from_main_thread()))
         # With "spawn" the pool starts its processes inside submit(); the variables
         # are set in this process only while they start (the children copy them).
         with _environment(SINGLE_THREAD_ENVIRONMENT):
@@ -342,13 +346,64 @@ def _check_worker_versions(client) -> None:
                          f"install the same version on every worker")
 
 
-def _ignore_interrupt() -> None:
-    """Worker processes leave Ctrl-C (SIGINT, sent to the whole terminal group) to the parent.
+def _start_worker(parent: int, kernel: bool = True) -> None:
+    """Prepare a local worker process: Ctrl-C left to the parent, and death with the parent.
 
-    The parent stops submitting, lets the running calls finish and shuts the
-    pool down; without this every idle worker would print a traceback.
+    Ctrl-C (SIGINT, sent to the whole terminal group) is ignored: the parent
+    stops submitting, lets the running calls finish and shuts the pool down;
+    without this every idle worker would print a traceback.
+
+    A worker must not outlive its parent. When the parent is killed
+    (``kill -9``, out of memory) it cannot shut the pool down, and an idle
+    worker would wait on the pool's queue for good: every worker holds both
+    ends of that pipe, so it never sees the end of the file. On Linux the
+    kernel kills the worker with the parent (``PR_SET_PDEATHSIG``, used only
+    when the pool is started from the main thread: the kernel ties it to the
+    starting thread, not to the process); on every system a watchdog thread
+    also ends the worker within :data:`PARENT_CHECK_INTERVAL` seconds of the
+    parent's death (the worker is then adopted by another process, so its
+    parent process id changes).
+
+    Parameters
+    ----------
+    parent : int
+        Process id of the process that started the pool.
+    kernel : bool
+        Also ask the kernel (Linux) to kill the worker with its parent.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent(parent, kernel=kernel)
+
+
+#: Seconds between two checks of a local worker process that its parent is alive.
+PARENT_CHECK_INTERVAL = 0.5
+
+
+def _spawns_from_main_thread() -> bool:
+    """Whether the pool's processes are started by the main thread (which lives as long as the process)."""
+    return threading.current_thread() is threading.main_thread()
+
+
+def _die_with_parent(parent: int, *, kernel: bool = True) -> None:
+    """End this process when the process ``parent`` ends (see :func:`_start_worker`)."""
+    if os.getppid() != parent:  # the parent died before this worker got here
+        os._exit(1)
+    if kernel and sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):  # no libc, no prctl: the watchdog below still works
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+            if os.getppid() != parent:  # the parent died between the first check and prctl
+                os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_CHECK_INTERVAL)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="vbitools-parent-watchdog", daemon=True).start()
 
 
 @contextlib.contextmanager
