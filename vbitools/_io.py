@@ -3,13 +3,17 @@
 Writing
 -------
 A file is first written to a temporary file in the destination folder (a
-hidden name ``.<name>.<random><suffix>``) and then moved into place with
+hidden name ``.<name>.<pid>@<host>.<random><suffix>``, with the writer's
+process id and host name) and then moved into place with
 :func:`os.replace`, which is atomic within one file system: a reader sees the
 old file or the new one, never a half-written one.  :class:`atomic_paths`
 does this for several files at once, so a run that fails while writing its
 second output (say ``--metrics``) leaves the first (``--out``) untouched.
 On any exception -- including ``KeyboardInterrupt`` and the ``SystemExit``
-the command raises on SIGTERM -- the temporary files are removed.
+the command raises on SIGTERM -- the temporary files are removed.  A process
+killed outright (SIGKILL, out of memory, power loss) cannot remove its
+temporary files; the next writer of the same output removes those whose
+writer, on this host, is no longer running (:func:`remove_stale_temporaries`).
 
 Before any work starts, :func:`check_output_path` checks that an output can
 be written: its folder exists and is writable, it is not a folder, not a
@@ -31,6 +35,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+import socket
 import stat
 import tempfile
 from collections.abc import Mapping, Sequence
@@ -44,6 +50,7 @@ __all__ = [
     "ARRAY_SUFFIXES",
     "atomic_path",
     "atomic_paths",
+    "remove_stale_temporaries",
     "check_output_path",
     "check_input_file",
     "check_distinct_paths",
@@ -62,6 +69,74 @@ ARRAY_SUFFIXES = (".npz", ".mat")
 
 #: Prefix of the temporary files (hidden, and recognisable if a run is killed with SIGKILL).
 TEMPORARY_PREFIX = "."
+
+
+def _host() -> str:
+    """This host's name as it appears in temporary file names (letters, digits and ``-`` only)."""
+    return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname() or "host")[:64]
+
+
+def _temporary_prefix(path: Path) -> str:
+    """The start of this process's temporary file names for ``path``: ``.<name>.<pid>@<host>.``."""
+    return f"{TEMPORARY_PREFIX}{path.name}.{os.getpid()}@{_host()}."
+
+
+def _process_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs on this host (when that cannot be told, assume it does)."""
+    if os.name == "nt":  # os.kill(pid, 0) would terminate the process on Windows
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):  # it exists (another user's), or the check is not possible
+        return True
+    return True
+
+
+def remove_stale_temporaries(path: str | os.PathLike) -> list[Path]:
+    """Remove the temporary files of ``path`` left by writers that were killed.
+
+    A temporary file of ``path`` is named ``.<name>.<pid>@<host>.<random><suffix>``
+    (see :class:`atomic_paths`); it is stale when it was written on this host
+    by a process that no longer runs.  Temporary files of running writers,
+    of other hosts (a shared folder), and files of any other name are left
+    alone.
+
+    Parameters
+    ----------
+    path : str or Path
+        The output whose stale temporary files are removed.
+
+    Returns
+    -------
+    list of Path
+        The files removed.
+    """
+    path = Path(path)
+    pattern = re.compile(re.escape(f"{TEMPORARY_PREFIX}{path.name}.") + r"(\d+)@" + re.escape(_host())
+                         + r"\.[A-Za-z0-9_]+(\.[^/\\]*)?")
+    removed = []
+    try:
+        candidates = list(path.parent.glob(f"{TEMPORARY_PREFIX}{_glob_escape(path.name)}.*@*"))
+    except OSError:
+        return removed
+    for candidate in candidates:
+        match = pattern.fullmatch(candidate.name)
+        if match is None or int(match.group(1)) == os.getpid() or _process_alive(int(match.group(1))):
+            continue
+        try:
+            if candidate.is_file() and not candidate.is_symlink():
+                candidate.unlink()
+                removed.append(candidate)
+        except OSError:  # removed by another writer meanwhile, or not ours to remove
+            pass
+    return removed
+
+
+def _glob_escape(text: str) -> str:
+    """``text`` with the wildcard characters of :meth:`pathlib.Path.glob` escaped."""
+    return re.sub(r"([*?[])", r"[\1]", text)
 
 
 class atomic_paths:
@@ -104,7 +179,8 @@ class atomic_paths:
             check_distinct_paths({name: path}, dict(zip(self.names[:index], self.paths[:index])))
         try:
             for path, suffix in zip(self.paths, self.suffixes):
-                handle, temporary = tempfile.mkstemp(prefix=f"{TEMPORARY_PREFIX}{path.name}.",
+                remove_stale_temporaries(path)
+                handle, temporary = tempfile.mkstemp(prefix=_temporary_prefix(path),
                                                      suffix=suffix, dir=path.parent)
                 self._temporaries.append(Path(temporary))
                 os.close(handle)
