@@ -643,9 +643,24 @@ def read_results(folder: str | os.PathLike) -> list[dict]:
         path = path / RESULTS_FILE
     if not path.is_file():
         raise StudyError(f"no study results in {str(path.parent)!r} ({RESULTS_FILE} is missing)")
-    with open(path, newline="") as handle:
-        reader = csv.DictReader(handle)
-        rows = [_typed_row(row) for row in reader if None not in row.values()]
+    try:
+        with open(path, newline="", encoding="utf-8") as handle:
+            reader = csv.DictReader(handle)
+            missing = [name for name in ("run", "estimator", "status") if name not in (reader.fieldnames or ())]
+            if missing:
+                raise StudyError(f"{path} is not a study's results table: column(s) {', '.join(missing)} missing "
+                                 f"(header {', '.join(reader.fieldnames or ['(none)'])[:80]})")
+            rows = []
+            for row in reader:
+                if None in row.values() or None in row:  # a row cut short by a kill, or with extra fields
+                    continue
+                try:
+                    rows.append(_typed_row(row))
+                except ValueError:
+                    raise StudyError(f"{path} line {reader.line_num} is damaged (run {row['run']!r} is not a "
+                                     f"run number); repair or delete the line") from None
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise StudyError(f"{path} is damaged and cannot be read as CSV ({_one_line(error)})") from None
     return sorted(rows, key=lambda row: row["run"])
 
 
@@ -1029,9 +1044,20 @@ def _read_manifest(folder: Path) -> dict:
     if not path.is_file():
         raise StudyError(f"{str(folder)!r} is not a study folder ({MANIFEST_FILE} is missing)")
     try:
-        return json.loads(path.read_text())
-    except ValueError as error:
-        raise StudyError(f"{path}: not a study manifest: {error}") from None
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as error:  # includes UnicodeDecodeError
+        raise StudyError(f"{path}: not a study manifest: {_one_line(error)}") from None
+    expected = {"keys": list, "columns": list, "runs": int, "name": str}
+    wrong = [] if isinstance(manifest, dict) else ["a JSON object"]
+    if not wrong:
+        wrong = [f"{name} ({kind.__name__})" for name, kind in expected.items()
+                 if name in manifest and not isinstance(manifest[name], kind)]
+        if not wrong and not all(isinstance(key, str) for key in manifest.get("keys", [])):
+            wrong = ["keys (a list of strings)"]
+    if wrong:
+        raise StudyError(f"{path}: not a study manifest (expected {', '.join(wrong)}); "
+                         f"run the study again with --force to rewrite it")
+    return manifest
 
 
 def _open_table(folder: Path, study: Study, columns: list[str], *, force: bool,
