@@ -72,6 +72,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_USER_ERROR
     command = f"vbitools {args.command}"
+    if sys.stdout is None:  # started with stdout closed (`>&-`): nothing could be printed
+        print(f"{command}: error: standard output is closed; redirect it to a file or to {os.devnull} instead",
+              file=sys.stderr)
+        return EXIT_USER_ERROR
     with warnings.catch_warnings(), _terminate_as_exit():
         warnings.showwarning = _show_warning
         try:
@@ -106,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     from vbitools import __version__
     from vbitools.estimation.registry import estimator_names
 
-    parser = argparse.ArgumentParser(
+    parser = _ArgumentParser(
         prog="vbitools",
         description="Drive-by bridge monitoring: simulate vehicle-bridge interaction and "
         "estimate the contact-point acceleration from on-board sensors.",
@@ -221,6 +225,17 @@ def build_parser() -> argparse.ArgumentParser:
                        help="print mean / median / 95th percentile of each metric by key, and exit")
     study.set_defaults(handler=_cmd_study)
     return parser
+
+
+class _ArgumentParser(argparse.ArgumentParser):
+    """An argument parser whose mistakes are one line, ``vbitools CMD: error: ...``, and exit status 2.
+
+    argparse prints the whole usage before the message; the usage stays one
+    ``--help`` away (the sub-commands are built with this class too).
+    """
+
+    def error(self, message: str):
+        self.exit(EXIT_USER_ERROR, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
 
 
 # --- sub-commands ------------------------------------------------------------------
