@@ -126,6 +126,8 @@ from typing import Any
 
 import numpy as np
 
+from vbitools.errors import VbitoolsError
+
 __all__ = [
     "Study",
     "StudyRun",
@@ -170,12 +172,16 @@ ARRAYS_FOLDER = "arrays"
 SUMMARY_GROUPS = 10
 #: Number of equal-count bins of such a key.
 SUMMARY_BINS = 5
+#: Most runs a study may have. Every run is derived (its scenario loaded and
+#: checked, about 1.5 ms and a few kB each) before any is executed, and each
+#: takes seconds to run: a larger study is better split into several.
+MAX_RUNS = 10_000
 
 _TOP_LEVEL = {"name": str, "description": str, "scenario": str, "seed": int, "estimators": list}
 _TABLES = ("set", "grid", "random")
 
 
-class StudyError(ValueError):
+class StudyError(VbitoolsError):
     """A study file, a study folder or an argument of a study is invalid; the message names it."""
 
 
@@ -287,6 +293,11 @@ class Study:
         if self.random and self.samples < 1:
             raise StudyError(f"random.samples must be a positive integer (runs) with random keys "
                              f"({', '.join(self.random)}), got {self.samples!r}")
+        count = math.prod(len(values) for values in grid.values()) * (self.samples if self.random else 1) \
+            * max(1, len(self.estimators))
+        if count > MAX_RUNS:
+            raise StudyError(f"the study has {count:,} runs (grid points x random.samples x estimators), more "
+                             f"than the limit of {MAX_RUNS:,}; lower random.samples or split the study")
         for first, second in (("grid", "random"), ("set", "grid"), ("set", "random")):
             tables = {"grid": grid_keys, "random": self.random, "set": self.fixed}
             both = sorted(set(tables[first]) & set(tables[second]))
@@ -478,7 +489,12 @@ def load_study(path: str | os.PathLike, *, estimators: Sequence[str] | None = No
     file = Path(path)
     if not file.is_file():
         raise StudyError(f"study file {str(file)!r} does not exist")
-    text = file.read_text()
+    raw = file.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")  # with or without a byte-order mark, as scenario files
+    except UnicodeDecodeError as error:
+        raise StudyError(f"study file {str(file)!r} is not UTF-8 text (invalid byte {raw[error.start]:#04x} at "
+                         f"offset {error.start}); save it as UTF-8") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
