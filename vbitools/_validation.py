@@ -10,11 +10,12 @@ never used for user input.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 
 import numpy as np
 
-from vbitools.errors import ParameterError
+from vbitools.errors import ParameterError, ResourceLimitError
 
 __all__ = [
     "check_finite",
@@ -23,6 +24,9 @@ __all__ = [
     "check_in_range",
     "check_choice",
     "as_float_array",
+    "check_argument_type",
+    "available_memory",
+    "check_memory",
 ]
 
 
@@ -116,3 +120,72 @@ def as_float_array(name: str, value, unit: str = "", *, length: int | None = Non
         raise ParameterError(f"{name} must be non-negative, got {value!r} {unit}".rstrip())
     array.setflags(write=False)
     return array
+
+
+def available_memory() -> int | None:
+    """Memory available to a new allocation, bytes, or None if unknown.
+
+    The smallest of Linux's ``MemAvailable``, the room left under a cgroup
+    (v2 or v1) memory limit and the address-space limit (``ulimit -v``).
+    """
+    candidates = []
+    try:
+        with open("/proc/meminfo", encoding="ascii") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    candidates.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
+        try:
+            candidates.append(int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE")))
+        except (AttributeError, ValueError, OSError):
+            pass
+    for limit_file, usage_file in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),  # cgroup v2
+                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",               # cgroup v1
+                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        try:
+            with open(limit_file, encoding="ascii") as handle:
+                limit = handle.read().strip()
+            if limit != "max" and int(limit) < 2 ** 60:          # v1 writes a huge number for "no limit"
+                with open(usage_file, encoding="ascii") as handle:
+                    used = int(handle.read().strip())
+                candidates.append(max(int(limit) - used, 0))
+        except (OSError, ValueError):
+            pass
+    try:
+        import resource  # Unix only
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+        if soft not in (resource.RLIM_INFINITY, -1):
+            candidates.append(int(soft))
+    except (ImportError, OSError, ValueError):
+        pass
+    return min(candidates) if candidates else None
+
+
+def check_memory(needed: float, *, what: str, remedy: str) -> None:
+    """Refuse, before allocating anything, a request for more memory than is available.
+
+    Parameters
+    ----------
+    needed : float
+        Estimated peak memory of the request, bytes.
+    what : str
+        The request, naming the field and its value (e.g.
+        ``"road.components = 100000000"``).
+    remedy : str
+        What to ask for instead, for the message.
+
+    Raises
+    ------
+    vbitools.errors.ResourceLimitError
+        ``needed`` exceeds :func:`available_memory` (nothing is checked when
+        the available memory is unknown).
+    """
+    available = available_memory()
+    if available is not None and needed > available:
+        raise ResourceLimitError(f"{what} needs about {_gib(needed)} of memory, more than the "
+                                 f"{_gib(available)} available; {remedy}")
+
+
+def _gib(size: float) -> str:
+    return f"{size / 2 ** 30:.1f} GiB" if size >= 2 ** 28 else f"{size / 2 ** 20:.0f} MiB"

@@ -35,7 +35,7 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 
-from vbitools._validation import check_choice, check_finite, check_nonnegative, check_positive
+from vbitools._validation import available_memory, check_choice, check_finite, check_nonnegative, check_positive
 from vbitools.errors import ResourceLimitError
 
 __all__ = ["Support", "SUPPORT_KINDS", "BridgeModel", "DENSE_WORKSPACE", "available_memory"]
@@ -702,48 +702,6 @@ class BridgeModel:
 def _read_only(array: np.ndarray) -> np.ndarray:
     array.setflags(write=False)
     return array
-
-
-def available_memory() -> int | None:
-    """Memory available to a new allocation, bytes, or None if unknown.
-
-    The smallest of Linux's ``MemAvailable``, the room left under a cgroup
-    (v2 or v1) memory limit and the address-space limit (``ulimit -v``).
-    """
-    import os
-
-    candidates = []
-    try:
-        with open("/proc/meminfo", encoding="ascii") as handle:
-            for line in handle:
-                if line.startswith("MemAvailable:"):
-                    candidates.append(int(line.split()[1]) * 1024)
-    except (OSError, ValueError, IndexError):
-        try:
-            candidates.append(int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE")))
-        except (AttributeError, ValueError, OSError):
-            pass
-    for limit_file, usage_file in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),  # cgroup v2
-                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",               # cgroup v1
-                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
-        try:
-            with open(limit_file, encoding="ascii") as handle:
-                limit = handle.read().strip()
-            if limit != "max" and int(limit) < 2 ** 60:          # v1 writes a huge number for "no limit"
-                with open(usage_file, encoding="ascii") as handle:
-                    used = int(handle.read().strip())
-                candidates.append(max(int(limit) - used, 0))
-        except (OSError, ValueError):
-            pass
-    try:
-        import resource  # Unix only
-
-        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
-        if soft not in (resource.RLIM_INFINITY, -1):
-            candidates.append(int(soft))
-    except (ImportError, OSError, ValueError):
-        pass
-    return min(candidates) if candidates else None
 
 
 def _flexibility_eigen(K: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -55,9 +55,11 @@ from vbitools._validation import (
     check_choice,
     check_finite,
     check_in_range,
+    check_memory,
     check_nonnegative,
     check_positive,
 )
+from vbitools.errors import ParameterError
 
 __all__ = [
     "ISO8608_CLASSES",
@@ -103,6 +105,13 @@ DEFAULT_WAVENUMBER_BAND = (0.011, 2.83)
 # Number of complex matrix entries processed at once when evaluating a
 # cosine sum; bounds the working memory (about 16 MB per 1e6 entries).
 _CHUNK_ENTRIES = 1_000_000
+#: Peak memory of a spectral road per cosine component, bytes: the frequencies,
+#: amplitudes and phases with their checked copies and the complex coefficient
+#: tables of the factorised sum (about 30 float64 numbers per component).
+ROAD_BYTES_PER_COMPONENT = 256
+#: Most cosine components of an ISO 8608 road: the profile repeats after
+#: ``components / (nmax - nmin)`` metres, 350 km for the default band.
+MAX_COMPONENTS = 1_000_000
 
 
 # ---------------------------------------------------------------------------
@@ -544,6 +553,12 @@ def iso8608_road(road_class: str, *, seed: int,
     seed = _check_integer("seed", seed, minimum=0)
     components = _check_integer("components", components, minimum=1)
     low, high = _check_band(wavenumber_band)
+    if components > MAX_COMPONENTS:
+        raise ParameterError(f"components must be at most {MAX_COMPONENTS:,}, got {components:,} (with "
+                             f"{MAX_COMPONENTS:,} the profile repeats only after "
+                             f"{MAX_COMPONENTS / (high - low) / 1e3:,.0f} km)")
+    check_memory(ROAD_BYTES_PER_COMPONENT * components, what=f"road components = {components:,}",
+                 remedy="use fewer components (the default 2000 resolves the ISO 8608 spectrum)")
     frequency_jitter = check_in_range("frequency_jitter", frequency_jitter, 0.0, 1.0,
                                       "(fraction of the bin width)")
 
