@@ -70,7 +70,7 @@ import scipy.linalg
 import scipy.signal
 import scipy.sparse
 
-from vbitools._validation import check_choice, check_nonnegative, check_positive
+from vbitools._validation import check_choice, check_memory, check_nonnegative, check_positive
 from vbitools.errors import ParameterError
 
 __all__ = [
@@ -608,7 +608,12 @@ class _Setup:
             raise ValueError(f"time_step must be shorter than the run ({t_end!r} s), got {dt!r} s")
         every = run.substeps
         step = run.integration_step
-        time = np.arange(n_samples * every + 1) * step
+        steps = n_samples * every + 1
+        check_memory(steps * _bytes_per_step(bridge, vehicle),
+                     what=f"a run of {steps:,} integration steps ({t_end:.4g} s at run.time_step = {dt!r} s"
+                          f"{f' / {every} substeps' if every > 1 else ''})",
+                     remedy="use a longer run.time_step, fewer run.substeps or a shorter run")
+        time = np.arange(steps) * step
         time[::every] = np.arange(n_samples + 1) * dt            # the samples exactly on the sampling grid
         position = (-run.speed * run.entry_time + run.speed * time)[:, None] - vehicle.axle_offsets[None, :]
         r, r1, r2 = (np.asarray(a, dtype=float).reshape(position.shape) for a in road.evaluate(position))
@@ -629,6 +634,18 @@ class _Setup:
         return replace(self, run=run, time=self.time[::every], position=self.position[::every],
                        road=self.road[::every], road_slope=self.road_slope[::every],
                        road_curvature=self.road_curvature[::every], sample_every=1)
+
+
+def _bytes_per_step(bridge, vehicle) -> int:
+    """Peak memory of a simulation per integration step, bytes (an upper estimate).
+
+    The displacements, velocities and accelerations of every DOF, the road
+    and contact arrays of every axle and their copies in the result: about
+    ``5 (n_bridge + n_vehicle) + 16 n_axles`` float64 numbers (352 for the
+    paper's two-axle run, 64 DOFs and 2 axles, whose measured peak is about
+    290 per step).
+    """
+    return 8 * (5 * (int(bridge.n_dofs) + int(vehicle.n_dofs)) + 16 * int(vehicle.n_axles))
 
 
 def _midspan_rows(bridge, Phi: np.ndarray | None = None):
