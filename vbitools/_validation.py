@@ -24,6 +24,7 @@ __all__ = [
     "check_in_range",
     "check_choice",
     "as_float_array",
+    "check_plausible",
     "check_argument_type",
     "available_memory",
     "check_memory",
@@ -76,6 +77,47 @@ def check_in_range(name: str, value, low: float, high: float, unit: str = "",
         interval = f"{left}{low}, {high}{right} {unit}".rstrip()
         raise ParameterError(f"{name} must lie in {interval}, got {_fmt(value, unit)}")
     return number
+
+
+def check_plausible(name: str, value, low: float | None, high: float | None, unit: str = "", *,
+                    what: str = "a road vehicle"):
+    """Return ``value`` unchanged, or raise if it (or an entry of it) lies outside ``[low, high]``.
+
+    For values that are valid numbers but far beyond anything physical, the
+    usual sign of a unit mistake (a mass in grams, a stiffness in N/mm, a
+    length in mm) or a typo in the exponent.  Call it after the type and
+    sign checks.
+
+    Parameters
+    ----------
+    name : str
+        Field name used in the message.
+    value : float or array_like
+        The checked value(s).
+    low, high : float or None
+        The plausible range (None: no bound on that side).
+    unit : str
+        Unit of the value and the range.
+    what : str
+        What the range is plausible for, for the message.
+    """
+    array = np.asarray(value, dtype=float).ravel()
+    bad = np.zeros(array.shape, dtype=bool)
+    if low is not None:
+        bad |= array < low
+    if high is not None:
+        bad |= array > high
+    if np.any(bad):
+        if low is None:
+            expected = f"at most {high:g}"
+        elif high is None:
+            expected = f"at least {low:g}"
+        else:
+            expected = f"{low:g} to {high:g}"
+        shown = _fmt(float(array[bad][0]), unit)
+        raise ParameterError(f"{name} = {shown} is not plausible for {what} (expected {expected} {unit}".rstrip()
+                             + "); check the value and its unit")
+    return value
 
 
 def check_choice(name: str, value, choices: Sequence[str]) -> str:

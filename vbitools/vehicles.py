@@ -60,7 +60,7 @@ from functools import cached_property
 import numpy as np
 import scipy.linalg
 
-from vbitools._validation import as_float_array, check_finite, check_nonnegative, check_positive
+from vbitools._validation import as_float_array, check_finite, check_nonnegative, check_plausible, check_positive
 
 __all__ = [
     "Body",
@@ -107,6 +107,23 @@ GOLDEN_CAR_RATIOS: dict[str, float] = {
 # ---------------------------------------------------------------------------
 
 
+#: Plausible ranges of vehicle parameters by unit, from a laboratory model to
+#: a 1000 t vehicle: a value outside is refused as a likely unit mistake.
+PLAUSIBLE_RANGES = {
+    "kg": (1e-3, 1e6),          # masses
+    "kg m^2": (1e-6, 1e8),      # pitch inertias
+    "N/m": (None, 1e10),        # stiffnesses
+    "N s/m": (None, 1e8),       # damping coefficients
+    "m": (-100.0, 100.0),       # positions, lever arms and distances in the vehicle frame
+}
+
+
+def _plausible(name: str, value, unit: str):
+    """``value`` unchanged if it lies in :data:`PLAUSIBLE_RANGES` of ``unit``; else a ParameterError naming it."""
+    low, high = PLAUSIBLE_RANGES[unit]
+    return check_plausible(name, value, low, high, unit)
+
+
 def _check_name(field: str, value) -> str:
     if not isinstance(value, str) or not value.strip():
         raise ValueError(f"{field} must be a non-empty string, got {value!r}")
@@ -139,11 +156,13 @@ class Body:
 
     def __post_init__(self) -> None:
         _check_name("Body.name", self.name)
-        object.__setattr__(self, "mass", check_positive(f"Body {self.name!r} mass", self.mass, "kg"))
+        object.__setattr__(self, "mass", _plausible(
+            f"Body {self.name!r} mass", check_positive(f"Body {self.name!r} mass", self.mass, "kg"), "kg"))
         if self.pitch_inertia is not None:
-            object.__setattr__(self, "pitch_inertia", check_positive(
-                f"Body {self.name!r} pitch_inertia", self.pitch_inertia, "kg m^2"))
-        object.__setattr__(self, "position", check_finite(f"Body {self.name!r} position", self.position, "m"))
+            object.__setattr__(self, "pitch_inertia", _plausible(f"Body {self.name!r} pitch_inertia", check_positive(
+                f"Body {self.name!r} pitch_inertia", self.pitch_inertia, "kg m^2"), "kg m^2"))
+        object.__setattr__(self, "position", _plausible(
+            f"Body {self.name!r} position", check_finite(f"Body {self.name!r} position", self.position, "m"), "m"))
 
 
 @dataclass(frozen=True)
@@ -163,7 +182,8 @@ class Axle:
 
     def __post_init__(self) -> None:
         _check_name("Axle.name", self.name)
-        object.__setattr__(self, "mass", check_positive(f"Axle {self.name!r} mass", self.mass, "kg"))
+        object.__setattr__(self, "mass", _plausible(
+            f"Axle {self.name!r} mass", check_positive(f"Axle {self.name!r} mass", self.mass, "kg"), "kg"))
 
 
 @dataclass(frozen=True)
@@ -202,9 +222,12 @@ class Suspension:
         _check_name("Suspension.body", self.body)
         _check_name("Suspension.axle", self.axle)
         label = f"Suspension {self.body!r}-{self.axle!r}"
-        object.__setattr__(self, "lever_arm", check_finite(f"{label} lever_arm", self.lever_arm, "m"))
-        object.__setattr__(self, "stiffness", check_nonnegative(f"{label} stiffness", self.stiffness, "N/m"))
-        object.__setattr__(self, "damping", check_nonnegative(f"{label} damping", self.damping, "N s/m"))
+        object.__setattr__(self, "lever_arm", _plausible(
+            f"{label} lever_arm", check_finite(f"{label} lever_arm", self.lever_arm, "m"), "m"))
+        object.__setattr__(self, "stiffness", _plausible(
+            f"{label} stiffness", check_nonnegative(f"{label} stiffness", self.stiffness, "N/m"), "N/m"))
+        object.__setattr__(self, "damping", _plausible(
+            f"{label} damping", check_nonnegative(f"{label} damping", self.damping, "N s/m"), "N s/m"))
 
 
 @dataclass(frozen=True)
@@ -239,9 +262,12 @@ class Tyre:
     def __post_init__(self) -> None:
         _check_name("Tyre.on", self.on)
         label = f"Tyre on {self.on!r}"
-        object.__setattr__(self, "stiffness", check_positive(f"{label} stiffness", self.stiffness, "N/m"))
-        object.__setattr__(self, "damping", check_nonnegative(f"{label} damping", self.damping, "N s/m"))
-        object.__setattr__(self, "position", check_finite(f"{label} position", self.position, "m"))
+        object.__setattr__(self, "stiffness", _plausible(
+            f"{label} stiffness", check_positive(f"{label} stiffness", self.stiffness, "N/m"), "N/m"))
+        object.__setattr__(self, "damping", _plausible(
+            f"{label} damping", check_nonnegative(f"{label} damping", self.damping, "N s/m"), "N s/m"))
+        object.__setattr__(self, "position", _plausible(
+            f"{label} position", check_finite(f"{label} position", self.position, "m"), "m"))
 
 
 @dataclass(frozen=True)
@@ -280,8 +306,8 @@ class Hinge:
         if bodies[0] == bodies[1]:
             raise ValueError(f"Hinge.bodies must name two different bodies, got {list(bodies)!r}")
         object.__setattr__(self, "bodies", bodies)
-        object.__setattr__(self, "position", check_finite(
-            f"Hinge {bodies[0]!r}-{bodies[1]!r} position", self.position, "m"))
+        label = f"Hinge {bodies[0]!r}-{bodies[1]!r} position"
+        object.__setattr__(self, "position", _plausible(label, check_finite(label, self.position, "m"), "m"))
 
 
 # ---------------------------------------------------------------------------
@@ -1157,7 +1183,8 @@ def _per_axle(name: str, value, count: int, unit: str, *, positive: bool = False
     """A scalar (applied to every axle) or a sequence of exactly ``count`` values."""
     if np.ndim(value) == 0:
         value = [value] * count
-    return as_float_array(name, value, unit, length=count, positive=positive, nonnegative=not positive)
+    return _plausible(name, as_float_array(name, value, unit, length=count, positive=positive,
+                                           nonnegative=not positive), unit)
 
 
 def moving_force(*, force: float = (4480.0 + 800.0 + 710.0) * 9.81) -> VehicleModel:
@@ -1217,9 +1244,11 @@ def sprung_mass(*, body_mass: float = 5750.0, suspension_stiffness: float = 1.59
         DOF ``"body"``; W_v = [[1]], k_v = c_v = [[0]], Psi = [[1, -1]],
         suspension ``"suspension0"``.
     """
-    body_mass = check_positive("body_mass", body_mass, "kg")
-    suspension_stiffness = check_positive("suspension_stiffness", suspension_stiffness, "N/m")
-    suspension_damping = check_nonnegative("suspension_damping", suspension_damping, "N s/m")
+    body_mass = _plausible("body_mass", check_positive("body_mass", body_mass, "kg"), "kg")
+    suspension_stiffness = _plausible("suspension_stiffness",
+                                      check_positive("suspension_stiffness", suspension_stiffness, "N/m"), "N/m")
+    suspension_damping = _plausible("suspension_damping",
+                                    check_nonnegative("suspension_damping", suspension_damping, "N s/m"), "N s/m")
     return assemble_vehicle(
         "sprung-mass",
         bodies=[Body("body", body_mass)],
@@ -1257,7 +1286,7 @@ def quarter_car(*, body_mass: float = 250.0, axle_masses=None, suspension_stiffn
     VehicleModel
         DOFs ``("body", "axle0")``.
     """
-    body_mass = check_positive("body_mass", body_mass, "kg")
+    body_mass = _plausible("body_mass", check_positive("body_mass", body_mass, "kg"), "kg")
     ratios = GOLDEN_CAR_RATIOS
     axle_mass = _per_axle("axle_masses", ratios["axle_mass"] * body_mass if axle_masses is None else axle_masses,
                           1, "kg", positive=True)
@@ -1281,8 +1310,8 @@ def _rigid_body_on_axles(name: str, *, body_mass, pitch_inertia, axle_masses, su
                          suspension_damping, tyre_stiffness, tyre_damping, lever_arms) -> VehicleModel:
     """Body (heave + pitch) on axles ``axle0, axle1, ...`` at the given lever arms (front first)."""
     count = len(lever_arms)
-    body_mass = check_positive("body_mass", body_mass, "kg")
-    pitch_inertia = check_positive("pitch_inertia", pitch_inertia, "kg m^2")
+    body_mass = _plausible("body_mass", check_positive("body_mass", body_mass, "kg"), "kg")
+    pitch_inertia = _plausible("pitch_inertia", check_positive("pitch_inertia", pitch_inertia, "kg m^2"), "kg m^2")
     masses = _per_axle("axle_masses", axle_masses, count, "kg", positive=True)
     ks = _per_axle("suspension_stiffness", suspension_stiffness, count, "N/m")
     cs = _per_axle("suspension_damping", suspension_damping, count, "N s/m")
@@ -1337,7 +1366,8 @@ def two_axle(*, body_mass: float = 4480.0, pitch_inertia: float = 5520.0, axle_m
         (l1, l2): distances from the centre of gravity to the front and the
         rear axle, m (> 0); default (2.6, 3.0).  axle_offsets = [0, l1 + l2].
     """
-    distances = as_float_array("axle_distances", axle_distances, "m", length=2, positive=True)
+    distances = _plausible("axle_distances", as_float_array("axle_distances", axle_distances, "m", length=2,
+                                                            positive=True), "m")
     return _rigid_body_on_axles(
         "two-axle", body_mass=body_mass, pitch_inertia=pitch_inertia, axle_masses=axle_masses,
         suspension_stiffness=suspension_stiffness, suspension_damping=suspension_damping,
@@ -1392,7 +1422,8 @@ def three_axle(*, body_mass: float = 17000.0, pitch_inertia: float = 90000.0,
         and to the first and the second rear axle (behind), m; all >= 0
         and the second rear axle behind the first; default (3.5, 1.0, 2.3).
     """
-    distances = as_float_array("axle_distances", axle_distances, "m", length=3, nonnegative=True)
+    distances = _plausible("axle_distances", as_float_array("axle_distances", axle_distances, "m", length=3,
+                                                            nonnegative=True), "m")
     if not distances[1] < distances[2]:
         raise ValueError(f"axle_distances must put the second rear axle behind the first "
                          f"(axle_distances[1] < axle_distances[2]), got {distances.tolist()!r} m")
@@ -1411,15 +1442,19 @@ def tractor_semitrailer_description(
         tyre_stiffness=(1.75e6, 1.75e6, 3.5e6, 3.5e6, 3.5e6),
         tyre_damping=(5e3, 5e3, 10e3, 10e3, 10e3),
         axle_distances=(1.0, 3.5, 1.2, 2.2, 3.0), fifth_wheel_distances=(4.0, 5.0)) -> VehicleDescription:
-    masses = as_float_array("body_masses", body_masses, "kg", length=2, positive=True)
-    inertias = as_float_array("pitch_inertias", pitch_inertias, "kg m^2", length=2, positive=True)
+    masses = _plausible("body_masses", as_float_array("body_masses", body_masses, "kg", length=2, positive=True),
+                        "kg")
+    inertias = _plausible("pitch_inertias", as_float_array("pitch_inertias", pitch_inertias, "kg m^2", length=2,
+                                                           positive=True), "kg m^2")
     axle_mass = _per_axle("axle_masses", axle_masses, 5, "kg", positive=True)
     ks = _per_axle("suspension_stiffness", suspension_stiffness, 5, "N/m")
     cs = _per_axle("suspension_damping", suspension_damping, 5, "N s/m")
     kt = _per_axle("tyre_stiffness", tyre_stiffness, 5, "N/m", positive=True)
     ct = _per_axle("tyre_damping", tyre_damping, 5, "N s/m")
-    d = as_float_array("axle_distances", axle_distances, "m", length=5, nonnegative=True)
-    hitch = as_float_array("fifth_wheel_distances", fifth_wheel_distances, "m", length=2, positive=True)
+    d = _plausible("axle_distances", as_float_array("axle_distances", axle_distances, "m", length=5,
+                                                    nonnegative=True), "m")
+    hitch = _plausible("fifth_wheel_distances", as_float_array("fifth_wheel_distances", fifth_wheel_distances, "m",
+                                                               length=2, positive=True), "m")
     if not (d[2] < d[3] < d[4]):
         raise ValueError(f"axle_distances must put the trailer axles one behind the other "
                          f"(axle_distances[2] < [3] < [4]), got {d.tolist()!r} m")
@@ -1503,9 +1538,9 @@ def three_axle_walking_beam_description(
         tyre_stiffness=(1.75e6, 3.5e6, 3.5e6), tyre_damping=(3e3, 6e3, 6e3),
         front_axle_distance: float = 3.5, beam_pivot_distance: float = 1.65,
         beam_half_length: float = 0.65) -> VehicleDescription:
-    front = check_positive("front_axle_distance", front_axle_distance, "m")
-    pivot = check_positive("beam_pivot_distance", beam_pivot_distance, "m")
-    half = check_positive("beam_half_length", beam_half_length, "m")
+    front = _plausible("front_axle_distance", check_positive("front_axle_distance", front_axle_distance, "m"), "m")
+    pivot = _plausible("beam_pivot_distance", check_positive("beam_pivot_distance", beam_pivot_distance, "m"), "m")
+    half = _plausible("beam_half_length", check_positive("beam_half_length", beam_half_length, "m"), "m")
     axle_mass = _per_axle("axle_masses", axle_masses, 3, "kg", positive=True)
     ks = _per_axle("suspension_stiffness", suspension_stiffness, 3, "N/m")
     cs = _per_axle("suspension_damping", suspension_damping, 3, "N s/m")
