@@ -192,6 +192,8 @@ class atomic_paths:
     def __exit__(self, exc_type, exc, tb) -> bool:
         if exc_type is not None:
             self._remove_temporaries()
+            if isinstance(exc, OSError):
+                self._name_destination(exc)
             return False
         try:
             # mkstemp creates 0600 files; give the results the usual umask-based mode.
@@ -204,6 +206,19 @@ class atomic_paths:
         finally:
             self._remove_temporaries()
         return False
+
+    def _name_destination(self, error: OSError) -> None:
+        """Let an error of writing a temporary file (disk full, quota) name the output instead.
+
+        A failed ``write`` raises an ``OSError`` without a file name ("No space
+        left on device"); one naming a temporary file names a hidden file the
+        user never asked for.
+        """
+        temporaries = {os.fspath(temporary): path for temporary, path in zip(self._temporaries, self.paths)}
+        if error.filename is not None and os.fspath(error.filename) in temporaries:
+            error.filename = os.fspath(temporaries[os.fspath(error.filename)])
+        elif error.filename is None:
+            error.filename = ", ".join(os.fspath(path) for path in self.paths)
 
     def _remove_temporaries(self) -> None:
         for temporary in self._temporaries:

@@ -101,6 +101,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"{command}: internal error (a bug in vbitools; please report it with the traceback "
                       f"above)", file=sys.stderr)
                 return EXIT_INTERNAL_ERROR
+            if isinstance(error, OSError) and error.filename is None and _raised_here(error):
+                error.filename = "standard output"   # print() to a full disk or a broken device
             print(f"{command}: error: {_one_line(error)}", file=sys.stderr)
             return EXIT_USER_ERROR
 
@@ -762,6 +764,12 @@ def _is_user_error(error: BaseException) -> bool:
         frames = traceback.extract_tb(error.__traceback__)
         return bool(frames) and str(Path(frames[-1].filename).resolve()).startswith(_PACKAGE_FOLDER + os.sep)
     return False
+
+
+def _raised_here(error: BaseException) -> bool:
+    """Whether ``error`` was raised by a statement of this module (a ``print`` of a command)."""
+    frames = traceback.extract_tb(error.__traceback__)
+    return bool(frames) and Path(frames[-1].filename).resolve() == Path(__file__).resolve()
 
 
 def _one_line(error) -> str:

@@ -941,9 +941,14 @@ class _ResultsTable:
             return
         if self._handle is None:
             self._handle = open(self.path, "a", newline="")
-        self._handle.write(self._text(rows))
-        self._handle.flush()
-        os.fsync(self._handle.fileno())
+        try:
+            self._handle.write(self._text(rows))
+            self._handle.flush()
+            os.fsync(self._handle.fileno())
+        except OSError as error:  # disk full: a write names no file
+            if error.filename is None:
+                error.filename = os.fspath(self.path)
+            raise
         self.order += [str(row["run_id"]) for row in rows]
 
     def rewrite(self, rows: Sequence[Mapping[str, Any]]) -> None:
