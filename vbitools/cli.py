@@ -129,8 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     road.add_argument("--band", type=float, nargs=2, default=(0.011, 2.83), metavar=("NMIN", "NMAX"),
                       help="wavenumber band, cycle/m (default 0.011 2.83)")
     road.add_argument("--components", type=int, default=None, help="number of cosines (iso8608)")
-    road.add_argument("--amplitude", type=float, default=0.01, help="sine amplitude, m")
-    road.add_argument("--wavelength", type=float, default=10.0, help="sine wavelength, m")
+    road.add_argument("--amplitude", type=float, default=None, help="sine amplitude, m (required with --profile sine)")
+    road.add_argument("--wavelength", type=float, default=None,
+                      help="sine wavelength, m (required with --profile sine)")
     road.add_argument("--out", required=True, help="output .npz (or .mat) with x, elevation, slope, curvature")
     road.set_defaults(handler=_cmd_road)
 
@@ -277,6 +278,10 @@ def _cmd_road(args) -> int:
         if args.components is not None:
             spec["components"] = args.components
     elif args.profile == "sine":
+        missing = [flag for flag, value in (("--amplitude A", args.amplitude), ("--wavelength L", args.wavelength))
+                   if value is None]
+        if missing:
+            raise UsageError(f"--profile sine needs {' and '.join(missing)} (amplitude and wavelength in m)")
         spec.update({"amplitude": args.amplitude, "wavelength": args.wavelength})
     profile = road_from_spec(spec)
     warn_if_undersampled(profile, dx)
@@ -298,8 +303,8 @@ _ROAD_FLAGS = {"road_class": "--class", "seed": "--seed", "band": "--band", "com
 
 def _check_road_options(args) -> None:
     """Refuse a profile option given with a profile it does not apply to (it would be ignored)."""
-    defaults = {"road_class": "A", "seed": 0, "band": (0.011, 2.83), "components": None, "amplitude": 0.01,
-                "wavelength": 10.0}
+    defaults = {"road_class": "A", "seed": 0, "band": (0.011, 2.83), "components": None, "amplitude": None,
+                "wavelength": None}
     for option, flag in _ROAD_FLAGS.items():
         value = getattr(args, option)
         if option not in _ROAD_OPTIONS[args.profile] and tuple(np.atleast_1d(value)) != tuple(
