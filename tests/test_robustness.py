@@ -300,7 +300,8 @@ def test_road_sampled_below_its_nyquist_wavenumber_warns():
 
 def test_road_command_warns_when_its_spacing_aliases_the_profile(tmp_path):
     out = tmp_path / "r.npz"
-    proc = run_cli("road", "--profile", "sine", "--amplitude", "0.01", "--wavelength", "0.05", "--dx", "0.05", "--length", "10",
+    proc = run_cli("road", "--profile", "sine", "--amplitude", "0.01", "--wavelength", "0.05", "--dx", "0.05",
+                   "--length", "10",
                    "--out", str(out))
     assert proc.returncode == 0 and out.exists()
     assert "vbitools: warning: the road's shortest wavelength 0.05 m" in proc.stderr
