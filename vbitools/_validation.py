@@ -36,7 +36,15 @@ def _fmt(value, unit: str) -> str:
 
 
 def check_finite(name: str, value, unit: str = "") -> float:
-    """Return ``value`` as a float, or raise if it is not a finite real number."""
+    """Return ``value`` as a float, or raise if it is not a finite real number.
+
+    Text is refused even when it reads as a number (``"20"``): a number
+    given as a string is a mistake in the caller (a value read from a file
+    and not converted), and ``float`` would hide it.
+    """
+    if isinstance(value, (str, bytes, np.str_, np.bytes_)):
+        raise ParameterError(f"{name} must be a real number, got the text {value!r}"
+                             + (f" (unit {unit})" if unit else ""))
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -77,6 +85,43 @@ def check_in_range(name: str, value, low: float, high: float, unit: str = "",
         interval = f"{left}{low}, {high}{right} {unit}".rstrip()
         raise ParameterError(f"{name} must lie in {interval}, got {_fmt(value, unit)}")
     return number
+
+
+def _holds_text(value) -> bool:
+    """Whether a nested sequence or array holds a string anywhere."""
+    if isinstance(value, (str, bytes, np.str_, np.bytes_)):
+        return True
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in "US" or (value.dtype.kind == "O" and any(_holds_text(v) for v in value.flat))
+    if isinstance(value, (list, tuple)):
+        return any(_holds_text(item) for item in value)
+    return False
+
+
+def check_argument_type(name: str, value, types: type | tuple[type, ...], expected: str):
+    """Return ``value`` if it is an instance of ``types``; else raise naming the argument.
+
+    For the objects the API passes around (a bridge, a vehicle, a road, a
+    model): arguments given in the wrong order would otherwise fail deep
+    inside with an ``AttributeError``.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the message.
+    value : object
+        The argument.
+    types : type or tuple of type
+        Accepted types.
+    expected : str
+        What the argument should be, for the message (e.g. ``"a
+        vbitools.bridge.BridgeModel"``).
+    """
+    if not isinstance(value, types):
+        shown = repr(value)
+        shown = shown if len(shown) <= 60 else shown[:57] + "..."
+        raise ParameterError(f"{name} must be {expected}, got {type(value).__name__} {shown}")
+    return value
 
 
 def check_plausible(name: str, value, low: float | None, high: float | None, unit: str = "", *,
@@ -146,6 +191,8 @@ def as_float_array(name: str, value, unit: str = "", *, length: int | None = Non
     positive, nonnegative : bool
         Require every entry > 0 (or >= 0).
     """
+    if _holds_text(value):
+        raise ParameterError(f"{name} must be an array of real numbers, got text {value!r} {unit}".rstrip())
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):

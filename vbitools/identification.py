@@ -57,7 +57,8 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
-from vbitools._validation import check_positive
+from vbitools._validation import check_argument_type, check_positive
+from vbitools.errors import MismatchError, ParameterError
 
 __all__ = [
     "ModalFit",
@@ -742,8 +743,18 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
         A single-axle vehicle (no residual), missing parts, bad values.
     """
     from vbitools.analysis import _time_vector, amplitude_spectrum, residual_response
+    from vbitools.simulation import SimulationResult
+    from vbitools.workflow import EstimationOutcome
 
     if outcome is not None:
+        check_argument_type("outcome", outcome, EstimationOutcome,
+                            "a vbitools.workflow.EstimationOutcome (or give time, estimate, simulation, bridge_length)")
+        if bridge_length is not None:
+            scenario_length = float(outcome.scenario["bridge"]["length"])
+            given = check_positive("bridge_length", bridge_length, "m")
+            if not math.isclose(given, scenario_length, rel_tol=1e-9):
+                raise MismatchError(f"bridge_length = {given!r} m contradicts the outcome's scenario "
+                                    f"(bridge.length = {scenario_length!r} m); leave it out")
         simulation = outcome.simulation if simulation is None else simulation
         time = simulation.time if time is None else time
         estimate = outcome.result.input_estimate if estimate is None else estimate
@@ -754,6 +765,7 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     if simulation is None or time is None or estimate is None or bridge_length is None:
         raise ValueError("identify_bridge_frequencies needs an outcome, or time, estimate, simulation and "
                          "bridge_length")
+    check_argument_type("simulation", simulation, SimulationResult, "a vbitools.simulation.SimulationResult")
     t = _time_vector(time, minimum_length=8)
     values = np.asarray(estimate, dtype=float)
     if values.ndim != 2 or values.shape[0] != t.size:
@@ -762,7 +774,8 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     if n_axles < 2:
         raise ValueError("identifying bridge frequencies needs the residual of two axles; the vehicle has "
                          f"{n_axles} axle(s)")
-    front_index, rear_index = front % n_axles, rear % n_axles
+    front_index, rear_index = (_axle_index(name, index, n_axles) for name, index in (("front", front),
+                                                                                     ("rear", rear)))
     if front_index == rear_index:
         raise ValueError(f"rear ({rear}) and front ({front}) must be different axles")
     positions = np.asarray(simulation.axle_position, dtype=float)
@@ -775,6 +788,7 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
         raise ValueError(f"the rear axle ({rear_index}) must be behind the front axle ({front_index}); "
                          f"spacing {spacing!r} m")
     length = check_positive("bridge_length", bridge_length, "m")
+    _check_span_of_record(length, simulation)
     if axle_forces is None:
         forces = np.broadcast_to(np.asarray(simulation.static_axle_loads, dtype=float), values.shape)
     else:
@@ -1005,3 +1019,38 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
         if progress is not None:
             progress((k + 1) / passes)
     return combine_identifications(results)
+
+
+def _axle_index(name: str, index, n_axles: int) -> int:
+    """``index`` as an axle number in ``[0, n_axles)``; negative counts from the last axle, as in Python."""
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+        raise ParameterError(f"{name} must be an axle index (an integer), got {index!r}")
+    if not -n_axles <= index < n_axles:
+        raise ParameterError(f"{name} = {index} is not an axle of the record: it has {n_axles} axles "
+                             f"(indices 0 to {n_axles - 1}, or -{n_axles} to -1 from the last)")
+    return int(index) % n_axles
+
+
+def _check_span_of_record(length: float, simulation) -> None:
+    """Refuse a ``bridge_length`` that the record contradicts.
+
+    A wheel is on the deck exactly where its contact point leaves the road
+    profile (the deck deflects beneath it, and the deflection is zero off the
+    deck), so the positions with ``contact_displacement != road_elevation``
+    span the deck, to one sample. Records without that difference (all zero
+    or not finite) are not checked.
+    """
+    positions = np.asarray(simulation.axle_position, dtype=float)
+    deflection = np.abs(np.asarray(simulation.contact_displacement, dtype=float)
+                        - np.asarray(simulation.road_elevation, dtype=float))
+    if deflection.shape != positions.shape or not np.all(np.isfinite(deflection)) or deflection.max() <= 0.0:
+        return
+    on_deck = deflection > 1e-9 * deflection.max()
+    seen = positions[on_deck]
+    # One sample of travel (speed x time step) on each side, and round-off of the positions.
+    step = float(simulation.speed) * float(np.median(np.diff(simulation.time))) if simulation.time.size > 1 else 0.0
+    tolerance = 2.0 * step + 1e-6 * length
+    if seen.min() < -tolerance or abs(seen.max() - length) > tolerance:
+        raise MismatchError(f"bridge_length = {length!r} m contradicts the record: its wheels are on the deck from "
+                            f"{max(seen.min(), 0.0):.3f} m to {seen.max():.3f} m (where the contact point leaves "
+                            f"the road profile); give the span of the simulated bridge")
