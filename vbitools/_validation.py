@@ -25,14 +25,26 @@ __all__ = [
     "check_choice",
     "as_float_array",
     "check_plausible",
+    "check_samples",
+    "check_sample_times",
     "check_argument_type",
     "available_memory",
     "check_memory",
 ]
 
 
+def _shown(value, width: int = 60) -> str:
+    """A one-line representation of ``value`` of at most ``width`` characters (arrays summarised)."""
+    if isinstance(value, np.ndarray):
+        text = np.array2string(value, threshold=6, edgeitems=2, max_line_width=10 ** 6, separator=", ")
+    else:
+        text = repr(value)
+    text = " ".join(text.split())
+    return text if len(text) <= width else text[:width - 3] + "..."
+
+
 def _fmt(value, unit: str) -> str:
-    return f"{value!r} {unit}".rstrip()
+    return f"{_shown(value)} {unit}".rstrip()
 
 
 def check_finite(name: str, value, unit: str = "") -> float:
@@ -96,6 +108,227 @@ def _holds_text(value) -> bool:
     if isinstance(value, (list, tuple)):
         return any(_holds_text(item) for item in value)
     return False
+
+
+def check_samples(name: str, value, unit: str = "") -> np.ndarray:
+    """Return sampled values (e.g. measurements) as a float array, or raise naming them.
+
+    NaN marks a missing sample and is allowed, but not in every entry.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the message.
+    value : array_like
+        The samples, first axis time.
+    unit : str
+        Unit used in the message.
+
+    Raises
+    ------
+    vbitools.errors.ParameterError
+        Text, complex numbers, no sample, only NaN, or an infinite value.
+    """
+    where = f" ({unit})" if unit else ""
+    if _holds_text(value):
+        raise ParameterError(f"{name} must be real numbers{where}, got text")
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as error:
+        raise ParameterError(f"{name} must be an array of real numbers{where}: {error}") from None
+    if np.iscomplexobj(raw):
+        raise ParameterError(f"{name} must be real numbers{where}, got complex values")
+    try:
+        array = raw.astype(float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be an array of real numbers{where}, got {raw.dtype} values") from None
+    if array.ndim == 0 or array.shape[0] == 0 or array.size == 0:
+        raise ParameterError(f"{name} holds no samples (shape {array.shape})")
+    finite = np.isfinite(array)
+    if not finite.any():
+        raise ParameterError(f"{name} holds no sample that is a number: all {array.size} are NaN or infinite")
+    infinite = np.isinf(array)
+    if infinite.any():
+        first = np.unravel_index(int(np.argmax(infinite)), array.shape)
+        raise ParameterError(f"{name} must be finite (NaN marks a missing sample), got {array[first]} at index "
+                             f"{tuple(int(i) for i in first)}")
+    return array
+
+
+def check_sample_times(name: str, value, length: int) -> np.ndarray:
+    """Return sample times as a float array, or raise unless they are 1-D, finite, increasing and ``length`` long.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the message.
+    value : array_like
+        Sample times, s.
+    length : int
+        Number of samples they must time.
+    """
+    times = as_float_array(name, value, "s")
+    if times.shape[0] != length:
+        raise ParameterError(f"{name} must have one entry per sample ({length}), got {times.shape[0]}")
+    steps = np.diff(times)
+    if np.any(steps <= 0.0):
+        first = int(np.argmax(steps <= 0.0))
+        raise ParameterError(f"{name} must be strictly increasing, got {float(times[first])!r} s followed by "
+                             f"{float(times[first + 1])!r} s at index {first + 1}")
+    return times
+
+
+def check_argument_type(name: str, value, types: type | tuple[type, ...], expected: str):
+    """Return ``value`` if it is an instance of ``types``; else raise naming the argument.
+
+    For the objects the API passes around (a bridge, a vehicle, a road, a
+    model): arguments given in the wrong order would otherwise fail deep
+    inside with an ``AttributeError``.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the message.
+    value : object
+        The argument.
+    types : type or tuple of type
+        Accepted types.
+    expected : str
+        What the argument should be, for the message (e.g. ``"a
+        vbitools.bridge.BridgeModel"``).
+    """
+    if not isinstance(value, types):
+        shown = repr(value)
+        shown = shown if len(shown) <= 60 else shown[:57] + "..."
+        raise ParameterError(f"{name} must be {expected}, got {type(value).__name__} {shown}")
+    return value
+
+
+def check_plausible(name: str, value, low: float | None, high: float | None, unit: str = "", *,
+                    what: str = "a road vehicle"):
+    """Return ``value`` unchanged, or raise if it (or an entry of it) lies outside ``[low, high]``.
+
+    For values that are valid numbers but far beyond anything physical, the
+    usual sign of a unit mistake (a mass in grams, a stiffness in N/mm, a
+    length in mm) or a typo in the exponent.  Call it after the type and
+    sign checks.
+
+    Parameters
+    ----------
+    name : str
+        Field name used in the message.
+    value : float or array_like
+        The checked value(s).
+    low, high : float or None
+        The plausible range (None: no bound on that side).
+    unit : str
+        Unit of the value and the range.
+    what : str
+        What the range is plausible for, for the message.
+    """
+    array = np.asarray(value, dtype=float).ravel()
+    bad = np.zeros(array.shape, dtype=bool)
+    if low is not None:
+        bad |= array < low
+    if high is not None:
+        bad |= array > high
+    if np.any(bad):
+        if low is None:
+            expected = f"at most {high:g}"
+        elif high is None:
+            expected = f"at least {low:g}"
+        else:
+            expected = f"{low:g} to {high:g}"
+        shown = _fmt(float(array[bad][0]), unit)
+        raise ParameterError(f"{name} = {shown} is not plausible for {what} (expected {expected} {unit}".rstrip()
+                             + "); check the value and its unit")
+    return value
+
+
+def check_choice(name: str, value, choices: Sequence[str]) -> str:
+    """Return ``value`` if it is one of ``choices``, else raise naming them."""
+    if value not in choices:
+        raise ParameterError(f"{name} must be one of {', '.join(map(str, choices))}; got {value!r}")
+    return value
+
+
+def _holds_text(value) -> bool:
+    """Whether a nested sequence or array holds a string anywhere."""
+    if isinstance(value, (str, bytes, np.str_, np.bytes_)):
+        return True
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in "US" or (value.dtype.kind == "O" and any(_holds_text(v) for v in value.flat))
+    if isinstance(value, (list, tuple)):
+        return any(_holds_text(item) for item in value)
+    return False
+
+
+def check_samples(name: str, value, unit: str = "") -> np.ndarray:
+    """Return sampled values (e.g. measurements) as a float array, or raise naming them.
+
+    NaN marks a missing sample and is allowed, but not in every entry.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the message.
+    value : array_like
+        The samples, first axis time.
+    unit : str
+        Unit used in the message.
+
+    Raises
+    ------
+    vbitools.errors.ParameterError
+        Text, complex numbers, no sample, only NaN, or an infinite value.
+    """
+    where = f" ({unit})" if unit else ""
+    if _holds_text(value):
+        raise ParameterError(f"{name} must be real numbers{where}, got text")
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as error:
+        raise ParameterError(f"{name} must be an array of real numbers{where}: {error}") from None
+    if np.iscomplexobj(raw):
+        raise ParameterError(f"{name} must be real numbers{where}, got complex values")
+    try:
+        array = raw.astype(float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be an array of real numbers{where}, got {raw.dtype} values") from None
+    if array.ndim == 0 or array.shape[0] == 0 or array.size == 0:
+        raise ParameterError(f"{name} holds no samples (shape {array.shape})")
+    finite = np.isfinite(array)
+    if not finite.any():
+        raise ParameterError(f"{name} holds no sample that is a number: all {array.size} are NaN or infinite")
+    infinite = np.isinf(array)
+    if infinite.any():
+        first = np.unravel_index(int(np.argmax(infinite)), array.shape)
+        raise ParameterError(f"{name} must be finite (NaN marks a missing sample), got {array[first]} at index "
+                             f"{tuple(int(i) for i in first)}")
+    return array
+
+
+def check_sample_times(name: str, value, length: int) -> np.ndarray:
+    """Return sample times as a float array, or raise unless they are 1-D, finite, increasing and ``length`` long.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the message.
+    value : array_like
+        Sample times, s.
+    length : int
+        Number of samples they must time.
+    """
+    times = as_float_array(name, value, "s")
+    if times.shape[0] != length:
+        raise ParameterError(f"{name} must have one entry per sample ({length}), got {times.shape[0]}")
+    steps = np.diff(times)
+    if np.any(steps <= 0.0):
+        first = int(np.argmax(steps <= 0.0))
+        raise ParameterError(f"{name} must be strictly increasing, got {float(times[first])!r} s followed by "
+                             f"{float(times[first + 1])!r} s at index {first + 1}")
+    return times
 
 
 def check_argument_type(name: str, value, types: type | tuple[type, ...], expected: str):
@@ -192,21 +425,21 @@ def as_float_array(name: str, value, unit: str = "", *, length: int | None = Non
         Require every entry > 0 (or >= 0).
     """
     if _holds_text(value):
-        raise ParameterError(f"{name} must be an array of real numbers, got text {value!r} {unit}".rstrip())
+        raise ParameterError(f"{name} must be an array of real numbers, got text {_shown(value)} {unit}".rstrip())
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be an array of real numbers, got {value!r} {unit}".rstrip()) from None
+        raise ParameterError(f"{name} must be an array of real numbers, got {_shown(value)} {unit}".rstrip()) from None
     if array.ndim != ndim:
         raise ParameterError(f"{name} must have {ndim} dimension(s), got shape {array.shape}")
     if length is not None and array.shape[0] != length:
-        raise ParameterError(f"{name} must have length {length}, got {array.shape[0]} ({value!r} {unit})".rstrip())
+        raise ParameterError(f"{name} must have length {length}, got {array.shape[0]} ({_shown(value)} {unit})".rstrip())
     if not np.all(np.isfinite(array)):
-        raise ParameterError(f"{name} must be finite, got {value!r} {unit}".rstrip())
+        raise ParameterError(f"{name} must be finite, got {_shown(value)} {unit}".rstrip())
     if positive and np.any(array <= 0):
-        raise ParameterError(f"{name} must be positive, got {value!r} {unit}".rstrip())
+        raise ParameterError(f"{name} must be positive, got {_shown(value)} {unit}".rstrip())
     if nonnegative and np.any(array < 0):
-        raise ParameterError(f"{name} must be non-negative, got {value!r} {unit}".rstrip())
+        raise ParameterError(f"{name} must be non-negative, got {_shown(value)} {unit}".rstrip())
     array.setflags(write=False)
     return array
 

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from vbitools._validation import check_argument_type, check_sample_times, check_samples
 from vbitools.estimation.result import EstimationResult
 
 __all__ = [
@@ -336,6 +337,11 @@ def estimate(system, measurements, *, method: str = "akf", time=None, crossing: 
     """
     estimator = get_estimator(method)
     checked = check_settings(method, settings)
+    samples = check_samples("measurements", measurements, "the system's output units")
+    if time is not None:
+        check_sample_times("time", time, samples.shape[0])
+    if crossing is not None:
+        check_argument_type("crossing", crossing, Crossing, "a vbitools.estimation.Crossing or None")
     started = _time.perf_counter()
     result = estimator.function(system, measurements, time=time, crossing=crossing, **checked)
     if not isinstance(result, EstimationResult):
