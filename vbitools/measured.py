@@ -52,6 +52,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from vbitools._validation import check_argument_type
 from vbitools.errors import DataFileError
 
 __all__ = [
@@ -102,6 +103,7 @@ class Recording:
     time_step: float = field(init=False)
 
     def __post_init__(self) -> None:
+        check_argument_type("channels", self.channels, Mapping, "a mapping of channel name to samples")
         label = self.source
         time = _as_vector(self.time, label, "time")
         if time.size < MIN_SAMPLES:

@@ -56,7 +56,7 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 
-from vbitools._validation import check_choice, check_positive
+from vbitools._validation import check_argument_type, check_choice, check_positive
 
 __all__ = [
     "RIGID_MODE_RTOL",
@@ -514,6 +514,9 @@ def contact_point_model(vehicle, *, accelerations: Sequence[str], elongations: S
     "A generalized contact point response estimation via on-board
     sensing", §3.1-3.2, Eqs. 9-27.
     """
+    from vbitools.vehicles import VehicleModel
+
+    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.vehicles.VehicleModel (e.g. vehicle_from_preset)")
     modified = modified_vehicle(vehicle, contact_mass=contact_mass)
     accelerations = _select_channels("accelerations", accelerations, tuple(vehicle.dof_names), "_acceleration")
     elongations = _select_channels("elongations", elongations, tuple(vehicle.suspension_names), "_elongation")

@@ -70,7 +70,7 @@ import scipy.linalg
 import scipy.signal
 import scipy.sparse
 
-from vbitools._validation import check_choice, check_memory, check_nonnegative, check_positive
+from vbitools._validation import check_argument_type, check_choice, check_memory, check_nonnegative, check_positive
 from vbitools.errors import ParameterError
 
 __all__ = [
@@ -440,9 +440,15 @@ def simulate(bridge, vehicle, road, run: RunSettings, *,
     .. [2] Y. B. Yang, J. D. Yau and Y. S. Wu, *Vehicle–Bridge Interaction
        Dynamics*, World Scientific, 2004, ch. 2–3.
     """
+    from vbitools.bridge import BridgeModel
+    from vbitools.road import RoadProfile
+    from vbitools.vehicles import VehicleModel
+
+    check_argument_type("bridge", bridge, BridgeModel, "a vbitools.bridge.BridgeModel")
+    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.vehicles.VehicleModel")
+    check_argument_type("road", road, RoadProfile, "a vbitools.road.RoadProfile")
+    check_argument_type("run", run, RunSettings, "a vbitools.simulation.RunSettings")
     check_choice("method", method, SIMULATION_METHODS)
-    if not isinstance(run, RunSettings):
-        raise ValueError(f"run must be a RunSettings, got {type(run).__name__}")
     beta = check_nonnegative("newmark_beta", newmark_beta, "")
     gamma = check_positive("newmark_gamma", newmark_gamma, "")
     tolerance = check_positive("tolerance", tolerance, "")
