@@ -292,3 +292,21 @@ def test_a_sine_road_with_both_options_is_written(tmp_path, capsys):
     with np.load(out) as data:
         # sampled sine: the peak is the amplitude to the sampling's rounding (dx = 0.05 m puts a sample on it)
         assert np.max(data["elevation"]) == pytest.approx(0.02, rel=1e-9)
+
+
+def test_compare_names_the_error_of_every_failed_estimator(capsys, monkeypatch):
+    import vbitools.comparison
+    from vbitools.comparison import ComparisonRow, EstimatorComparison
+
+    rows = [ComparisonRow(name=name, relative_rms_error=[], residual_error=float("nan"), run_time=float("nan"),
+                          error=error) for name, error in (("akf", "input_variance is required"),
+                                                           ("mhe", "the window problem is infeasible"))]
+
+    def failing(scenario, names=None, *, progress=None):   # the comparison's result when every estimator fails
+        return EstimatorComparison(problem=None, rows=tuple(rows))
+
+    monkeypatch.setattr(vbitools.comparison, "compare_estimators", failing)
+    monkeypatch.setattr(EstimatorComparison, "to_dict", lambda self: {"estimators": []})
+    line = _user_error(capsys, ["compare", "paper-two-axle", "--json"], "every estimator failed",
+                       "akf: input_variance is required", "mhe: the window problem is infeasible")
+    assert line.count(";") == 1

@@ -588,7 +588,8 @@ def _cmd_compare(args) -> int:
         if out is not None:
             print(f"-> {out / 'comparison.csv'}, {out / 'comparison.png'}")
     if all(row.error for row in comparison.rows):
-        raise UsageError("every estimator failed on this record")
+        raise UsageError("every estimator failed on this record: "
+                         + "; ".join(f"{row.name}: {row.error}" for row in comparison.rows))
     return 0
 
 
