@@ -188,3 +188,13 @@ def test_helper_messages_stay_on_one_line_for_large_arrays():
 def test_check_samples_returns_a_float_copy_and_keeps_nan():
     values = check_samples("y", [[1], [np.nan], [3]])
     assert values.dtype == float and np.isnan(values[1, 0]) and values[2, 0] == 3.0
+
+
+def test_estimate_refuses_a_record_beyond_the_available_memory(monkeypatch):
+    import vbitools._validation
+
+    monkeypatch.setattr(vbitools._validation, "available_memory", lambda: 2 ** 20)   # 1 MiB
+    # 100,000 samples of a 1-state, 1-input, 1-output system: 8 x 4 x 100,000 x 7 bytes = 21 MiB
+    with pytest.raises(VbitoolsError, match="estimating 100,000 samples of a system of 1 states") as raised:
+        estimate(SYSTEM, np.zeros((100_000, 1)), **SETTINGS)
+    assert "21 MiB" in str(raised.value) and "1 MiB available" in str(raised.value)

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from vbitools._validation import check_argument_type, check_sample_times, check_samples
+from vbitools._validation import check_argument_type, check_memory, check_sample_times, check_samples
 from vbitools.estimation.result import EstimationResult
 
 __all__ = [
@@ -340,6 +340,7 @@ def estimate(system, measurements, *, method: str = "akf", time=None, crossing: 
     samples = check_samples("measurements", measurements, "the system's output units")
     if time is not None:
         check_sample_times("time", time, samples.shape[0])
+    _check_estimate_memory(system, samples)
     if crossing is not None:
         check_argument_type("crossing", crossing, Crossing, "a vbitools.estimation.Crossing or None")
     started = _time.perf_counter()
@@ -348,6 +349,29 @@ def estimate(system, measurements, *, method: str = "akf", time=None, crossing: 
         raise TypeError(f"estimator {method!r} returned {type(result).__name__}, not an EstimationResult")
     object.__setattr__(result, "run_time", float(_time.perf_counter() - started))
     return result
+
+
+#: Upper estimate of an estimator's memory per sample, in float64 numbers per
+#: ``(n + m)^2 + n + m + p`` (n states, m inputs, p outputs). The family
+#: measures 5-7 of them per ``n + m + p`` for the Kalman filters and
+#: smoothers, and 23 for ``jis`` (about 3.7 per ``(n + m)^2``) on the paper's
+#: two-axle model.
+ESTIMATE_NUMBERS_PER_SAMPLE = 4
+
+
+def _check_estimate_memory(system, samples: np.ndarray) -> None:
+    """Refuse, before any estimator allocates, a record whose estimate cannot fit in memory."""
+    from vbitools.estimation.augmented import system_matrices
+
+    try:
+        A, B, C, _, _, _ = system_matrices(system)
+    except ValueError:
+        return  # the estimator reports the malformed system itself
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    count = samples.shape[0]
+    check_memory(8 * ESTIMATE_NUMBERS_PER_SAMPLE * count * ((n + m) ** 2 + n + m + p),
+                 what=f"estimating {count:,} samples of a system of {n} states and {m} inputs",
+                 remedy="estimate a shorter record, or resample it at a longer time step")
 
 
 def _accepts(types: tuple[type, ...], value: Any) -> bool:
