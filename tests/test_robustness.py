@@ -18,6 +18,7 @@ from importlib import resources
 import numpy as np
 import pytest
 
+from vbitools.errors import ParameterError
 from vbitools.estimation import estimate
 from vbitools.estimation.quality import PoorEstimateWarning, estimate_quality
 from vbitools.estimation.tuning import TuningBoundaryWarning
@@ -197,10 +198,11 @@ def test_auto_input_variance_on_a_short_record_warns():
         estimate(system, y, method="aks", input_variance="auto", measurement_variance=1e-6)
 
 
-def test_auto_input_variance_on_an_all_missing_record_warns():
+def test_an_all_missing_record_is_refused_before_tuning():
+    # a record without one measured sample says nothing about anything: refused before the search runs
     system = _two_axle_system()
     y = np.full((200, 6), np.nan)
-    with pytest.warns(TuningBoundaryWarning, match="says nothing about it"):
+    with pytest.raises(ParameterError, match="measurements holds no sample that is a number"):
         estimate(system, y, method="aks", input_variance="auto", measurement_variance=1e-6)
 
 
