@@ -198,3 +198,15 @@ def test_estimate_refuses_a_record_beyond_the_available_memory(monkeypatch):
     with pytest.raises(VbitoolsError, match="estimating 100,000 samples of a system of 1 states") as raised:
         estimate(SYSTEM, np.zeros((100_000, 1)), **SETTINGS)
     assert "21 MiB" in str(raised.value) and "1 MiB available" in str(raised.value)
+
+
+def test_identify_refuses_a_bridge_length_that_contradicts_the_outcomes_scenario(crossing):
+    from vbitools.workflow import EstimationOutcome
+
+    scenario, result = crossing
+    # only the scenario is read before the refusal: the other parts are not needed for this check
+    outcome = EstimationOutcome(scenario=scenario, simulation=result, measurements=None, model=None, system=None,
+                                result=None)
+    with pytest.raises(MismatchError, match=r"bridge_length = 40.0 m contradicts the outcome's scenario "
+                                            r"\(bridge.length = 30.0 m\)"):
+        identify_bridge_frequencies(outcome, bridge_length=40.0)
