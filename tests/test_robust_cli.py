@@ -310,3 +310,16 @@ def test_compare_names_the_error_of_every_failed_estimator(capsys, monkeypatch):
     line = _user_error(capsys, ["compare", "paper-two-axle", "--json"], "every estimator failed",
                        "akf: input_variance is required", "mhe: the window problem is infeasible")
     assert line.count(";") == 1
+
+
+@pytest.mark.parametrize("line, replacement, fragment", [
+    ("mass = 10000.0", "mass = 1e30", "vehicle.bodies[1].mass = 1e+30 kg is not plausible"),
+    ("position = -9.0 ", "position = -9e6 ", "vehicle.bodies[1].position = -9000000.0 m is not plausible"),
+])
+def test_implausible_parameters_of_a_generic_vehicle_name_the_toml_key(tmp_path, capsys, line, replacement,
+                                                                       fragment):
+    source = (Path(__file__).resolve().parents[1] / "examples" / "articulated_truck.toml").read_text()
+    assert source.count(line) == 1
+    scenario = tmp_path / "truck.toml"
+    scenario.write_text(source.replace(line, replacement))
+    _user_error(capsys, ["model", scenario], fragment)

@@ -46,7 +46,8 @@ from collections.abc import Mapping
 import numpy as np
 import scipy.linalg
 
-from vbitools.vehicles import Axle, Body, Hinge, Suspension, Tyre, VehicleDescription
+from vbitools._validation import check_plausible
+from vbitools.vehicles import PLAUSIBLE_RANGES, Axle, Body, Hinge, Suspension, Tyre, VehicleDescription
 
 __all__ = [
     "GENERIC_VEHICLE_KEYS",
@@ -248,6 +249,9 @@ def _checked(label: str, value, check: str, unit: str):
         raise ValueError(f"{label}: must be positive, got {value!r} {unit}")
     if check == "nonnegative" and number < 0:
         raise ValueError(f"{label}: must be non-negative, got {value!r} {unit}")
+    if unit in PLAUSIBLE_RANGES:
+        low, high = PLAUSIBLE_RANGES[unit]
+        check_plausible(label, number, low, high, unit)
     return number
 
 
