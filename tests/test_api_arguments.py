@@ -13,11 +13,11 @@ from vbitools._validation import as_float_array, check_plausible, check_sample_t
 from vbitools.bridge import Support
 from vbitools.errors import MismatchError, ParameterError, VbitoolsError
 from vbitools.estimation.registry import estimate
-from vbitools.identification import _check_span_of_record, identify_bridge_frequencies
+from vbitools.identification import _check_span_of_record, estimated_axle_forces, identify_bridge_frequencies
 from vbitools.measured import Recording
-from vbitools.model import contact_point_model, discretize
+from vbitools.model import contact_point_model, discretize, modified_vehicle
 from vbitools.scenario import load_scenario
-from vbitools.simulation import RunSettings, simulate
+from vbitools.simulation import RunSettings, SimulationResult, end_time, simulate
 from vbitools.vehicles import Body, Suspension, two_axle
 
 #: A one-state discrete system (A, B, G, J) and 100 samples of its output.
@@ -140,8 +140,12 @@ def test_simulate_names_an_argument_given_in_the_wrong_place(crossing):
 
 @pytest.mark.parametrize("call, fragment", [
     (lambda: contact_point_model(None, accelerations=["body"]), "vehicle must be a vbitools.vehicles.VehicleModel"),
+    (lambda: modified_vehicle(None), "vehicle must be a vbitools.vehicles.VehicleModel"),
     (lambda: Recording(time=np.arange(20) * 0.01, channels=[1, 2, 3]), "channels must be a mapping"),
-])
+    (lambda: estimated_axle_forces(None, None, [1.0, 2.0]), "model must be a vbitools.model.ContactPointModel"),
+    (lambda: SimulationResult.load(None), "path must be a file name"),
+    (lambda: end_time(two_axle(), RunSettings(speed=20.0, time_step=1e-3), None), "bridge must be a"),
+], ids=["contact-point-model", "modified-vehicle", "recording", "axle-forces", "load", "end-time"])
 def test_objects_of_another_type_name_the_argument(call, fragment):
     with pytest.raises(VbitoolsError, match=fragment):
         call()

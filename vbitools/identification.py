@@ -575,6 +575,11 @@ def estimated_axle_forces(model, result, static_axle_loads) -> np.ndarray:
     ndarray, shape (n_time, n_axles)
         Estimated total contact forces, N, compression positive.
     """
+    from vbitools.estimation.result import EstimationResult
+    from vbitools.model import ContactPointModel
+
+    check_argument_type("model", model, ContactPointModel, "a vbitools.model.ContactPointModel")
+    check_argument_type("result", result, EstimationResult, "a vbitools.estimation.EstimationResult")
     modes = model.flexible_mode_count
     states = np.asarray(result.states, dtype=float)
     if states.shape[1] != 2 * modes:

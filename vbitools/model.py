@@ -169,6 +169,9 @@ def modified_vehicle(vehicle, *, contact_mass: float = 1e-3) -> ModifiedVehicle:
         For a vehicle without DOFs (``moving-force``) or a non-positive
         contact mass.
     """
+    from vbitools.vehicles import VehicleModel
+
+    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.vehicles.VehicleModel (e.g. vehicle_from_preset)")
     contact_mass = check_positive("contact_mass", contact_mass, "kg")
     n = int(vehicle.n_dofs)
     if n < 1:

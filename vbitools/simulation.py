@@ -172,6 +172,12 @@ def end_time(bridge, vehicle, run: RunSettings) -> float:
     float
         s.  The samples are ``k * time_step`` for ``k = 0 .. round(t_end / time_step)``.
     """
+    from vbitools.bridge import BridgeModel
+    from vbitools.vehicles import VehicleModel
+
+    check_argument_type("bridge", bridge, BridgeModel, "a vbitools.bridge.BridgeModel")
+    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.vehicles.VehicleModel")
+    check_argument_type("run", run, RunSettings, "a vbitools.simulation.RunSettings")
     wheelbase = float(np.max(vehicle.axle_offsets))
     return run.entry_time + (bridge.length + wheelbase) / run.speed + run.tail_time
 
@@ -353,6 +359,7 @@ class SimulationResult:
         """
         from vbitools._io import load_arrays
 
+        check_argument_type("path", path, (str, os.PathLike), "a file name (str or path)")
         arrays = load_arrays(path)
         # MAT files keep (n_time, n) arrays 2-D but turn empty ones into (0, 0).
         return cls.from_arrays(arrays)
