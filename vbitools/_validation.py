@@ -433,7 +433,8 @@ def as_float_array(name: str, value, unit: str = "", *, length: int | None = Non
     if array.ndim != ndim:
         raise ParameterError(f"{name} must have {ndim} dimension(s), got shape {array.shape}")
     if length is not None and array.shape[0] != length:
-        raise ParameterError(f"{name} must have length {length}, got {array.shape[0]} ({_shown(value)} {unit})".rstrip())
+        raise ParameterError(f"{name} must have length {length}, got {array.shape[0]} "
+                             f"({_shown(value)} {unit})".rstrip())
     if not np.all(np.isfinite(array)):
         raise ParameterError(f"{name} must be finite, got {_shown(value)} {unit}".rstrip())
     if positive and np.any(array <= 0):
