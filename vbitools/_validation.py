@@ -1,10 +1,22 @@
-"""Argument checks shared by the parameter dataclasses.
+"""Argument checks shared by the parameter dataclasses and the public functions.
 
 Every check raises :class:`vbitools.errors.ParameterError` (a
 :class:`ValueError`) with a message that names the field,
 the offending value and the unit, e.g. ``"body_mass must be positive, got
 -1.0 kg"``.  These are the only argument checks in vbitools: ``assert`` is
 never used for user input.
+
+- numbers: :func:`check_finite`, :func:`check_positive`,
+  :func:`check_nonnegative`, :func:`check_in_range` (text such as ``"20"``
+  is refused, not converted), :func:`check_plausible` (a range beyond which
+  a value is a unit mistake);
+- arrays: :func:`as_float_array`, :func:`check_samples` (measurements: NaN
+  marks a missing sample), :func:`check_sample_times`;
+- objects: :func:`check_argument_type` (arguments in the wrong order),
+  :func:`check_choice`;
+- memory: :func:`check_memory` compares an estimate of a request with
+  :func:`available_memory` before anything is allocated and raises
+  :class:`vbitools.errors.ResourceLimitError`.
 """
 
 from __future__ import annotations
