@@ -323,3 +323,10 @@ def test_implausible_parameters_of_a_generic_vehicle_name_the_toml_key(tmp_path,
     scenario = tmp_path / "truck.toml"
     scenario.write_text(source.replace(line, replacement))
     _user_error(capsys, ["model", scenario], fragment)
+
+
+def test_an_output_name_near_the_length_limit_is_still_written(tmp_path):
+    # 240 characters leave no room for the writer's id in the temporary name: the plain prefix is used
+    out = tmp_path / ("r" * 236 + ".npz")
+    save_arrays(out, {"x": np.arange(3.0)})
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]

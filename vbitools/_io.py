@@ -73,12 +73,23 @@ TEMPORARY_PREFIX = "."
 
 def _host() -> str:
     """This host's name as it appears in temporary file names (letters, digits and ``-`` only)."""
-    return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname() or "host")[:64]
+    return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname() or "host")[:32]
 
 
-def _temporary_prefix(path: Path) -> str:
-    """The start of this process's temporary file names for ``path``: ``.<name>.<pid>@<host>.``."""
-    return f"{TEMPORARY_PREFIX}{path.name}.{os.getpid()}@{_host()}."
+#: Longest file name most file systems take, bytes.
+_NAME_MAX = 255
+
+
+def _temporary_prefix(path: Path, suffix: str) -> str:
+    """The start of this process's temporary file names for ``path``: ``.<name>.<pid>@<host>.``.
+
+    A name so long that the writer's id would not fit gets the plain prefix
+    ``.<name>.`` (its temporary file cannot be told stale later).
+    """
+    prefix = f"{TEMPORARY_PREFIX}{path.name}.{os.getpid()}@{_host()}."
+    if len(os.fsencode(prefix + "x" * 8 + suffix)) > _NAME_MAX:
+        prefix = f"{TEMPORARY_PREFIX}{path.name}."
+    return prefix
 
 
 def _process_alive(pid: int) -> bool:
@@ -180,7 +191,7 @@ class atomic_paths:
         try:
             for path, suffix in zip(self.paths, self.suffixes):
                 remove_stale_temporaries(path)
-                handle, temporary = tempfile.mkstemp(prefix=_temporary_prefix(path),
+                handle, temporary = tempfile.mkstemp(prefix=_temporary_prefix(path, suffix),
                                                      suffix=suffix, dir=path.parent)
                 self._temporaries.append(Path(temporary))
                 os.close(handle)
