@@ -74,6 +74,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_USER_ERROR
     command = f"vbitools {args.command}"
+    if sys.stdout is None:  # started with stdout closed (`>&-`): nothing could be printed
+        print(f"{command}: error: standard output is closed; redirect it to a file or to {os.devnull} instead",
+              file=sys.stderr)
+        return EXIT_USER_ERROR
     with warnings.catch_warnings(), _terminate_as_exit():
         warnings.showwarning = _show_warning
         try:
@@ -99,6 +103,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"{command}: internal error (a bug in vbitools; please report it with the traceback "
                       f"above)", file=sys.stderr)
                 return EXIT_INTERNAL_ERROR
+            if isinstance(error, OSError) and error.filename is None and _raised_here(error):
+                error.filename = "standard output"   # print() to a full disk or a broken device
             print(f"{command}: error: {_one_line(error)}", file=sys.stderr)
             return EXIT_USER_ERROR
 
@@ -108,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     from vbitools import __version__
     from vbitools.estimation.registry import estimator_names
 
-    parser = argparse.ArgumentParser(
+    parser = _ArgumentParser(
         prog="vbitools",
         description="Drive-by bridge monitoring: simulate vehicle-bridge interaction and "
         "estimate the contact-point acceleration from on-board sensors.",
@@ -128,8 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
     road.add_argument("--band", type=float, nargs=2, default=(0.011, 2.83), metavar=("NMIN", "NMAX"),
                       help="wavenumber band, cycle/m (default 0.011 2.83)")
     road.add_argument("--components", type=int, default=None, help="number of cosines (iso8608)")
-    road.add_argument("--amplitude", type=float, default=0.01, help="sine amplitude, m")
-    road.add_argument("--wavelength", type=float, default=10.0, help="sine wavelength, m")
+    road.add_argument("--amplitude", type=float, default=None, help="sine amplitude, m (required with --profile sine)")
+    road.add_argument("--wavelength", type=float, default=None,
+                      help="sine wavelength, m (required with --profile sine)")
     road.add_argument("--out", required=True, help="output .npz (or .mat) with x, elevation, slope, curvature")
     road.set_defaults(handler=_cmd_road)
 
@@ -233,6 +240,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _ArgumentParser(argparse.ArgumentParser):
+    """An argument parser whose mistakes are one line, ``vbitools CMD: error: ...``, and exit status 2.
+
+    argparse prints the whole usage before the message; the usage stays one
+    ``--help`` away (the sub-commands are built with this class too).
+    """
+
+    def error(self, message: str):
+        self.exit(EXIT_USER_ERROR, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 # --- sub-commands ------------------------------------------------------------------
 def _scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", metavar="SCENARIO", help="built-in scenario name or TOML path")
@@ -270,6 +288,10 @@ def _cmd_road(args) -> int:
         if args.components is not None:
             spec["components"] = args.components
     elif args.profile == "sine":
+        missing = [flag for flag, value in (("--amplitude A", args.amplitude), ("--wavelength L", args.wavelength))
+                   if value is None]
+        if missing:
+            raise UsageError(f"--profile sine needs {' and '.join(missing)} (amplitude and wavelength in m)")
         spec.update({"amplitude": args.amplitude, "wavelength": args.wavelength})
     profile = road_from_spec(spec)
     warn_if_undersampled(profile, dx)
@@ -294,8 +316,8 @@ _ROAD_FLAGS = {"road_class": "--class", "seed": "--seed", "band": "--band", "com
 
 def _check_road_options(args) -> None:
     """Refuse a profile option given with a profile it does not apply to (it would be ignored)."""
-    defaults = {"road_class": "A", "seed": 0, "band": (0.011, 2.83), "components": None, "amplitude": 0.01,
-                "wavelength": 10.0}
+    defaults = {"road_class": "A", "seed": 0, "band": (0.011, 2.83), "components": None, "amplitude": None,
+                "wavelength": None}
     for option, flag in _ROAD_FLAGS.items():
         value = getattr(args, option)
         if option not in _ROAD_OPTIONS[args.profile] and tuple(np.atleast_1d(value)) != tuple(
@@ -867,6 +889,12 @@ def _is_user_error(error: BaseException) -> bool:
         frames = traceback.extract_tb(error.__traceback__)
         return bool(frames) and str(Path(frames[-1].filename).resolve()).startswith(_PACKAGE_FOLDER + os.sep)
     return False
+
+
+def _raised_here(error: BaseException) -> bool:
+    """Whether ``error`` was raised by a statement of this module (a ``print`` of a command)."""
+    frames = traceback.extract_tb(error.__traceback__)
+    return bool(frames) and Path(frames[-1].filename).resolve() == Path(__file__).resolve()
 
 
 def _one_line(error) -> str:

@@ -57,7 +57,7 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 
-from vbitools._validation import check_choice, check_positive
+from vbitools._validation import check_argument_type, check_choice, check_positive
 
 __all__ = [
     "RIGID_MODE_RTOL",
@@ -173,6 +173,9 @@ def modified_vehicle(vehicle, *, contact_mass: float = 1e-3) -> ModifiedVehicle:
         For a vehicle without DOFs (``moving-force``) or a non-positive
         contact mass.
     """
+    from vbitools.vehicles import VehicleModel
+
+    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.vehicles.VehicleModel (e.g. vehicle_from_preset)")
     contact_mass = check_positive("contact_mass", contact_mass, "kg")
     n = int(vehicle.n_dofs)
     if n < 1:
@@ -518,6 +521,9 @@ def contact_point_model(vehicle, *, accelerations: Sequence[str], elongations: S
     "A generalized contact point response estimation via on-board
     sensing", §3.1-3.2, Eqs. 9-27.
     """
+    from vbitools.vehicles import VehicleModel
+
+    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.vehicles.VehicleModel (e.g. vehicle_from_preset)")
     modified = modified_vehicle(vehicle, contact_mass=contact_mass)
     accelerations = _select_channels("accelerations", accelerations, tuple(vehicle.dof_names), "_acceleration")
     elongations = _select_channels("elongations", elongations, tuple(vehicle.suspension_names), "_elongation")

@@ -129,6 +129,8 @@ from typing import Any
 
 import numpy as np
 
+from vbitools.errors import VbitoolsError
+
 __all__ = [
     "Study",
     "StudyRun",
@@ -173,12 +175,16 @@ ARRAYS_FOLDER = "arrays"
 SUMMARY_GROUPS = 10
 #: Number of equal-count bins of such a key.
 SUMMARY_BINS = 5
+#: Most runs a study may have. Every run is derived (its scenario loaded and
+#: checked, about 1.5 ms and a few kB each) before any is executed, and each
+#: takes seconds to run: a larger study is better split into several.
+MAX_RUNS = 10_000
 
 _TOP_LEVEL = {"name": str, "description": str, "scenario": str, "seed": int, "estimators": list}
 _TABLES = ("set", "grid", "random")
 
 
-class StudyError(ValueError):
+class StudyError(VbitoolsError):
     """A study file, a study folder or an argument of a study is invalid; the message names it."""
 
 
@@ -290,6 +296,11 @@ class Study:
         if self.random and self.samples < 1:
             raise StudyError(f"random.samples must be a positive integer (runs) with random keys "
                              f"({', '.join(self.random)}), got {self.samples!r}")
+        count = math.prod(len(values) for values in grid.values()) * (self.samples if self.random else 1) \
+            * max(1, len(self.estimators))
+        if count > MAX_RUNS:
+            raise StudyError(f"the study has {count:,} runs (grid points x random.samples x estimators), more "
+                             f"than the limit of {MAX_RUNS:,}; lower random.samples or split the study")
         for first, second in (("grid", "random"), ("set", "grid"), ("set", "random")):
             tables = {"grid": grid_keys, "random": self.random, "set": self.fixed}
             both = sorted(set(tables[first]) & set(tables[second]))
@@ -481,7 +492,12 @@ def load_study(path: str | os.PathLike, *, estimators: Sequence[str] | None = No
     file = Path(path)
     if not file.is_file():
         raise StudyError(f"study file {str(file)!r} does not exist")
-    text = file.read_text()
+    raw = file.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")  # with or without a byte-order mark, as scenario files
+    except UnicodeDecodeError as error:
+        raise StudyError(f"study file {str(file)!r} is not UTF-8 text (invalid byte {raw[error.start]:#04x} at "
+                         f"offset {error.start}); save it as UTF-8") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
@@ -646,10 +662,24 @@ def read_results(folder: str | os.PathLike) -> list[dict]:
         path = path / RESULTS_FILE
     if not path.is_file():
         raise StudyError(f"no study results in {str(path.parent)!r} ({RESULTS_FILE} is missing)")
-    with open(path, newline="") as handle:
-        reader = csv.DictReader(handle)
-        rows = [_typed_row({_current_column(name): text for name, text in row.items()})
-                for row in reader if None not in row.values()]
+    try:
+        with open(path, newline="", encoding="utf-8") as handle:
+            reader = csv.DictReader(handle)
+            missing = [name for name in ("run", "estimator", "status") if name not in (reader.fieldnames or ())]
+            if missing:
+                raise StudyError(f"{path} is not a study's results table: column(s) {', '.join(missing)} missing "
+                                 f"(header {', '.join(reader.fieldnames or ['(none)'])[:80]})")
+            rows = []
+            for row in reader:
+                if None in row.values() or None in row:  # a row cut short by a kill, or with extra fields
+                    continue
+                try:
+                    rows.append(_typed_row({_current_column(name): text for name, text in row.items()}))
+                except ValueError:
+                    raise StudyError(f"{path} line {reader.line_num} is damaged (run {row['run']!r} is not a "
+                                     f"run number); repair or delete the line") from None
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise StudyError(f"{path} is damaged and cannot be read as CSV ({_one_line(error)})") from None
     return sorted(rows, key=lambda row: row["run"])
 
 
@@ -930,9 +960,14 @@ class _ResultsTable:
             return
         if self._handle is None:
             self._handle = open(self.path, "a", newline="")
-        self._handle.write(self._text(rows))
-        self._handle.flush()
-        os.fsync(self._handle.fileno())
+        try:
+            self._handle.write(self._text(rows))
+            self._handle.flush()
+            os.fsync(self._handle.fileno())
+        except OSError as error:  # disk full: a write names no file
+            if error.filename is None:
+                error.filename = os.fspath(self.path)
+            raise
         self.order += [str(row["run_id"]) for row in rows]
 
     def rewrite(self, rows: Sequence[Mapping[str, Any]]) -> None:
@@ -1049,9 +1084,20 @@ def _read_manifest(folder: Path) -> dict:
     if not path.is_file():
         raise StudyError(f"{str(folder)!r} is not a study folder ({MANIFEST_FILE} is missing)")
     try:
-        return json.loads(path.read_text())
-    except ValueError as error:
-        raise StudyError(f"{path}: not a study manifest: {error}") from None
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as error:  # includes UnicodeDecodeError
+        raise StudyError(f"{path}: not a study manifest: {_one_line(error)}") from None
+    expected = {"keys": list, "columns": list, "runs": int, "name": str}
+    wrong = [] if isinstance(manifest, dict) else ["a JSON object"]
+    if not wrong:
+        wrong = [f"{name} ({kind.__name__})" for name, kind in expected.items()
+                 if name in manifest and not isinstance(manifest[name], kind)]
+        if not wrong and not all(isinstance(key, str) for key in manifest.get("keys", [])):
+            wrong = ["keys (a list of strings)"]
+    if wrong:
+        raise StudyError(f"{path}: not a study manifest (expected {', '.join(wrong)}); "
+                         f"run the study again with --force to rewrite it")
+    return manifest
 
 
 def _open_table(folder: Path, study: Study, columns: list[str], *, force: bool,
