@@ -166,7 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="estimate from this recording (.csv, .npz, .mat: time in s and the scenario's "
                           "sensor channels) instead of simulating; see docs/measured-data.md")
     estimate.add_argument("--estimator", choices=estimator_names(), default=None,
-                          help="override [estimator].method")
+                          help="run this estimator with its own defaults (not the scenario's [estimator] "
+                               "settings of another method); --set estimator.KEY applies to it")
     estimate.add_argument("--simulation", metavar="RUN", default=None,
                           help="use this `vbitools simulate` file instead of simulating")
     estimate.add_argument("--metrics", metavar="JSON", default=None, help="write metrics JSON here")
@@ -178,7 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
     identify.add_argument("--passes", type=int, default=1,
                           help="number of passes (road and sensor seeds increase by one per pass; default 1)")
     identify.add_argument("--estimator", choices=estimator_names(), default=None,
-                          help="override [estimator].method")
+                          help="run this estimator with its own defaults (not the scenario's [estimator] "
+                               "settings of another method); --set estimator.KEY applies to it")
     identify.add_argument("--speeds", type=float, nargs="+", default=None, metavar="V",
                           help="vehicle speeds of the passes, m/s, used in turn (default the scenario's)")
     identify.add_argument("--modes", type=int, default=3, help="number of bridge modes (default 3)")
@@ -230,10 +232,12 @@ def _scenario_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override a scenario value, VALUE in TOML syntax (repeatable)")
 
 
-def _load(args):
+def _load(args, **options):
+    """The scenario of ``args`` with its ``--set`` overrides; ``options`` go to ``load_scenario``
+    (``estimator=`` for ``--estimator``, ``compared=`` for ``compare --estimators``)."""
     from vbitools.scenario import load_scenario
 
-    return load_scenario(args.scenario, args.overrides)
+    return load_scenario(args.scenario, args.overrides, **options)
 
 
 def _check_array_out(args) -> None:
@@ -463,10 +467,11 @@ def _cmd_estimate(args) -> int:
         from vbitools.scenario import load_scenario
 
         # a recording needs the vehicle, sensors, model and estimator only: no bridge, road or run
-        scenario = load_scenario(args.scenario, args.overrides, required_sections=("vehicle",))
+        scenario = load_scenario(args.scenario, args.overrides, required_sections=("vehicle",),
+                                 estimator=args.estimator)
         outcome = estimate_recording(scenario, args.data, method=args.estimator)
     else:
-        scenario = _load(args)
+        scenario = _load(args, estimator=args.estimator)
         with ProgressBar(f"estimate {scenario.name}") as bar:
             outcome = run_estimation(scenario, method=args.estimator, simulation=args.simulation, progress=bar)
     outcome.save(args.out, metrics_path=args.metrics)
@@ -487,7 +492,7 @@ def _cmd_identify(args) -> int:
     folder = Path(args.out if args.out is not None else ("vbitools-identify" if not args.json else ""))
     if str(folder) not in ("", ".") and folder.exists() and not folder.is_dir():
         raise UsageError(f"--out {str(folder)!r} exists and is not a folder")
-    scenario = _load(args)
+    scenario = _load(args, estimator=args.estimator)
     with ProgressBar(f"identify {scenario.name}") as bar:
         combined = identify_scenario(scenario, passes=args.passes, method=args.estimator, speeds=args.speeds,
                                      modes=args.modes, progress=bar)
@@ -538,7 +543,9 @@ def _cmd_compare(args) -> int:
 
             for name in ("comparison.csv", "comparison.png"):   # refused before the work, not after it
                 check_output_path(out / name, name="--out")
-    scenario = _load(args)
+    from vbitools.estimation import estimator_names
+
+    scenario = _load(args, compared=names if names else estimator_names())
     with ProgressBar(f"compare {scenario.name}") as bar:
         comparison = compare_estimators(scenario, names, progress=bar)
     if out is not None:

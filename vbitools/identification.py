@@ -965,7 +965,9 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
     passes : int
         Number of passes (>= 1).
     method : str, optional
-        Registered estimator name; default the scenario's ``estimator.method``.
+        Registered estimator name; default the scenario's ``estimator.method``
+        (another method runs with its own defaults,
+        :meth:`vbitools.scenario.Scenario.for_estimator`).
     speeds : sequence of float, optional
         Vehicle speeds of the passes, m/s, used in turn (default the scenario's).
     modes : int
@@ -983,6 +985,8 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
     if isinstance(passes, bool) or not isinstance(passes, (int, np.integer)) or passes < 1:
         raise ValueError(f"passes must be a positive integer, got {passes!r}")
     base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if method is not None:
+        base = base.for_estimator(method)   # its own defaults and discretisation, the --set overrides kept
     n_axles = base.vehicle_model().n_axles
     if n_axles < 2:
         raise ValueError("identifying bridge frequencies needs the residual of two axles; scenario "

@@ -39,12 +39,22 @@ the schema below: an unknown section or key is an error that names it.
     seed = 0
     [model]
     contact_mass = 1e-3        # kg
-    discretization = "tustin"  # tustin | zoh | foh
-    [estimator]                # the paper's fixed settings; omitted keys take the defaults
+    discretization = "tustin"  # tustin | zoh | foh (default: the one the estimator needs)
+    [estimator]                # the paper's fixed settings; omitted keys take the method's defaults
     method = "akf"             # default "gplfm-smoother"; see vbitools.estimation.estimator_names()
     input_variance = 1e6       # (m/s^2)^2 per sample or "auto" (the default)
     state_variance = 4e-11     # m^2, (m/s)^2 on the model's basis coordinates (default 0)
     measurement_variance = "noise"
+
+The ``[estimator]`` settings belong to the method they were written for.
+Choosing another method (``--estimator NAME``, ``--set estimator.method=NAME``,
+``vbitools compare``, a study's ``estimators``) starts the section afresh from
+NAME's documented defaults (:attr:`vbitools.estimation.Estimator.scenario_defaults`)
+with the ``--set estimator.KEY=VALUE`` overrides on top, checked against NAME;
+and the model's discretisation becomes the one NAME needs
+(:attr:`~vbitools.estimation.Estimator.discretizations`) unless the scenario's
+choice is one NAME works with or ``model.discretization`` is given with
+``--set``. See :meth:`Scenario.for_estimator`.
 """
 
 from __future__ import annotations
@@ -140,17 +150,14 @@ _LIST_ITEMS: dict[tuple[str, str], tuple[tuple[type, ...] | None, str, int | Non
 # Defaults for the optional sections.
 _DEFAULTS: dict[str, dict[str, Any]] = {
     "sensors": {"noise": 0.0, "seed": 0},
-    "model": {"contact_mass": 1e-3, "discretization": "tustin"},
+    # model.discretization: the one the estimator needs (vbitools.estimation.Estimator.discretizations).
+    "model": {"contact_mass": 1e-3},
     # Not the paper's: a sound estimate from noisy field data (a smoother whose input model is tuned
     # by likelihood: the latent force smoother, 8 % error at 2 % noise on the paper truck where the
-    # tuned AKF smoother gives 15 %); keys the chosen method does not take are left out. The paper
-    # scenarios name their own settings (docs/estimation.md, "Defaults").
-    "estimator": {
-        "method": "gplfm-smoother",
-        "input_variance": "auto",
-        "state_variance": 0.0,
-        "measurement_variance": "noise",
-    },
+    # tuned AKF smoother gives 15 %). The other settings are the method's own documented defaults
+    # (vbitools.estimation.Estimator.scenario_defaults). The paper scenarios name their own settings
+    # (docs/estimation.md, "Defaults").
+    "estimator": {"method": "gplfm-smoother"},
 }
 
 BUILTIN_SCENARIOS = ("paper-sprung-mass", "paper-two-axle")
@@ -183,9 +190,52 @@ class Scenario:
     name: str
     sections: dict[str, dict[str, Any]] = field(repr=False)
     source: str = ""
+    #: What the scenario was loaded from (data, overrides, options), for :meth:`for_estimator`.
+    origin: tuple | None = field(default=None, repr=False, compare=False)
 
     def __getitem__(self, section: str) -> dict[str, Any]:
         return self.sections[section]
+
+    @property
+    def method(self) -> str:
+        """The scenario's estimator, ``estimator.method``."""
+        return self.sections["estimator"]["method"]
+
+    def for_estimator(self, method: str) -> Scenario:
+        """The scenario as it applies to estimator ``method``.
+
+        The scenario's own method returns it unchanged. Another method starts
+        the ``[estimator]`` section afresh: the settings the scenario file
+        wrote were chosen for its own method and are dropped; ``method``'s
+        documented defaults (:attr:`vbitools.estimation.Estimator.scenario_defaults`)
+        apply, with the ``--set estimator.KEY=VALUE`` overrides the scenario
+        was loaded with on top. The discretisation becomes the one ``method``
+        needs (the first of its :attr:`~vbitools.estimation.Estimator.discretizations`)
+        unless ``model.discretization`` was given as an override or the
+        scenario's is one ``method`` works with.
+
+        Parameters
+        ----------
+        method : str
+            Registered estimator name.
+
+        Returns
+        -------
+        Scenario
+
+        Raises
+        ------
+        ScenarioError
+            Unknown method, or an ``estimator.KEY`` override that ``method``
+            does not take (unless the scenario was loaded with ``compared``
+            estimators of which one takes it).
+        """
+        if method == self.method:
+            return self
+        if self.origin is None:
+            return load_scenario(self.to_dict(), estimator=method)
+        data, source, overrides, required, compared = self.origin
+        return _load(copy.deepcopy(data), source, overrides, required, method, compared)
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a TOML-like nested dict (a deep copy)."""
@@ -276,11 +326,12 @@ class Scenario:
 
 #: The key that chooses the model of a section. An override that changes it drops
 #: the section's other keys of the base scenario (see :func:`load_scenario`).
-SELECTOR_KEYS = {"vehicle": "model", "road": "profile"}
+SELECTOR_KEYS = {"vehicle": "model", "road": "profile", "estimator": "method"}
 
 
 def load_scenario(scenario: str | Path | Mapping, overrides: Iterable[str] = (), *,
-                  required_sections: Iterable[str] = _REQUIRED_SECTIONS) -> Scenario:
+                  required_sections: Iterable[str] = _REQUIRED_SECTIONS, estimator: str | None = None,
+                  compared: Iterable[str] = ()) -> Scenario:
     """Load a built-in scenario, a TOML file or a mapping, apply overrides and validate.
 
     Parameters
@@ -300,6 +351,17 @@ def load_scenario(scenario: str | Path | Mapping, overrides: Iterable[str] = (),
         Sections the scenario must have; default ``bridge``, ``vehicle``,
         ``road`` and ``run``.  Estimating from a recording needs only
         ``("vehicle",)``: the bridge, road and run are not used.
+    estimator : str, optional
+        The estimator to run (the CLI's ``--estimator NAME``): as an override
+        ``estimator.method=NAME`` after the others. A method other than the
+        scenario file's starts ``[estimator]`` afresh from its documented
+        defaults, and may change the discretisation (module notes,
+        :meth:`Scenario.for_estimator`); the ``estimator.KEY`` overrides are
+        checked against it.
+    compared : iterable of str
+        Estimators run on this scenario side by side (``vbitools compare``,
+        a study's ``estimators``): an ``estimator.KEY`` override is applied
+        to those of them that take it and is an error only if none does.
 
     Returns
     -------
@@ -323,9 +385,16 @@ def load_scenario(scenario: str | Path | Mapping, overrides: Iterable[str] = (),
         data, source = _read(scenario)
         if source not in BUILTIN_SCENARIOS:
             _resolve_paths(data, Path(source).parent)
+    return _load(data, source, tuple(overrides), tuple(required_sections), estimator, tuple(compared))
+
+
+def _load(data: dict, source: str, overrides: tuple[str, ...], required_sections: tuple[str, ...],
+          estimator: str | None, compared: tuple[str, ...]) -> Scenario:
+    """:func:`load_scenario` after reading: apply the overrides and the estimator, validate."""
+    origin = (copy.deepcopy(data), source, overrides, required_sections, compared)
     base = copy.deepcopy(data)
     overridden: dict[str, set[str]] = {}
-    for override in overrides:
+    for override in overrides + ((f"estimator.method={estimator}",) if estimator is not None else ()):
         section, key, value = parse_override(override)
         if section is None:
             data[key] = value
@@ -338,18 +407,49 @@ def load_scenario(scenario: str | Path | Mapping, overrides: Iterable[str] = (),
     # Switching the vehicle preset or the road profile starts that section afresh: the base
     # scenario's other keys describe the old model (a sprung mass's body_mass must not
     # silently become a truck's), so only the keys given as overrides are kept.
+    # The same holds for the estimator: the file's settings were chosen for its own method.
+    switched: set[str] = set()
     for section, selector in SELECTOR_KEYS.items():
         old = base.get(section, {})
         new = data.get(section, {})
         if (isinstance(old, dict) and isinstance(new, dict) and selector in overridden.get(section, ())
-                and old.get(selector) != new.get(selector)):
+                and old.get(selector, _DEFAULTS.get(section, {}).get(selector)) != new.get(selector)):
             data[section] = {key: new[key] for key in new if key in overridden[section]}
+            switched.add(section)
+    _choose_discretization(data, switched="estimator" in switched,
+                           given="discretization" in overridden.get("model", ()))
     try:
-        return _validate(data, source, tuple(required_sections))
+        scenario = _validate(data, source, required_sections, overridden=overridden.get("estimator", set()),
+                             compared=compared)
     except ScenarioError as error:
         if source in BUILTIN_SCENARIOS or source == "<mapping>":
             raise
         raise ScenarioError(f"scenario {source!r}: {error}") from None
+    object.__setattr__(scenario, "origin", origin)
+    return scenario
+
+
+def _choose_discretization(data: dict, *, switched: bool, given: bool) -> None:
+    """Set ``model.discretization`` to the one the estimator needs where the scenario leaves it open.
+
+    Not given: the estimator's first discretisation. Written in the file for another method (the
+    estimator was switched) and not one this estimator works with: its first, too. Given with
+    ``--set``: kept, whatever the estimator.
+    """
+    from vbitools.estimation.registry import ESTIMATORS
+
+    section = data.get("estimator", {})
+    model = data.get("model", {})
+    if not isinstance(section, dict) or not isinstance(model, dict):
+        return   # _validate names the mistake
+    method = section.get("method", _DEFAULTS["estimator"]["method"])
+    if not isinstance(method, str) or method not in ESTIMATORS:
+        return
+    needed = ESTIMATORS[method].discretizations
+    if "discretization" not in model:
+        data["model"] = {**model, "discretization": needed[0]}
+    elif switched and not given and model["discretization"] not in needed:
+        data["model"] = {**model, "discretization": needed[0]}
 
 
 def parse_override(text: str) -> tuple[str | None, str, Any]:
@@ -450,7 +550,8 @@ def _check_list(section: str, key: str, value: list) -> None:
             raise ScenarioError(f"{section}.{key}[{index}] must be {what}, got {item!r}")
 
 
-def _validate(data: dict, source: str, required_sections: tuple[str, ...] = _REQUIRED_SECTIONS) -> Scenario:
+def _validate(data: dict, source: str, required_sections: tuple[str, ...] = _REQUIRED_SECTIONS, *,
+              overridden: set[str] = frozenset(), compared: tuple[str, ...] = ()) -> Scenario:
     for key, value in data.items():
         if key in _SCHEMA:
             if not isinstance(value, dict):
@@ -487,23 +588,37 @@ def _validate(data: dict, source: str, required_sections: tuple[str, ...] = _REQ
             elif key == "seed" and isinstance(value, int) and not isinstance(value, bool) and value < 0:
                 raise ScenarioError(f"{section}.seed must be a non-negative integer, got {value}")
         if section == "estimator":
-            values = _check_estimator(data.get(section, {}))
+            values = _check_estimator(data.get(section, {}), overridden=overridden, compared=compared)
         _check_numbers_inside(section, values)
         sections[section] = copy.deepcopy(values)
     name = data.get("name", Path(source).stem if source not in BUILTIN_SCENARIOS else source)
     return Scenario(name=name, sections=sections, source=source)
 
 
-def _check_estimator(given: dict) -> dict:
-    """The [estimator] section: a registered method and only the settings it takes."""
+def _check_estimator(given: dict, *, overridden: set[str] = frozenset(), compared: tuple[str, ...] = ()) -> dict:
+    """The [estimator] section: a registered method, its documented defaults and only the settings it takes.
+
+    ``overridden`` are the keys given with ``--set``; one the method does not take is dropped when
+    another of the ``compared`` estimators takes it (it is meant for that one).
+    """
     from vbitools.estimation.registry import check_settings, estimator_names, get_estimator
 
     method = given.get("method", _DEFAULTS["estimator"]["method"])
     if not isinstance(method, str) or method not in estimator_names():
         raise ScenarioError(f"estimator.method must be one of {', '.join(estimator_names())}, got {method!r}")
-    accepted = get_estimator(method).settings
-    defaults = {key: value for key, value in _DEFAULTS["estimator"].items() if key in accepted}
-    settings = {**defaults, **{key: value for key, value in given.items() if key != "method"}}
+    estimator = get_estimator(method)
+    accepted = estimator.settings
+    others = [get_estimator(name) for name in compared if name in estimator_names() and name != method]
+    settings = dict(estimator.scenario_defaults)
+    for key, value in given.items():
+        if key == "method":
+            continue
+        if key not in accepted and key in overridden and compared:
+            if any(key in other.settings for other in others):
+                continue   # a setting of another compared estimator, meant for that one
+            takers = ", ".join(repr(name) for name in compared)
+            raise ScenarioError(f"estimator.{key} is not a setting of any estimator compared ({takers})")
+        settings[key] = value
     for key, value in settings.items():
         if isinstance(value, float) and not math.isfinite(value):
             raise ScenarioError(f"estimator.{key} must be finite, got {value!r}")

@@ -318,7 +318,7 @@ class Study:
         from vbitools.scenario import load_scenario
 
         try:
-            return load_scenario(self.scenario, _overrides(self.fixed)).to_dict()
+            return load_scenario(self.scenario, _overrides(self.fixed), compared=self.estimators).to_dict()
         except ValueError as error:
             raise StudyError(f"study base scenario: {error}") from None
 
@@ -340,7 +340,7 @@ class Study:
         from vbitools.scenario import load_scenario
 
         draws = self.draws()
-        base = self.base
+        _ = self.base   # the base scenario and [set] are checked once, with their own message
         runs: list[StudyRun] = []
         seen: dict[str, int] = {}  # a repeated run (same grid value twice, equal draws) gets its own id
         points = itertools.product(*self.grid.values()) if self.grid else [()]
@@ -350,12 +350,16 @@ class Study:
                 for axis, value in zip(self.grid, point):
                     values.update(value if "." not in axis else {axis: value})
                 values.update({key: draws[key][sample] for key in self.random})
-                try:
-                    scenario = load_scenario(base, _overrides(values)).to_dict()
-                except ValueError as error:
-                    shown = ", ".join(f"{k}={_toml_value(v)}" for k, v in values.items())
-                    raise StudyError(f"run {len(runs)} ({shown}): {error}") from None
                 for estimator in self.estimators or (None,):
+                    # each estimator with its own defaults and discretisation (Scenario.for_estimator)
+                    try:
+                        # [set] and the run's values as overrides of the file: the file's [estimator]
+                        # settings are its own method's, the overrides apply to every estimator
+                        scenario = load_scenario(self.scenario, [*_overrides(self.fixed), *_overrides(values)],
+                                                 estimator=estimator, compared=self.estimators).to_dict()
+                    except ValueError as error:
+                        shown = ", ".join(f"{k}={_toml_value(v)}" for k, v in values.items())
+                        raise StudyError(f"run {len(runs)} ({shown}): {error}") from None
                     name = estimator if estimator is not None else str(scenario["estimator"]["method"])
                     identity = _canonical({"scenario": scenario, "estimator": name})
                     repeat = seen.get(identity, 0)
@@ -584,6 +588,7 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
                 description = executor.description
                 groups = _group_by_scenario(todo)
                 tasks = [{"scenario": group[0].scenario, "methods": [run.method for run in group],
+                          "scenarios": [run.scenario for run in group],
                           "keep_arrays": keep_arrays, "n_axles": n_axles} for group in groups]
                 run_started = _time.perf_counter()
                 for position, results in executor.imap_unordered(_execute_runs, tasks):
@@ -709,27 +714,34 @@ def _execute_runs(task: dict) -> list[dict]:
     problem, shared = _recorded(lambda: prepare_estimation(load_scenario(task["scenario"])))
     prepared, prepared_cpu = _time.perf_counter() - started, _time.thread_time() - started_cpu
     results: dict = {}
-    for method in task["methods"]:
-        if method in results:  # a repeated run: the same inputs give the same result
+    scenarios = task.get("scenarios", [task["scenario"]] * len(task["methods"]))
+    keys = [(method, _canonical(scenario)) for method, scenario in zip(task["methods"], scenarios)]
+    for key, method, scenario in zip(keys, task["methods"], scenarios):
+        if key in results:  # a repeated run: the same inputs give the same result
             continue
         if shared["status"] == "failed":
-            results[method] = {**shared, "metrics": {}, "arrays": None, "run_time": prepared,
-                               "cpu_time": prepared_cpu}
+            results[key] = {**shared, "metrics": {}, "arrays": None, "run_time": prepared,
+                            "cpu_time": prepared_cpu}
             continue
         solved, solved_cpu = _time.perf_counter(), _time.thread_time()
-        output, own = _recorded(lambda: _solve(problem, method, task))
+        output, own = _recorded(lambda: _solve(problem, method, task, scenario))
         metrics, arrays = output if own["status"] == "ok" else ({}, None)
         messages = [m for m in shared["warnings"].split("; ") + own["warnings"].split("; ") if m]
-        results[method] = {"metrics": metrics, "arrays": arrays, "status": own["status"], "error": own["error"],
-                           "warnings": "; ".join(dict.fromkeys(messages)),
-                           "run_time": prepared + _time.perf_counter() - solved,
-                           "cpu_time": prepared_cpu + _time.thread_time() - solved_cpu}
-    return [results[method] for method in task["methods"]]
+        results[key] = {"metrics": metrics, "arrays": arrays, "status": own["status"], "error": own["error"],
+                        "warnings": "; ".join(dict.fromkeys(messages)),
+                        "run_time": prepared + _time.perf_counter() - solved,
+                        "cpu_time": prepared_cpu + _time.thread_time() - solved_cpu}
+    return [results[key] for key in keys]
 
 
-def _solve(problem, method, task: dict) -> tuple[dict, dict | None]:
+def _solve(problem, method, task: dict, scenario: dict | None = None) -> tuple[dict, dict | None]:
+    import dataclasses
+
+    from vbitools.scenario import load_scenario
     from vbitools.workflow import solve_estimation
 
+    if scenario is not None and scenario != task["scenario"]:   # the run's own [estimator] and discretisation
+        problem = dataclasses.replace(problem, scenario=load_scenario(scenario))
     outcome = solve_estimation(problem, method)
     return _run_metrics(outcome, n_axles=task["n_axles"]), (outcome.arrays() if task["keep_arrays"] else None)
 
@@ -756,7 +768,10 @@ def _group_by_scenario(runs: Sequence[StudyRun]) -> list[list[StudyRun]]:
     """Runs with the same scenario (they differ in the estimator only), in order of first appearance."""
     groups: dict[str, list[StudyRun]] = {}
     for run in runs:
-        groups.setdefault(_canonical(run.scenario), []).append(run)
+        # the estimator's settings and discretisation do not change the simulation or the measurements
+        shared = {key: value for key, value in run.scenario.items() if key != "estimator"}
+        shared["model"] = {key: value for key, value in shared.get("model", {}).items() if key != "discretization"}
+        groups.setdefault(_canonical(shared), []).append(run)
     return list(groups.values())
 
 

@@ -162,6 +162,9 @@ class EstimationProblem:
         Speed and axle offsets (for estimators that use them).
     timings : dict
         Wall-clock time of each stage so far, s.
+    discretization : str
+        How ``system`` was discretised (``model.discretization``); an
+        estimator that needs another gets its own in :func:`solve_estimation`.
     """
 
     scenario: object
@@ -171,6 +174,7 @@ class EstimationProblem:
     system: object
     crossing: object
     timings: dict = field(default_factory=dict)
+    discretization: str = ""
 
 
 def prepare_estimation(scenario, *, simulation=None, progress=None) -> EstimationProblem:
@@ -227,15 +231,17 @@ def prepare_estimation(scenario, *, simulation=None, progress=None) -> Estimatio
         raise ValueError(f"model outputs {system.output_labels} do not match measured channels {measurements.names}")
     crossing = Crossing(speed=float(simulation.speed), axle_offsets=np.asarray(simulation.axle_offsets))
     return EstimationProblem(scenario=scenario, simulation=simulation, measurements=measurements, model=model,
-                             system=system, crossing=crossing, timings=timings)
+                             system=system, crossing=crossing, timings=timings,
+                             discretization=scenario["model"]["discretization"])
 
 
 def estimator_settings(scenario, method: str) -> dict:
-    """The ``[estimator]`` settings of a scenario that estimator ``method`` takes.
+    """The ``[estimator]`` settings with which estimator ``method`` runs on a scenario.
 
-    The scenario was checked against its own ``estimator.method``; another
-    method (``--estimator``, ``vbitools compare``) gets the settings it
-    shares with it.
+    The scenario's own method gets its ``[estimator]`` section; another
+    method (``--estimator``, ``vbitools compare``, a study's estimators)
+    gets its own documented defaults with the scenario's ``--set
+    estimator.KEY`` overrides on top (:meth:`vbitools.scenario.Scenario.for_estimator`).
 
     Parameters
     ----------
@@ -250,13 +256,8 @@ def estimator_settings(scenario, method: str) -> dict:
         Settings without ``method``; ``measurement_variance = "noise"`` is
         left for :func:`solve_estimation` to resolve.
     """
-    from vbitools.estimation import get_estimator
-
-    accepted = get_estimator(method).settings
-    settings = {key: value for key, value in scenario["estimator"].items() if key != "method"}
-    if method != scenario["estimator"]["method"]:
-        settings = {key: value for key, value in settings.items() if key in accepted}
-    return settings
+    section = scenario.for_estimator(method)["estimator"]
+    return {key: value for key, value in section.items() if key != "method"}
 
 
 def solve_estimation(problem: EstimationProblem, method: str | None = None) -> EstimationOutcome:
@@ -277,12 +278,20 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
     from vbitools.analysis import correlation, relative_rms_error
     from vbitools.estimation import estimate
 
-    scenario, simulation, measurements = problem.scenario, problem.simulation, problem.measurements
-    method = scenario["estimator"]["method"] if method is None else method
+    simulation, measurements = problem.simulation, problem.measurements
+    method = problem.scenario["estimator"]["method"] if method is None else method
+    scenario = problem.scenario.for_estimator(method)   # its own settings and discretisation
+    system = problem.system
+    discretization = scenario["model"]["discretization"]
+    if discretization != (problem.discretization or problem.scenario["model"]["discretization"]):
+        from vbitools.model import discretize
+
+        system = discretize(problem.model.continuous, float(simulation.time[1] - simulation.time[0]),
+                            method=discretization)
     settings = estimator_settings(scenario, method)
     if "measurement_variance" in settings:
         settings["measurement_variance"] = measurement_covariance(measurements, settings["measurement_variance"])
-    result = estimate(problem.system, measurements.values, method=method, time=simulation.time,
+    result = estimate(system, measurements.values, method=method, time=simulation.time,
                       crossing=problem.crossing, **settings)
     from vbitools.estimation.quality import warn_if_poor_estimate   # noise-dominated or undetermined estimate
 
@@ -294,6 +303,7 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
     metrics = {
         "scenario": scenario.name,
         "method": method,
+        "discretization": discretization,
         "samples": int(simulation.time.size),
         "time_step": float(simulation.time[1] - simulation.time[0]),
         "error_window_start": float(simulation.time[0] + ERROR_START),
@@ -315,7 +325,7 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
         metrics["residual"] = residual_comparison(simulation, result.input_estimate,
                                                   bridge_length=scenario["bridge"]["length"])
     return EstimationOutcome(scenario=scenario, simulation=simulation, measurements=measurements,
-                             model=problem.model, system=problem.system, result=result, metrics=metrics)
+                             model=problem.model, system=system, result=result, metrics=metrics)
 
 
 def run_estimation(scenario, *, method: str | None = None, simulation=None, progress=None) -> EstimationOutcome:
@@ -329,7 +339,9 @@ def run_estimation(scenario, *, method: str | None = None, simulation=None, prog
         Scenario object, built-in name or TOML path.
     method : str, optional
         Registered estimator name (``vbitools.estimation.estimator_names()``);
-        overrides ``[estimator].method``.
+        overrides ``[estimator].method``: another method than the scenario's
+        runs with its own documented defaults and discretisation
+        (:meth:`vbitools.scenario.Scenario.for_estimator`).
     simulation : SimulationResult, str or Path, optional
         A finished simulation (or a ``vbitools simulate`` file) to use
         instead of simulating; its vehicle must match the scenario's.
@@ -374,7 +386,8 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     recording : vbitools.measured.Recording, str or Path
         A recording, or a CSV/NPZ/MAT file (:func:`vbitools.measured.read_recording`).
     method : str, optional
-        Overrides ``[estimator].method``.
+        Overrides ``[estimator].method`` (with that method's own defaults,
+        :meth:`vbitools.scenario.Scenario.for_estimator`).
 
     Returns
     -------
@@ -400,6 +413,7 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     if not isinstance(recording, Recording):
         recording = read_recording(recording, name="--data")
     method = scenario["estimator"]["method"] if method is None else method
+    scenario = scenario.for_estimator(method)   # its own settings and discretisation
     timings: dict[str, float] = {}
     spec = SensorSpec.from_section(scenario["sensors"])
     values = recording.select(spec.names, what="the scenario's sensors.accelerations and sensors.elongations")
@@ -436,6 +450,7 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     metrics = {
         "scenario": scenario.name,
         "method": method,
+        "discretization": scenario["model"]["discretization"],
         "data": recording.source,
         "samples": int(recording.time.size),
         "time_step": recording.time_step,

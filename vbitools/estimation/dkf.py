@@ -43,7 +43,16 @@ drift at the price of lag. Eftekhar Azam et al. choose it from an L-curve
 of the input's roughness against the data misfit; here ``input_variance =
 "auto"`` takes the value of the AKF's innovation-likelihood search
 (:func:`~vbitools.estimation.tuning.tune_input_variance`), the same random-walk
-model.
+model. That value suits the AKF, not this filter: on the noise-free paper
+two-axle run it gives 245 % where :math:`\\mathbf Q_u = 1` (m/s^2)^2 gives
+1.26 % (Tustin), which is why a scenario run starts from 1.
+
+The input step sees the input only through the feedthrough :math:`\\mathbf J`:
+a zero-order-hold model (:math:`\\mathbf J = \\mathbf 0` when no channel has a
+direct feedthrough) gives it no gain and the estimate stays at zero (100 %
+error), and on the first-order-hold model of the paper two-axle truck the
+pair is stable only for :math:`\\mathbf Q_u \\lesssim 0.2` (1.37 % at 0.1,
+divergence at 0.3). A scenario run therefore uses the Tustin model.
 
 Speed: the two covariance recursions do not depend on the data or on each
 other; once both gains have converged the pair of filters is one linear
@@ -96,6 +105,11 @@ __all__ = ["dual_kalman_filter", "DKF_SETTINGS", "DEFAULT_STATE_VARIANCE"]
 DEFAULT_STATE_VARIANCE = 4e-11
 
 
+#: Q_u of a scenario run, (m/s^2)^2 per sample: 1.26 % per wheel on the noise-free paper two-axle run
+#: (Tustin). The AKF's likelihood choice ("auto") is far too large for the dual filter there (245 %):
+#: the input filter ignores the state's uncertainty, so Q_u regularises its inversion of J_d.
+SCENARIO_INPUT_VARIANCE = 1.0
+
 #: The dual filter's settings: the Kalman ones, but a positive default Q_x (module notes).
 DKF_SETTINGS = {
     **KALMAN_SETTINGS,
@@ -107,7 +121,9 @@ DKF_SETTINGS = {
 
 
 @register_estimator("dkf", summary="dual Kalman filter (Eftekhar Azam et al. 2015): input and state filters in "
-                    "turn, random-walk input", settings=DKF_SETTINGS)
+                    "turn, random-walk input", settings=DKF_SETTINGS,
+                    scenario_defaults={"input_variance": SCENARIO_INPUT_VARIANCE, "measurement_variance": "noise"},
+                    discretizations=("tustin",))
 def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **settings) -> EstimationResult:
     """Dual Kalman filter: successive input and state filters (module notes).
 

@@ -37,6 +37,7 @@ from vbitools.estimation.result import EstimationResult
 __all__ = [
     "Setting",
     "Crossing",
+    "DISCRETIZATIONS",
     "Estimator",
     "register_estimator",
     "get_estimator",
@@ -49,6 +50,17 @@ __all__ = [
 
 _NUMBER = (int, float)
 _ARRAY = (list, tuple, np.ndarray)
+
+#: The discretisations of ``vbitools.model.discretize`` (``model.discretization``).
+DISCRETIZATIONS = ("tustin", "foh", "zoh")
+
+#: Scenario defaults of an estimator that declares none (those of its settings it takes): Q_y from
+#: the sensor noise, Q_lambda by maximum likelihood (docs/estimation.md, "Defaults").
+_SCENARIO_DEFAULTS = {"measurement_variance": "noise", "input_variance": "auto"}
+
+#: The discretisations an estimator works with unless it says otherwise: the trapezoidal rule and
+#: the first-order hold (a zero-order hold's input is held over the sample: half a sample of lag).
+_DEFAULT_DISCRETIZATIONS = ("tustin", "foh")
 
 
 @dataclass(frozen=True)
@@ -148,6 +160,19 @@ class Estimator:
         The settings the function takes, with their defaults.
     offline : bool
         True if the estimate at a sample uses later samples (smoothers, batch).
+    scenario_defaults : mapping of str to object
+        The estimator's documented defaults for a scenario run (``vbitools
+        estimate``, ``--estimator NAME``, ``vbitools compare``, studies):
+        the values a scenario's ``[estimator]`` section starts from for this
+        estimator, over the settings' own defaults.  By default
+        ``measurement_variance = "noise"`` and ``input_variance = "auto"``
+        where the estimator takes them.
+    discretizations : tuple of str
+        The discretisations of the contact-point model
+        (``model.discretization``) the estimator is documented to work with,
+        the one it needs first: a scenario that does not choose one, or
+        whose choice was made for another estimator and is not in this
+        list, gets the first.
     """
 
     name: str
@@ -155,13 +180,38 @@ class Estimator:
     function: Callable[..., EstimationResult] = field(repr=False)
     settings: Mapping[str, Setting] = field(repr=False)
     offline: bool = False
+    scenario_defaults: Mapping[str, Any] = field(default=None, repr=False)
+    discretizations: tuple[str, ...] = _DEFAULT_DISCRETIZATIONS
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "settings", MappingProxyType(dict(self.settings)))
+        defaults = self.scenario_defaults
+        if defaults is None:
+            defaults = {key: value for key, value in _SCENARIO_DEFAULTS.items() if key in self.settings}
+        unknown = [key for key in defaults if key not in self.settings]
+        if unknown:
+            raise ValueError(f"estimator {self.name!r}: scenario_defaults {', '.join(unknown)} are not its settings")
+        for key, value in defaults.items():
+            self.settings[key].check(f"{self.name}: scenario_defaults {key}", value)
+        object.__setattr__(self, "scenario_defaults", MappingProxyType(dict(defaults)))
+        methods = tuple(self.discretizations)
+        if not methods or any(method not in DISCRETIZATIONS for method in methods):
+            raise ValueError(f"estimator {self.name!r}: discretizations must be some of "
+                             f"{', '.join(DISCRETIZATIONS)}, got {self.discretizations!r}")
+        object.__setattr__(self, "discretizations", methods)
 
     def defaults(self) -> dict[str, Any]:
         """The default value of every setting."""
         return {key: setting.default for key, setting in self.settings.items()}
+
+    @property
+    def discretization(self) -> str:
+        """The discretisation the estimator needs by default (the first of :attr:`discretizations`)."""
+        return self.discretizations[0]
+
+    def auto_settings(self) -> tuple[str, ...]:
+        """The settings that accept ``"auto"`` (tuned from the data)."""
+        return tuple(key for key, setting in self.settings.items() if "auto" in (setting.choices or ()))
 
 
 _REGISTRY: dict[str, Estimator] = {}
@@ -195,7 +245,8 @@ KALMAN_SETTINGS: Mapping[str, Setting] = MappingProxyType({
 
 
 def register_estimator(name: str, *, summary: str, settings: Mapping[str, Setting],
-                       offline: bool = False) -> Callable:
+                       offline: bool = False, scenario_defaults: Mapping[str, Any] | None = None,
+                       discretizations: tuple[str, ...] = _DEFAULT_DISCRETIZATIONS) -> Callable:
     """Decorator that registers an estimator function under ``name``.
 
     Parameters
@@ -208,6 +259,11 @@ def register_estimator(name: str, *, summary: str, settings: Mapping[str, Settin
         The keyword settings the function takes.
     offline : bool
         True if it uses later samples (a smoother or batch method).
+    scenario_defaults : mapping, optional
+        Its documented defaults for a scenario run (:attr:`Estimator.scenario_defaults`).
+    discretizations : tuple of str
+        The discretisations it works with, the one it needs first
+        (:attr:`Estimator.discretizations`); default Tustin, then FOH.
 
     Returns
     -------
@@ -220,7 +276,8 @@ def register_estimator(name: str, *, summary: str, settings: Mapping[str, Settin
 
     def decorator(function: Callable) -> Callable:
         _REGISTRY[name] = Estimator(name=name, summary=summary, function=function, settings=settings,
-                                    offline=offline)
+                                    offline=offline, scenario_defaults=scenario_defaults,
+                                    discretizations=discretizations)
         return function
 
     return decorator
@@ -281,9 +338,22 @@ def check_settings(method: str, settings: Mapping[str, Any], *, prefix: str = "e
         if key not in estimator.settings:
             known = ", ".join(estimator.settings) or "none"
             raise ValueError(f"{prefix}.{key} is not a setting of estimator {method!r} "
-                             f"(its settings: {known})")
-        checked[key] = estimator.settings[key].check(f"{prefix}.{key}", value)
+                             f"(its settings: {known}){_auto_note(estimator, value, prefix)}")
+        try:
+            checked[key] = estimator.settings[key].check(f"{prefix}.{key}", value)
+        except ValueError as error:
+            raise ValueError(f"{error}{_auto_note(estimator, value, prefix)}") from None
     return checked
+
+
+def _auto_note(estimator: Estimator, value: Any, prefix: str) -> str:
+    """For a refused ``"auto"``: which settings of the estimator are tuned from the data."""
+    if not (isinstance(value, str) and value == "auto"):
+        return ""
+    tuned = estimator.auto_settings()
+    if not tuned:
+        return f"; {estimator.name!r} tunes no setting from the data ('auto')"
+    return f"; 'auto' (tuned from the data) is accepted by {', '.join(f'{prefix}.{key}' for key in tuned)}"
 
 
 def estimate(system, measurements, *, method: str = "akf", time=None, crossing: Crossing | None = None,
