@@ -108,8 +108,10 @@ def test_simulate_mat_output(tmp_path):
 def test_estimate_writes_arrays_and_metrics(tmp_path, capsys):
     run, out, metrics = tmp_path / "run.npz", tmp_path / "est.npz", tmp_path / "m.json"
     assert main(["simulate", "paper-two-axle", "--out", str(run), "--set", "run.entry_time=1"]) == 0
+    # aks with the paper's fixed variances (its own default, "auto", would tune them: slower)
     assert main(["estimate", "paper-two-axle", "--estimator", "aks", "--simulation", str(run),
-                 "--out", str(out), "--metrics", str(metrics), "--set", "run.entry_time=1"]) == 0
+                 "--out", str(out), "--metrics", str(metrics), "--set", "run.entry_time=1",
+                 "--set", "estimator.input_variance=1e6", "--set", "estimator.state_variance=4e-11"]) == 0
     with np.load(out) as data:
         for name in ("time", "contact_acceleration", "contact_acceleration_estimate", "contact_acceleration_std",
                      "measurements", "measurement_names"):

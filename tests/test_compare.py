@@ -13,14 +13,22 @@ from vbitools.comparison import compare_estimators
 from vbitools.workflow import run_estimation
 
 
+#: The paper's fixed variances for every compared estimator (each would otherwise start from its own
+#: defaults, "auto": slower, and not the paper's setting).
+PAPER_VARIANCES = ["--set", "estimator.input_variance=1e6", "--set", "estimator.state_variance=4e-11"]
+
+
 def test_compare_json_on_the_sprung_mass_matches_single_runs(capsys):
-    status = main(["compare", "paper-sprung-mass", "--estimators", "akf,aks,mhe", "--json"])
+    from vbitools.scenario import load_scenario
+
+    status = main(["compare", "paper-sprung-mass", "--estimators", "akf,aks,mhe", "--json", *PAPER_VARIANCES])
     assert status == 0
     document = json.loads(capsys.readouterr().out)
     assert [entry["name"] for entry in document["estimators"]] == ["akf", "aks", "mhe"]
     # Independent check: each row equals a separate `estimate` run of the same scenario
     # (same simulation, same sensors: the comparison adds nothing of its own).
-    single = run_estimation("paper-sprung-mass", method="aks").metrics["relative_rms_error"]
+    scenario = load_scenario("paper-sprung-mass", PAPER_VARIANCES[1::2], estimator="aks")
+    single = run_estimation(scenario, method="aks").metrics["relative_rms_error"]
     aks = document["estimators"][1]
     np.testing.assert_allclose(aks["relative_rms_error"], single, rtol=1e-12)
     for entry in document["estimators"]:
@@ -31,7 +39,7 @@ def test_compare_json_on_the_sprung_mass_matches_single_runs(capsys):
 
 def test_compare_writes_table_csv_and_figure_on_the_two_axle_case(tmp_path, capsys):
     out = tmp_path / "cmp"
-    status = main(["compare", "paper-two-axle", "--estimators", "akf,mhe", "--out", str(out)])
+    status = main(["compare", "paper-two-axle", "--estimators", "akf,mhe", "--out", str(out), *PAPER_VARIANCES])
     assert status == 0
     printed = capsys.readouterr().out
     assert "akf" in printed and "mhe" in printed and "residual" in printed

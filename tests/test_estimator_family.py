@@ -471,8 +471,9 @@ def test_noise_free_jis_filter_on_the_sprung_mass_within_three_percent():
 
 
 def test_family_with_two_percent_noise_on_paper_two_axle():
-    # Every member runs on the scenario's own settings (plus its defaults: gplfm's hyperparameters by
-    # maximum likelihood); all errors are finite and the best is within the noisy-smoother target, 15 %.
+    # Every member runs with its own documented defaults (Scenario.for_estimator: Q_lambda and gplfm's
+    # hyperparameters by maximum likelihood, jis on ZOH, dkf with Q_u = 1); all errors are finite and the
+    # best is within the noisy-smoother target, 15 %.
     from vbitools.scenario import load_scenario
 
     problem = prepare_estimation(load_scenario("paper-two-axle", ["sensors.noise=0.02"]))

@@ -13,7 +13,9 @@ F1, F2 = 4.164885668791712, 16.659563517010813
 
 
 def test_identify_json_prints_the_identified_and_fe_frequencies(capsys):
-    assert main(["identify", "paper-two-axle", "--json", "--estimator", "aks"]) == 0
+    # aks with the paper's fixed variances (its own default, "auto", would tune them: slower)
+    assert main(["identify", "paper-two-axle", "--json", "--estimator", "aks", "--set", "estimator.input_variance=1e6",
+                 "--set", "estimator.state_variance=4e-11"]) == 0
     document = json.loads(capsys.readouterr().out)
     for key in ("identified_hz", "bridge_frequencies_hz", "uncertainty_hz", "spread_hz", "raw_peaks_hz"):
         assert key in document

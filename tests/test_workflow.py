@@ -46,14 +46,18 @@ def test_two_axle_noise_free_residual_within_2_percent():
     # contact acceleration (docs/simulation.md), the smoother's residual (< 45 Hz, both axles on the
     # bridge) is within 2 % relative RMS with correlation >= 0.999 (observed 0.67 %, 0.99998).  (The
     # filter with the scenario's Q_x lags: 18 %, docs/analysis.md.)
-    residual = run_estimation(load_scenario("paper-two-axle"), method="aks").metrics["residual"]
+    # aks with the paper's fixed variances (its own default, "auto", would tune them)
+    scenario = load_scenario("paper-two-axle", ["estimator.input_variance=1e6", "estimator.state_variance=4e-11"],
+                             estimator="aks")
+    residual = run_estimation(scenario, method="aks").metrics["residual"]
     assert residual["relative_rms_error"] <= 0.02
     assert residual["correlation"] >= 0.999
 
 
 def test_two_axle_noisy_smoother_auto_tuned_within_15_percent():
     scenario = load_scenario("paper-two-axle", ["sensors.noise=0.02", "sensors.seed=7",
-                                                "estimator.input_variance='auto'"])
+                                                "estimator.input_variance='auto'", "estimator.state_variance=4e-11"],
+                             estimator="aks")
     outcome = run_estimation(scenario, method="aks")
     # Measured 15.2 % / 15.3 % on the eps-free model; the 10 % of the eps-dependent modal states came
     # from a process noise that those states gave by accident (Q_x / eps along the contact motion).

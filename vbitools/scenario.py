@@ -227,15 +227,17 @@ class Scenario:
         ------
         ScenarioError
             Unknown method, or an ``estimator.KEY`` override that ``method``
-            does not take (unless the scenario was loaded with ``compared``
-            estimators of which one takes it).
+            does not take, unless the scenario's own method takes it (or one
+            of the ``compared`` estimators it was loaded with): it is meant
+            for that one and left out.
         """
         if method == self.method:
             return self
         if self.origin is None:
             return load_scenario(self.to_dict(), estimator=method)
         data, source, overrides, required, compared = self.origin
-        return _load(copy.deepcopy(data), source, overrides, required, method, compared)
+        # an override meant for the scenario's own method (or another compared one) is not for this one
+        return _load(copy.deepcopy(data), source, overrides, required, method, (*compared, self.method))
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a TOML-like nested dict (a deep copy)."""
