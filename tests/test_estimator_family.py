@@ -260,7 +260,10 @@ def test_jis_on_a_zoh_model_without_axle_accelerations_warns_of_the_sampling_zer
 def test_jis_warns_of_the_tustin_zero_at_minus_one():
     # Tustin maps the vehicle's zeros at infinity to z = -1: JIS has a pole there and its error is a
     # Nyquist-rate oscillation (compare tests/test_estimation_accuracy.py's ringing test).
-    problem = prepare_estimation("paper-sprung-mass", simulation=None)
+    from vbitools.scenario import load_scenario
+
+    # Tustin given explicitly: jis would otherwise run on the ZOH model it needs (Scenario.for_estimator)
+    problem = prepare_estimation(load_scenario("paper-sprung-mass", ["model.discretization=tustin"]))
     with pytest.warns(UnstableInversionWarning, match="z = -1"):
         outcome = solve_estimation(problem, "jis")
     window = problem.simulation.time >= problem.simulation.time[0] + 1.0

@@ -8,7 +8,8 @@ draws, or both, over any ``SECTION.KEY`` of the scenario.
     name = "speed-and-noise"
     scenario = "paper-two-axle"   # built-in name or TOML path (relative to this file)
     seed = 0                      # random draws come from this seed
-    estimators = ["akf", "aks"]   # optional; default: the scenario's [estimator].method
+    estimators = ["akf", "aks"]   # optional; default: the scenario's [estimator].method; each with
+                                  # its own defaults (vbitools.scenario.Scenario.for_estimator)
 
     [set]                         # fixed overrides of the base scenario (like --set)
     "run.entry_time" = 2.0
