@@ -174,8 +174,9 @@ def paper_simulation(tmp_path_factory):
     return path
 
 
-#: Estimators whose documented defaults tune nothing: quick enough for the default run (< 2 s each).
-QUICK = ("jis", "jis-smoother", "dkf")
+#: Estimators whose defaults tune nothing on this scenario: quick enough for the default run (about 1 s
+#: each; akf is the scenario file's own method and keeps its fixed variances).
+QUICK = ("akf", "jis", "jis-smoother", "dkf")
 #: The others tune Q_lambda or the latent force's hyperparameters by likelihood (several seconds to a
 #: minute each on two cores): run with ``-m slow``.
 TUNED = tuple(name for name in estimator_names() if name not in QUICK)
@@ -190,7 +191,7 @@ def _estimate(name: str, simulation: Path, tmp_path: Path, *extra: str) -> dict:
 
 def _check_noise_free_accuracy(name: str, document: dict) -> None:
     assert document["method"] == name
-    assert document["discretization"] == get_estimator(name).discretizations[0] or name == "akf"
+    assert document["discretization"] == get_estimator(name).discretizations[0]
     # The paper's accuracy target, met by every estimator with its own defaults (docs/estimation.md:
     # 0.9-1.4 % per wheel, second order in the time step; the bound leaves room for other BLAS/CPUs).
     assert max(document["relative_rms_error"]) <= 0.03, document["relative_rms_error"]
@@ -231,3 +232,30 @@ def test_mhe_with_bounds_from_set_runs_on_the_paper_record(paper_simulation, tmp
     # The command of the report, on the full record (MHE windows: about a minute on two cores).
     document = _estimate("mhe", paper_simulation, tmp_path, "--set", "estimator.input_bounds=[-5.0, 5.0]")
     assert document["method"] == "mhe" and len(document["relative_rms_error"]) == 2
+
+
+#: A shorter crossing (2.5 s instead of 7.8 s) for the command paths below: same bridge, truck and road.
+SHORT = ["--set", "run.entry_time=0.5", "--set", "run.tail_time=0.2"]
+
+
+def test_compare_runs_each_estimator_on_the_model_it_needs(capsys):
+    # One simulation, discretised for the scenario's AKF (Tustin); jis is re-discretised on ZOH for its
+    # row. On the Tustin model it would ring at the Nyquist rate (hundreds of per cent).
+    assert main(["compare", "paper-two-axle", "--estimators", "jis,dkf", "--json", *SHORT]) == 0
+    rows = {row["name"]: row for row in json.loads(capsys.readouterr().out)["estimators"]}
+    for name in ("jis", "dkf"):
+        assert max(rows[name]["relative_rms_error"]) <= 0.03, rows[name]
+
+
+def test_study_worker_runs_each_estimator_with_its_own_scenario(tmp_path):
+    from vbitools.studies import _execute_runs, _group_by_scenario, load_study
+
+    study_file = tmp_path / "study.toml"
+    study_file.write_text('scenario = "paper-two-axle"\nestimators = ["akf", "jis"]\n[set]\n'
+                          '"run.entry_time" = 0.5\n"run.tail_time" = 0.2\n', encoding="utf-8")
+    (group,) = _group_by_scenario(load_study(study_file).runs)
+    results = _execute_runs({"scenario": group[0].scenario, "methods": [run.method for run in group],
+                             "scenarios": [run.scenario for run in group], "keep_arrays": False, "n_axles": 2})
+    assert [result["status"] for result in results] == ["ok", "ok"], results
+    # jis on the ZOH model of its own run scenario, akf on the file's Tustin model: both at the paper target
+    assert [result["metrics"]["rel_rms_error"] <= 0.03 for result in results] == [True, True], results
