@@ -185,6 +185,10 @@ class Scenario:
         filled in for the optional sections.
     source : str
         Where it came from (built-in name or file path).
+    origin : tuple or None
+        What :func:`load_scenario` read and applied (the data, overrides and
+        options), from which :meth:`for_estimator` derives the scenario of
+        another estimator; not compared.
     """
 
     name: str
