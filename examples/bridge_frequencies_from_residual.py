@@ -15,7 +15,10 @@ from vbitools.workflow import run_estimation
 
 
 def main() -> None:
-    outcome = run_estimation(load_scenario("paper-two-axle"), method="aks")
+    # The smoother with the paper's fixed variances (aks would otherwise start from its own defaults).
+    scenario = load_scenario("paper-two-axle", ["estimator.input_variance=1e6", "estimator.state_variance=4e-11"],
+                             estimator="aks")
+    outcome = run_estimation(scenario)
     simulation = outcome.simulation
     spacing = float(simulation.axle_offsets[1] - simulation.axle_offsets[0])
     time, residual = residual_response(simulation.time, outcome.result.input_estimate,

@@ -23,8 +23,10 @@ def main(noise_levels=(0.0, 0.01, 0.02, 0.05), out="estimator_comparison.png") -
     errors = {name: [] for name in ESTIMATORS}
     print(f"{'noise':>6} " + " ".join(f"{name:>12}" for name in ESTIMATORS))
     for noise in noise_levels:
+        # The same settings for every estimator (each would otherwise start from its own defaults):
+        # Q_lambda tuned, the paper's Q_x.
         base = ["run.entry_time=1.0", f"sensors.noise={noise}", "sensors.seed=1", "estimator.method=mhe",
-                "estimator.input_variance='auto'"]
+                "estimator.input_variance='auto'", "estimator.state_variance=4e-11"]
         problem = prepare_estimation(load_scenario("paper-two-axle", base))
         bound = 3.0 * float(np.sqrt(np.mean(problem.simulation.contact_acceleration ** 2)))
         bounded = load_scenario("paper-two-axle", base + [f"estimator.input_bounds=[{-bound}, {bound}]"])
