@@ -71,7 +71,7 @@ def test_documented_defaults_of_the_estimators_that_need_their_own():
 def test_set_estimator_settings_are_checked_against_the_chosen_method():
     scenario = load_scenario("paper-two-axle", ["estimator.input_bounds=[-5.0, 5.0]"], estimator="mhe")
     assert scenario["estimator"]["input_bounds"] == [-5.0, 5.0]
-    assert scenario["estimator"]["input_variance"] == "auto" and "state_variance" not in scenario["estimator"]
+    assert scenario["estimator"]["input_variance"] == "auto" and scenario["estimator"]["state_variance"] == 0.0
     with pytest.raises(ScenarioError, match=r"estimator\.input_bounds is not a setting of estimator 'akf'"):
         load_scenario("paper-two-axle", ["estimator.input_bounds=[-5.0, 5.0]"])
     # A user's own values for the new method apply over its defaults.
@@ -128,7 +128,7 @@ def test_study_runs_get_their_estimators_settings_and_share_one_simulation(tmp_p
     assert [run.estimator for run in runs] == ["akf", "jis", "mhe"] * 2
     akf, jis, mhe = runs[:3]
     assert akf.scenario["estimator"] == PAPER_AKF
-    assert jis.scenario["estimator"] == {"method": "jis", "measurement_variance": "noise"}
+    assert jis.scenario["estimator"] == {"method": "jis", "state_variance": 0.0, "measurement_variance": "noise"}
     assert jis.scenario["model"]["discretization"] == "zoh"
     assert mhe.scenario["estimator"]["horizon"] == 20 and mhe.scenario["estimator"]["input_variance"] == "auto"
     # One simulation per speed, shared by the three estimators.

@@ -54,9 +54,10 @@ _ARRAY = (list, tuple, np.ndarray)
 #: The discretisations of ``vbitools.model.discretize`` (``model.discretization``).
 DISCRETIZATIONS = ("tustin", "foh", "zoh")
 
-#: Scenario defaults of an estimator that declares none (those of its settings it takes): Q_y from
-#: the sensor noise, Q_lambda by maximum likelihood (docs/estimation.md, "Defaults").
-_SCENARIO_DEFAULTS = {"measurement_variance": "noise", "input_variance": "auto"}
+#: Scenario defaults of an estimator that declares none (those of its settings it takes): Q_lambda by
+#: maximum likelihood, the model trusted (Q_x = 0), Q_y from the sensor noise (docs/estimation.md,
+#: "Defaults").
+_SCENARIO_DEFAULTS = {"input_variance": "auto", "state_variance": 0.0, "measurement_variance": "noise"}
 
 #: The discretisations an estimator works with unless it says otherwise: the trapezoidal rule and
 #: the first-order hold (a zero-order hold's input is held over the sample: half a sample of lag).
@@ -165,8 +166,8 @@ class Estimator:
         estimate``, ``--estimator NAME``, ``vbitools compare``, studies):
         the values a scenario's ``[estimator]`` section starts from for this
         estimator, over the settings' own defaults.  By default
-        ``measurement_variance = "noise"`` and ``input_variance = "auto"``
-        where the estimator takes them.
+        ``input_variance = "auto"``, ``state_variance = 0`` and
+        ``measurement_variance = "noise"``, where the estimator takes them.
     discretizations : tuple of str
         The discretisations of the contact-point model
         (``model.discretization``) the estimator is documented to work with,
