@@ -193,8 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare = commands.add_parser("compare", help="run several estimators on the same measurements and compare")
     _scenario_arguments(compare)
     compare.add_argument("--estimators", default=None, metavar="NAMES",
-                         help=f"comma-separated estimators, each with its own defaults; --set estimator.KEY "
-                              f"applies to those that take it (default all: {','.join(estimator_names())})")
+                         help=f"comma-separated estimators (default all: {','.join(estimator_names())})")
     compare.add_argument("--out", default=None, metavar="DIR",
                          help="write DIR/comparison.csv and DIR/comparison.png")
     compare.add_argument("--json", action="store_true", help="print the comparison as JSON only")
