@@ -260,7 +260,10 @@ def test_jis_on_a_zoh_model_without_axle_accelerations_warns_of_the_sampling_zer
 def test_jis_warns_of_the_tustin_zero_at_minus_one():
     # Tustin maps the vehicle's zeros at infinity to z = -1: JIS has a pole there and its error is a
     # Nyquist-rate oscillation (compare tests/test_estimation_accuracy.py's ringing test).
-    problem = prepare_estimation("paper-sprung-mass", simulation=None)
+    from vbitools.scenario import load_scenario
+
+    # Tustin given explicitly: jis would otherwise run on the ZOH model it needs (Scenario.for_estimator)
+    problem = prepare_estimation(load_scenario("paper-sprung-mass", ["model.discretization=tustin"]))
     with pytest.warns(UnstableInversionWarning, match="z = -1"):
         outcome = solve_estimation(problem, "jis")
     window = problem.simulation.time >= problem.simulation.time[0] + 1.0
@@ -471,8 +474,9 @@ def test_noise_free_jis_filter_on_the_sprung_mass_within_three_percent():
 
 
 def test_family_with_two_percent_noise_on_paper_two_axle():
-    # Every member runs on the scenario's own settings (plus its defaults: gplfm's hyperparameters by
-    # maximum likelihood); all errors are finite and the best is within the noisy-smoother target, 15 %.
+    # Every member runs with its own documented defaults (Scenario.for_estimator: Q_lambda and gplfm's
+    # hyperparameters by maximum likelihood, jis on ZOH, dkf with Q_u = 1); all errors are finite and the
+    # best is within the noisy-smoother target, 15 %.
     from vbitools.scenario import load_scenario
 
     problem = prepare_estimation(load_scenario("paper-two-axle", ["sensors.noise=0.02"]))
