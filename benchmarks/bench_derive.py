@@ -12,7 +12,7 @@ cache helps and the import of vbitools and SymPy is included), once for
 ``vbitools derive CASE`` (derivation and printing) and once for ``vbitools
 derive CASE --substitute --json`` (derivation, substitution, discretisation),
 and prints the CPU time of the child process (user + system, robust on a
-shared machine) and the wall-clock time.  Targets (issue: generic vehicles):
+shared machine) and the wall-clock time.  Targets:
 derive < 60 s, --substitute < 10 s on one core for the articulated truck.
 
 Run on one core::

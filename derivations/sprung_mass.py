@@ -4,7 +4,7 @@ Run:  python derivations/sprung_mass.py   (exit status 1 if an identity fails)
 
 Proves, for every contact mass epsilon > 0:
   Phi^T M Phi = I, Phi Phi^T = M^-1 (mass normalisation, Eqs. 9, 16),
-  I_flex Lambda_flex = -k/m and I_flex Z_flex = -c/m (ARCHITECTURE.md),
+  I_flex Lambda_flex = -k/m and I_flex Z_flex = -c/m (the contact mass cancels, docs/model.md),
   A_c = [[0, 1], [-k/m, -c/m]] (Eq. 23),
   the transfer functions equal the classical base excitation ones,
   a_body / a_cp = (c s + k) / (m s^2 + c s + k),

@@ -21,7 +21,7 @@ from vbitools.analysis import (
     time_window_mask,
 )
 
-# Bridge frequencies of the paper's bridge (ARCHITECTURE.md, closed form
+# Bridge frequencies of the paper's bridge (closed form of the simply supported beam,
 # f_n = n^2 pi / (2 L^2) sqrt(EI / m), L = 30 m, m = 36 t/m, EI = 205 GN m^2).
 BRIDGE_FREQUENCIES = np.array([4.165, 16.66, 37.48])
 

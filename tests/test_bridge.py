@@ -42,7 +42,7 @@ def test_simply_supported_frequencies_match_closed_form():
     # Consistent-mass Hermite elements converge as h^4 (error ~7e-6 for mode 3 at 30 elements),
     # so the 0.1 % asked for is tightened to 1e-5: a lumped mass matrix would fail it.
     np.testing.assert_allclose(bridge.natural_frequencies(3), expected, rtol=1e-5)
-    # Values quoted in ARCHITECTURE.md for the paper's bridge (rounded to 4 digits).
+    # The paper's bridge frequencies, rounded to 4 digits (docs/bridge.md).
     np.testing.assert_allclose(expected, [4.165, 16.66, 37.48], rtol=5e-4)
 
 

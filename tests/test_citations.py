@@ -1,4 +1,4 @@
-"""The package cites the method paper by its title and sections, never by a file path (issue 11, item 5)."""
+"""The package cites the method paper by its title and sections, never by a file path."""
 
 import re
 from pathlib import Path

@@ -164,7 +164,7 @@ def test_reproduce_writes_figures_and_metrics(tmp_path, capsys):
     assert len(estimated) == len(actual) == 3
     np.testing.assert_allclose(sorted(estimated), sorted(actual), rtol=0.02)
     assert "actual" in summary
-    # Beyond peak picking: the moving-observer identification (issue targets f1 3 %, f2 2 %).
+    # Beyond peak picking: the moving-observer identification (targets: f1 within 3 %, f2 within 2 %).
     identification = metrics["paper-two-axle"]["identification"]
     assert abs(identification["relative_errors"][0]) <= 0.03 and abs(identification["relative_errors"][1]) <= 0.02
     assert "identified bridge frequencies" in summary and (out / "identification_spectrum.png").stat().st_size > 0

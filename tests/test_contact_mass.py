@@ -1,4 +1,4 @@
-"""The contact mass eps must not change any answer (issue: results never silently wrong).
+"""The contact mass eps must not change any answer (results are never silently wrong).
 
 The contact motion is prescribed, so eps cancels exactly from the contact-point
 model ("A generalized contact point response estimation via on-board sensing",

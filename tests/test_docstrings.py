@@ -1,4 +1,4 @@
-"""Every public function and method documents every parameter (STYLE.md, after python-control)."""
+"""Every public function and method documents every parameter (numpydoc, as python-control does)."""
 
 import importlib
 import inspect

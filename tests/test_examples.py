@@ -1,4 +1,4 @@
-"""The examples run and answer their question (STYLE.md: examples are run by the tests)."""
+"""The examples run and answer their question (every example is run by the tests)."""
 
 import re
 import runpy

@@ -49,7 +49,7 @@ def fryba_contact_acceleration(time, *, n, force, speed):
 def test_moving_observer_fit_recovers_a_single_mode_from_its_sideband_pair(n):
     # A constant force crossing the undamped beam, seen at its own contact point: mode n appears as the
     # pair f_n +- n v / (2 L) (0.33 Hz apart from f_n at 20 m/s), unresolved in a 1.4 s record.  Starting
-    # 10 % off, the fit must return f_n to 0.5 % (issue target).
+    # 10 % off, the fit must return f_n to 0.5 % (the fit's accuracy target).
     speed, force, h = 20.0, 1e5, 1e-3
     time = np.arange(-0.5, 0.95 * LENGTH / speed, h)
     record, f_n = fryba_contact_acceleration(time, n=n, force=force, speed=speed)

@@ -1,4 +1,4 @@
-"""Atomic outputs, output-path checks, strict JSON and the readers' behaviour on broken files (issue 11, items 3, 4, 6)."""
+"""Atomic outputs, output-path checks, strict JSON and the readers' behaviour on broken files."""
 
 import io
 import json
@@ -261,7 +261,7 @@ def test_a_folder_and_a_missing_file_are_data_file_errors(tmp_path):
 @settings(max_examples=60, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(suffix=st.sampled_from(sorted(_VALID)), data=st.data())
 def test_random_corruption_never_escapes_as_another_exception(tmp_path, suffix, data):
-    """Random byte edits, cuts and insertions: the reader either reads or raises DataFileError (issue 11, item 6)."""
+    """Random byte edits, cuts and insertions: the reader either reads or raises DataFileError."""
     raw = bytearray(_VALID[suffix])
     for _ in range(data.draw(st.integers(1, 6), label="edits")):
         kind = data.draw(st.sampled_from(["flip", "cut", "insert"]), label="kind")

@@ -1,4 +1,4 @@
-"""Estimating from recorded data (issue 11, item 1) and refusing simulation files of another experiment (item 2)."""
+"""Estimating from recorded data and refusing simulation files of another experiment."""
 
 import warnings
 

@@ -147,7 +147,7 @@ def test_basis_coordinates_follow_the_pivot_contacts():
 
 @pytest.mark.parametrize("name", DOF_PRESETS)
 def test_transfer_function_does_not_depend_on_contact_mass(name):
-    # The contact motion is prescribed, so eps cancels exactly (ARCHITECTURE.md): frequency responses
+    # The contact motion is prescribed, so eps cancels exactly (docs/model.md): frequency responses
     # from 1e-6 kg to 1 kg agree to 1e-6 relative (to the largest response of each output).
     reference = frequency_response(full_model(name, 1.0).continuous)
     scale = np.abs(reference).max(axis=(1, 2), keepdims=True)
@@ -301,7 +301,7 @@ def test_tustin_matches_the_bilinear_formulas():
 
 
 def test_tustin_gives_nonzero_feedthrough_where_j_is_zero():
-    # Sprung-mass body acceleration: J = 0, but J_d = G B_d / 2 != 0 (ARCHITECTURE.md).
+    # Sprung-mass body acceleration: J = 0, but J_d = G B_d / 2 != 0 (Tustin, docs/model.md).
     vehicle = PRESETS["sprung-mass"]()
     model = contact_point_model(vehicle, accelerations=["body"])
     assert model.J[0, 0] == 0.0

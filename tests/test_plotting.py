@@ -10,7 +10,7 @@ import pytest
 
 from vbitools.plotting import plot_time_and_spectrum, plot_wheels, save_figure
 
-# Paper's bridge: f_n = n^2 pi / (2 L^2) sqrt(EI / m) (ARCHITECTURE.md).
+# Paper's bridge: f_n = n^2 pi / (2 L^2) sqrt(EI / m) (closed form of the simply supported beam).
 BRIDGE_FREQUENCIES = (4.165, 16.66, 37.48)
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"   # PNG specification, section 5.2
 
@@ -24,7 +24,7 @@ def _signals(n_axles: int = 2, seed: int = 4):
 
 
 def test_importing_analysis_and_plotting_does_not_import_matplotlib():
-    # STYLE.md rule 5: matplotlib is imported inside the plotting functions only.
+    # matplotlib is imported inside the plotting functions only.
     code = "import vbitools.analysis, vbitools.plotting, sys; print('matplotlib' in sys.modules)"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "False"

@@ -16,7 +16,7 @@ def _readme_commands():
 
 
 def test_readme_opens_with_the_two_setup_commands():
-    # DEVELOPERS guide: README opens with the main-job command and the test command.
+    # README opens with the main-job command and the test command.
     first, second = _readme_commands()[:2]
     assert first.strip() == "pip install -e . && vbitools reproduce"
     assert second.strip() == 'pip install -e ".[test]" && pytest'
@@ -53,3 +53,19 @@ def test_top_level_names_resolve_lazily():
     assert out.strip().endswith("[]")
     with pytest.raises(AttributeError, match="no_such_name"):
         vbitools.no_such_name  # noqa: B018
+
+
+def test_the_project_refers_to_nothing_outside_its_repository():
+    # Code, tests, docs and examples cite files of the repository or public works by their title:
+    # no planning documents, issue numbers or folders beside the checkout.
+    root = Path(__file__).resolve().parents[1]
+    banned = re.compile(r"ARCHITECTURE\.md|STYLE\.md|DEVELOPERS|project brief|\bissues? \d+|\(issue\b|"
+                        r"\.\./shared|/work/")
+    files = [path for folder in ("vbitools", "tests", "docs", "examples", "benchmarks", "derivations")
+             for path in (root / folder).rglob("*") if path.suffix in (".py", ".md", ".toml")
+             and "_build" not in path.parts]
+    files += [root / "README.md", root / "pyproject.toml"]
+    found = [f"{path.relative_to(root)}:{number}" for path in files if path != Path(__file__).resolve()
+             for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+             if banned.search(line)]
+    assert found == []

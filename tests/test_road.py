@@ -89,7 +89,8 @@ def test_welch_psd_matches_iso8608_in_octave_bands(class_a_sample):
     # Welch (scipy.signal.welch, one-sided density, fs = 1/dx in samples/m)
     # of a 2 km sample gives m^2/(cycle/m) = m^3, directly comparable with
     # G_d.  Band average of G_d over [n, 2n): G0 n0^2 / (2 n^2) (closed form).
-    # Tolerance 35 % (project brief; observed deviations < 10 % for 6 seeds).
+    # Tolerance 35 %: a Welch estimate of one 2 km sample scatters by tens of per cent per band
+    # (observed deviations < 10 % for 6 seeds).
     dx, _, elevation = class_a_sample
     frequencies, density = welch(elevation, fs=1.0 / dx, nperseg=2**14)  # df = 1.2e-3 cycle/m
     low = 0.02

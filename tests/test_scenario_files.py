@@ -1,4 +1,4 @@
-"""Scenario files: paths relative to the file, and the loader on random edits (issue 11, items 2 and 6)."""
+"""Scenario files: paths relative to the file, and the loader on random edits."""
 
 from importlib import resources
 

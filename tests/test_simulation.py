@@ -263,7 +263,7 @@ def test_initial_state_and_sampling():
                       @ result.vehicle_displacement[0]) + vehicle.tyre_damping * 15.0 * slope)
     np.testing.assert_allclose(result.contact_force[0], expected_force, rtol=1e-12)
     assert result.bridge_midspan_displacement[0] == 0.0
-    assert result.bridge_frequencies[0] == pytest.approx(4.165, rel=1e-3)     # ARCHITECTURE.md closed form
+    assert result.bridge_frequencies[0] == pytest.approx(4.165, rel=1e-3)     # closed form, simply supported beam
     np.testing.assert_allclose(result.road_elevation, road.elevation(result.axle_position), atol=1e-15)
 
 

@@ -1,4 +1,4 @@
-"""Parameter studies: one row per run, resumable, deterministic on every executor (issue 13).
+"""Parameter studies: one row per run, resumable, deterministic on every executor.
 
 The studies here use short runs (0.5 s approach, 2 ms step: about 1300
 samples). Tests of the study machinery alone (resuming, failures, the summary

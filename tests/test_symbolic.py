@@ -65,7 +65,7 @@ def test_quarter_car_closed_form_modes_agree_with_numeric_route():
 
 
 def test_sprung_mass_closed_form():
-    # Paper §4.1 / ARCHITECTURE.md: I_flex Lambda_flex = -k/m, I_flex Z_flex = -c/m for every eps.
+    # Paper §4.1 (docs/model.md): I_flex Lambda_flex = -k/m, I_flex Z_flex = -c/m for every eps.
     derived = derive_contact_point_model("sprung-mass")
     m, k, c = derived.vehicle.parameters
     assert derived.route == "modal"

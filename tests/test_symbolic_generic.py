@@ -110,7 +110,7 @@ def test_tractor_semitrailer_derivation_is_eps_free_and_says_why_it_uses_the_bas
     derived = derive_contact_point_model("tractor-semitrailer")
     assert derived.route == "basis" and "10 flexible modes" in derived.route_note and "Abel-Ruffini" in derived.route_note
     assert all(CONTACT_MASS not in matrix.free_symbols for matrix in derived.matrices().values())
-    assert derived.rigid_modes.shape == (13, 3)              # heave and the two pitches (ARCHITECTURE notes)
+    assert derived.rigid_modes.shape == (13, 3)              # heave and the two pitches (docs/vehicles.md)
     numbers = parameter_values("tractor-semitrailer")
     vehicle = load_scenario(EXAMPLE).vehicle_model()
     # States: the 8 DOFs and 2 non-pivot contacts relative to the rigid motion fixed by 3 pivot

@@ -37,7 +37,7 @@ def test_two_axle_residual_correlation_while_both_axles_on_bridge(two_axle_akf):
     assert residual["stop"] - residual["start"] == pytest.approx((30.0 - 5.6) / speed, abs=2e-3)
     assert residual["cutoff"] == 45.0
     assert residual["correlation"] >= 0.95
-    # The residual is thousands of times smaller than the contact acceleration (ARCHITECTURE.md).
+    # The residual is thousands of times smaller than the contact acceleration (docs/analysis.md).
     assert residual["rms_actual"] < 1e-3 * min(two_axle_akf.metrics["rms_actual"])
 
 
