@@ -293,9 +293,12 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
         settings["measurement_variance"] = measurement_covariance(measurements, settings["measurement_variance"])
     result = estimate(system, measurements.values, method=method, time=simulation.time,
                       crossing=problem.crossing, **settings)
-    from vbitools.estimation.quality import warn_if_poor_estimate   # noise-dominated or undetermined estimate
+    from vbitools.estimation.quality import warn_if_noise_contradicts, warn_if_poor_estimate
 
+    # noise-dominated or undetermined estimate; declared noise that the innovations contradict
     quality = warn_if_poor_estimate(result, measurements.values, skip_time=ERROR_START, stacklevel=2)
+    consistency = warn_if_noise_contradicts(result, system, measurements.values, skip_time=ERROR_START,
+                                            stacklevel=2)
     timings = {**problem.timings, "estimation": result.run_time}
 
     actual = simulation.contact_acceleration
@@ -320,6 +323,7 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
         "run_time": timings,
         "bridge_frequencies": _floats(simulation.bridge_frequencies),
         "estimate_quality": quality.to_dict(),
+        "noise_consistency": None if consistency is None else consistency.to_dict(),
         **_estimator_record(result),
     }
     if actual.shape[1] >= 2:
@@ -453,6 +457,11 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     result = estimate(system, measurements.values, method=method, time=measurements.time, crossing=None,
                       **settings)
     timings["estimation"] = result.run_time
+    from vbitools.estimation.quality import warn_if_noise_contradicts, warn_if_poor_estimate
+
+    quality = warn_if_poor_estimate(result, measurements.values, skip_time=ERROR_START, stacklevel=2)
+    consistency = warn_if_noise_contradicts(result, system, measurements.values, skip_time=ERROR_START,
+                                            stacklevel=2)
 
     estimate_values, std = result.input_estimate, result.input_std
     metrics = {
@@ -474,6 +483,8 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
         "noise": float(spec.noise),
         "log_likelihood": float(result.log_likelihood),
         "run_time": timings,
+        "estimate_quality": quality.to_dict(),
+        "noise_consistency": None if consistency is None else consistency.to_dict(),
         **_estimator_record(result),
     }
     return RecordingOutcome(scenario=scenario, recording=recording, measurements=measurements, model=model,

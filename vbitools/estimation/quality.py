@@ -46,6 +46,14 @@ __all__ = [
     "EstimateQuality",
     "estimate_quality",
     "warn_if_poor_estimate",
+    "FALSE_ALARM_RATE",
+    "NEGLIGIBLE_NOISE",
+    "CHECKED_METHODS",
+    "NoiseMismatchWarning",
+    "NoiseConsistency",
+    "innovation_model",
+    "noise_consistency",
+    "warn_if_noise_contradicts",
 ]
 
 #: Roughness RMS(diff)/RMS above which the estimate counts as noise-dominated, -.
@@ -219,3 +227,294 @@ def _takes_input_variance(method: str) -> bool:
 
     estimator = ESTIMATORS.get(method)
     return estimator is None or "input_variance" in estimator.settings
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Declared against observed noise: the normalised innovations
+# --------------------------------------------------------------------------------------------------------------
+
+#: False-alarm rate of :func:`warn_if_noise_contradicts`, per channel and per test (two tests), -.
+FALSE_ALARM_RATE = 1e-3
+#: Lags of the innovation autocorrelation used for the effective sample count.
+CORRELATION_LAGS = 20
+#: Estimators whose ``innovations`` are one-step-ahead prediction errors of a Kalman filter whose model
+#: :func:`innovation_model` can rebuild from the result (random-walk or latent-force input).
+CHECKED_METHODS = ("akf", "akf-steady", "aks", "gplfm", "gplfm-smoother")
+#: Declared noise std, as a fraction of the channel RMS, below which the "declared noise too large" test is not
+#: made: such a channel is declared practically noise-free (the 1e-4 floor of ``measurement_variance = "noise"``
+#: with ``sensors.noise = 0``), and the filter trusts it whatever the test would say.
+NEGLIGIBLE_NOISE = 1e-3
+
+
+class NoiseMismatchWarning(PoorEstimateWarning):
+    """The declared measurement or input variance contradicts the innovations (see :func:`warn_if_noise_contradicts`)."""
+
+
+@dataclass(frozen=True)
+class NoiseConsistency:
+    """Declared noise against what the innovations show, per measured channel.
+
+    Parameters
+    ----------
+    output_names : tuple of str
+        The measured channels.
+    normalised_innovation : ndarray, shape (n_outputs,)
+        :math:`\\overline{e_j^2}/S_{jj}`: mean squared innovation over the
+        variance the filter's model predicts for it, - (1 when the declared
+        model holds).
+    noise_ratio : ndarray, shape (n_outputs,)
+        :math:`\\overline{e_j^2}/R_{jj}`: mean squared innovation over the
+        declared measurement variance, - (at least 1 when the declared noise
+        is not larger than the actual one).
+    effective_samples : ndarray, shape (n_outputs,)
+        Number of independent samples the means are worth, -.
+    upper_limit, lower_limit : ndarray, shape (n_outputs,)
+        The thresholds the two ratios were compared with, -.
+    lag_one_correlation : ndarray, shape (n_outputs,)
+        Lag-1 autocorrelation of the innovations, - (0 for an optimal filter).
+    tested_noise : ndarray of bool, shape (n_outputs,)
+        Channels whose declared noise std is at least :data:`NEGLIGIBLE_NOISE`
+        of their RMS (the only ones the lower test is made on).
+    """
+
+    output_names: tuple[str, ...]
+    normalised_innovation: np.ndarray
+    noise_ratio: np.ndarray
+    effective_samples: np.ndarray
+    upper_limit: np.ndarray
+    lower_limit: np.ndarray
+    lag_one_correlation: np.ndarray
+    tested_noise: np.ndarray
+
+    @property
+    def too_small(self) -> np.ndarray:
+        """Channels whose innovations are larger than the declared model allows (variances too small)."""
+        return np.isfinite(self.normalised_innovation) & (self.normalised_innovation > self.upper_limit)
+
+    @property
+    def too_large(self) -> np.ndarray:
+        """Channels whose innovations are smaller than the declared measurement noise alone."""
+        return self.tested_noise & np.isfinite(self.noise_ratio) & (self.noise_ratio < self.lower_limit)
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (NaN becomes None)."""
+        def floats(values):
+            return [float(v) if np.isfinite(v) else None for v in np.ravel(values)]
+
+        return {"normalised_innovation": floats(self.normalised_innovation), "noise_ratio": floats(self.noise_ratio),
+                "effective_samples": floats(self.effective_samples), "upper_limit": floats(self.upper_limit),
+                "lower_limit": floats(self.lower_limit), "lag_one_correlation": floats(self.lag_one_correlation)}
+
+
+def innovation_model(result, system, measurements):
+    """The augmented model of the filter that produced ``result``'s innovations, or None.
+
+    Rebuilt from the covariances the result records: the random-walk input
+    of the augmented Kalman filter and smoother (paper Eqs. 28-31), or the
+    Matérn latent force model of ``gplfm`` (its kernel, length scale and
+    force variance are in ``result.details``).
+
+    Parameters
+    ----------
+    result : EstimationResult
+        The estimate.
+    system : control.StateSpace
+        The discrete system it was computed with.
+    measurements : array_like, shape (n_time, n_outputs)
+        The measurements, output units.
+
+    Returns
+    -------
+    AugmentedModel or None
+        None for estimators not in :data:`CHECKED_METHODS`.
+    """
+    from vbitools.estimation.augmented import augmented_model
+
+    if result.method not in CHECKED_METHODS:
+        return None
+    if result.method.startswith("gplfm"):
+        from vbitools.estimation._family import family_problem
+        from vbitools.estimation.gplfm import latent_force_model
+
+        details = result.details if isinstance(result.details, dict) else {}
+        if not all(key in details for key in ("kernel", "length_scale", "force_variance")):
+            return None
+        problem = family_problem(system, measurements, state_variance=result.state_variance,
+                                 measurement_variance=result.measurement_variance, method=result.method)
+        return latent_force_model(problem, kernel=details["kernel"], length_scale=float(details["length_scale"]),
+                                  force_variance=float(details["force_variance"]))
+    return augmented_model(system, input_variance=result.input_variance, state_variance=result.state_variance,
+                           measurement_variance=result.measurement_variance, check=False)
+
+
+def _effective_samples(z: np.ndarray, lags: int) -> float:
+    """N / (1 + 2 sum_k rho_k^2): the independent samples a mean of squares of a Gaussian sequence is worth.
+
+    For a stationary Gaussian sequence with autocorrelation rho_k,
+    var(mean(z^2)) = 2 sigma^4 (1 + 2 sum_k rho_k^2) / N.
+    """
+    z = z[np.isfinite(z)]
+    n = z.size
+    if n < 2 * lags + 2:
+        return float(n)
+    z = z - np.mean(z)
+    c0 = float(np.dot(z, z))
+    if c0 <= 0:
+        return float(n)
+    rho = np.array([np.dot(z[:-k], z[k:]) / c0 for k in range(1, lags + 1)])
+    return float(n / (1.0 + 2.0 * np.sum(rho ** 2)))
+
+
+def noise_consistency(result, system, measurements, *, skip_time: float = 1.0,
+                      false_alarm_rate: float = FALSE_ALARM_RATE, lags: int = CORRELATION_LAGS):
+    """Compare the declared noise with the innovations of the filter, channel by channel.
+
+    Two statistics per measured channel j, over the samples after
+    ``skip_time``, with the steady-state innovation covariance
+    :math:`\\mathbf S = \\mathbf G^a\\mathbf P\\mathbf G^{aT} + \\mathbf Q_y`
+    of the filter's declared model (:func:`innovation_model`):
+
+    * :math:`\\overline{e_j^2}/S_{jj}`.  If the declared model holds, the
+      innovations are white with variance :math:`S_{jj}` and
+      :math:`N\\,\\overline{e_j^2}/S_{jj}` is chi-square with N degrees of
+      freedom.  Far above 1, the data vary more than the declared model
+      allows: ``measurement_variance`` (or ``input_variance``) is too small.
+      Real contact accelerations are not a random walk, so the input model
+      never holds exactly; tuned and fixed settings with the right noise
+      leave this ratio below 1 (0.3-0.9 on the paper's truck), which is why
+      only the upper tail is tested.
+    * :math:`\\overline{e_j^2}/Q_{y,jj}`.  The innovation
+      :math:`e_k = \\mathbf G^a(\\mathbf x_k - \\hat{\\mathbf x}_{k|k-1}) + \\mathbf v_k`
+      contains the sensor noise of sample k, which the prediction has not
+      seen, so its variance is at least the actual noise variance whatever
+      the input model: a mean square below :math:`Q_{y,jj}` (beyond chance)
+      shows that the declared noise is larger than the actual one.  Not
+      tested on channels declared practically noise-free (declared std below
+      :data:`NEGLIGIBLE_NOISE` of the channel RMS).
+
+    Each is compared with the chi-square quantile of
+    :math:`N_\\mathrm{eff}` degrees of freedom, scaled by
+    :math:`1/N_\\mathrm{eff}`, at ``false_alarm_rate``: upper
+    :math:`\\chi^2_{1-\\alpha}(N_\\mathrm{eff})/N_\\mathrm{eff}`, lower
+    :math:`\\chi^2_{\\alpha}(N_\\mathrm{eff})/N_\\mathrm{eff}`.  A filter with
+    wrong settings has correlated innovations, which makes a mean of squares
+    worth fewer samples: :math:`N_\\mathrm{eff} = N/(1 + 2\\sum_{k=1}^{L}
+    \\rho_k^2)` with the innovations' autocorrelation :math:`\\rho_k` up to
+    ``lags`` (the variance of the mean of squares of a Gaussian sequence).
+
+    Parameters
+    ----------
+    result : EstimationResult
+        The estimate.
+    system : control.StateSpace
+        The discrete system it was computed with.
+    measurements : array_like, shape (n_time, n_outputs)
+        The measurements, output units (NaN = missing).
+    skip_time : float
+        Start-up transient left out, s (none when the record is shorter than twice this).
+    false_alarm_rate : float
+        Probability per channel and test of a warning when the declared model holds, -.
+    lags : int
+        Autocorrelation lags for the effective sample count.
+
+    Returns
+    -------
+    NoiseConsistency or None
+        None when the estimator's model cannot be rebuilt (:data:`CHECKED_METHODS`)
+        or has no steady state.
+    """
+    import scipy.stats
+
+    from vbitools.estimation.steady import steady_state
+
+    model = innovation_model(result, system, measurements)
+    if model is None:
+        return None
+    try:
+        S = np.asarray(steady_state(model).innovation_covariance, dtype=float)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    time = np.asarray(result.time, dtype=float)
+    start = 0
+    if time.size and time[-1] - time[0] >= 2.0 * float(skip_time):
+        start = int(np.searchsorted(time, time[0] + float(skip_time)))
+    e = np.asarray(result.innovations, dtype=float)[start:]
+    R = np.diag(np.asarray(result.measurement_variance, dtype=float))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        square = np.nanmean(e ** 2, axis=0)
+    z = e / np.sqrt(np.where(np.diag(S) > 0, np.diag(S), np.nan))
+    effective = np.array([_effective_samples(z[:, j], lags) for j in range(e.shape[1])])
+    lag_one = np.array([_lag_one(z[:, j]) for j in range(e.shape[1])])
+    tested = np.sqrt(R) >= NEGLIGIBLE_NOISE * _rms(np.asarray(measurements, dtype=float)[start:])
+    dof = np.maximum(effective, 1.0)
+    upper = scipy.stats.chi2.ppf(1.0 - false_alarm_rate, dof) / dof
+    lower = scipy.stats.chi2.ppf(false_alarm_rate, dof) / dof
+    return NoiseConsistency(output_names=tuple(result.output_names), normalised_innovation=_ratio(square, np.diag(S)),
+                            noise_ratio=_ratio(square, R), effective_samples=effective, upper_limit=upper,
+                            lower_limit=lower, lag_one_correlation=lag_one, tested_noise=tested)
+
+
+def _lag_one(z: np.ndarray) -> float:
+    pairs = np.isfinite(z[1:]) & np.isfinite(z[:-1])
+    if pairs.sum() < 3:
+        return float("nan")
+    a, b = z[1:][pairs], z[:-1][pairs]
+    denominator = np.sqrt(np.dot(a - a.mean(), a - a.mean()) * np.dot(b - b.mean(), b - b.mean()))
+    return float(np.dot(a - a.mean(), b - b.mean()) / denominator) if denominator > 0 else float("nan")
+
+
+def warn_if_noise_contradicts(result, system, measurements, *, skip_time: float = 1.0, stacklevel: int = 2):
+    """Warn (:class:`NoiseMismatchWarning`) when the declared noise contradicts the innovations.
+
+    See :func:`noise_consistency` for the two tests and their false-alarm
+    rate.  One warning names the channels, the observed and the allowed
+    ratios and the setting to change.
+
+    Parameters
+    ----------
+    result : EstimationResult
+        The estimate.
+    system : control.StateSpace
+        The discrete system it was computed with.
+    measurements : array_like, shape (n_time, n_outputs)
+        The measurements, output units.
+    skip_time : float
+        Start-up transient left out, s.
+    stacklevel : int
+        Passed to :func:`warnings.warn`.
+
+    Returns
+    -------
+    NoiseConsistency or None
+    """
+    check = noise_consistency(result, system, measurements, skip_time=skip_time)
+    if check is None:
+        return None
+    names = check.output_names
+    small, large = np.flatnonzero(check.too_small), np.flatnonzero(check.too_large)
+    total = len(names)
+    if small.size:
+        j = small[np.argmax(check.normalised_innovation[small] / check.upper_limit[small])]
+        warnings.warn(
+            f"the declared noise contradicts the data: on {small.size} of {total} channels the innovations are "
+            f"larger than the declared model allows; worst {names[j]}: mean squared innovation "
+            f"{check.normalised_innovation[j]:.3g} times its predicted variance (1 if the declared settings hold, "
+            f"limit {check.upper_limit[j]:.3g} at a false-alarm rate of {FALSE_ALARM_RATE:g}), innovation RMS "
+            f"{np.sqrt(check.noise_ratio[j] * result.measurement_variance[j, j]):.3g} against a declared noise std "
+            f"of {np.sqrt(result.measurement_variance[j, j]):.3g} (output units); the declared measurement_variance "
+            f"(sensors.noise) is too small for these data, or input_variance is: declare the sensors' actual "
+            f"noise, or set estimator.input_variance = \"auto\"",
+            NoiseMismatchWarning, stacklevel=stacklevel)
+    if large.size:
+        j = large[np.argmin(check.noise_ratio[large] / check.lower_limit[large])]
+        warnings.warn(
+            f"the declared noise contradicts the data: on {large.size} of {total} channels the innovations are "
+            f"smaller than the declared sensor noise alone; worst {names[j]}: innovation RMS "
+            f"{np.sqrt(check.noise_ratio[j] * result.measurement_variance[j, j]):.3g} against a declared noise std "
+            f"of {np.sqrt(result.measurement_variance[j, j]):.3g} (output units; an innovation contains the sensor "
+            f"noise, so it cannot be smaller, limit {np.sqrt(check.lower_limit[j]):.3g} times the declared std at a "
+            f"false-alarm rate of {FALSE_ALARM_RATE:g}); lower sensors.noise (or estimator.measurement_variance) "
+            f"to the sensors' actual noise",
+            NoiseMismatchWarning, stacklevel=stacklevel)
+    return check
