@@ -64,6 +64,12 @@ __all__ = [
     "SAMPLING_TOLERANCE",
     "MISSING_CELLS",
     "MIN_SAMPLES",
+    "GRAVITY",
+    "PLAUSIBILITY_BAND",
+    "CONSISTENT_RATIO",
+    "ImplausibleRecordingWarning",
+    "Plausibility",
+    "check_plausibility",
 ]
 
 #: Suffixes :func:`read_recording` reads.
@@ -380,3 +386,208 @@ def _parse_cell(cell: str, label: str, line: int, column: str) -> float:
     except ValueError:
         hint = " (a decimal comma? write 1.5, not 1,5)" if "," in text else ""
         raise DataFileError(f"{label} line {line}, column {column!r}: {text[:40]!r} is not a number{hint}") from None
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Plausibility of a recording against the vehicle model: the likely unit mistakes
+# --------------------------------------------------------------------------------------------------------------
+
+#: Standard gravity, m/s^2 (the offset of a DC-coupled accelerometer at rest).
+GRAVITY = 9.80665
+#: Band over which elongations and accelerations are compared, Hz (lower edge; the upper edge is
+#: ``min(PLAUSIBILITY_BAND[1], 0.1 / time_step)``): it holds the vehicle's body and axle modes, and excludes
+#: offsets, drift and the high-frequency noise that a second difference amplifies.
+PLAUSIBILITY_BAND = (0.5, 30.0)
+#: Kinematic ratio band counted as consistent units (the ratio is 1 for a consistent recording; noise and
+#: the band edges move it by a few per cent).
+CONSISTENT_RATIO = (0.7, 1.4)
+
+
+class ImplausibleRecordingWarning(UserWarning):
+    """A recording's levels contradict the vehicle model: a likely unit or sign mistake (see :func:`check_plausibility`)."""
+
+
+@dataclass(frozen=True)
+class Plausibility:
+    """The figures :func:`check_plausibility` judged a recording by.
+
+    Attributes
+    ----------
+    acceleration_means : dict of str to float
+        Mean of each translational acceleration channel, m/s².
+    kinematic_ratios : dict of str to float
+        For each elongation channel whose suspension's end points are all
+        measured: least-squares factor between its second derivative and the
+        same combination of the measured accelerations (1 when the units
+        agree), -.
+    kinematic_correlations : dict of str to float
+        Correlation of the two signals (the ratio is judged only above 0.5), -.
+    static_deflections : dict of str to float
+        Static deflection of each measured suspension under the vehicle's
+        weight, m.
+    elongation_rms : dict of str to float
+        RMS of each elongation channel about its mean, m.
+    messages : tuple of str
+        The findings (each also issued as an :class:`ImplausibleRecordingWarning`).
+    """
+
+    acceleration_means: dict
+    kinematic_ratios: dict
+    kinematic_correlations: dict
+    static_deflections: dict
+    elongation_rms: dict
+    messages: tuple
+
+
+def _filled(values: np.ndarray) -> np.ndarray:
+    """Missing samples (NaN) linearly interpolated (edge values held), for the spectral band-pass only."""
+    values = np.array(values, dtype=float)
+    good = np.isfinite(values)
+    if good.all() or not good.any():
+        return values
+    index = np.arange(values.size)
+    values[~good] = np.interp(index[~good], index[good], values[good])
+    return values
+
+
+def _band(values: np.ndarray, time_step: float, low: float, high: float) -> np.ndarray:
+    spectrum = np.fft.rfft(values - np.mean(values))
+    frequency = np.fft.rfftfreq(values.size, time_step)
+    spectrum[(frequency < low) | (frequency > high)] = 0.0
+    return np.fft.irfft(spectrum, n=values.size)
+
+
+def check_plausibility(values, names, *, time_step: float, vehicle, accelerations, elongations,
+                       source: str = "recording", warn: bool = True) -> Plausibility:
+    """Compare a recording's levels with what the vehicle model allows; warn of the likely unit mistake.
+
+    Three checks, each with a bound that a correctly recorded crossing
+    stays far inside whatever the road, the speed and the sensor noise:
+
+    * **Gravity.**  The mean of a translational acceleration over a record
+      of T seconds is the change of vertical velocity over T; a vehicle
+      whose vertical speed changes by 1 m/s over a few seconds has left the
+      road.  A mean of at least half of g (4.9 m/s²) is therefore a
+      mistake, and one within 20 % of ±g is the 1 g offset of a DC-coupled
+      accelerometer (the recording includes gravity).
+    * **Elongations against accelerations.**  A suspension's elongation
+      :math:`e_j = \\boldsymbol\\Psi_j\\mathbf u_v` is a fixed combination
+      of the vehicle DOFs it connects, so :math:`\\ddot e_j =
+      \\boldsymbol\\Psi_j\\ddot{\\mathbf u}_v`.  When every DOF a suspension
+      connects is measured as an acceleration, the least-squares factor
+      between the second difference of the elongation and that combination
+      of accelerations, both band-passed to :data:`PLAUSIBILITY_BAND`, is 1
+      for consistent units: near 1000 the elongations are in mm, near
+      9.81 the accelerations are in g, near -1 the elongation's sign is
+      reversed (positive when compressed).  It is judged only where the
+      two signals correlate (above 0.5).
+    * **Elongations against the static deflection.**  The dynamic
+      elongation of a suspension (RMS about its mean) beyond its static
+      deflection under the vehicle's weight would lift the body off that
+      spring; above it the elongations are in mm (or not elongations).
+
+    Parameters
+    ----------
+    values : array_like, shape (n_time, n_channels)
+        The channels, in the order of ``names`` (NaN = missing).
+    names : sequence of str
+        Channel names (``<dof>_acceleration``, ``<suspension>_elongation``).
+    time_step : float
+        Sampling interval, s.
+    vehicle : vbitools.vehicles.VehicleModel
+        The vehicle the recording is of.
+    accelerations, elongations : sequence of str
+        The DOF and suspension names measured.
+    source : str
+        The recording, for messages.
+    warn : bool
+        Issue an :class:`ImplausibleRecordingWarning` per finding.
+
+    Returns
+    -------
+    Plausibility
+    """
+    import scipy.linalg
+
+    values = np.asarray(values, dtype=float)
+    names = tuple(names)
+    column = {name: values[:, i] for i, name in enumerate(names)}
+    dofs = tuple(vehicle.dof_names)
+    translation = np.asarray(vehicle.translation_vector, dtype=float)
+    messages = []
+    means, gravity, offset = {}, [], []
+    for dof in accelerations:
+        if dof not in dofs or translation[dofs.index(dof)] == 0:
+            continue                                                     # rotations: rad/s^2, no gravity
+        name = f"{dof}_acceleration"
+        mean = float(np.nanmean(column[name]))
+        means[name] = mean
+        if abs(mean) >= 0.5 * GRAVITY:
+            (gravity if abs(abs(mean) - GRAVITY) <= 0.2 * GRAVITY else offset).append(f"{name} {mean:.3g}")
+    if gravity:
+        messages.append(f"{source}: the mean of {', '.join(gravity)} m/s² is close to ±g ({GRAVITY:g} m/s²): "
+                        f"the recording includes gravity; subtract the 1 g offset (the mean over a stand-still) "
+                        f"from every acceleration (a vehicle on the road averages near 0)")
+    if offset:
+        messages.append(f"{source}: the mean of {', '.join(offset)} m/s² is far from 0 (the vertical speed would "
+                        f"change by that many m/s every second): check the unit (m/s²) and the offset")
+    ratios, correlations, rms, static = {}, {}, {}, {}
+    kinematic, large = {}, []
+    n = len(dofs)
+    Psi = np.asarray(vehicle.elongation_matrix, dtype=float)
+    suspensions = tuple(vehicle.suspension_names)
+    deflection = np.zeros(n)
+    if n:
+        deflection = scipy.linalg.solve(vehicle.coupled_stiffness, vehicle.gravity_force, assume_a="pos")
+    low, high = PLAUSIBILITY_BAND[0], min(PLAUSIBILITY_BAND[1], 0.1 / float(time_step))
+    for suspension in elongations:
+        if suspension not in suspensions:
+            continue
+        name = f"{suspension}_elongation"
+        row = Psi[suspensions.index(suspension)]
+        e = column[name]
+        static[name] = float(abs(row[:n] @ deflection))
+        rms[name] = float(np.sqrt(np.nanmean((e - np.nanmean(e)) ** 2)))
+        connected = [dofs[k] for k in np.flatnonzero(row[:n])]
+        covered = (not np.any(row[n:])) and connected and all(d in accelerations for d in connected)
+        ratio = None
+        if covered and values.shape[0] >= 64 and high > low:
+            combination = sum(row[dofs.index(d)] * _filled(column[f"{d}_acceleration"]) for d in connected)
+            filled = _filled(e)
+            second = np.empty_like(filled)
+            second[1:-1] = (filled[2:] - 2.0 * filled[1:-1] + filled[:-2]) / float(time_step) ** 2
+            second[0], second[-1] = second[1], second[-2]
+            p = _band(second, time_step, low, high)[2:-2]
+            q = _band(combination, time_step, low, high)[2:-2]
+            pq, qq, pp = float(p @ q), float(q @ q), float(p @ p)
+            if qq > 0 and pp > 0:
+                ratio = pq / qq
+                ratios[name] = ratio
+                correlations[name] = pq / np.sqrt(pp * qq)
+        if ratio is not None and abs(correlations[name]) >= 0.5:
+            lo, hi = CONSISTENT_RATIO
+            if lo <= ratio <= hi:
+                continue
+            if 600.0 <= ratio <= 1600.0:
+                cause = "the elongations appear to be in mm: divide them by 1000 (metres are expected)"
+            elif 6.0 <= ratio <= 16.0:
+                cause = f"the accelerations appear to be in g: multiply them by {GRAVITY:g} (m/s² are expected)"
+            elif -hi <= ratio <= -lo:
+                cause = "the elongations' sign is reversed: they are positive when the suspension extends"
+            else:
+                cause = "the units of the elongations (m) or of the accelerations (m/s²) are not the expected ones"
+            kinematic.setdefault(cause, []).append(f"{name} is {ratio:.3g} times what "
+                                                   f"{' and '.join(f'{d}_acceleration' for d in connected)} give")
+        elif static[name] > 0 and rms[name] > static[name]:
+            large.append(f"{name} RMS {rms[name]:.3g} against a static deflection of {static[name]:.3g} m")
+    for cause, found in kinematic.items():
+        messages.append(f"{source}: the second derivative of {'; '.join(found)} (1 for consistent units, "
+                        f"band {low:g}-{high:g} Hz): {cause}")
+    if large:
+        messages.append(f"{source}: the elongations vary more than the suspensions' static deflection under the "
+                        f"vehicle's weight ({'; '.join(large)}): they appear to be in mm, not m; divide them by 1000")
+    if warn:
+        for message in messages:
+            warnings.warn(message, ImplausibleRecordingWarning, stacklevel=2)
+    return Plausibility(acceleration_means=means, kinematic_ratios=ratios, kinematic_correlations=correlations,
+                        static_deflections=static, elongation_rms=rms, messages=tuple(messages))

@@ -415,7 +415,7 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     import warnings
 
     from vbitools.estimation import estimate
-    from vbitools.measured import Recording, read_recording
+    from vbitools.measured import ImplausibleRecordingWarning, Recording, read_recording
     from vbitools.model import contact_point_model, discretize
     from vbitools.scenario import Scenario, load_scenario
     from vbitools.sensors import Measurements, SensorSpec
@@ -444,6 +444,13 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
                                 contact_mass=scenario["model"]["contact_mass"])
     system = discretize(model.continuous, recording.time_step, method=scenario["model"]["discretization"])
     timings["model"] = _time.perf_counter() - start
+    from vbitools.measured import check_plausibility     # gravity, mm for m, g for m/s^2: the likely unit mistake
+
+    plausibility = check_plausibility(values, spec.names, time_step=recording.time_step, vehicle=vehicle,
+                                      accelerations=spec.accelerations, elongations=spec.elongations,
+                                      source=recording.source, warn=False)
+    for message in plausibility.messages:
+        warnings.warn(message, ImplausibleRecordingWarning, stacklevel=2)
     highest = float(np.max(np.abs(np.linalg.eigvals(np.asarray(model.continuous.A))), initial=0.0)) / (2 * np.pi)
     nyquist = 0.5 / recording.time_step
     if nyquist < highest:
