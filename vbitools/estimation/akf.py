@@ -29,7 +29,6 @@ import numpy as np
 
 from vbitools.estimation.augmented import AugmentedModel, augmented_model, system_matrices
 from vbitools.estimation.covariances import measurement_covariance_from_std
-from vbitools.estimation.diagnostics import warn_if_ringing
 from vbitools.estimation.kalman import ForwardPass, _measurements, kalman_filter, steady_state_filter
 from vbitools.estimation.registry import KALMAN_SETTINGS, register_estimator
 from vbitools.estimation.result import EstimationResult, sample_times
@@ -122,7 +121,7 @@ def kalman_setup(system, measurements, *, input_variance, state_variance=0.0, me
         input_variance = search.best
     model = augmented_model(system, input_variance=input_variance, state_variance=state_variance,
                             measurement_variance=measurement_variance)
-    # The steady state gives the default prior and the ringing check; without a
+    # The steady state gives the default prior; without a
     # given P0 an undetectable model is an error (no prior), with one it is not.
     if need_steady or P0 is None:
         steady = steady_state(model)
@@ -133,8 +132,6 @@ def kalman_setup(system, measurements, *, input_variance, state_variance=0.0, me
             steady = steady_state(model)
         except ValueError:
             steady = None
-    if steady is not None:
-        warn_if_ringing(model, steady, stacklevel=5)
     return KalmanSetup(model=model, measurements=y, x0=None if x0 is None else np.asarray(x0, dtype=float),
                        P0=np.asarray(P0, dtype=float), steady=steady, details=details)
 

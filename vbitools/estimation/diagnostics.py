@@ -13,7 +13,8 @@ import numpy as np
 from vbitools.estimation.augmented import AugmentedModel
 from vbitools.estimation.steady import SteadyState
 
-__all__ = ["RINGING_RADIUS", "RingingWarning", "filter_poles", "warn_if_ringing"]
+__all__ = ["RINGING_RADIUS", "RINGING_BAND", "RINGING_LIMIT", "RingingWarning", "filter_poles", "warn_if_ringing",
+           "ringing_energy", "warn_if_ringing_estimate"]
 
 #: A steady-state filter pole this close to the unit circle near z = -1 (an
 #: oscillation at the Nyquist frequency that decays over more than 200
@@ -92,3 +93,101 @@ def warn_if_ringing(model: AugmentedModel, steady: SteadyState, *, radius: float
             f"to measurement_variance, or use discretization 'zoh' (its input is the value held over "
             f"each sample interval, half a sample after the sample instant)", RingingWarning, stacklevel=stacklevel)
     return near
+
+
+#: Lower edge of the band counted as Nyquist-rate ringing, as a fraction of the sampling rate (f_s/2 = 0.5).
+RINGING_BAND = 0.45
+#: RMS of the estimate in the ringing band, relative to its RMS below it, above which :func:`warn_if_ringing_estimate`
+#: warns: the oscillation alone then adds this much relative RMS error (the project's accuracy target is 3 %).
+RINGING_LIMIT = 0.03
+
+
+def ringing_energy(result, *, skip_time: float = 1.0, band: float = RINGING_BAND) -> np.ndarray:
+    """RMS of each input estimate in the Nyquist-rate band over its RMS below that band.
+
+    .. math::
+
+        \\rho_i = \\sqrt{\\frac{\\sum_{f \\ge b f_s} |\\hat U_i(f)|^2}{\\sum_{f < b f_s} |\\hat U_i(f)|^2}}
+
+    with :math:`\\hat U_i` the discrete Fourier transform of the estimate
+    after ``skip_time`` (mean removed) and b = ``band``.  A contact
+    acceleration that the sampling resolves has next to nothing there (the
+    paper's crossings: below 0.2 %); an oscillation at f_s/2 that the
+    measurements cannot see shows up in full, and since the actual input
+    has no such content, :math:`\\rho_i` is the relative RMS error it adds.
+
+    Parameters
+    ----------
+    result : EstimationResult
+        The estimate.
+    skip_time : float
+        Start-up transient left out, s (none when the record is shorter than twice this).
+    band : float
+        Lower edge of the band, fraction of the sampling rate.
+
+    Returns
+    -------
+    ndarray, shape (n_inputs,)
+        -, NaN where the estimate is missing or constant.
+    """
+    time = np.asarray(result.time, dtype=float)
+    start = 0
+    if time.size and time[-1] - time[0] >= 2.0 * float(skip_time):
+        start = int(np.searchsorted(time, time[0] + float(skip_time)))
+    estimate = np.asarray(result.input_estimate, dtype=float)[start:]
+    ratios = np.full(estimate.shape[1], np.nan)
+    if estimate.shape[0] < 8:
+        return ratios
+    frequency = np.fft.rfftfreq(estimate.shape[0])                     # cycles per sample
+    for i in range(estimate.shape[1]):
+        values = estimate[:, i]
+        if not np.all(np.isfinite(values)):
+            continue
+        power = np.abs(np.fft.rfft(values - values.mean())) ** 2
+        below = power[frequency < band].sum()
+        if below > 0:
+            ratios[i] = np.sqrt(power[frequency >= band].sum() / below)
+    return ratios
+
+
+def warn_if_ringing_estimate(result, *, limit: float = RINGING_LIMIT, skip_time: float = 1.0,
+                             stacklevel: int = 2) -> np.ndarray:
+    """Warn (:class:`RingingWarning`) if an input estimate rings at the Nyquist rate enough to cost accuracy.
+
+    The figure is :func:`ringing_energy`: the estimate's RMS above
+    :data:`RINGING_BAND` times the sampling rate over its RMS below.  Above
+    ``limit`` the oscillation adds more than that relative RMS error.
+    The usual cause: the Tustin model's transmission zero at z = -1 hides
+    inputs at f_s/2 from the measurements, and a large input variance
+    relative to the measurement variance moves a filter pole next to it
+    (:func:`filter_poles`, :func:`warn_if_ringing`).
+
+    Parameters
+    ----------
+    result : EstimationResult
+        The estimate.
+    limit : float
+        Ringing RMS over signal RMS from which to warn, - (default :data:`RINGING_LIMIT`).
+    skip_time : float
+        Start-up transient left out, s.
+    stacklevel : int
+        Passed to :func:`warnings.warn`.
+
+    Returns
+    -------
+    ndarray, shape (n_inputs,)
+        The ratios (see :func:`ringing_energy`).
+    """
+    ratios = ringing_energy(result, skip_time=skip_time)
+    flagged = [i for i, value in enumerate(ratios) if np.isfinite(value) and value > limit]
+    if flagged:
+        worst = max(flagged, key=lambda i: ratios[i])
+        dt = float(result.time[1] - result.time[0]) if result.time.size > 1 else 0.0
+        where = f" (f_s/2 = {0.5 / dt:.4g} Hz)" if dt > 0 else ""
+        warnings.warn(
+            f"the {result.input_names[worst]} estimate rings at the Nyquist rate{where}: its RMS above "
+            f"{RINGING_BAND:g} f_s is {100 * ratios[worst]:.3g} % of its RMS below (limit {100 * limit:g} %), an error "
+            f"the actual input cannot have; the model cannot see inputs at f_s/2 (Tustin's transmission zero at "
+            f"z = -1): lower input_variance relative to measurement_variance, or use discretization 'zoh' or "
+            f"'foh'", RingingWarning, stacklevel=stacklevel)
+    return ratios

@@ -419,6 +419,9 @@ def estimate(system, measurements, *, method: str = "akf", time=None, crossing: 
     if not isinstance(result, EstimationResult):
         raise TypeError(f"estimator {method!r} returned {type(result).__name__}, not an EstimationResult")
     object.__setattr__(result, "run_time", float(_time.perf_counter() - started))
+    from vbitools.estimation.diagnostics import warn_if_ringing_estimate   # Nyquist-rate ringing that costs accuracy
+
+    warn_if_ringing_estimate(result, stacklevel=3)
     return result
 
 
