@@ -139,11 +139,12 @@ def ringing_energy(result, *, skip_time: float = 1.0, band: float = RINGING_BAND
     if estimate.shape[0] < 8:
         return ratios
     frequency = np.fft.rfftfreq(estimate.shape[0])                     # cycles per sample
+    weight = np.where((frequency > 0) & (frequency < 0.5), 2.0, 1.0)   # one-sided spectrum: both signs but 0, f_s/2
     for i in range(estimate.shape[1]):
         values = estimate[:, i]
         if not np.all(np.isfinite(values)):
             continue
-        power = np.abs(np.fft.rfft(values - values.mean())) ** 2
+        power = weight * np.abs(np.fft.rfft(values - values.mean())) ** 2
         below = power[frequency < band].sum()
         if below > 0:
             ratios[i] = np.sqrt(power[frequency >= band].sum() / below)
