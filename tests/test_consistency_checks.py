@@ -226,3 +226,39 @@ def test_ringing_warning_fires_where_the_error_is_large_and_not_where_it_is_smal
     # the ringing it reports is the error it costs (both relative to the RMS; within a third)
     worst = int(np.argmax(error(poor)))
     assert 0.67 < ringing[worst] / error(poor)[worst] < 1.5
+
+
+# --- the worked example of docs/measured-data.md, as written -----------------------------------------
+
+def test_measured_data_worked_example_gives_what_the_page_says(tmp_path, monkeypatch, capsys):
+    """Every block of the page's worked example in order: the TOML, the commands, the Python, the printed errors."""
+    import re
+    import shlex
+    from pathlib import Path
+
+    from vbitools.cli import main
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "measured-data.md").read_text(encoding="utf-8")
+    section = page[page.index("## Worked example"):page.index("## From Python")]
+    blocks = re.findall(r"```(\w+)\n(.*?)```", section, re.S)
+    monkeypatch.chdir(tmp_path)
+    printed, expected = "", None
+    for kind, text in blocks:
+        if kind == "toml":
+            (tmp_path / "truck.toml").write_text(text, encoding="utf-8")
+        elif kind == "console":
+            for line in text.splitlines():
+                if line.startswith("$ vbitools "):
+                    assert main(shlex.split(line[len("$ vbitools "):])) == 0, line
+            capsys.readouterr()
+        elif kind == "python":
+            exec(compile(text, "measured-data.md", "exec"), {})
+            printed = capsys.readouterr().out
+        elif kind == "text" and printed and "relative RMS error" in text:
+            expected = text
+    assert expected is not None and printed
+    stated = [float(v) for v in re.findall(r"error ([0-9.]+) %", expected)]
+    got = [float(v) for v in re.findall(r"error ([0-9.]+) %", printed)]
+    # The page prints three significant digits; BLAS and platform differences are far below 5 % of the error.
+    assert len(got) == len(stated) == 2
+    np.testing.assert_allclose(got, stated, rtol=0.05)
