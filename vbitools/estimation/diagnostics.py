@@ -103,18 +103,23 @@ RINGING_LIMIT = 0.03
 
 
 def ringing_energy(result, *, skip_time: float = 1.0, band: float = RINGING_BAND) -> np.ndarray:
-    """RMS of each input estimate in the Nyquist-rate band over its RMS below that band.
+    """RMS of each input estimate's excess in the Nyquist-rate band over its RMS below that band.
 
     .. math::
 
-        \\rho_i = \\sqrt{\\frac{\\sum_{f \\ge b f_s} |\\hat U_i(f)|^2}{\\sum_{f < b f_s} |\\hat U_i(f)|^2}}
+        \\rho_i = \\sqrt{\\frac{\\max\\big(0,\\ \\sum_{b f_s \\le f \\le f_s/2} |\\hat U_i(f)|^2
+                   - \\sum_{(2b - 1/2) f_s \\le f < b f_s} |\\hat U_i(f)|^2\\big)}
+                   {\\sum_{f < b f_s} |\\hat U_i(f)|^2}}
 
     with :math:`\\hat U_i` the discrete Fourier transform of the estimate
-    after ``skip_time`` (mean removed) and b = ``band``.  A contact
-    acceleration that the sampling resolves has next to nothing there (the
-    paper's crossings: below 0.2 %); an oscillation at f_s/2 that the
-    measurements cannot see shows up in full, and since the actual input
-    has no such content, :math:`\\rho_i` is the relative RMS error it adds.
+    after ``skip_time`` (mean removed, one-sided power) and b = ``band``:
+    the power near f_s/2 in excess of the neighbouring band of the same
+    width, so that broadband content (an input that is white up to f_s/2)
+    does not count.  A contact acceleration that the sampling resolves has
+    next to nothing there (the paper's crossings: 0.1-0.4 %); an
+    oscillation at f_s/2 that the measurements cannot see shows up in
+    full, and since the actual input has no such content,
+    :math:`\\rho_i` is the relative RMS error it adds.
 
     Parameters
     ----------
@@ -146,8 +151,10 @@ def ringing_energy(result, *, skip_time: float = 1.0, band: float = RINGING_BAND
             continue
         power = weight * np.abs(np.fft.rfft(values - values.mean())) ** 2
         below = power[frequency < band].sum()
+        # excess over the neighbouring band of the same width: broadband content (a white input) is not ringing
+        excess = power[frequency >= band].sum() - power[(frequency >= 2 * band - 0.5) & (frequency < band)].sum()
         if below > 0:
-            ratios[i] = np.sqrt(power[frequency >= band].sum() / below)
+            ratios[i] = np.sqrt(max(excess, 0.0) / below)
     return ratios
 
 
