@@ -262,3 +262,53 @@ def test_measured_data_worked_example_gives_what_the_page_says(tmp_path, monkeyp
     # The page prints three significant digits; BLAS and platform differences are far below 5 % of the error.
     assert len(got) == len(stated) == 2
     np.testing.assert_allclose(got, stated, rtol=0.05)
+
+
+# --- simulation files: the file's speed, and an "actual" that does not hold together ------------------
+
+@pytest.fixture(scope="module")
+def short_file(tmp_path_factory):
+    """A 1.8 s crossing at 2 ms (fast), its overrides and its file."""
+    overrides = ["run.entry_time=0.2", "run.tail_time=0.1", "run.time_step=2e-3"]
+    scenario = load_scenario("paper-two-axle", overrides)
+    run = simulate(scenario.bridge_model(), scenario.vehicle_model(), scenario.road_profile(), scenario.run_settings())
+    path = run.save(tmp_path_factory.mktemp("short") / "run.npz")
+    return run, overrides, path
+
+
+def test_simulations_own_contact_acceleration_is_its_velocitys_derivative(short_file):
+    from vbitools.workflow import CONTACT_TOLERANCE, _contact_derivative_ratio
+
+    run, _, _ = short_file
+    # central difference exact to (2 pi 10 Hz 2 ms)^2/6 = 0.26 % in the band; the tolerance is 1 %
+    assert abs(_contact_derivative_ratio(run) - 1.0) < 0.3 * CONTACT_TOLERANCE
+
+
+def test_a_file_whose_actual_was_scaled_is_refused(short_file, tmp_path, capsys):
+    import dataclasses
+
+    from vbitools.cli import main
+
+    run, overrides, _ = short_file
+    scaled = dataclasses.replace(run, contact_acceleration=1.05 * run.contact_acceleration)
+    path = scaled.save(tmp_path / "scaled.npz")
+    argv = ["estimate", "paper-two-axle", *sum((["--set", o] for o in overrides), []), "--simulation", str(path),
+            "--out", str(tmp_path / "e.npz")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "contact_acceleration is 1.05 times the time derivative" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "e.npz").exists()
+
+
+def test_run_speed_with_a_simulation_file_is_said_to_be_the_files(short_file, tmp_path, capsys):
+    from vbitools.cli import main
+
+    run, overrides, path = short_file
+    argv = ["estimate", "paper-two-axle", *sum((["--set", o] for o in overrides), []), "--set", "run.speed=15",
+            "--simulation", str(path), "--out", str(tmp_path / "e.npz")]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "run.speed = 15 m/s (the file's: 20 m/s) not used" in err
+    # the file's own speed: nothing to say
+    assert main(argv[:-6] + argv[-4:]) == 0
+    assert "not used" not in capsys.readouterr().err

@@ -28,7 +28,7 @@ import numpy as np
 __all__ = ["EstimationProblem", "EstimationOutcome", "RecordingOutcome", "prepare_estimation", "solve_estimation",
            "run_estimation", "estimate_recording", "check_simulation_matches", "estimator_settings",
            "measurement_covariance", "estimate_columns", "save_estimate", "NOISE_FLOOR", "ERROR_START",
-           "MATCH_TOLERANCE", "ESTIMATE_SUFFIXES"]
+           "MATCH_TOLERANCE", "CONTACT_TOLERANCE", "ESTIMATE_SUFFIXES"]
 
 #: Floor of the measurement standard deviation, as a fraction of the channel RMS.
 NOISE_FLOOR = 1e-4
@@ -36,6 +36,9 @@ NOISE_FLOOR = 1e-4
 ERROR_START = 1.0
 #: Relative tolerance of :func:`check_simulation_matches` (equation residuals, loads, frequencies).
 MATCH_TOLERANCE = 1e-6
+#: Largest relative difference between a simulation file's contact_acceleration and the derivative of its
+#: contact_velocity (5 times the largest the simulator's own records show).
+CONTACT_TOLERANCE = 0.01
 #: Suffixes of ``vbitools estimate --out``: NPZ, MATLAB 5, CSV.
 ESTIMATE_SUFFIXES = (".npz", ".mat", ".csv")
 
@@ -217,6 +220,7 @@ def prepare_estimation(scenario, *, simulation=None, progress=None) -> Estimatio
             simulation = _load_simulation(simulation, source)
             timings["load_simulation"] = _time.perf_counter() - start
         check_simulation_matches(simulation, scenario, source=source)
+        _warn_if_run_differs(simulation, scenario, source)
 
     spec = SensorSpec.from_section(scenario["sensors"])
     measurements = measure(simulation, spec)
@@ -643,7 +647,10 @@ def check_simulation_matches(simulation, scenario, *, source: str = "simulation"
     bridge frequencies (Hz) must be those of the scenario's bridge (its
     length, mass, rigidity and supports: the residual-response window is
     taken from ``bridge.length``).  DOF names must agree too; nothing else
-    of the vehicle may differ.
+    of the vehicle may differ.  The "actual" contact-point acceleration,
+    which no equation of the vehicle constrains, must be the time derivative
+    of the stored contact velocity (band 0.5-10 Hz, least-squares factor
+    within :data:`CONTACT_TOLERANCE` of 1).
 
     Parameters
     ----------
@@ -702,6 +709,12 @@ def check_simulation_matches(simulation, scenario, *, source: str = "simulation"
             raise MismatchError(f"{source}: the stored contact forces do not follow the scenario vehicle's tyres "
                                 f"(relative residual {mismatch:.2g} > {tolerance:g}): tyre_stiffness or "
                                 f"tyre_damping differ from the file's vehicle")
+    ratio = _contact_derivative_ratio(simulation)
+    if ratio is not None and abs(ratio - 1.0) > CONTACT_TOLERANCE:
+        raise MismatchError(f"{source}: its contact_acceleration is {1.0 / ratio:.3g} times the time derivative of "
+                            f"its own contact_velocity (0.5-10 Hz, tolerance {100 * CONTACT_TOLERANCE:g} %): the "
+                            f"\"actual\" response does not hold together, so an error scored against it would be "
+                            f"wrong; use the file as `vbitools simulate` wrote it")
     stored = np.asarray(simulation.bridge_frequencies, float)
     bridge = scenario.bridge_model()
     expected = np.asarray(bridge.natural_frequencies(stored.size), float)
@@ -710,6 +723,52 @@ def check_simulation_matches(simulation, scenario, *, source: str = "simulation"
                             f"{_rounded(stored[:3])} Hz differ from the scenario bridge's {_rounded(expected[:3])} Hz "
                             f"(bridge.length = {bridge.length:g} m, mass_per_length, flexural_rigidity, supports); "
                             f"use the scenario the file was simulated with")
+
+
+def _warn_if_run_differs(simulation, scenario, source: str) -> None:
+    """Say that the scenario's run.speed / run.time_step are not used with a simulation file (the file's are)."""
+    import warnings
+
+    run = scenario.sections.get("run", {}) if hasattr(scenario, "sections") else {}
+    given = {"run.speed": (run.get("speed"), float(simulation.speed), "m/s"),
+             "run.time_step": (run.get("time_step"), float(simulation.time[1] - simulation.time[0]), "s")}
+    differ = [f"{key} = {value:g} {unit} (the file's: {actual:g} {unit})" for key, (value, actual, unit)
+              in given.items() if isinstance(value, (int, float)) and not np.isclose(value, actual, rtol=1e-9)]
+    if differ:
+        warnings.warn(f"{source}: {'; '.join(differ)} not used: the crossing's speed and time step are those the "
+                      f"file was simulated with; to estimate at another speed, simulate it first "
+                      f"(vbitools simulate --set run.speed=...)", stacklevel=3)
+
+
+def _contact_derivative_ratio(simulation, band=(0.5, 10.0)) -> float | None:
+    """Least-squares factor between d/dt contact_velocity and contact_acceleration, both band-passed (None: no test).
+
+    The central difference is exact to (2 pi f dt)^2/6 at frequency f (0.26 % at 10 Hz and 2 ms); the
+    simulator's own records give factors within 0.2 % of 1 (0.998-1.0006 on the presets at 1-2 ms).
+    """
+    time = np.asarray(simulation.time, float)
+    velocity = np.asarray(simulation.contact_velocity, float)
+    acceleration = np.asarray(simulation.contact_acceleration, float)
+    if time.size < 64 or velocity.shape != acceleration.shape or velocity.ndim != 2:
+        return None
+    dt = float(time[1] - time[0])
+    low, high = max(band[0], 2.0 / (time[-1] - time[0])), min(band[1], 0.05 / dt)
+    if not (dt > 0 and high > 2 * low) or not (np.all(np.isfinite(velocity)) and np.all(np.isfinite(acceleration))):
+        return None
+    frequency = np.fft.rfftfreq(time.size, dt)
+    outside = (frequency < low) | (frequency > high)
+
+    def passed(values):
+        spectrum = np.fft.rfft(values - values.mean(axis=0), axis=0)
+        spectrum[outside] = 0.0
+        return np.fft.irfft(spectrum, n=time.size, axis=0)[5:-5]
+
+    derivative = np.gradient(velocity, dt, axis=0)
+    p, q = passed(derivative), passed(acceleration)
+    qq = float(np.sum(q * q))
+    if qq <= 0 or float(np.sum(p * p)) <= 1e-12 * qq:
+        return None
+    return float(np.sum(p * q)) / qq
 
 
 def residual_comparison(simulation, estimate, *, bridge_length: float, cutoff: float = 45.0,
