@@ -428,6 +428,7 @@ def plot_study_summary(
     metrics: Sequence[str] = ("rel_rms_error", "frequency_error_f1"),
     path: str | os.PathLike | None = None,
     dpi: int = 150,
+    poor_error: float | None = 0.5,
 ):
     r"""Error against each varied key of a parameter study: one column per key, one row per metric.
 
@@ -453,6 +454,12 @@ def plot_study_summary(
         Where to save the figure (atomic write); not saved if None.
     dpi : int
         Resolution of the saved image, dots per inch.
+    poor_error : float or None
+        Runs whose ``rel_rms_error`` exceeds this are ringed in red in every
+        panel (poor runs); None: no marking.  Runs in which a frequency was
+        not identified are drawn as crosses on the top edge of that
+        frequency's panels, so that no run disappears; the title counts
+        both, and the failed runs (which have no values to show).
 
     Returns
     -------
@@ -490,6 +497,8 @@ def plot_study_summary(
             y = np.array([100.0 * abs(float(row.get(metric, np.nan))) if metric.startswith("frequency_error")
                           else 100.0 * float(row.get(metric, np.nan)) for row in ok])
             x = np.asarray(positions, dtype=float)
+            poor = np.array([poor_error is not None and not float(row.get("rel_rms_error", np.nan)) <= poor_error
+                             for row in ok], dtype=bool)
             for estimator in estimators:
                 chosen = np.array([str(row.get("estimator")) == estimator for row in ok], dtype=bool)
                 if not chosen.any():
@@ -497,6 +506,18 @@ def plot_study_summary(
                 label = estimator if len(estimators) > 1 else None
                 axis.plot(x[chosen], y[chosen], "o", color=colours[estimator], alpha=0.4, markersize=3.5,
                           label=label)
+                if metric.startswith("frequency_error") and (chosen & ~np.isfinite(y)).any():
+                    missing = chosen & ~np.isfinite(y)      # not identified: a cross on the top edge
+                    axis.plot(x[missing], np.ones(missing.sum()), "x", color=colours[estimator], markersize=6,
+                              transform=axis.get_xaxis_transform(), clip_on=False,
+                              label="not identified" if estimator == estimators[0] else None)
+                    for value in np.unique(x[missing]):             # how many runs each cross stands for
+                        axis.annotate(f"{int(np.sum(x[missing] == value))}", (value, 1.0), xytext=(4, -10),
+                                      textcoords="offset points", xycoords=axis.get_xaxis_transform(),
+                                      fontsize="x-small", color=colours[estimator])
+            if poor.any():
+                axis.plot(x[poor], y[poor], "o", markerfacecolor="none", markeredgecolor="red", markersize=7,
+                          label=f"poor (error > {100 * poor_error:g} %)")
                 distinct = np.unique(x[chosen])
                 if 1 < distinct.size <= 10:
                     medians = [np.nanmedian(y[chosen][x[chosen] == value]) if np.isfinite(
@@ -515,10 +536,22 @@ def plot_study_summary(
             axis.grid(True, alpha=0.3)
             axis.set_xlabel(key if line == len(metric_names) - 1 else "")
             axis.set_ylabel(_study_metric_label(metric) if column == 0 else "")
-            if line == 0 and column == 0 and len(estimators) > 1:
+            if column == 0 and (len(estimators) > 1 or axis.get_legend_handles_labels()[1]):
                 axis.legend(fontsize="small")
     failed = len(rows) - len(ok)
-    figure.suptitle(f"{len(ok)} runs" + (f" ({failed} failed, not shown)" if failed else ""))
+    title = f"{len(ok)} runs"
+    notes = []
+    if poor_error is not None:
+        count = sum(not float(row.get("rel_rms_error", np.nan)) <= poor_error for row in ok)
+        notes.append(f"{count} poor (error > {100 * poor_error:g} %, red rings)")
+    if any(metric.startswith("frequency_error") for metric in metric_names):
+        for metric in metric_names:
+            if metric.startswith("frequency_error"):
+                count = sum(not np.isfinite(float(row.get(metric, np.nan))) for row in ok)
+                notes.append(f"{count} with f{metric.rsplit('f', 1)[1]} not identified (crosses at the top)")
+    if failed:
+        notes.append(f"{failed} failed, not shown")
+    figure.suptitle(title + (": " + "; ".join(notes) if notes else ""), fontsize="medium")
     if path is not None:
         save_figure(figure, path, dpi=dpi)
     return figure

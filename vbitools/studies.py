@@ -149,6 +149,9 @@ __all__ = [
     "RESULTS_FILE",
     "MANIFEST_FILE",
     "SUMMARY_FIGURE",
+    "POOR_ERROR",
+    "RunCounts",
+    "count_runs",
 ]
 
 #: Random distributions of a ``[random]`` key and their parameters.
@@ -168,6 +171,10 @@ RESULTS_FILE = "results.csv"
 MANIFEST_FILE = "study.json"
 #: The summary figure in the output folder.
 SUMMARY_FIGURE = "summary.png"
+#: Worst-wheel relative RMS error above which a run counts as poor, -: its error is half the size of the
+#: contact acceleration itself (a correlation of at most 0.87 with it), so nothing the bridge adds (a few
+#: per cent of the signal) can be read from it.
+POOR_ERROR = 0.5
 #: A copy of the study file in the output folder.
 STUDY_COPY = "study.toml"
 #: Folder of the per-run arrays (``--keep-arrays``).
@@ -444,6 +451,8 @@ class StudyReport:
         True when every run of the study is in the table.
     first_error : str
         The error of the failed run with the lowest number ("" if none failed).
+    counts : RunCounts, optional
+        Failed, poor and not-identified runs of the table (:func:`count_runs`).
     """
 
     folder: Path
@@ -455,15 +464,76 @@ class StudyReport:
     executor: str
     complete: bool
     first_error: str = ""
+    counts: RunCounts | None = None
 
     def summary_line(self) -> str:
-        """One line for the command line."""
+        """One line for the command line, ending with the failed, poor and not-identified runs."""
         state = "complete" if self.complete else "incomplete"
-        failed = f", {self.failed} failed (first: {self.first_error})" if self.failed else ""
         now = f"{self.ran} run now on {self.executor}" if self.ran else "nothing left to run"
+        counts = self.counts if self.counts is not None else RunCounts(self.total, self.failed, 0, 0, math.nan)
         return (f"study {state}: {self.total} run{'s' if self.total != 1 else ''} ({self.resumed} already done, "
-                f"{now}){failed} "
-                f"in {self.elapsed:.1f} s -> {self.folder / RESULTS_FILE}")
+                f"{now}) in {self.elapsed:.1f} s -> {self.folder / RESULTS_FILE}; {counts.line(self.first_error)}")
+
+
+@dataclass(frozen=True)
+class RunCounts:
+    """The runs of a results table that need a look.
+
+    Attributes
+    ----------
+    total : int
+        Rows counted.
+    failed : int
+        Runs with ``status = failed``.
+    poor : int
+        Successful runs whose worst-wheel error exceeds :data:`POOR_ERROR`.
+    not_identified : int
+        Successful runs in which bridge mode 1 was not identified (``identified_f1`` empty).
+    worst_error : float
+        Largest worst-wheel error of a successful run, - (NaN if none).
+    """
+
+    total: int
+    failed: int
+    poor: int
+    not_identified: int
+    worst_error: float
+
+    def line(self, first_error: str = "") -> str:
+        """One phrase: "8 of 16 poor (worst-wheel error above 50 %, up to 579 %), 0 failed, 2 with f1 not identified"."""
+        poor = f"{self.poor} of {self.total} poor (worst-wheel error above {100 * POOR_ERROR:g} %"
+        poor += f", up to {100 * self.worst_error:.3g} %)" if self.poor else ")"
+        failed = f"{self.failed} failed" + (f" (first: {first_error})" if self.failed and first_error else "")
+        return f"{poor}, {failed}, {self.not_identified} with f1 not identified"
+
+
+def count_runs(rows) -> RunCounts:
+    """Count the failed, poor and not-identified runs of a results table.
+
+    Parameters
+    ----------
+    rows : iterable of mapping
+        Rows of ``results.csv`` (:func:`read_results`, or the raw rows of the table).
+
+    Returns
+    -------
+    RunCounts
+    """
+    def number(value) -> float:
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            return math.nan
+
+    rows = list(rows)
+    ok = [row for row in rows if row.get("status") == "ok"]
+    errors = np.array([number(row.get("rel_rms_error")) for row in ok], dtype=float)
+    finite = errors[np.isfinite(errors)]
+    # a successful run without an error figure cannot be trusted either: it counts as poor
+    poor = int(np.sum(~np.isfinite(errors) | (errors > POOR_ERROR)))
+    missing = sum(not np.isfinite(number(row.get("identified_f1"))) for row in ok)
+    return RunCounts(total=len(rows), failed=len(rows) - len(ok), poor=poor, not_identified=int(missing),
+                     worst_error=float(finite.max()) if finite.size else math.nan)
 
 
 def estimator_choices() -> tuple[str, ...]:
@@ -646,7 +716,7 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
               if row["status"] == "failed"]
     return StudyReport(folder=folder, total=len(runs), resumed=resumed, ran=len(todo), failed=failed,
                        elapsed=_time.perf_counter() - started, executor=description, complete=complete,
-                       first_error=errors[0] if errors else "")
+                       first_error=errors[0] if errors else "", counts=count_runs(finished.values()))
 
 
 def read_results(folder: str | os.PathLike) -> list[dict]:
@@ -716,7 +786,7 @@ def summarize_study(folder: str | os.PathLike) -> str:
                if name in _METRIC_ORDER or _is_metric(name)]
     ok = [row for row in rows if row["status"] == "ok"]
     lines = [f"study {manifest.get('name', folder.name)}: {len(rows)} of {manifest.get('runs', len(rows))} runs "
-             f"({len(ok)} ok, {len(rows) - len(ok)} failed) in {folder}"]
+             f"({len(ok)} ok, {len(rows) - len(ok)} failed) in {folder}", f"  {count_runs(rows).line()}"]
     header = f"  {'metric':<26} {'n':>5} {'mean':>11} {'median':>11} {'p95':>11}"
     lines += ["", "all runs", header]
     lines += _metric_lines(ok, metrics)
@@ -1195,7 +1265,7 @@ def _write_figure(folder: Path, keys: Sequence[str]) -> None:
     from vbitools.plotting import plot_study_summary
 
     rows = read_results(folder)
-    plot_study_summary(rows, keys=keys, path=folder / SUMMARY_FIGURE)
+    plot_study_summary(rows, keys=keys, path=folder / SUMMARY_FIGURE, poor_error=POOR_ERROR)
 
 
 # --- study definition helpers ---------------------------------------------------------------------
