@@ -424,4 +424,5 @@ def test_summary_figure_panels(tmp_path):
     dots = axes[0].lines[0].get_xydata()
     np.testing.assert_allclose(dots, [[10.0, 1.0], [20.0, 5.0], [20.0, 4.0]])
     np.testing.assert_allclose(axes[2].lines[0].get_ydata()[:2], [2.0, 3.0])
-    assert figure.get_suptitle() == "3 runs (1 failed, not shown)"
+    assert figure.get_suptitle() == ("3 runs: 0 poor (error > 50 %, red rings); 1 with f1 not identified "
+                                     "(crosses at the top); 1 failed, not shown")
