@@ -48,6 +48,7 @@ __all__ = [
     "warn_if_poor_estimate",
     "FALSE_ALARM_RATE",
     "NEGLIGIBLE_NOISE",
+    "MODEL_ALLOWANCE",
     "CHECKED_METHODS",
     "NoiseMismatchWarning",
     "NoiseConsistency",
@@ -235,6 +236,11 @@ def _takes_input_variance(method: str) -> bool:
 
 #: False-alarm rate of :func:`warn_if_noise_contradicts`, per channel and per test (two tests), -.
 FALSE_ALARM_RATE = 1e-3
+#: Smallest upper limit of the mean squared normalised innovation, -.  The input model (a random walk, a
+#: Matérn process) only approximates a contact acceleration, so even with the noise declared right the figure
+#: departs from 1: up to 1.12 on the paper's sprung mass with 10-20 % sensor noise and tuned settings.  Declared
+#: noise that is too small gives 1.8-40 on the paper's trucks.
+MODEL_ALLOWANCE = 1.5
 #: Lags of the innovation autocorrelation used for the effective sample count.
 CORRELATION_LAGS = 20
 #: Estimators whose ``innovations`` are one-step-ahead prediction errors of a Kalman filter whose model
@@ -381,8 +387,10 @@ def noise_consistency(result, system, measurements, *, skip_time: float = 1.0,
       allows: ``measurement_variance`` (or ``input_variance``) is too small.
       Real contact accelerations are not a random walk, so the input model
       never holds exactly; tuned and fixed settings with the right noise
-      leave this ratio below 1 (0.3-0.9 on the paper's truck), which is why
-      only the upper tail is tested.
+      leave this ratio near or below 1 (0.3-0.9 on the paper's truck at
+      0.5-5 % noise, up to 1.12 on its sprung mass at 10-20 % noise), which
+      is why only the upper tail is tested, and never below
+      :data:`MODEL_ALLOWANCE`.
     * :math:`\\overline{e_j^2}/Q_{y,jj}`.  The innovation
       :math:`e_k = \\mathbf G^a(\\mathbf x_k - \\hat{\\mathbf x}_{k|k-1}) + \\mathbf v_k`
       contains the sensor noise of sample k, which the prediction has not
@@ -395,7 +403,9 @@ def noise_consistency(result, system, measurements, *, skip_time: float = 1.0,
     Each is compared with the chi-square quantile of
     :math:`N_\\mathrm{eff}` degrees of freedom, scaled by
     :math:`1/N_\\mathrm{eff}`, at ``false_alarm_rate``: upper
-    :math:`\\chi^2_{1-\\alpha}(N_\\mathrm{eff})/N_\\mathrm{eff}`, lower
+    :math:`\\max(\\chi^2_{1-\\alpha}(N_\\mathrm{eff})/N_\\mathrm{eff},`
+    :data:`MODEL_ALLOWANCE` :math:`)` (the chi-square quantile bounds the
+    false alarms of sampling, the allowance those of the input model), lower
     :math:`\\chi^2_{\\alpha}(N_\\mathrm{eff})/N_\\mathrm{eff}`.  A filter with
     wrong settings has correlated innovations, which makes a mean of squares
     worth fewer samples: :math:`N_\\mathrm{eff} = N/(1 + 2\\sum_{k=1}^{L}
@@ -448,7 +458,7 @@ def noise_consistency(result, system, measurements, *, skip_time: float = 1.0,
     lag_one = np.array([_lag_one(z[:, j]) for j in range(e.shape[1])])
     tested = np.sqrt(R) >= NEGLIGIBLE_NOISE * _rms(np.asarray(measurements, dtype=float)[start:])
     dof = np.maximum(effective, 1.0)
-    upper = scipy.stats.chi2.ppf(1.0 - false_alarm_rate, dof) / dof
+    upper = np.maximum(scipy.stats.chi2.ppf(1.0 - false_alarm_rate, dof) / dof, MODEL_ALLOWANCE)
     lower = scipy.stats.chi2.ppf(false_alarm_rate, dof) / dof
     return NoiseConsistency(output_names=tuple(result.output_names), normalised_innovation=_ratio(square, np.diag(S)),
                             noise_ratio=_ratio(square, R), effective_samples=effective, upper_limit=upper,
@@ -499,8 +509,9 @@ def warn_if_noise_contradicts(result, system, measurements, *, skip_time: float 
         warnings.warn(
             f"the declared noise contradicts the data: on {small.size} of {total} channels the innovations are "
             f"larger than the declared model allows; worst {names[j]}: mean squared innovation "
-            f"{check.normalised_innovation[j]:.3g} times its predicted variance (1 if the declared settings hold, "
-            f"limit {check.upper_limit[j]:.3g} at a false-alarm rate of {FALSE_ALARM_RATE:g}), innovation RMS "
+            f"{check.normalised_innovation[j]:.3g} times its predicted variance (1 if the declared settings hold; "
+            f"limit {check.upper_limit[j]:.3g}, the chi-square limit at a false-alarm rate of {FALSE_ALARM_RATE:g} "
+            f"or the input model's allowance {MODEL_ALLOWANCE:g}), innovation RMS "
             f"{np.sqrt(check.noise_ratio[j] * result.measurement_variance[j, j]):.3g} against a declared noise std "
             f"of {np.sqrt(result.measurement_variance[j, j]):.3g} (output units); the declared measurement_variance "
             f"(sensors.noise) is too small for these data, or input_variance is: declare the sensors' actual "
