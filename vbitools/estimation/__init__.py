@@ -37,7 +37,8 @@ import importlib
 
 from vbitools.estimation.augmented import AugmentedModel, augmented_model, detectability, system_matrices
 from vbitools.estimation.covariances import covariance_matrix, measurement_covariance_from_std
-from vbitools.estimation.diagnostics import RINGING_RADIUS, RingingWarning, filter_poles, warn_if_ringing
+from vbitools.estimation.diagnostics import (RINGING_LIMIT, RINGING_RADIUS, RingingWarning, filter_poles,
+                                              ringing_energy, warn_if_ringing, warn_if_ringing_estimate)
 from vbitools.estimation.kalman import ForwardPass, kalman_filter, predict, steady_state_filter, update
 from vbitools.estimation.recursion import linear_recursion
 from vbitools.estimation.registry import (
@@ -82,6 +83,9 @@ __all__ = [
     "detectability",
     "filter_poles",
     "warn_if_ringing",
+    "warn_if_ringing_estimate",
+    "ringing_energy",
+    "RINGING_LIMIT",
     "RingingWarning",
     "RINGING_RADIUS",
     "linear_recursion",

@@ -1,7 +1,10 @@
-"""Warnings about estimator settings that will give a poor estimate.
+"""Warnings about estimates that ring at the Nyquist frequency.
 
-:func:`warn_if_ringing` flags a steady-state filter pole near z = -1 (the
-estimate then rings at the Nyquist frequency).
+:func:`warn_if_ringing_estimate` (issued by :func:`vbitools.estimation.estimate`
+after every estimator) measures the ringing in the estimate itself: its RMS
+near f_s/2 relative to its RMS below, which is the relative error the
+ringing adds (:func:`ringing_energy`).  :func:`warn_if_ringing` flags its
+usual cause before any estimate: a steady-state filter pole near z = -1.
 """
 
 from __future__ import annotations
@@ -18,14 +21,15 @@ __all__ = ["RINGING_RADIUS", "RINGING_BAND", "RINGING_LIMIT", "RingingWarning", 
 
 #: A steady-state filter pole this close to the unit circle near z = -1 (an
 #: oscillation at the Nyquist frequency that decays over more than 200
-#: samples) makes :func:`warn_if_ringing` warn. On the paper's sprung mass
-#: the error of the estimate after the first second grows from 1.2 % (pole
-#: -0.9937) to 3.7 % (-0.9964) and 25 % (-0.998) as Q_lambda/Q_y grows.
+#: samples) makes :func:`warn_if_ringing` warn.  A pole alone says little
+#: about the error: on the paper's noise-free sprung mass a pole at -0.9959
+#: comes with 2.4 % error and one at -0.9976 with 16 % (docs/estimation.md);
+#: :func:`warn_if_ringing_estimate` judges the estimate instead.
 RINGING_RADIUS = 0.995
 
 
 class RingingWarning(UserWarning):
-    """The input estimate will oscillate at the Nyquist frequency (see :func:`warn_if_ringing`)."""
+    """The input estimate oscillates at the Nyquist frequency (see :func:`warn_if_ringing_estimate`)."""
 
 
 def filter_poles(model: AugmentedModel, steady: SteadyState) -> np.ndarray:
