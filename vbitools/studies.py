@@ -500,7 +500,13 @@ class RunCounts:
     worst_error: float
 
     def line(self, first_error: str = "") -> str:
-        """One phrase: "8 of 16 poor (worst-wheel error above 50 %, up to 579 %), 0 failed, 2 with f1 not identified"."""
+        """One phrase: "8 of 16 poor (worst-wheel error above 50 %, up to 579 %), 0 failed, 2 with f1 not identified".
+
+        Parameters
+        ----------
+        first_error : str
+            The error of the first failed run, shown after the failed count.
+        """
         poor = f"{self.poor} of {self.total} poor (worst-wheel error above {100 * POOR_ERROR:g} %"
         poor += f", up to {100 * self.worst_error:.3g} %)" if self.poor else ")"
         failed = f"{self.failed} failed" + (f" (first: {first_error})" if self.failed and first_error else "")
