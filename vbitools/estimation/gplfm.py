@@ -82,21 +82,25 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy
 import scipy.linalg
 import scipy.optimize
 
 from vbitools.estimation._family import COMMON_SETTINGS, family_problem, family_result
 from vbitools.estimation.augmented import AugmentedModel
-from vbitools.estimation.covariances import covariance_matrix
+from vbitools.estimation.covariances import _covariance_step, _frozen, covariance_matrix
 from vbitools.estimation.kalman import kalman_filter, steady_state_filter
+from vbitools.estimation.recursion import linear_recursion
 from vbitools.estimation.registry import Setting, register_estimator
 from vbitools.estimation.result import EstimationResult
 from vbitools.estimation.smoother import rts_smoother
-from vbitools.estimation.steady import steady_state
+from vbitools.estimation.steady import SteadyState, _riccati_doubling, steady_state
+from vbitools.progress import report
 
 __all__ = ["KERNELS", "matern_state_space", "latent_force_model", "HyperparameterSearch",
            "fit_hyperparameters", "latent_force_filter", "latent_force_smoother", "GPLFM_SETTINGS",
-           "LENGTH_SCALE_GRID_STEPS", "FORCE_VARIANCE_GRID", "DEFAULT_SEARCH_SAMPLES"]
+           "LENGTH_SCALE_GRID_STEPS", "FORCE_VARIANCE_GRID", "DEFAULT_SEARCH_SAMPLES", "GRID_SAMPLES",
+           "SEARCH_RICCATI_TOLERANCE"]
 
 #: Kernel names and the order (number of latent states per input) of their state-space form.
 KERNELS: dict[str, int] = {"matern32": 2, "matern52": 3}
@@ -106,6 +110,29 @@ LENGTH_SCALE_GRID_STEPS: tuple[float, ...] = tuple(float(v) for v in np.logspace
 FORCE_VARIANCE_GRID: tuple[float, ...] = tuple(float(v) for v in np.logspace(-4, 6, 6))
 #: Samples the hyperparameter search uses at most (the first ones of the record).
 DEFAULT_SEARCH_SAMPLES = 20_000
+#: Samples at the start of the search record on which the grid is evaluated (a guide for the climb
+#: on the whole search record); a search record of at most twice as many is gridded whole.
+GRID_SAMPLES = 2_000
+#: Relative change per step (each entry relative to sqrt(P_ii P_jj)) to which the search solves each
+#: candidate's filter Riccati equation. On the paper's noise-free records (log-likelihoods of 4e5)
+#: the log-likelihood is then within 5e-5 of the one at 1e-13, the default of ``steady_state``.
+SEARCH_RICCATI_TOLERANCE = 1e-10
+# Riccati steps the doubling covers at most in the search, ordinary steps that polish it, and the
+# largest last change accepted. Where the covariance spans 30 decades (noise-free records) the change
+# stalls at its round-off floor (1e-9..1e-7) and the polish of ``steady_state`` runs 20,000 steps;
+# measured on the noise-free two-axle and tractor-semitrailer records, 30 steps or 200 leave the
+# log-likelihood within 2e-3 (of 4e5) and 0.05 (of 2e7) of the fully converged one.
+_SEARCH_DOUBLED_STEPS = 2**14
+_SEARCH_POLISH_STEPS = 30
+_SEARCH_ACCEPTED_CHANGE = 1e-6
+# Trust-region radii of COBYQA (first and last), natural-log units of ell and sigma^2: the last is
+# 0.5 % of each hyperparameter.
+_REFINE_RADII = (0.3, 0.005)
+# Evaluations of the local maximisation at most, and about how many it takes (for the progress).
+_REFINE_MAX_EVALUATIONS = 80
+_REFINE_EVALUATIONS = 30
+_LOG_2PI = math.log(2.0 * math.pi)
+_HAVE_COBYQA = tuple(int(part) for part in scipy.__version__.split(".")[:2]) >= (1, 14)
 
 GPLFM_SETTINGS = {
     **COMMON_SETTINGS,
@@ -215,15 +242,18 @@ class HyperparameterSearch:
     force_variance : float
         Chosen :math:`\\sigma^2`, (input unit)^2.
     log_likelihood : float
-        Innovation log-likelihood at the choice (on the searched samples).
+        Innovation log-likelihood at the choice (on the search record).
     grid_length_scales, grid_force_variances : ndarray
         The grid, s and (input unit)^2.
     grid_log_likelihoods : ndarray, shape (n_length_scales, n_force_variances)
-        Log-likelihood on the grid (-inf where the filter failed).
+        Log-likelihood on the grid record (the first ``grid_samples``
+        samples; -inf where the filter failed).
     evaluations : int
-        Filter runs.
+        Filter runs (on the grid record and on the search record).
     samples : int
-        Samples used.
+        Samples of the search record.
+    grid_samples : int
+        Samples of the record the grid was evaluated on (the first ones).
     """
 
     length_scale: float
@@ -234,11 +264,31 @@ class HyperparameterSearch:
     grid_log_likelihoods: np.ndarray
     evaluations: int
     samples: int
+    grid_samples: int = 0
 
 
 def fit_hyperparameters(problem, *, kernel: str, length_scale="auto", force_variance="auto",
                         search_samples: int = DEFAULT_SEARCH_SAMPLES) -> HyperparameterSearch:
     """Maximum-likelihood length scale and/or variance of the latent force model.
+
+    The objective is the innovation log-likelihood of the steady-state
+    filter on the first ``search_samples`` samples (the search record), in
+    three stages (module notes, "Hyperparameters"):
+
+    1. the grid (:data:`LENGTH_SCALE_GRID_STEPS` × Δt ×
+       :data:`FORCE_VARIANCE_GRID`) on the first :data:`GRID_SAMPLES`
+       samples (on the whole search record if it has at most twice as many);
+    2. a climb over the same grid on the whole search record, from the best
+       point of stage 1 to a grid point that beats its eight neighbours;
+    3. a local maximisation on the whole search record from there: the
+       quadratic-model trust-region method COBYQA on the logarithms
+       (Nelder--Mead where SciPy is older than 1.14), or a bounded Brent
+       search when one hyperparameter is fixed.
+
+    Every candidate's filter Riccati equation is solved to a relative
+    change of :data:`SEARCH_RICCATI_TOLERANCE` per step (the DARE solver, or
+    the doubled recursion with a short polish). Progress goes to
+    :func:`vbitools.progress.report` as stage ``"tuning"``.
 
     Parameters
     ----------
@@ -262,55 +312,175 @@ def fit_hyperparameters(problem, *, kernel: str, length_scale="auto", force_vari
     if not isinstance(search_samples, (int, np.integer)) or isinstance(search_samples, bool) or search_samples < 2:
         raise ValueError(f"search_samples must be an integer >= 2 (samples), got {search_samples!r}")
     y = problem.y[: int(search_samples)]
-    evaluations = 0
+    grid_y = y[:GRID_SAMPLES] if y.shape[0] > 2 * GRID_SAMPLES else y
+    log_ells = np.log(np.array(LENGTH_SCALE_GRID_STEPS) * problem.dt if length_scale == "auto"
+                      else np.array([float(length_scale)]))
+    log_variances = np.log(np.array(FORCE_VARIANCE_GRID) if force_variance == "auto"
+                           else np.array([float(force_variance)]))
+    free = np.array([length_scale == "auto", force_variance == "auto"])
+    n_grid = log_ells.size * log_variances.size
+    # Progress in samples filtered: the grid, then about 9 climbing and _REFINE_EVALUATIONS refining runs.
+    planned = n_grid * grid_y.shape[0] + (9 * (grid_y is not y) + _REFINE_EVALUATIONS * bool(free.any())) * y.shape[0]
+    evaluations, filtered = 0, 0
 
-    def log_likelihood(log_ell: float, log_var: float) -> float:
-        nonlocal evaluations
+    def log_likelihood(log_ell: float, log_var: float, record: np.ndarray) -> float:
+        nonlocal evaluations, filtered
         evaluations += 1
         try:
             model = latent_force_model(problem, kernel=kernel, length_scale=math.exp(log_ell),
                                        force_variance=math.exp(log_var))
-            steady = steady_state(model)
-            value = steady_state_filter(model, y, steady=steady).log_likelihood
+            value = _steady_log_likelihood(model, record, _search_steady_state(model))
         except (ValueError, np.linalg.LinAlgError, FloatingPointError, OverflowError):
-            return -np.inf
+            value = -np.inf
+        filtered += record.shape[0]
+        report("tuning", min(filtered / planned, 0.99))
         return value if np.isfinite(value) else -np.inf
 
-    ells = (np.array(LENGTH_SCALE_GRID_STEPS) * problem.dt if length_scale == "auto"
-            else np.array([float(length_scale)]))
-    variances = np.array(FORCE_VARIANCE_GRID) if force_variance == "auto" else np.array([float(force_variance)])
-    grid = np.array([[log_likelihood(math.log(ell), math.log(var)) for var in variances] for ell in ells])
+    grid = np.array([[log_likelihood(a, b, grid_y) for b in log_variances] for a in log_ells])
     if not np.any(np.isfinite(grid)):
         raise ValueError("gplfm: the filter failed for every length scale and force variance of the search "
                          "grid; give length_scale and force_variance explicitly")
-    i, j = np.unravel_index(np.argmax(grid), grid.shape)
-    best = np.array([math.log(ells[i]), math.log(variances[j])])
-    free = [length_scale == "auto", force_variance == "auto"]
+    i, j = (int(v) for v in np.unravel_index(np.argmax(grid), grid.shape))
     best_value = float(grid[i, j])
-    if any(free):
-        def objective(free_values):
-            point = best.copy()
-            point[np.array(free)] = free_values
-            return -log_likelihood(point[0], point[1])
+    if grid_y is not y:
+        i, j, best_value = _climb(lambda a, b: log_likelihood(log_ells[a], log_variances[b], y), grid.shape, (i, j))
+        if not np.isfinite(best_value):
+            raise ValueError("gplfm: the filter failed on the search record at the best points of the grid; give "
+                             "length_scale and force_variance explicitly")
+    best = np.array([log_ells[i], log_variances[j]])
+    if free.any():
+        steps = np.array([_grid_step(log_ells, i), _grid_step(log_variances, j)])[free]
 
-        start = best[np.array(free)]
-        if sum(free) == 1:
-            outcome = scipy.optimize.minimize_scalar(lambda v: objective(np.array([v])),
-                                                     bounds=(start[0] - 1.2, start[0] + 1.2), method="bounded",
-                                                     options={"xatol": 0.01})
-            x_best = np.array([outcome.x])
-        else:
-            outcome = scipy.optimize.minimize(objective, start, method="Nelder-Mead",
-                                              options={"xatol": 0.01, "fatol": 1e-3, "maxfev": 80,
-                                                       "initial_simplex": start + np.array([[0, 0], [0.7, 0],
-                                                                                            [0, 1.5]])})
-            x_best = outcome.x
-        if np.isfinite(outcome.fun) and -outcome.fun > best_value:
-            best[np.array(free)] = x_best
-            best_value = float(-outcome.fun)
+        def objective(free_values) -> float:
+            point = best.copy()
+            point[free] = free_values
+            return -log_likelihood(point[0], point[1], y)
+
+        start = best[free]
+        x_best, value = _refine(objective, start, steps)
+        if np.isfinite(value) and value > best_value:
+            best[free] = x_best
+            best_value = value
+    report("tuning", 1.0)
     return HyperparameterSearch(length_scale=float(math.exp(best[0])), force_variance=float(math.exp(best[1])),
-                                log_likelihood=best_value, grid_length_scales=ells, grid_force_variances=variances,
-                                grid_log_likelihoods=grid, evaluations=evaluations, samples=int(y.shape[0]))
+                                log_likelihood=best_value, grid_length_scales=np.exp(log_ells),
+                                grid_force_variances=np.exp(log_variances), grid_log_likelihoods=grid,
+                                evaluations=evaluations, samples=int(y.shape[0]), grid_samples=int(grid_y.shape[0]))
+
+
+def _search_steady_state(model: AugmentedModel) -> SteadyState:
+    """Stationary prior and gain of one candidate of the search (and of the final run's default prior).
+
+    The filter Riccati recursion by structured doubling
+    (:func:`vbitools.estimation.steady._riccati_doubling`) to a relative
+    change of :data:`SEARCH_RICCATI_TOLERANCE` per step, polished by at most
+    ``_SEARCH_POLISH_STEPS`` ordinary steps; accepted when the last change is
+    below ``_SEARCH_ACCEPTED_CHANGE`` (the round-off floor of a covariance
+    spanning 30 decades is 1e-9..1e-8). Otherwise
+    :func:`~vbitools.estimation.steady.steady_state` (the DARE solver, then
+    the recursion without limits), which raises ValueError when the pair is
+    not detectable.
+    """
+    A, G, Q, R = model.A, model.G, model.Q, model.R
+    try:
+        P, steps, change = _riccati_doubling(A, G, Q, R, tolerance=SEARCH_RICCATI_TOLERANCE,
+                                             max_iterations=_SEARCH_DOUBLED_STEPS, polish_steps=_SEARCH_POLISH_STEPS)
+    except np.linalg.LinAlgError:
+        P, steps, change = None, 0, np.inf
+    if P is None or not np.all(np.isfinite(P)) or not change <= _SEARCH_ACCEPTED_CHANGE:
+        return steady_state(model, tolerance=SEARCH_RICCATI_TOLERANCE)
+    K, P_filtered, _, S, _, _ = _covariance_step(P, A, G, R, Q)
+    return SteadyState(predicted_covariance=_frozen(P), filtered_covariance=_frozen(P_filtered), gain=_frozen(K),
+                       innovation_covariance=_frozen(S), solver="doubling", iterations=int(steps))
+
+
+def _steady_log_likelihood(model: AugmentedModel, y: np.ndarray, steady: SteadyState) -> float:
+    """Innovation log-likelihood of the steady-state filter from x0 = 0 (as :func:`steady_state_filter`).
+
+    With every channel present: the predicted states
+    :math:`\\hat{\\mathbf x}_{k+1|k} = \\mathbf A(\\mathbf I - \\mathbf K\\mathbf G)\\hat{\\mathbf x}_{k|k-1}
+    + \\mathbf A\\mathbf K\\mathbf y_k` by :func:`~vbitools.estimation.recursion.linear_recursion`,
+    the innovations whitened by the Cholesky factor of :math:`\\mathbf S`;
+    no filtered states are formed. With missing samples,
+    :func:`steady_state_filter`.
+    """
+    if not np.all(np.isfinite(y)):
+        return steady_state_filter(model, y, steady=steady).log_likelihood
+    A, G = model.A, model.G
+    K, S = steady.gain, steady.innovation_covariance
+    L = np.linalg.cholesky(0.5 * (S + S.T))   # LinAlgError if S is not positive definite
+    predicted = linear_recursion(A - (A @ K) @ G, y @ (A @ K).T, np.zeros(A.shape[0]))[:-1]
+    whitened = scipy.linalg.solve_triangular(L, (y - predicted @ G.T).T, lower=True)
+    log_det = 2.0 * float(np.sum(np.log(np.diagonal(L))))
+    return -0.5 * (y.shape[0] * (y.shape[1] * _LOG_2PI + log_det) + float(np.sum(whitened**2)))
+
+
+def _climb(value, shape: tuple[int, int], start: tuple[int, int]) -> tuple[int, int, float]:
+    """Grid point (i, j) that beats its eight neighbours, climbing from ``start``; ``value(i, j)`` is cached."""
+    cache: dict[tuple[int, int], float] = {}
+
+    def at(point):
+        if point not in cache:
+            cache[point] = value(*point)
+        return cache[point]
+
+    current = start
+    while True:
+        i, j = current
+        neighbours = [(a, b) for a in range(max(i - 1, 0), min(i + 2, shape[0]))
+                      for b in range(max(j - 1, 0), min(j + 2, shape[1]))]
+        best = max(neighbours, key=lambda point: (at(point), point == current))
+        if best == current or not np.isfinite(at(best)):
+            return i, j, at(current)
+        current = best
+
+
+def _grid_step(axis: np.ndarray, index: int) -> float:
+    """Spacing of a log grid next to ``index`` (1 for a one-point axis)."""
+    if axis.size < 2:
+        return 1.0
+    return float(max(axis[min(index + 1, axis.size - 1)] - axis[index], axis[index] - axis[max(index - 1, 0)]))
+
+
+def _refine(objective, start: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, float]:
+    """Local minimum of ``objective`` (of the log hyperparameters) near ``start``; returns (x, -value).
+
+    ``steps`` are the grid spacings at the start. One hyperparameter: Brent
+    between the start's grid neighbours (half a step more for slack), where
+    the climb left the maximum. Two: COBYQA within three grid steps either
+    side (the trust region keeps it local; the room lets it follow a
+    likelihood that is flat beyond the grid, as for a length scale far below
+    the time step).
+    """
+    if start.size == 1:
+        outcome = scipy.optimize.minimize_scalar(lambda v: objective(np.array([v])),
+                                                 bounds=(start[0] - 1.5 * steps[0], start[0] + 1.5 * steps[0]),
+                                                 method="bounded", options={"xatol": 0.01})
+        return np.array([outcome.x]), float(-outcome.fun)
+    low, high = start - 3.0 * steps, start + 3.0 * steps
+    finite: list[float] = []
+
+    def bounded_objective(x) -> float:
+        value = objective(x)
+        if np.isfinite(value):
+            finite.append(value)
+            return value
+        # A failed filter: worse than anything seen, finite so that the quadratic models stay finite.
+        worst = max(finite, default=0.0)
+        return worst + abs(worst) + 1.0
+
+    if _HAVE_COBYQA:
+        outcome = scipy.optimize.minimize(bounded_objective, start, method="COBYQA",
+                                          bounds=scipy.optimize.Bounds(low, high),
+                                          options={"initial_tr_radius": _REFINE_RADII[0],
+                                                   "final_tr_radius": _REFINE_RADII[1],
+                                                   "maxfev": _REFINE_MAX_EVALUATIONS, "scale": False})
+    else:
+        outcome = scipy.optimize.minimize(bounded_objective, start, method="Nelder-Mead",
+                                          options={"xatol": 0.01, "fatol": 1e-3, "maxfev": _REFINE_MAX_EVALUATIONS,
+                                                   "initial_simplex": start + np.array([[0, 0], [0.7, 0], [0, 1.5]])})
+    value = float(outcome.fun)
+    return np.asarray(outcome.x, dtype=float), (-value if value in finite else -np.inf)
 
 
 def _check_hyperparameter(name: str, value, unit: str):
@@ -340,8 +510,14 @@ def _run(system, measurements, *, method: str, smooth: bool, time, settings) -> 
         length_scale, force_variance = search.length_scale, search.force_variance
     details.update(length_scale=length_scale, force_variance=force_variance)
     model = latent_force_model(problem, kernel=kernel, length_scale=length_scale, force_variance=force_variance)
-    x0, P0 = _prior(problem, model, kernel, length_scale, force_variance, settings["x0"], settings["P0"])
-    forward = kalman_filter(model, problem.y, x0=x0, P0=P0)
+    steady = _search_steady_state(model) if settings["P0"] is None else None
+    x0, P0 = _prior(problem, model, kernel, length_scale, force_variance, settings["x0"], settings["P0"], steady)
+    if steady is not None and np.all(np.isfinite(problem.y)):
+        # The prior is the stationary one, the fixed point of the covariance recursion: with every
+        # channel present the time-varying filter keeps it, so it is the steady-state filter.
+        forward = steady_state_filter(model, problem.y, x0=x0, steady=steady)
+    else:
+        forward = kalman_filter(model, problem.y, x0=x0, P0=P0)
     if smooth:
         smoothed = rts_smoother(model, forward)
         estimates, std = smoothed.smoothed_states, smoothed.smoothed_std
@@ -356,8 +532,9 @@ def _run(system, measurements, *, method: str, smooth: bool, time, settings) -> 
                          input_variance=force_variance * np.eye(m), details=details)
 
 
-def _prior(problem, model: AugmentedModel, kernel, length_scale, force_variance, x0, P0):
-    """x0/P0 of length n_states, n_states + n_inputs or the full augmented size."""
+def _prior(problem, model: AugmentedModel, kernel, length_scale, force_variance, x0, P0,
+           steady: SteadyState | None = None):
+    """x0/P0 of length n_states, n_states + n_inputs or the full augmented size (default: ``steady``'s prior)."""
     n, m, d = problem.n_states, problem.n_inputs, KERNELS[kernel]
     size = model.n_augmented
     values = n + d * np.arange(m)
@@ -374,7 +551,7 @@ def _prior(problem, model: AugmentedModel, kernel, length_scale, force_variance,
             raise ValueError(f"x0 must have length {n} (states), {n + m} (states and inputs) or {size} "
                              f"(states and latent states), got {given.shape[0]}")
     if P0 is None:
-        return x0, steady_state(model).predicted_covariance
+        return x0, (steady_state(model) if steady is None else steady).predicted_covariance
     shape0 = np.shape(P0)[0] if np.ndim(P0) else None
     if shape0 == size:
         return x0, covariance_matrix(P0, size, name="P0", unit="(augmented state units)^2")

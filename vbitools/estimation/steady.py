@@ -179,7 +179,7 @@ def _stationary_prior(A, G, Q, R, *, tolerance: float, max_steps: int = 5_000) -
 
 
 
-def _riccati_doubling(A, G, Q, R, *, tolerance: float, max_iterations: int):
+def _riccati_doubling(A, G, Q, R, *, tolerance: float, max_iterations: int, polish_steps: int = _POLISH_STEPS):
     """Filter Riccati recursion to convergence by the structured doubling algorithm.
 
     For :math:`P_{k+1} = A P_k A^T - A P_k G^T (G P_k G^T + R)^{-1} G P_k A^T + Q`
@@ -198,8 +198,8 @@ def _riccati_doubling(A, G, Q, R, *, tolerance: float, max_iterations: int):
     396, 55-80; Anderson & Moore, *Optimal Filtering*, 1979, §6.7).
 
     The doubled iterate is then polished by ordinary Riccati steps (at most
-    ``_POLISH_STEPS``) until the change per step is below ``tolerance`` or
-    stalls at the round-off floor.
+    ``polish_steps``, default ``_POLISH_STEPS``) until the change per step is
+    below ``tolerance`` or stalls at the round-off floor.
 
     Returns
     -------
@@ -234,7 +234,7 @@ def _riccati_doubling(A, G, Q, R, *, tolerance: float, max_iterations: int):
     # carries round-off that the recursion then removes at the rate of its slowest
     # closed-loop mode (a few hundred steps for the paper's models).
     polished, smallest, since_smallest = 0, np.inf, 0
-    while polished < _POLISH_STEPS:
+    while polished < polish_steps:
         _, _, H_next, _, _, _ = _covariance_step(H, A, G, R, Q)
         change = _scaled_change(H_next, H)
         H = H_next
