@@ -362,7 +362,8 @@ def fit_hyperparameters(problem, *, kernel: str, length_scale="auto", force_vari
             best[free] = x_best
             best_value = value
     report("tuning", 1.0)
-    return HyperparameterSearch(length_scale=float(math.exp(best[0])), force_variance=float(math.exp(best[1])),
+    return HyperparameterSearch(length_scale=float(math.exp(best[0]) if free[0] else length_scale),
+                                force_variance=float(math.exp(best[1]) if free[1] else force_variance),
                                 log_likelihood=best_value, grid_length_scales=np.exp(log_ells),
                                 grid_force_variances=np.exp(log_variances), grid_log_likelihoods=grid,
                                 evaluations=evaluations, samples=int(y.shape[0]), grid_samples=int(grid_y.shape[0]))
@@ -409,10 +410,14 @@ def _steady_log_likelihood(model: AugmentedModel, y: np.ndarray, steady: SteadyS
     A, G = model.A, model.G
     K, S = steady.gain, steady.innovation_covariance
     L = np.linalg.cholesky(0.5 * (S + S.T))   # LinAlgError if S is not positive definite
-    predicted = linear_recursion(A - (A @ K) @ G, y @ (A @ K).T, np.zeros(A.shape[0]))[:-1]
-    whitened = scipy.linalg.solve_triangular(L, (y - predicted @ G.T).T, lower=True)
+    AK = A @ K
+    # The products over the record by einsum, not BLAS: a multi-threaded BLAS gains nothing on
+    # matrices this narrow and, on a busy machine, its spinning threads slow every later call.
+    predicted = linear_recursion(A - AK @ G, np.einsum("kj,ij->ki", y, AK), np.zeros(A.shape[0]))[:-1]
+    innovations = y - np.einsum("kj,ij->ki", predicted, G)
+    whitened = np.einsum("kj,ij->ki", innovations, np.linalg.inv(L))
     log_det = 2.0 * float(np.sum(np.log(np.diagonal(L))))
-    return -0.5 * (y.shape[0] * (y.shape[1] * _LOG_2PI + log_det) + float(np.sum(whitened**2)))
+    return -0.5 * (y.shape[0] * (y.shape[1] * _LOG_2PI + log_det) + float(np.einsum("ki,ki->", whitened, whitened)))
 
 
 def _climb(value, shape: tuple[int, int], start: tuple[int, int]) -> tuple[int, int, float]:
