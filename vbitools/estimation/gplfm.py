@@ -48,10 +48,30 @@ Hyperparameters
 All inputs share one :math:`\\ell` and one :math:`\\sigma^2` (the wheels run
 over the same road at the same speed). With ``length_scale = "auto"`` and/or
 ``force_variance = "auto"`` they maximise the innovation log-likelihood of
-the steady-state filter on the first ``search_samples`` samples: a grid
-(:data:`LENGTH_SCALE_GRID_STEPS` × Δt, :data:`FORCE_VARIANCE_GRID`), then
-Nelder--Mead on the logarithms from the best grid point. The search record
-is ``result.details["hyperparameter_search"]``.
+the steady-state filter (prior mean zero) on the first ``search_samples``
+samples, the search record:
+
+1. a grid (:data:`LENGTH_SCALE_GRID_STEPS` × Δt, :data:`FORCE_VARIANCE_GRID`)
+   on the first :data:`GRID_SAMPLES` samples, a guide only (the whole search
+   record when it is at most twice as long);
+2. a climb over the same grid on the whole search record, from the guide's
+   best point to one that beats its eight neighbours;
+3. from there, COBYQA (a derivative-free trust-region method on quadratic
+   models) on the logarithms, to a radius of 0.005 (0.5 %), on the whole
+   search record; Nelder--Mead where SciPy is older than 1.14, Brent when
+   one hyperparameter is fixed.
+
+Stages 2 and 3 decide the answer and use the exact objective. Each candidate's
+Riccati equation is solved by structured doubling to a relative change of
+:data:`SEARCH_RICCATI_TOLERANCE` per step (noise-free records stall at their
+round-off floor, 1e-9 to 1e-7, where a short polish stops), which moves the
+log-likelihood by less than 1e-8 of its value; the innovations are whitened
+by the Cholesky factor of :math:`\\mathbf S`. The search reports its progress
+to :func:`vbitools.progress.report` as stage ``"tuning"``; its record is
+``result.details["hyperparameter_search"]``. With the default prior and no
+missing sample, the final filter is the steady-state one: the stationary
+prior is the fixed point of the covariance recursion, so the time-varying
+filter would keep it.
 
 When it fails: the likelihood is that of the model, not of the error; a
 road whose roughness is not Matérn-like (a pothole, a bump) is smoothed; with
@@ -74,6 +94,9 @@ References
    and Signal Processing 140 (2020) 106580.
 .. [4] S. Särkkä and A. Solin, *Applied Stochastic Differential Equations*,
    Cambridge University Press, 2019, §12.3 (Matérn state-space forms).
+.. [5] T. M. Ragonneau, *Model-Based Derivative-Free Optimization Methods and
+   Software*, PhD thesis, The Hong Kong Polytechnic University, 2022
+   (COBYQA).
 """
 
 from __future__ import annotations
