@@ -102,6 +102,7 @@ References
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,13 +112,13 @@ import scipy.optimize
 
 from vbitools.estimation._family import COMMON_SETTINGS, family_problem, family_result
 from vbitools.estimation.augmented import AugmentedModel
-from vbitools.estimation.covariances import _covariance_step, _frozen, covariance_matrix
+from vbitools.estimation.covariances import _covariance_step, _frozen, _is_psd, covariance_matrix
 from vbitools.estimation.kalman import kalman_filter, steady_state_filter
 from vbitools.estimation.recursion import linear_recursion
 from vbitools.estimation.registry import Setting, register_estimator
 from vbitools.estimation.result import EstimationResult
 from vbitools.estimation.smoother import rts_smoother
-from vbitools.estimation.steady import SteadyState, _riccati_doubling, steady_state
+from vbitools.estimation.steady import SteadyState, _riccati_doubling, _riccati_residual, steady_state
 from vbitools.progress import report
 
 __all__ = ["KERNELS", "matern_state_space", "latent_force_model", "HyperparameterSearch",
@@ -400,10 +401,14 @@ def _search_steady_state(model: AugmentedModel) -> SteadyState:
     change of :data:`SEARCH_RICCATI_TOLERANCE` per step, polished by at most
     ``_SEARCH_POLISH_STEPS`` ordinary steps; accepted when the last change is
     below ``_SEARCH_ACCEPTED_CHANGE`` (the round-off floor of a covariance
-    spanning 30 decades is 1e-9..1e-8). Otherwise
-    :func:`~vbitools.estimation.steady.steady_state` (the DARE solver, then
-    the recursion without limits), which raises ValueError when the pair is
-    not detectable.
+    spanning 30 decades is 1e-9..1e-7). Otherwise SciPy's DARE solver, accepted
+    on the residual and PSD checks of :func:`~vbitools.estimation.steady.steady_state`.
+
+    Raises
+    ------
+    ValueError
+        Neither converges (the pair is probably not detectable), so that a
+        candidate costs at most 2^14 doubled steps and one DARE solution.
     """
     A, G, Q, R = model.A, model.G, model.Q, model.R
     try:
@@ -411,11 +416,23 @@ def _search_steady_state(model: AugmentedModel) -> SteadyState:
                                              max_iterations=_SEARCH_DOUBLED_STEPS, polish_steps=_SEARCH_POLISH_STEPS)
     except np.linalg.LinAlgError:
         P, steps, change = None, 0, np.inf
+    solver = "doubling"
     if P is None or not np.all(np.isfinite(P)) or not change <= _SEARCH_ACCEPTED_CHANGE:
-        return steady_state(model, tolerance=SEARCH_RICCATI_TOLERANCE)
+        solver, steps = "dare", 0
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                P = scipy.linalg.solve_discrete_are(A.T, G.T, Q, R)
+            P = 0.5 * (P + P.T)
+        except (np.linalg.LinAlgError, ValueError):
+            P = None
+        if P is None or not np.all(np.isfinite(P)) or not _riccati_residual(P, A, G, Q, R) <= 1e-9 \
+                or not _is_psd(P):
+            raise ValueError("gplfm: the filter Riccati equation has no stabilising solution for these "
+                             "hyperparameters (the augmented pair is probably not detectable)")
     K, P_filtered, _, S, _, _ = _covariance_step(P, A, G, R, Q)
     return SteadyState(predicted_covariance=_frozen(P), filtered_covariance=_frozen(P_filtered), gain=_frozen(K),
-                       innovation_covariance=_frozen(S), solver="doubling", iterations=int(steps))
+                       innovation_covariance=_frozen(S), solver=solver, iterations=int(steps))
 
 
 def _steady_log_likelihood(model: AugmentedModel, y: np.ndarray, steady: SteadyState) -> float:
@@ -538,7 +555,12 @@ def _run(system, measurements, *, method: str, smooth: bool, time, settings) -> 
         length_scale, force_variance = search.length_scale, search.force_variance
     details.update(length_scale=length_scale, force_variance=force_variance)
     model = latent_force_model(problem, kernel=kernel, length_scale=length_scale, force_variance=force_variance)
-    steady = _search_steady_state(model) if settings["P0"] is None else None
+    steady = None
+    if settings["P0"] is None:
+        try:
+            steady = _search_steady_state(model)
+        except ValueError:
+            steady = steady_state(model)   # the full recursion, or its error naming the cause
     x0, P0 = _prior(problem, model, kernel, length_scale, force_variance, settings["x0"], settings["P0"], steady)
     if steady is not None and np.all(np.isfinite(problem.y)):
         # The prior is the stationary one, the fixed point of the covariance recursion: with every
