@@ -114,7 +114,6 @@ from vbitools.estimation._family import COMMON_SETTINGS, family_problem, family_
 from vbitools.estimation.augmented import AugmentedModel
 from vbitools.estimation.covariances import _covariance_step, _frozen, _is_psd, covariance_matrix
 from vbitools.estimation.kalman import kalman_filter, steady_state_filter
-from vbitools.estimation.recursion import linear_recursion
 from vbitools.estimation.registry import Setting, register_estimator
 from vbitools.estimation.result import EstimationResult
 from vbitools.estimation.smoother import rts_smoother
@@ -156,6 +155,8 @@ _REFINE_RADII = (0.3, 0.005)
 _REFINE_MAX_EVALUATIONS = 80
 _REFINE_EVALUATIONS = 30
 _LOG_2PI = math.log(2.0 * math.pi)
+# Multiply-adds of one product of the search's state recursion at most (see _predicted_states).
+_BLOCK_PRODUCT_SIZE = 2**17
 _HAVE_COBYQA = tuple(int(part) for part in scipy.__version__.split(".")[:2]) >= (1, 14)
 
 GPLFM_SETTINGS = {
@@ -453,11 +454,50 @@ def _steady_log_likelihood(model: AugmentedModel, y: np.ndarray, steady: SteadyS
     AK = A @ K
     # The products over the record by einsum, not BLAS: a multi-threaded BLAS gains nothing on
     # matrices this narrow and, on a busy machine, its spinning threads slow every later call.
-    predicted = linear_recursion(A - AK @ G, np.einsum("kj,ij->ki", y, AK), np.zeros(A.shape[0]))[:-1]
+    predicted = _predicted_states(A - AK @ G, np.einsum("kj,ij->ki", y, AK))
     innovations = y - np.einsum("kj,ij->ki", predicted, G)
     whitened = np.einsum("kj,ij->ki", innovations, np.linalg.inv(L))
     log_det = 2.0 * float(np.sum(np.log(np.diagonal(L))))
     return -0.5 * (y.shape[0] * (y.shape[1] * _LOG_2PI + log_det) + float(np.einsum("ki,ki->", whitened, whitened)))
+
+
+def _predicted_states(F: np.ndarray, forcing: np.ndarray) -> np.ndarray:
+    """:math:`\\mathbf z_0 = \\mathbf 0,\\ \\mathbf z_{k+1} = \\mathbf F\\mathbf z_k + \\mathbf b_k` for k < N - 1.
+
+    Blocked as :func:`~vbitools.estimation.recursion.linear_recursion` (blocks
+    of L samples: the zero-state response of every block at once, the block
+    starts by a short recursion with :math:`\\mathbf F^L`, then their free
+    response), but every product has one row per block, at most
+    ``_BLOCK_PRODUCT_SIZE`` multiply-adds (L grows with the state instead):
+    products that small run on one thread in any BLAS, where a
+    multi-threaded one would spin its threads on each larger product and
+    slow the calls that follow on a busy machine.
+    """
+    N, n = forcing.shape
+    L = max(16, math.isqrt(N), -(-N * n * n // _BLOCK_PRODUCT_SIZE))
+    n_blocks = -(-N // L)
+    blocked = np.zeros((n_blocks * L, n))
+    blocked[1:N] = forcing[:N - 1]            # z_k is driven by b_0 .. b_{k-1}
+    blocked = blocked.reshape(n_blocks, L, n)
+    response = np.empty_like(blocked)
+    F_T = F.T
+    accumulated = np.zeros((n_blocks, n))
+    for j in range(L):                        # zero-state response of every block
+        accumulated = accumulated @ F_T + blocked[:, j]
+        response[:, j] = accumulated
+    F_L = np.linalg.matrix_power(F, L)
+    starts = np.zeros((n_blocks, n))          # the state the free response of each block starts from
+    for b in range(1, n_blocks):
+        starts[b] = F_L @ starts[b - 1] + response[b - 1, -1]
+    free = starts
+    for j in range(L):                        # plus the free response of each block's start
+        free = free @ F_T
+        response[:, j] += free
+    # response[b, j] is z at sample b L + j.
+    out = response.reshape(-1, n)[:N]
+    if not np.all(np.isfinite(out)):
+        raise FloatingPointError("the steady-state filter overflowed: its closed loop is unstable")
+    return out
 
 
 def _climb(value, shape: tuple[int, int], start: tuple[int, int]) -> tuple[int, int, float]:
