@@ -195,3 +195,18 @@ def test_the_stationary_prior_makes_the_steady_state_forward_pass_that_of_the_ti
     np.testing.assert_allclose(default.input_estimate, given.input_estimate, rtol=0, atol=1e-8 * scale)
     np.testing.assert_allclose(default.input_std, given.input_std, rtol=1e-6)
 
+
+
+@pytest.mark.parametrize(("samples", "states"), [(7, 3), (1001, 5), (3001, 40)])
+def test_the_blocked_state_recursion_is_the_plain_one(samples, states):
+    # 40 states: blocks longer than sqrt(samples), so that each product stays small.
+    rng = np.random.default_rng(states)
+    F = rng.standard_normal((states, states))
+    F *= 0.97 / np.max(np.abs(np.linalg.eigvals(F)))
+    forcing = rng.standard_normal((samples, states))
+    z, plain = np.zeros(states), np.empty((samples, states))
+    for k in range(samples):
+        plain[k] = z
+        z = F @ z + forcing[k]
+    # Round-off of sums of up to a few hundred terms of a stable recursion.
+    np.testing.assert_allclose(gplfm._predicted_states(F, forcing), plain, rtol=0, atol=1e-12 * np.abs(plain).max())

@@ -352,9 +352,11 @@ def fit_hyperparameters(problem, *, kernel: str, length_scale="auto", force_vari
         nonlocal evaluations, filtered
         evaluations += 1
         try:
-            model = latent_force_model(problem, kernel=kernel, length_scale=math.exp(log_ell),
-                                       force_variance=math.exp(log_var))
-            value = _steady_log_likelihood(model, record, _search_steady_state(model))
+            # A candidate whose filter overflows is a failed one (-inf), not a NumPy warning.
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                model = latent_force_model(problem, kernel=kernel, length_scale=math.exp(log_ell),
+                                           force_variance=math.exp(log_var))
+                value = _steady_log_likelihood(model, record, _search_steady_state(model))
         except (ValueError, np.linalg.LinAlgError, FloatingPointError, OverflowError):
             value = -np.inf
         filtered += record.shape[0]
