@@ -311,8 +311,8 @@ def fit_hyperparameters(problem, *, kernel: str, length_scale="auto", force_vari
        search when one hyperparameter is fixed.
 
     Every candidate's filter Riccati equation is solved to a relative
-    change of :data:`SEARCH_RICCATI_TOLERANCE` per step (the DARE solver, or
-    the doubled recursion with a short polish). Progress goes to
+    change of :data:`SEARCH_RICCATI_TOLERANCE` per step (the doubled
+    recursion with a short polish, or the DARE solver). Progress goes to
     :func:`vbitools.progress.report` as stage ``"tuning"``.
 
     Parameters
@@ -443,7 +443,7 @@ def _steady_log_likelihood(model: AugmentedModel, y: np.ndarray, steady: SteadyS
 
     With every channel present: the predicted states
     :math:`\\hat{\\mathbf x}_{k+1|k} = \\mathbf A(\\mathbf I - \\mathbf K\\mathbf G)\\hat{\\mathbf x}_{k|k-1}
-    + \\mathbf A\\mathbf K\\mathbf y_k` by :func:`~vbitools.estimation.recursion.linear_recursion`,
+    + \\mathbf A\\mathbf K\\mathbf y_k` by a blocked recursion (``_predicted_states``),
     the innovations whitened by the Cholesky factor of :math:`\\mathbf S`;
     no filtered states are formed. With missing samples,
     :func:`steady_state_filter`.
