@@ -23,7 +23,8 @@ likelihood evaluations; with ``--reference NAME`` the same figures for the
 estimator NAME with its defaults (``aks``: ``input_variance = "auto"``) and
 the ``--reference-set`` settings, on the same simulation.
 BLAS threads are left as they are; set ``OMP_NUM_THREADS=1`` for the
-single-threaded figures.
+single-threaded figures. It times the vbitools that Python imports: run it
+with the checkout to measure first on the path (``PYTHONPATH=.``).
 """
 
 from __future__ import annotations
