@@ -21,7 +21,8 @@ be reported.
           ├── DataFileError        an input file: missing, empty, truncated, corrupt, wrong format
           ├── OutputPathError      an output path: folder missing or read-only, symlink, clash
           ├── MismatchError        inputs that do not belong together (simulation file vs scenario)
-          └── ResourceLimitError   a request beyond the available memory
+          ├── ResourceLimitError   a request beyond the available memory
+          └── ObservabilityError   a sensor set that cannot determine the contact-point accelerations
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ __all__ = [
     "OutputPathError",
     "MismatchError",
     "ResourceLimitError",
+    "ObservabilityError",
 ]
 
 
@@ -63,3 +65,7 @@ class MismatchError(VbitoolsError):
 
 class ResourceLimitError(VbitoolsError):
     """A request needs more memory than the machine has (e.g. a bridge mesh far too fine)."""
+
+
+class ObservabilityError(VbitoolsError):
+    """The measured channels cannot determine the unknown inputs (the augmented system is not observable)."""

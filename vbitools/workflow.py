@@ -168,6 +168,9 @@ class EstimationProblem:
     discretization : str
         How ``system`` was discretised (``model.discretization``); an
         estimator that needs another gets its own in :func:`solve_estimation`.
+    observability : vbitools.model.ObservabilityReport, optional
+        The check of :func:`vbitools.preflight.check_observable` (None: not
+        yet made; :func:`solve_estimation` then makes it).
     """
 
     scenario: object
@@ -178,6 +181,7 @@ class EstimationProblem:
     crossing: object
     timings: dict = field(default_factory=dict)
     discretization: str = ""
+    observability: object = None
 
 
 def prepare_estimation(scenario, *, simulation=None, progress=None) -> EstimationProblem:
@@ -196,6 +200,12 @@ def prepare_estimation(scenario, *, simulation=None, progress=None) -> Estimatio
     Returns
     -------
     EstimationProblem
+
+    Raises
+    ------
+    vbitools.errors.ObservabilityError
+        Before the simulation, when the scenario's sensors cannot determine
+        the contact-point accelerations (:func:`vbitools.preflight.check_observable`).
     """
     from vbitools.estimation import Crossing
     from vbitools.model import contact_point_model, discretize
@@ -207,6 +217,17 @@ def prepare_estimation(scenario, *, simulation=None, progress=None) -> Estimatio
         scenario = load_scenario(scenario)
     timings: dict[str, float] = {}
     vehicle = scenario.vehicle_model()
+    spec = SensorSpec.from_section(scenario["sensors"])
+
+    start = _time.perf_counter()
+    model = contact_point_model(vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
+                                contact_mass=scenario["model"]["contact_mass"])
+    report = None
+    if simulation is None:          # the sensors are checked before the simulation, at its sampling interval
+        system = discretize(model.continuous, float(scenario["run"]["time_step"]),
+                            method=scenario["model"]["discretization"])
+        report = _check_observable(scenario, vehicle, spec, system)
+    timings["model"] = _time.perf_counter() - start
 
     start = _time.perf_counter()
     if simulation is None:
@@ -222,21 +243,29 @@ def prepare_estimation(scenario, *, simulation=None, progress=None) -> Estimatio
         check_simulation_matches(simulation, scenario, source=source)
         _warn_if_run_differs(simulation, scenario, source)
 
-    spec = SensorSpec.from_section(scenario["sensors"])
     measurements = measure(simulation, spec)
 
     start = _time.perf_counter()
-    model = contact_point_model(vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
-                                contact_mass=scenario["model"]["contact_mass"])
     dt = float(simulation.time[1] - simulation.time[0])
-    system = discretize(model.continuous, dt, method=scenario["model"]["discretization"])
-    timings["model"] = _time.perf_counter() - start
+    if report is None or not np.isclose(dt, float(system.dt), rtol=1e-9, atol=0.0):
+        system = discretize(model.continuous, dt, method=scenario["model"]["discretization"])
+        report = _check_observable(scenario, vehicle, spec, system)
+    timings["model"] += _time.perf_counter() - start
     if tuple(system.output_labels) != measurements.names:
         raise ValueError(f"model outputs {system.output_labels} do not match measured channels {measurements.names}")
     crossing = Crossing(speed=float(simulation.speed), axle_offsets=np.asarray(simulation.axle_offsets))
     return EstimationProblem(scenario=scenario, simulation=simulation, measurements=measurements, model=model,
                              system=system, crossing=crossing, timings=timings,
-                             discretization=scenario["model"]["discretization"])
+                             discretization=scenario["model"]["discretization"], observability=report)
+
+
+def _check_observable(scenario, vehicle, spec, system, method: str | None = None):
+    """:func:`vbitools.preflight.check_observable` for the sensors of a scenario."""
+    from vbitools.preflight import check_observable
+
+    return check_observable(system, vehicle=vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
+                            contact_mass=scenario["model"]["contact_mass"],
+                            method=scenario["model"]["discretization"], estimator=method)
 
 
 def estimator_settings(scenario, method: str) -> dict:
@@ -287,11 +316,18 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
     scenario = problem.scenario.for_estimator(method)   # its own settings and discretisation
     system = problem.system
     discretization = scenario["model"]["discretization"]
+    checked = problem.observability is not None
     if discretization != (problem.discretization or problem.scenario["model"]["discretization"]):
         from vbitools.model import discretize
 
         system = discretize(problem.model.continuous, float(simulation.time[1] - simulation.time[0]),
                             method=discretization)
+        checked = False
+    if not checked:      # a problem built by hand, or another discretisation: checked before any tuning
+        from vbitools.sensors import SensorSpec
+
+        _check_observable(scenario, scenario.vehicle_model(), SensorSpec.from_section(scenario["sensors"]),
+                          system, method)
     settings = estimator_settings(scenario, method)
     if "measurement_variance" in settings:
         settings["measurement_variance"] = measurement_covariance(measurements, settings["measurement_variance"])
@@ -409,6 +445,13 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     -------
     RecordingOutcome
 
+    Raises
+    ------
+    vbitools.errors.ObservabilityError
+        Before any tuning or estimation, when the scenario's sensors cannot
+        determine the contact-point accelerations
+        (:func:`vbitools.preflight.check_observable`).
+
     Warns
     -----
     UserWarning
@@ -447,6 +490,7 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     model = contact_point_model(vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
                                 contact_mass=scenario["model"]["contact_mass"])
     system = discretize(model.continuous, recording.time_step, method=scenario["model"]["discretization"])
+    _check_observable(scenario, vehicle, spec, system, method)      # before any tuning or estimation
     timings["model"] = _time.perf_counter() - start
     from vbitools.measured import check_plausibility     # gravity, mm for m, g for m/s^2: the likely unit mistake
 
