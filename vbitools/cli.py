@@ -339,7 +339,7 @@ def _cmd_simulate(args) -> int:
     scenario = _load(args)
     from vbitools.simulation import simulate
 
-    with ProgressBar(f"simulate {scenario.name}") as bar:
+    with ProgressBar(f"simulate {scenario.name}", stage="simulation") as bar:
         start = _time.perf_counter()
         result = simulate(scenario.bridge_model(), scenario.vehicle_model(), scenario.road_profile(),
                           scenario.run_settings(), method=args.method, progress=bar)
@@ -607,10 +607,11 @@ def _cmd_estimate(args) -> int:
         # a recording needs the vehicle, sensors, model and estimator only: no bridge, road or run
         scenario = load_scenario(args.scenario, args.overrides, required_sections=("vehicle",),
                                  estimator=args.estimator)
-        outcome = estimate_recording(scenario, args.data, method=args.estimator)
+        with ProgressBar(f"estimate {scenario.name}"):
+            outcome = estimate_recording(scenario, args.data, method=args.estimator)
     else:
         scenario = _load(args, estimator=args.estimator)
-        with ProgressBar(f"estimate {scenario.name}") as bar:
+        with ProgressBar(f"estimate {scenario.name}", stage="simulation") as bar:
             outcome = run_estimation(scenario, method=args.estimator, simulation=args.simulation, progress=bar)
     outcome.save(args.out, metrics_path=args.metrics)
     print(outcome.summary_line(args.out))
@@ -631,7 +632,7 @@ def _cmd_identify(args) -> int:
     if str(folder) not in ("", ".") and folder.exists() and not folder.is_dir():
         raise UsageError(f"--out {str(folder)!r} exists and is not a folder")
     scenario = _load(args, estimator=args.estimator)
-    with ProgressBar(f"identify {scenario.name}") as bar:
+    with ProgressBar(f"identify {scenario.name}", stage="passes") as bar:
         combined = identify_scenario(scenario, passes=args.passes, method=args.estimator, speeds=args.speeds,
                                      modes=args.modes, progress=bar)
     method = args.estimator or scenario["estimator"]["method"]
@@ -682,7 +683,7 @@ def _cmd_compare(args) -> int:
     from vbitools.estimation import estimator_names
 
     scenario = _load(args, compared=names if names else estimator_names())
-    with ProgressBar(f"compare {scenario.name}") as bar:
+    with ProgressBar(f"compare {scenario.name}", stage="estimators") as bar:
         comparison = compare_estimators(scenario, names, progress=bar)
     if out is not None:
         from vbitools.plotting import plot_estimator_comparison
@@ -806,15 +807,25 @@ class _StudyProgressBar:
                 f"{failed}, {_duration(progress.elapsed)}{eta_text}")
         if self._terminal:
             self.stream.write(f"\r{line}\x1b[K")
+            self._open = True
+            if self not in _OPEN_LINES:
+                _OPEN_LINES.append(self)
         else:
             self.stream.write(line + "\n")
         self.stream.flush()
         self._shown = True
 
-    def __exit__(self, *exc) -> bool:
-        if self._shown and self._terminal:
+    def end_line(self) -> None:
+        """End the line drawn on a terminal (before a warning or at the end)."""
+        if getattr(self, "_open", False):
             self.stream.write("\n")
             self.stream.flush()
+            self._open = False
+        if self in _OPEN_LINES:
+            _OPEN_LINES.remove(self)
+
+    def __exit__(self, *exc) -> bool:
+        self.end_line()
         return False
 
 
@@ -842,6 +853,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     """Warnings as one line on stderr, without the source location (users are not debugging)."""
     stream = sys.stderr if file is None else file
     try:
+        _end_progress_lines()
         stream.write(f"vbitools: warning: {_one_line(message)}\n")
     except (OSError, ValueError):  # stderr closed: warnings are not worth a crash
         pass
@@ -913,38 +925,138 @@ def _one_line(error) -> str:
     return text.splitlines()[0] if text else type(error).__name__
 
 
-class ProgressBar:
-    """A progress bar on stderr that appears only for runs longer than ``delay`` seconds.
+#: Progress lines now drawn on a terminal without their newline (a warning ends them first).
+_OPEN_LINES: list = []
 
-    Call it with the completed fraction (0-1).  Nothing is printed when
-    stderr is not a terminal and the run is short.
+
+def _end_progress_lines() -> None:
+    """End every progress line still open on a terminal, so that the next message starts a line of its own."""
+    for bar in list(_OPEN_LINES):
+        bar.end_line()
+
+
+class ProgressBar:
+    """Progress of a command on stderr, with the time left, for runs longer than ``delay`` seconds.
+
+    Call it with the completed fraction (0-1) of the command's own stage
+    (``stage``: the simulation, the passes, the estimators); inside the
+    ``with`` block it also listens to :func:`vbitools.progress.report`, so
+    the long steps deep inside (tuning, searches, MHE windows) show their
+    own fraction and time left.  On a terminal the line is redrawn in place
+    (``\\r``) at most every ``redraw`` seconds; anywhere else (a log file, a
+    pipe) it writes whole lines only, one at most every ``interval`` seconds
+    per stage.  A warning printed meanwhile ends the line first.
+
+    Parameters
+    ----------
+    label : str
+        Start of the line, e.g. ``"estimate paper-two-axle"``.
+    stage : str
+        Name of the fractions given by calling the bar.
+    delay : float
+        Nothing is shown before this many seconds, s.
+    stream : file, optional
+        Default ``sys.stderr``.
+    interval : float
+        Seconds between two lines of one stage when the stream is not a terminal, s.
+    redraw : float
+        Seconds between two redraws on a terminal, s.
     """
 
-    def __init__(self, label: str, *, delay: float = 2.0, stream=None):
-        self.label, self.delay = label, delay
+    def __init__(self, label: str, *, stage: str = "", delay: float = 2.0, stream=None, interval: float = 10.0,
+                 redraw: float = 0.2):
+        self.label, self.stage, self.delay, self.interval, self.redraw = label, stage, delay, interval, redraw
         self.stream = sys.stderr if stream is None else stream
-        self._shown = False
+        self._terminal = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._shown = False          # a line was written
+        self._open = False           # a terminal line is drawn without its newline
+        self._stages: dict[str, list] = {}   # stage -> [fraction, start time, last line time]
+        self._inner: str | None = None
+        self._drawn = -float("inf")
 
     def __enter__(self) -> ProgressBar:
+        from vbitools.progress import listening
+
         self._start = _time.perf_counter()
+        self._listening = listening(self.report)
+        self._listening.__enter__()
         return self
 
     def __call__(self, fraction: float) -> None:
-        elapsed = _time.perf_counter() - self._start
-        if elapsed < self.delay:
-            return
+        self.report(self.stage, fraction, outer=True)
+
+    def report(self, stage: str, fraction: float, *, outer: bool = False) -> None:
+        """Record that ``stage`` is ``fraction`` (0-1) done and redraw when due (a progress listener)."""
+        now = _time.perf_counter()
         fraction = min(max(float(fraction), 0.0), 1.0)
-        filled = int(30 * fraction)
-        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (30 - filled)}] {100 * fraction:5.1f}% "
-                          f"{elapsed:6.1f} s")
+        state = self._stages.get(stage)
+        if state is None or (fraction < state[0] and not outer):   # a stage run again (one pass after another)
+            state = self._stages[stage] = [fraction, self._start if outer else now, -float("inf")]
+        state[0] = fraction
+        if not outer:
+            self._inner = stage if fraction < 1.0 else None
+        if now - self._start < self.delay:
+            return
+        if self._terminal:
+            if now - self._drawn < self.redraw and fraction < 1.0:
+                return
+            self._drawn = now
+            self.stream.write(f"\r{self._line(now)}\x1b[K")
+            self._open = True
+            if self not in _OPEN_LINES:
+                _OPEN_LINES.append(self)
+        else:
+            shown = stage if not outer or self._inner is None else self._inner
+            if now - self._stages[shown][2] < self.interval:
+                return
+            self._stages[shown][2] = now
+            self.stream.write(self._line(now) + "\n")
         self.stream.flush()
         self._shown = True
 
-    def __exit__(self, *exc) -> bool:
-        if self._shown:
+    def _line(self, now: float) -> str:
+        texts = []
+        outer = self._stages.get(self.stage)
+        inner = self._stages.get(self._inner) if self._inner is not None else None
+        if outer is not None and (inner is None or outer[0] < 1.0):
+            texts.append(self._stage_text(self.stage, outer, now, bar=inner is None))
+        if inner is not None:
+            texts.append(self._stage_text(self._inner, inner, now, bar=True))
+        return f"{self.label}: {', '.join(texts)}; {_duration(now - self._start)} so far"
+
+    @staticmethod
+    def _stage_text(stage: str, state, now: float, *, bar: bool) -> str:
+        fraction, start = state[0], state[1]
+        text = f"{stage} " if stage else ""
+        if bar:
+            filled = int(30 * fraction)
+            text += f"[{'#' * filled}{'.' * (30 - filled)}] "
+        text += f"{100 * fraction:.0f}%"
+        left = _time_left(fraction, now - start)
+        if left is not None:
+            text += f" (about {_duration(left)} left)"
+        return text
+
+    def end_line(self) -> None:
+        """End the line drawn on a terminal (before a warning or at the end)."""
+        if self._open:
             self.stream.write("\n")
             self.stream.flush()
+            self._open = False
+        if self in _OPEN_LINES:
+            _OPEN_LINES.remove(self)
+
+    def __exit__(self, *exc) -> bool:
+        self._listening.__exit__(*exc)
+        self.end_line()
         return False
+
+
+def _time_left(fraction: float, elapsed: float) -> float | None:
+    """Seconds left if the rest goes at the pace so far (None until 1 % and half a second are done, and at the end)."""
+    if fraction >= 1.0 or fraction < 0.01 or elapsed < 0.5:
+        return None
+    return elapsed * (1.0 - fraction) / fraction
 
 
 if __name__ == "__main__":  # pragma: no cover

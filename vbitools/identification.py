@@ -1018,6 +1018,7 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
     -------
     CombinedIdentification
     """
+    from vbitools.progress import report
     from vbitools.scenario import Scenario, load_scenario
     from vbitools.workflow import run_estimation
 
@@ -1043,7 +1044,7 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
         if speed_list is not None:
             overrides.append(f"run.speed={speed_list[k % len(speed_list)]!r}")
         run = load_scenario(base.to_dict(), overrides)
-        outcome = run_estimation(run, method=method)
+        outcome = run_estimation(run, method=method, progress=lambda fraction: report("simulation", fraction))
         results.append(identify_bridge_frequencies(outcome, modes=modes))
         if progress is not None:
             progress((k + 1) / passes)

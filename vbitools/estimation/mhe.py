@@ -81,6 +81,7 @@ from vbitools.estimation.covariances import _scaled_change
 from vbitools.estimation.kalman import kalman_filter
 from vbitools.estimation.registry import KALMAN_SETTINGS, Setting, register_estimator
 from vbitools.estimation.smoother import rts_smoother
+from vbitools.progress import report
 
 __all__ = ["DEFAULT_HORIZON", "MHE_SOLVERS", "DEFAULT_SOLVER", "MovingHorizonRecord", "moving_horizon_estimate",
            "window_problem"]
@@ -545,7 +546,10 @@ def _sliding(windows: _WindowSolver, setup: KalmanSetup, forward, horizon: int) 
     n_time, n = y.shape[0], model.n_augmented
     filtered = np.empty((n_time, n))
     prior0 = _prior_mean(setup)
+    step = max(n_time // 200, 1)       # progress every 0.5 % of the windows
     for T in range(n_time):
+        if T % step == 0:
+            report("MHE windows", T / n_time)
         start = max(T - horizon, 0)
         if start == 0:
             mean, key, covariance = prior0, "P0", setup.P0
@@ -555,6 +559,7 @@ def _sliding(windows: _WindowSolver, setup: KalmanSetup, forward, horizon: int) 
             key = int(forward.covariance_index[start - 1])
             covariance = forward.next_predicted_covariances[key]
         filtered[T] = windows.solve(start, T, mean, key, covariance)[-1]
+    report("MHE windows", 1.0)
     return filtered
 
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vbitools.estimation.kalman import kalman_filter
+from vbitools.progress import report
 
 __all__ = [
     "InputVarianceSearch",
@@ -100,6 +101,12 @@ def _warn_if_undetermined(candidates: np.ndarray, values: np.ndarray, best: floa
             return
 
 
+#: Stage name of the progress reports (:mod:`vbitools.progress`).
+_STAGE = "auto input_variance"
+#: Typical filter runs of the bounded refinement (two grid intervals to 0.01 decades).
+_REFINE_EVALUATIONS = 12
+
+
 def tune_input_variance(model_builder, measurements, *, x0=None, P0=None,
                         grid: Sequence[float] = DEFAULT_INPUT_VARIANCE_GRID,
                         refine: bool = True, xatol: float = 0.01) -> InputVarianceSearch:
@@ -158,6 +165,9 @@ def tune_input_variance(model_builder, measurements, *, x0=None, P0=None,
     if candidates.size < 2 or not np.all(np.isfinite(candidates)) or np.any(candidates <= 0):
         raise ValueError(f"grid must hold at least two positive finite variances, got {grid!r} (input unit)^2")
     evaluations = 0
+    # Progress: the grid, then the refinement (bounded Brent search: about this many filter runs).
+    expected = candidates.size + (_REFINE_EVALUATIONS if refine else 0)
+    report(_STAGE, 0.0)
 
     def log_likelihood(q: float) -> float:
         nonlocal evaluations
@@ -166,6 +176,8 @@ def tune_input_variance(model_builder, measurements, *, x0=None, P0=None,
             return kalman_filter(model_builder(q), measurements, x0=x0, P0=P0).log_likelihood
         except (np.linalg.LinAlgError, ValueError, FloatingPointError):
             return -np.inf
+        finally:
+            report(_STAGE, min(evaluations / expected, 0.99))
 
     values = np.array([log_likelihood(q) for q in candidates])
     if not np.any(np.isfinite(values)):
@@ -180,6 +192,7 @@ def tune_input_variance(model_builder, measurements, *, x0=None, P0=None,
                                   bounds=(low, high), method="bounded", options={"xatol": xatol})
         if np.isfinite(outcome.fun) and -outcome.fun > best_value:
             best, best_value = float(10.0**outcome.x), float(-outcome.fun)
+    report(_STAGE, 1.0)
     _warn_if_undetermined(candidates, values, best, xatol)
     return InputVarianceSearch(grid=candidates, grid_log_likelihoods=values, best=best,
                                best_log_likelihood=best_value, evaluations=evaluations)
