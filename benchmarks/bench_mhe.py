@@ -66,6 +66,9 @@ def per_window(system, y, horizon, **extra):
 
 
 def main() -> None:
+    from vbitools.estimation import mhe
+
+    mhe.MAX_CASADI_WINDOWS = 10**6   # a measurement of the CasADi solvers' window times, beyond the run limit
     system, y = record(2000)
     print("MHE time per window, two-axle model (10 states, 6 outputs)")
     for horizon in (10, 50, 200):
@@ -75,7 +78,7 @@ def main() -> None:
         # Bounds that bind in every window: the 30th-70th percentile of the free estimate.
         lo, hi = np.quantile(result.input_estimate[200:], [0.3, 0.7])
         # Every solver on the same windows: the first N (growing) and FULL_WINDOWS full-length ones.
-        for solver in ("active-set", "proxqp", "osqp", "qrqp"):
+        for solver in ("active-set", "proxqp", "osqp"):
             if solver != "active-set" and horizon > 10:
                 continue   # ProxQP took over 5 minutes for the 90 windows at N = 50 (2026-12-15)
             try:

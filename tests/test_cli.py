@@ -211,16 +211,21 @@ def test_derive_rejects_mismatched_scenario(capsys):
     assert "sprung-mass" in capsys.readouterr().err
 
 
-def test_unobservable_sensor_set_warns_and_fails_cleanly(tmp_path):
+def test_unobservable_sensor_set_fails_cleanly_before_the_simulation(tmp_path, capsys, monkeypatch):
     # Two-axle truck with the body accelerometer only: one constant combination of the two
-    # contact accelerations is invisible (PBH rank 9 of 10), so no steady-state prior exists.
+    # contact accelerations is invisible (PBH rank 9 of 10); the check comes before the simulation.
+    import vbitools.simulation
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("simulated although the sensor set cannot be estimated from")
+
+    monkeypatch.setattr(vbitools.simulation, "simulate", no_simulation)
     out = tmp_path / "est.npz"
-    proc = subprocess.run([sys.executable, "-m", "vbitools.cli", "estimate", "paper-two-axle",
-                           "--set", 'sensors.accelerations=["body"]', "--set", "sensors.elongations=[]",
-                           "--set", "run.entry_time=0.5", "--out", str(out)], capture_output=True, text=True)
-    assert proc.returncode == 2
-    # the progress bar (shown when the simulation takes over 2 s on a busy machine) is not a message line
-    lines = [line for line in proc.stderr.strip().splitlines() if line.startswith("vbitools")]
-    assert lines[0].startswith("vbitools: warning: augmented system is NOT observable")
-    assert lines[-1].startswith("vbitools estimate: error:") and "detectable" in lines[-1]
-    assert "Traceback" not in proc.stderr and not out.exists()
+    assert main(["estimate", "paper-two-axle", "--set", 'sensors.accelerations=["body"]',
+                 "--set", "sensors.elongations=[]", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("vbitools estimate: error:")
+    assert "not observable (rank 9 of 10)" in lines[0] and "contact1_acceleration" in lines[0]
+    assert "pitch_acceleration" in lines[0]      # a sensor that makes it observable
+    assert not out.exists()

@@ -3,7 +3,7 @@
 References are independent computations: the recursive augmented Kalman
 filter and the Rauch-Tung-Striebel smoother solve the same linear-Gaussian
 problem by recursions instead of a quadratic programme, and two different QP
-solvers (CasADi's active-set qrqp and the ADMM solver OSQP) must agree on the
+solvers (ProxQP and the ADMM solver OSQP) must agree on the
 bounded problem.
 """
 
@@ -236,22 +236,26 @@ def test_state_bounds_give_the_qp_optimum(sprung_record):
     assert np.all((z_kkt[free_states] > lower[free_states]) & (z_kkt[free_states] < upper[free_states]))
 
 
-def test_a_solver_answer_that_violates_the_bounds_is_an_error(sprung_record):
-    # CasADi's qrqp returns "success" on this ill-conditioned problem with the bounds violated;
-    # the MHE checks the answer and says so instead of clipping it silently.
+def test_qrqp_is_refused_with_the_solvers_offered(sprung_record):
+    # CasADi's qrqp reports "success" on ill-conditioned MHE windows with the bounds violated; it is
+    # not offered, and asking for it is one clear error naming the setting and the solvers offered.
     system, y, _ = sprung_record
-    y = y[:300]
-    # The model's basis coordinates are well scaled (qrqp then keeps the bounds); the same record in
-    # states scaled by 1e-3 and 1e3 (the same transfer function) makes the QP ill-conditioned again.
-    import control
+    with pytest.raises(ValueError, match="estimator.solver must be 'active-set' or 'proxqp'") as caught:
+        estimate(system, y[:50], method="mhe", input_bounds=[-1.0, 1.0], solver="qrqp", **SETTINGS)
+    assert "qrqp" in str(caught.value) and "a number" not in str(caught.value)
 
-    T = np.diag([1e-3, 1e3])
-    system = control.ss(np.linalg.solve(T, system.A @ T), np.linalg.solve(T, system.B), system.C @ T, system.D,
-                        system.dt)
-    free = estimate(system, y, method="mhe", horizon="full", **SETTINGS).input_estimate
-    lo, hi = np.quantile(free, [0.1, 0.9])
-    with pytest.raises(FloatingPointError, match="qrqp"):
-        estimate(system, y, method="mhe", horizon="full", input_bounds=[lo, hi], solver="qrqp", **SETTINGS)
+
+@pytest.mark.parametrize("settings, limit", [
+    (dict(horizon=1_000_000_000), "limit of 250 samples"),
+    (dict(horizon=10, input_bounds=[-1.0, 1.0], solver="osqp"), "limit of 50"),
+])
+def test_settings_that_cannot_finish_are_refused_with_the_limit(sprung_record, settings, limit):
+    # Refused before any window is solved (the record has 3 x the CasADi window limit).
+    system, y, _ = sprung_record
+    from vbitools.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=limit):
+        estimate(system, y[:150], method="mhe", **SETTINGS, **settings)
 
 
 @pytest.mark.parametrize("settings, field", [

@@ -81,16 +81,30 @@ from vbitools.estimation.covariances import _scaled_change
 from vbitools.estimation.kalman import kalman_filter
 from vbitools.estimation.registry import KALMAN_SETTINGS, Setting, register_estimator
 from vbitools.estimation.smoother import rts_smoother
+from vbitools.errors import ParameterError, VbitoolsError
 from vbitools.progress import report
 
-__all__ = ["DEFAULT_HORIZON", "MHE_SOLVERS", "DEFAULT_SOLVER", "MovingHorizonRecord", "moving_horizon_estimate",
-           "window_problem"]
+__all__ = ["DEFAULT_HORIZON", "MHE_SOLVERS", "MAX_HORIZON", "MAX_CASADI_WINDOWS", "MHESolverError", "DEFAULT_SOLVER",
+           "MovingHorizonRecord", "moving_horizon_estimate", "window_problem"]
 
 #: Default window length N, samples (chosen by benchmarks/bench_mhe.py: see docs/performance.md).
 DEFAULT_HORIZON = 50
 #: Solvers of the bounded windows: the active-set method on the window's KKT system, or a
 #: CasADi conic solver.
-MHE_SOLVERS = ("active-set", "proxqp", "osqp", "qrqp", "ipopt")
+MHE_SOLVERS = ("active-set", "proxqp", "osqp", "ipopt")
+#: Longest window accepted, samples.  Every start-up window (and every missing-sample pattern) is
+#: a KKT factorisation of its own, so time and memory grow like N^2: on the two-axle model
+#: (10 augmented states, 6 channels) N = 200 took 6 s and 0.5 GB, N = 500 39 s and 2 GB on two
+#: shared cores; ``horizon = "full"`` is the one batch problem over the record.
+MAX_HORIZON = 250
+#: Most windows a record may have when its bounded windows go to a CasADi solver (``solver`` other
+#: than "active-set" with a moving horizon): each bounded window takes seconds there (OSQP and
+#: ProxQP 4-5 s per window of at most 21 samples of the two-axle model on two shared cores).
+MAX_CASADI_WINDOWS = 50
+#: Iteration and time limits of one CasADi solve; the answer is checked afterwards, so a solver that
+#: stops early ends in a clear error instead of a run without end.
+_CASADI_MAX_ITERATIONS = 10000
+_CASADI_MAX_SECONDS = 60.0
 #: Default solver of the bounded windows, chosen by measurement (benchmarks/bench_mhe.py,
 #: docs/performance.md): the active-set method on the window's cached KKT factors reaches the
 #: optimum exactly (the objective of qpOASES to 1e-13, tests/test_mhe.py) in well under 1 ms per
@@ -99,6 +113,16 @@ MHE_SOLVERS = ("active-set", "proxqp", "osqp", "qrqp", "ipopt")
 #: qrqp reports success with violated bounds, and OSQP needs tolerances of 1e-10. A window the
 #: active-set method cannot finish goes to ProxQP.
 DEFAULT_SOLVER = "active-set"
+#: Solvers refused with the reason (CasADi's qrqp reports success on the MHE windows with bounds
+#: violated by metres per second squared).
+_REFUSED_SOLVERS = {"qrqp": "CasADi's qrqp reports success on these ill-conditioned windows with the bounds "
+                            "violated (its answers fail the check)"}
+
+
+class MHESolverError(VbitoolsError, FloatingPointError):
+    """A bounded MHE window's QP solver gave no acceptable answer (bounds or equalities violated, or it stopped)."""
+
+
 # The solver's answer must meet the bounds and equalities to these (relative) tolerances,
 # else the window is an error naming the solver.
 _ANSWER_TOLERANCE = 1e-5
@@ -238,9 +262,13 @@ def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, h
         raise ValueError(f"estimator.horizon must be a positive integer (samples) or 'full', got {horizon!r}")
     if not full and (isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1):
         raise ValueError(f"estimator.horizon must be a positive integer (samples) or 'full', got {horizon!r}")
+    if solver in _REFUSED_SOLVERS:
+        raise ParameterError(f"estimator.solver = {solver!r} is not offered: {_REFUSED_SOLVERS[solver]}; use one "
+                             f"of {', '.join(MHE_SOLVERS)}")
     if solver not in MHE_SOLVERS:
         raise ValueError(f"estimator.solver must be one of {', '.join(MHE_SOLVERS)}, got {solver!r}")
     lower, upper = _bounds(model, input_bounds, state_bounds)
+    _check_cost(horizon, solver, lower, upper, setup.measurements.shape[0])
     forward = kalman_filter(model, setup.measurements, x0=setup.x0, P0=setup.P0)
     windows = _WindowSolver(setup, lower, upper, solver)
     if full:
@@ -261,6 +289,22 @@ def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, h
     log_likelihood = forward.log_likelihood if windows.constrained == 0 else float("nan")
     return result_from_estimates(setup, estimates, std, method="mhe", time=time, innovations=innovations,
                                  log_likelihood=log_likelihood, details={"mhe": record})
+
+
+def _check_cost(horizon, solver: str, lower: np.ndarray, upper: np.ndarray, n_time: int) -> None:
+    """Refuse a window length or a solver for the windows whose run time or memory grows out of reach."""
+    if isinstance(horizon, str):
+        return
+    if horizon > MAX_HORIZON:
+        raise ParameterError(f"estimator.horizon = {horizon!r} samples is beyond the limit of {MAX_HORIZON} samples "
+                             f"(time and memory grow with the square of the window length); use "
+                             f"estimator.horizon = 'full' for one batch problem over the record")
+    bounded = bool(np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
+    if bounded and solver != "active-set" and n_time > MAX_CASADI_WINDOWS:
+        raise ParameterError(f"estimator.solver = {solver!r} with a moving horizon solves every bounded window in "
+                             f"CasADi, seconds each: the record's {n_time} windows are beyond the limit of "
+                             f"{MAX_CASADI_WINDOWS}; use estimator.solver = 'active-set' (the default) or "
+                             f"estimator.horizon = 'full' (one batch problem)")
 
 
 def window_problem(setup: KalmanSetup, start: int, stop: int, prior_mean, prior_covariance):
@@ -422,14 +466,14 @@ class _Structure:
         if self._conic is None:
             self._H_dm = _to_dm(self.H)
             self._A_dm = _to_dm(self.A_eq)
-            options = {"proxqp": {"error_on_fail": False},
-                       "qrqp": {"print_iter": False, "print_header": False, "print_info": False,
-                                "error_on_fail": False},
+            options = {"proxqp": {"proxqp": {"max_iter": _CASADI_MAX_ITERATIONS}, "error_on_fail": False},
                        "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10,
                                          "polish": True, "max_iter": 200000}, "error_on_fail": False},
                        "ipopt": {"nlpsol": "ipopt", "error_on_fail": False,
-                                 "nlpsol_options": {"ipopt.print_level": 0, "print_time": False,
-                                                    "ipopt.tol": 1e-12}}}[solver]
+                                 "nlpsol_options": {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+                                                    "ipopt.tol": 1e-12,
+                                                    "ipopt.max_iter": _CASADI_MAX_ITERATIONS,
+                                                    "ipopt.max_wall_time": _CASADI_MAX_SECONDS}}}[solver]
             plugin = "nlpsol" if solver == "ipopt" else solver
             self._conic = casadi.conic("mhe_window", plugin, {"h": self._H_dm.sparsity(),
                                                                "a": self._A_dm.sparsity()}, options)
@@ -446,10 +490,11 @@ class _Structure:
         bound_error = np.max(np.maximum(lbx - z, z - ubx) / scale, initial=0.0)
         equality_error = np.max(np.abs(self.A_eq @ z - b)) / max(np.max(np.abs(b)), np.max(np.abs(z)), 1e-300)
         if not np.all(np.isfinite(z)) or bound_error > _ANSWER_TOLERANCE or equality_error > _ANSWER_TOLERANCE:
-            raise FloatingPointError(
+            raise MHESolverError(
                 f"the MHE window QP has no acceptable solution from solver {solver!r} (bounds violated by "
-                f"{bound_error:.2g}, equalities by {equality_error:.2g} relative); try estimator.solver = "
-                f"'proxqp', or wider bounds")
+                f"{bound_error:.2g}, equalities by {equality_error:.2g} relative, within its limits of "
+                f"{_CASADI_MAX_ITERATIONS} iterations); try estimator.solver = 'active-set' or 'proxqp', "
+                f"or wider bounds")
         return z
 
 

@@ -108,7 +108,8 @@ class Setting:
             unit = f" ({self.unit})" if self.unit else ""
             raise ValueError(f"{name} must be {' or '.join(names)}{unit}, got {value!r}")
         if isinstance(value, str) and self.choices is not None and value not in self.choices:
-            raise ValueError(f"{name} must be {' or '.join(map(repr, self.choices))} or a number "
+            number = " or a number" if float in self.types or int in self.types else ""
+            raise ValueError(f"{name} must be {' or '.join(map(repr, self.choices))}{number} "
                              f"({self.unit}), got {value!r}".replace(" ()", ""))
         return value
 
