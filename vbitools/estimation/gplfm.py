@@ -122,8 +122,8 @@ from vbitools.progress import report
 
 __all__ = ["KERNELS", "matern_state_space", "latent_force_model", "HyperparameterSearch",
            "fit_hyperparameters", "latent_force_filter", "latent_force_smoother", "GPLFM_SETTINGS",
-           "LENGTH_SCALE_GRID_STEPS", "FORCE_VARIANCE_GRID", "DEFAULT_SEARCH_SAMPLES", "GRID_SAMPLES",
-           "SEARCH_RICCATI_TOLERANCE"]
+           "LENGTH_SCALE_GRID_STEPS", "FORCE_VARIANCE_GRID", "DEFAULT_SEARCH_SAMPLES", "MAX_SEARCH_SAMPLES",
+           "GRID_SAMPLES", "SEARCH_RICCATI_TOLERANCE"]
 
 #: Kernel names and the order (number of latent states per input) of their state-space form.
 KERNELS: dict[str, int] = {"matern32": 2, "matern52": 3}
@@ -133,6 +133,9 @@ LENGTH_SCALE_GRID_STEPS: tuple[float, ...] = tuple(float(v) for v in np.logspace
 FORCE_VARIANCE_GRID: tuple[float, ...] = tuple(float(v) for v in np.logspace(-4, 6, 6))
 #: Samples the hyperparameter search uses at most (the first ones of the record).
 DEFAULT_SEARCH_SAMPLES = 20_000
+#: Largest ``search_samples`` accepted, samples (50 times the default: every filter run of the search
+#: is linear in the samples, and the search makes dozens of them).
+MAX_SEARCH_SAMPLES = 1_000_000
 #: Samples at the start of the search record on which the grid is evaluated (a guide for the climb
 #: on the whole search record); a search record of at most twice as many is gridded whole.
 GRID_SAMPLES = 2_000
@@ -336,6 +339,9 @@ def fit_hyperparameters(problem, *, kernel: str, length_scale="auto", force_vari
         raise ValueError("gplfm needs the sampling time of the system (a control.StateSpace with dt > 0 s)")
     if not isinstance(search_samples, (int, np.integer)) or isinstance(search_samples, bool) or search_samples < 2:
         raise ValueError(f"search_samples must be an integer >= 2 (samples), got {search_samples!r}")
+    if search_samples > MAX_SEARCH_SAMPLES:   # each of the search's filter runs is linear in it
+        raise ValueError(f"estimator.search_samples = {search_samples!r} samples is beyond the limit of "
+                         f"{MAX_SEARCH_SAMPLES} samples (the default is {DEFAULT_SEARCH_SAMPLES})")
     y = problem.y[: int(search_samples)]
     grid_y = y[:GRID_SAMPLES] if y.shape[0] > 2 * GRID_SAMPLES else y
     log_ells = np.log(np.array(LENGTH_SCALE_GRID_STEPS) * problem.dt if length_scale == "auto"
