@@ -39,6 +39,10 @@ from vbitools.errors import VbitoolsError
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_USER_ERROR", "EXIT_INTERNAL_ERROR", "EXIT_NOT_OBSERVABLE"]
 
+#: NumPy's floating-point warnings (and those of its reductions over empty or all-NaN data).
+_NUMPY_FLOATING_POINT = (r"(overflow|invalid value|divide by zero|underflow) encountered|Mean of empty slice|"
+                         r"All-NaN (slice|axis) encountered|Degrees of freedom <= 0")
+
 #: Exit status of a user mistake (one line on stderr).
 EXIT_USER_ERROR = 2
 #: Exit status of an internal error (a bug: traceback on stderr).
@@ -61,7 +65,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     after the temporary files of unfinished outputs are removed; a closed
     output pipe (``vbitools model --json | head -c 10``) ends quietly.
     Warnings are shown as ``vbitools: warning: ...`` lines during the run
-    only (the global ``warnings.showwarning`` is restored afterwards).
+    only (the global ``warnings.showwarning`` is restored afterwards);
+    NumPy's floating-point warnings are not shown (the code checks the
+    results they would concern).
 
     Parameters
     ----------
@@ -80,6 +86,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USER_ERROR
     with warnings.catch_warnings(), _terminate_as_exit():
         warnings.showwarning = _show_warning
+        # NumPy's floating-point warnings name a ufunc, not the cause: the code checks its results
+        # (an estimate that is not finite is an error naming the estimator).
+        warnings.filterwarnings("ignore", message=_NUMPY_FLOATING_POINT, category=RuntimeWarning)
         try:
             status = args.handler(args) or 0
             sys.stdout.flush()

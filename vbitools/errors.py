@@ -22,7 +22,8 @@ be reported.
           ├── OutputPathError      an output path: folder missing or read-only, symlink, clash
           ├── MismatchError        inputs that do not belong together (simulation file vs scenario)
           ├── ResourceLimitError   a request beyond the available memory
-          └── ObservabilityError   a sensor set that cannot determine the contact-point accelerations
+          ├── ObservabilityError   a sensor set that cannot determine the contact-point accelerations
+          └── DivergenceError      an estimate that overflowed (not finite)
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ __all__ = [
     "MismatchError",
     "ResourceLimitError",
     "ObservabilityError",
+    "DivergenceError",
 ]
 
 
@@ -69,3 +71,7 @@ class ResourceLimitError(VbitoolsError):
 
 class ObservabilityError(VbitoolsError):
     """The measured channels cannot determine the unknown inputs (the augmented system is not observable)."""
+
+
+class DivergenceError(VbitoolsError):
+    """An estimator's estimate is not finite: it diverged on this model, record and settings."""

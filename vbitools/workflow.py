@@ -259,6 +259,18 @@ def prepare_estimation(scenario, *, simulation=None, progress=None) -> Estimatio
                              discretization=scenario["model"]["discretization"], observability=report)
 
 
+def _check_finite(result, method: str, time) -> None:
+    """Refuse an estimate that overflowed (the floating-point warnings are not shown by the command line)."""
+    from vbitools.errors import DivergenceError
+
+    finite = np.isfinite(result.input_estimate)
+    if not np.all(finite):
+        row = int(np.argmin(np.all(finite, axis=1)))
+        raise DivergenceError(f"estimator {method!r} diverged: its estimate is not finite from t = {float(time[row]):.4g} s "
+                              f"(sample {row}); lower estimator.input_variance, raise estimator.state_variance, or "
+                              f"choose another estimator or discretisation")
+
+
 def _check_observable(scenario, vehicle, spec, system, method: str | None = None):
     """:func:`vbitools.preflight.check_observable` for the sensors of a scenario."""
     from vbitools.preflight import check_observable
@@ -333,6 +345,7 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
         settings["measurement_variance"] = measurement_covariance(measurements, settings["measurement_variance"])
     result = estimate(system, measurements.values, method=method, time=simulation.time,
                       crossing=problem.crossing, **settings)
+    _check_finite(result, method, simulation.time)
     from vbitools.estimation.quality import warn_if_noise_contradicts, warn_if_poor_estimate
 
     # noise-dominated or undetermined estimate; declared noise that the innovations contradict
@@ -511,6 +524,7 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     # A recording carries no speed: estimators that need the crossing say so (crossing=None).
     result = estimate(system, measurements.values, method=method, time=measurements.time, crossing=None,
                       **settings)
+    _check_finite(result, method, measurements.time)
     timings["estimation"] = result.run_time
     from vbitools.estimation.quality import warn_if_noise_contradicts, warn_if_poor_estimate
 

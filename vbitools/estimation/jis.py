@@ -478,7 +478,17 @@ def _forward(problem: FamilyProblem, x0: np.ndarray, P0: np.ndarray, *, toleranc
                 converged_at[run] = k
                 transition = F @ (np.eye(n) - K @ H)
                 forcing = z[k - start:] @ (F @ K).T + forcing_input[k - start:]
-                x_pred[k:end + 1] = linear_recursion(transition, forcing, x_pred[k])
+                try:
+                    x_pred[k:end + 1] = linear_recursion(transition, forcing, x_pred[k])
+                except FloatingPointError:
+                    poles = np.linalg.eigvals(transition)
+                    pole = poles[np.argmax(np.abs(poles))]
+                    raise ValueError(
+                        f"jis diverged: the estimate overflowed because the filter has a pole outside the unit "
+                        f"circle (z = {pole.real:.5g}{pole.imag:+.3g}j, |z| = {abs(pole):.5g}), an invariant zero "
+                        "of the discrete model (a first-order hold or Tustin model has such zeros on the negative "
+                        "real axis); use discretization 'zoh' with accelerations of every axle, or an estimator "
+                        "with an input model (akf, dkf, gplfm)") from None
                 e = z[k - start:] - x_pred[k:end] @ H.T
                 x_filt[k:end] = x_pred[k:end] + e @ K.T
                 index[k:end] = len(filtered_list) - 1
