@@ -22,6 +22,13 @@ response shrunk to zero (relative error 1.0, correlation 0.1) with
 per-wheel errors of 40 %.  So every registered estimator needs the full
 observability of the augmented pair; ``jis`` has a stricter requirement of
 its own (a feedthrough of full column rank), which it checks itself.
+
+:func:`check_settings_finish` refuses, before the simulation, the settings
+whose run time or memory grows out of reach: a moving-horizon window longer
+than :data:`vbitools.estimation.mhe.MAX_HORIZON` samples, a latent-force
+search over more than :data:`vbitools.estimation.gplfm.MAX_SEARCH_SAMPLES`
+samples (the estimators check the same limits themselves, and the MHE the
+count of windows given to a CasADi solver once the record's length is known).
 """
 
 from __future__ import annotations
@@ -35,7 +42,7 @@ import numpy as np
 from vbitools.errors import ObservabilityError
 
 __all__ = ["UnobservableDirection", "unobservable_directions", "observing_sensor_sets", "check_observable",
-           "FIX_SEARCH_LIMIT"]
+           "check_settings_finish", "FIX_SEARCH_LIMIT"]
 
 #: Sensor sets tried when looking for the sensors that would make a system observable: all
 #: single added sensors, then pairs while there are at most this many of them.
@@ -300,3 +307,34 @@ def _either(options: list[str]) -> str:
     if len(options) == 1:
         return options[0]
     return "one of: " + ", ".join(options)
+
+
+def check_settings_finish(method: str, settings) -> None:
+    """Refuse, before any work, estimator settings whose run time or memory grows out of reach.
+
+    Parameters
+    ----------
+    method : str
+        Registered estimator name.
+    settings : mapping
+        Its settings (the ``[estimator]`` keys it takes).
+
+    Raises
+    ------
+    vbitools.errors.ParameterError
+        Naming the setting, its value and the limit.
+    """
+    from vbitools.errors import ParameterError
+
+    if method == "mhe":
+        from vbitools.estimation.mhe import DEFAULT_HORIZON, DEFAULT_SOLVER, check_cost
+
+        bounded = settings.get("input_bounds") is not None or settings.get("state_bounds") is not None
+        check_cost(settings.get("horizon", DEFAULT_HORIZON), settings.get("solver", DEFAULT_SOLVER), bounded=bounded)
+    samples = settings.get("search_samples")
+    if method.startswith("gplfm") and isinstance(samples, int) and not isinstance(samples, bool):
+        from vbitools.estimation.gplfm import DEFAULT_SEARCH_SAMPLES, MAX_SEARCH_SAMPLES
+
+        if samples > MAX_SEARCH_SAMPLES:
+            raise ParameterError(f"estimator.search_samples = {samples!r} samples is beyond the limit of "
+                                 f"{MAX_SEARCH_SAMPLES} samples (the default is {DEFAULT_SEARCH_SAMPLES})")

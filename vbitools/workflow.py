@@ -184,7 +184,7 @@ class EstimationProblem:
     observability: object = None
 
 
-def prepare_estimation(scenario, *, simulation=None, progress=None) -> EstimationProblem:
+def prepare_estimation(scenario, *, simulation=None, progress=None, method: str | None = None) -> EstimationProblem:
     """Simulate (or load), measure and build the discrete contact-point model of a scenario.
 
     Parameters
@@ -196,6 +196,10 @@ def prepare_estimation(scenario, *, simulation=None, progress=None) -> Estimatio
         instead of simulating; its vehicle must match the scenario's.
     progress : callable, optional
         ``progress(fraction)`` for the simulation.
+    method : str, optional
+        The estimator that will run (default the scenario's
+        ``estimator.method``), whose settings are checked before the
+        simulation (:func:`vbitools.preflight.check_settings_finish`).
 
     Returns
     -------
@@ -206,6 +210,8 @@ def prepare_estimation(scenario, *, simulation=None, progress=None) -> Estimatio
     vbitools.errors.ObservabilityError
         Before the simulation, when the scenario's sensors cannot determine
         the contact-point accelerations (:func:`vbitools.preflight.check_observable`).
+    vbitools.errors.ParameterError
+        Before the simulation, for settings that cannot finish (the limit named).
     """
     from vbitools.estimation import Crossing
     from vbitools.model import contact_point_model, discretize
@@ -228,6 +234,7 @@ def prepare_estimation(scenario, *, simulation=None, progress=None) -> Estimatio
                             method=scenario["model"]["discretization"])
         report = _check_observable(scenario, vehicle, spec, system)
     timings["model"] = _time.perf_counter() - start
+    _check_settings_finish(scenario, method)
 
     start = _time.perf_counter()
     if simulation is None:
@@ -257,6 +264,14 @@ def prepare_estimation(scenario, *, simulation=None, progress=None) -> Estimatio
     return EstimationProblem(scenario=scenario, simulation=simulation, measurements=measurements, model=model,
                              system=system, crossing=crossing, timings=timings,
                              discretization=scenario["model"]["discretization"], observability=report)
+
+
+def _check_settings_finish(scenario, method: str | None, settings=None) -> None:
+    """:func:`vbitools.preflight.check_settings_finish` for the estimator settings of a scenario."""
+    from vbitools.preflight import check_settings_finish
+
+    method = scenario["estimator"]["method"] if method is None else method
+    check_settings_finish(method, estimator_settings(scenario, method) if settings is None else settings)
 
 
 def _check_finite(result, method: str, time) -> None:
@@ -341,6 +356,7 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
         _check_observable(scenario, scenario.vehicle_model(), SensorSpec.from_section(scenario["sensors"]),
                           system, method)
     settings = estimator_settings(scenario, method)
+    _check_settings_finish(scenario, method, settings)
     if "measurement_variance" in settings:
         settings["measurement_variance"] = measurement_covariance(measurements, settings["measurement_variance"])
     result = estimate(system, measurements.values, method=method, time=simulation.time,
@@ -424,7 +440,7 @@ def run_estimation(scenario, *, method: str | None = None, simulation=None, prog
         front wheel, low-passed at 45 Hz, while both axles are on the
         bridge).
     """
-    problem = prepare_estimation(scenario, simulation=simulation, progress=progress)
+    problem = prepare_estimation(scenario, simulation=simulation, progress=progress, method=method)
     return solve_estimation(problem, method)
 
 
@@ -519,6 +535,7 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
                       f"natural frequency ({highest:.3g} Hz): the estimate will be poor (is 'time' in seconds?)",
                       stacklevel=2)
     settings = estimator_settings(scenario, method)
+    _check_settings_finish(scenario, method, settings)
     if "measurement_variance" in settings:
         settings["measurement_variance"] = measurement_covariance(measurements, settings["measurement_variance"])
     # A recording carries no speed: estimators that need the crossing say so (crossing=None).

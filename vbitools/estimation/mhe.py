@@ -85,7 +85,7 @@ from vbitools.errors import ParameterError, VbitoolsError
 from vbitools.progress import report
 
 __all__ = ["DEFAULT_HORIZON", "MHE_SOLVERS", "MAX_HORIZON", "MAX_CASADI_WINDOWS", "MHESolverError", "DEFAULT_SOLVER",
-           "MovingHorizonRecord", "moving_horizon_estimate", "window_problem"]
+           "check_cost", "MovingHorizonRecord", "moving_horizon_estimate", "window_problem"]
 
 #: Default window length N, samples (chosen by benchmarks/bench_mhe.py: see docs/performance.md).
 DEFAULT_HORIZON = 50
@@ -268,7 +268,8 @@ def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, h
     if solver not in MHE_SOLVERS:
         raise ValueError(f"estimator.solver must be one of {', '.join(MHE_SOLVERS)}, got {solver!r}")
     lower, upper = _bounds(model, input_bounds, state_bounds)
-    _check_cost(horizon, solver, lower, upper, setup.measurements.shape[0])
+    bounded = bool(np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
+    check_cost(horizon, solver, bounded=bounded, n_time=setup.measurements.shape[0])
     forward = kalman_filter(model, setup.measurements, x0=setup.x0, P0=setup.P0)
     windows = _WindowSolver(setup, lower, upper, solver)
     if full:
@@ -291,16 +292,32 @@ def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, h
                                  log_likelihood=log_likelihood, details={"mhe": record})
 
 
-def _check_cost(horizon, solver: str, lower: np.ndarray, upper: np.ndarray, n_time: int) -> None:
-    """Refuse a window length or a solver for the windows whose run time or memory grows out of reach."""
-    if isinstance(horizon, str):
+def check_cost(horizon, solver: str, *, bounded: bool, n_time: int | None = None) -> None:
+    """Refuse a window length, or a solver for the windows, whose run time or memory grows out of reach.
+
+    Parameters
+    ----------
+    horizon : int or "full"
+        ``estimator.horizon``, samples.
+    solver : str
+        ``estimator.solver``.
+    bounded : bool
+        Whether bounds are given (``input_bounds`` or ``state_bounds``).
+    n_time : int, optional
+        Samples of the record (None: not known yet; the window count is then not checked).
+
+    Raises
+    ------
+    vbitools.errors.ParameterError
+        Naming the setting, its value and the limit (:data:`MAX_HORIZON`, :data:`MAX_CASADI_WINDOWS`).
+    """
+    if isinstance(horizon, str) or isinstance(horizon, bool) or not isinstance(horizon, (int, float, np.integer)):
         return
     if horizon > MAX_HORIZON:
         raise ParameterError(f"estimator.horizon = {horizon!r} samples is beyond the limit of {MAX_HORIZON} samples "
                              f"(time and memory grow with the square of the window length); use "
                              f"estimator.horizon = 'full' for one batch problem over the record")
-    bounded = bool(np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
-    if bounded and solver != "active-set" and n_time > MAX_CASADI_WINDOWS:
+    if bounded and solver != "active-set" and n_time is not None and n_time > MAX_CASADI_WINDOWS:
         raise ParameterError(f"estimator.solver = {solver!r} with a moving horizon solves every bounded window in "
                              f"CasADi, seconds each: the record's {n_time} windows are beyond the limit of "
                              f"{MAX_CASADI_WINDOWS}; use estimator.solver = 'active-set' (the default) or "
