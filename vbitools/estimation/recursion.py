@@ -82,15 +82,16 @@ def linear_recursion(F, forcing, z0, *, block: int | None = None) -> np.ndarray:
     F_L = powers[-1]
     starts = np.empty((n_blocks, n))
     state = np.array(z0, dtype=float)
-    for b in range(n_blocks):
-        starts[b] = state
-        state = F_L @ state + response[b, -1]
-    # z at block b after j+1 steps: F^(j+1) start_b + response[b, j]; in
-    # chunks of blocks to keep the temporary small.
-    stacked_T = powers.reshape(L * n, n).T
-    chunk = 64
-    for b in range(0, n_blocks, chunk):
-        response[b:b + chunk] += (starts[b:b + chunk] @ stacked_T).reshape(-1, L, n)
+    with np.errstate(over="ignore", invalid="ignore"):   # an unstable F overflows: checked below
+        for b in range(n_blocks):
+            starts[b] = state
+            state = F_L @ state + response[b, -1]
+        # z at block b after j+1 steps: F^(j+1) start_b + response[b, j]; in
+        # chunks of blocks to keep the temporary small.
+        stacked_T = powers.reshape(L * n, n).T
+        chunk = 64
+        for b in range(0, n_blocks, chunk):
+            response[b:b + chunk] += (starts[b:b + chunk] @ stacked_T).reshape(-1, L, n)
     out = buffer[: N + 1]
     if not np.all(np.isfinite(out)):
         raise FloatingPointError("linear_recursion overflowed: the transition matrix is unstable")
