@@ -114,7 +114,8 @@ When it fails
   (``ValueError``).
 * Invariant zeros of :math:`(\\mathbf A_d, \\mathbf B_d, \\mathbf G_d, \\mathbf J_d)`
   on or outside the unit circle are poles of the filter: the estimate then
-  drifts or diverges (:class:`UnstableInversionWarning`). The Tustin model of
+  drifts or diverges (:class:`UnstableInversionWarning`; a ``ValueError``
+  naming the pole where the estimate overflows). The Tustin model of
   a vehicle has such zeros at z = -1 (an input alternating at the Nyquist
   rate leaves no trace in its outputs), so on Tustin models the input
   estimate is dominated by an undamped f_s/2 oscillation. Sampling zeros
