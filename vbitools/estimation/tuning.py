@@ -103,8 +103,8 @@ def _warn_if_undetermined(candidates: np.ndarray, values: np.ndarray, best: floa
 
 #: Stage name of the progress reports (:mod:`vbitools.progress`).
 _STAGE = "auto input_variance"
-#: Typical filter runs of the bounded refinement (two grid intervals to 0.01 decades).
-_REFINE_EVALUATIONS = 12
+#: Typical filter runs of the bounded refinement (two grid intervals to 0.01 decades: 8-9 measured).
+_REFINE_EVALUATIONS = 9
 
 
 def tune_input_variance(model_builder, measurements, *, x0=None, P0=None,
