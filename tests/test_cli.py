@@ -226,6 +226,6 @@ def test_unobservable_sensor_set_fails_cleanly_before_the_simulation(tmp_path, c
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("vbitools estimate: error:")
-    assert "not observable (rank 9 of 10)" in lines[0] and "contact1_acceleration" in lines[0]
+    assert "not observable (rank 9 of 10, PBH rank 9 at z = 1)" in lines[0] and "contact1_acceleration" in lines[0]
     assert "pitch_acceleration" in lines[0]      # a sensor that makes it observable
     assert not out.exists()

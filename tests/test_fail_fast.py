@@ -50,7 +50,7 @@ def _system(vehicle, accelerations, elongations=(), method="tustin"):
 def test_every_estimator_refuses_the_body_only_two_axle_truck_before_simulating(no_work, method):
     # Every estimator needs the augmented pair observable (see vbitools.preflight for the evidence,
     # including the residual estimator, whose residual response is shrunk to zero there).
-    with pytest.raises(ObservabilityError, match=r"not observable \(rank 9 of 10\)") as caught:
+    with pytest.raises(ObservabilityError, match=r"not observable \(rank 9 of 10, PBH rank 9 at z = 1\)") as caught:
         run_estimation(load_scenario("paper-two-axle", BODY_ONLY + ["estimator.input_variance='auto'"]),
                        method=method)
     message = str(caught.value)

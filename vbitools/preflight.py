@@ -38,6 +38,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from vbitools.errors import ObservabilityError
 
@@ -70,10 +71,10 @@ class UnobservableDirection:
     states: tuple
 
     def describe(self) -> str:
-        """The direction in words, e.g. ``"contact0_acceleration - 0.82 contact1_acceleration"``."""
+        """The direction in words, e.g. ``"contact1_acceleration - 0.867 contact0_acceleration"``."""
         if not self.inputs:
             shown = ", ".join(self.states[:3]) + (", ..." if len(self.states) > 3 else "")
-            return f"a motion of the vehicle states ({shown}) with no contact acceleration"
+            return f"a combination of the vehicle states alone ({shown})"
         terms = []
         for name, value in self.inputs.items():
             sign = "-" if value < 0 else "+"
@@ -143,6 +144,9 @@ def unobservable_directions(sys_d, *, rtol: float | None = None) -> list[Unobser
     F = A_a - np.eye(size)
     F_balanced, G_balanced = _balanced_pair(F, G_a)
     basis = _unobservable_basis(F_balanced, G_balanced, rtol)
+    # The PBH test at z = 1 is exact for that eigenvalue: its null space belongs to the unobservable
+    # subspace even where the staircase decided "seen" on nearly parallel rows.
+    basis = scipy.linalg.orth(np.hstack([basis, _pbh_null_space(F_balanced, G_balanced, rtol)]), rcond=1e-9)
     if basis.shape[1] == 0:
         return []
     n_u = int(np.asarray(sys_d.B).shape[1])
@@ -175,9 +179,16 @@ def unobservable_directions(sys_d, *, rtol: float | None = None) -> list[Unobser
 
 
 def _balanced_scaling(F: np.ndarray):
-    import scipy.linalg
-
     return scipy.linalg.matrix_balance(F, permute=False, separate=True)
+
+
+def _pbh_null_space(F: np.ndarray, G: np.ndarray, rtol: float) -> np.ndarray:
+    """Null space of [F; G] with each block scaled to unit 2-norm (the rank decision of the PBH test at z = 1)."""
+    F_norm = max(np.linalg.norm(F, 2), np.finfo(float).tiny)
+    G_norm = max(np.linalg.norm(G, 2), np.finfo(float).tiny)
+    _, singular, vt = np.linalg.svd(np.vstack([F / F_norm, G / G_norm]), full_matrices=True)
+    rank = int(np.sum(singular > rtol * singular[0])) if singular.size else 0
+    return vt[rank:].T
 
 
 def observing_sensor_sets(vehicle, dt: float, *, accelerations: Sequence[str], elongations: Sequence[str],
@@ -287,10 +298,14 @@ def check_observable(system, *, vehicle=None, accelerations: Sequence[str] = (),
         seen += f"; and {len(directions) - 3} more"
     sensors = (f"sensors.accelerations = {list(accelerations)}, sensors.elongations = {list(elongations)}")
     who = f" for estimator {estimator!r}" if estimator else ""
-    message = (f"{sensors} cannot determine the contact-point accelerations{who}: the augmented system is not "
-               f"observable (rank {report.rank} of {report.n_states}); invisible: {seen}")
+    rank = f"rank {report.rank} of {report.n_states}"
     if report.pbh_rank_at_1 < report.n_states:
-        message += " (held constant, it gives no output)"
+        rank += f", PBH rank {report.pbh_rank_at_1} at z = 1"
+    message = (f"{sensors} cannot determine the contact-point accelerations{who}: the augmented system is not "
+               f"observable ({rank}); invisible: {seen}")
+    if report.pbh_rank_at_1 < report.n_states:
+        message += " (held constant, it gives no output)" if len(directions) == 1 else \
+            " (some of these, held constant, give no output)"
     if vehicle is not None:
         fixes = observing_sensor_sets(vehicle, float(system.dt), accelerations=accelerations,
                                       elongations=elongations, contact_mass=contact_mass, method=method)
