@@ -157,7 +157,7 @@ def unobservable_directions(sys_d, *, rtol: float | None = None) -> list[Unobser
     # Input part: an orthogonal basis of the combinations (in the balanced coordinates each column has
     # norm 1, so a part below the tolerance is a direction of the vehicle states alone).
     input_part = basis[n_x:, :]
-    u, singular, vt = np.linalg.svd(input_part, full_matrices=False)
+    u, singular, vt = np.linalg.svd(input_part, full_matrices=True)
     with_inputs = int(np.sum(singular > _INPUT_PART_TOLERANCE))
     # The balancing scales the inputs alike up to powers of two: undo it so the coefficients are in m/s^2.
     _, (scaling, _) = _balanced_scaling(F)
@@ -171,7 +171,7 @@ def unobservable_directions(sys_d, *, rtol: float | None = None) -> list[Unobser
                          if abs(state_part[i]) > 1e-3 * max(np.max(np.abs(state_part)), 1e-300))
         directions.append(UnobservableDirection(inputs=coefficients, states=involved))
     if with_inputs < basis.shape[1]:
-        rest = basis[:n_x, :] @ vt[with_inputs:].T if with_inputs else basis[:n_x, :]
+        rest = basis[:n_x, :] @ vt[with_inputs:].T
         weight = np.linalg.norm(rest, axis=1)
         involved = tuple(states[i] for i in np.argsort(-weight, kind="stable") if weight[i] > 1e-3 * weight.max())
         directions.append(UnobservableDirection(inputs={}, states=involved))
