@@ -245,17 +245,19 @@ def test_qrqp_is_refused_with_the_solvers_offered(sprung_record):
     assert "qrqp" in str(caught.value) and "a number" not in str(caught.value)
 
 
-@pytest.mark.parametrize("settings, limit", [
-    (dict(horizon=1_000_000_000), "limit of 250 samples"),
-    (dict(horizon=10, input_bounds=[-1.0, 1.0], solver="osqp"), "limit of 50"),
+@pytest.mark.parametrize("samples, settings, limit", [
+    (150, dict(horizon=1_000_000_000), "limit of 250 samples"),
+    (150, dict(horizon=10, input_bounds=[-1.0, 1.0], solver="osqp"), "limit of 50"),
+    # 400 samples x 3 augmented states of the sprung mass: 1,200 > 1,000
+    (400, dict(horizon="full", input_bounds=[-1.0, 1.0], solver="proxqp"), "limit of 1000"),
 ])
-def test_settings_that_cannot_finish_are_refused_with_the_limit(sprung_record, settings, limit):
-    # Refused before any window is solved (the record has 3 x the CasADi window limit).
+def test_settings_that_cannot_finish_are_refused_with_the_limit(sprung_record, samples, settings, limit):
+    # Refused before any window is solved (150 samples are 3 x the CasADi window limit).
     system, y, _ = sprung_record
     from vbitools.errors import ParameterError
 
     with pytest.raises(ParameterError, match=limit):
-        estimate(system, y[:150], method="mhe", **SETTINGS, **settings)
+        estimate(system, y[:samples], method="mhe", **SETTINGS, **settings)
 
 
 @pytest.mark.parametrize("settings, field", [

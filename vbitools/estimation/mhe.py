@@ -84,8 +84,8 @@ from vbitools.estimation.smoother import rts_smoother
 from vbitools.errors import ParameterError, VbitoolsError
 from vbitools.progress import report
 
-__all__ = ["DEFAULT_HORIZON", "MHE_SOLVERS", "MAX_HORIZON", "MAX_CASADI_WINDOWS", "MHESolverError", "DEFAULT_SOLVER",
-           "check_cost", "MovingHorizonRecord", "moving_horizon_estimate", "window_problem"]
+__all__ = ["DEFAULT_HORIZON", "MHE_SOLVERS", "MAX_HORIZON", "MAX_CASADI_WINDOWS", "MAX_CASADI_SIZE", "MHESolverError",
+           "DEFAULT_SOLVER", "check_cost", "MovingHorizonRecord", "moving_horizon_estimate", "window_problem"]
 
 #: Default window length N, samples (chosen by benchmarks/bench_mhe.py: see docs/performance.md).
 DEFAULT_HORIZON = 50
@@ -101,6 +101,10 @@ MAX_HORIZON = 250
 #: than "active-set" with a moving horizon): each bounded window takes seconds there (OSQP and
 #: ProxQP 4-5 s per window of at most 21 samples of the two-axle model on two shared cores).
 MAX_CASADI_WINDOWS = 50
+#: Largest bounded batch problem (``horizon = "full"``) given to a CasADi solver, samples times
+#: augmented states: on the two-axle model (10 augmented states) 200 samples took Ipopt 3 s,
+#: OSQP 37 s and ProxQP over 150 s on two shared cores, 1,000 samples ProxQP over 5 minutes.
+MAX_CASADI_SIZE = 1000
 #: Iteration and time limits of one CasADi solve; the answer is checked afterwards, so a solver that
 #: stops early ends in a clear error instead of a run without end.
 _CASADI_MAX_ITERATIONS = 10000
@@ -269,7 +273,7 @@ def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, h
         raise ValueError(f"estimator.solver must be one of {', '.join(MHE_SOLVERS)}, got {solver!r}")
     lower, upper = _bounds(model, input_bounds, state_bounds)
     bounded = bool(np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
-    check_cost(horizon, solver, bounded=bounded, n_time=setup.measurements.shape[0])
+    check_cost(horizon, solver, bounded=bounded, n_time=setup.measurements.shape[0], n_states=n)
     forward = kalman_filter(model, setup.measurements, x0=setup.x0, P0=setup.P0)
     windows = _WindowSolver(setup, lower, upper, solver)
     if full:
@@ -292,7 +296,8 @@ def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, h
                                  log_likelihood=log_likelihood, details={"mhe": record})
 
 
-def check_cost(horizon, solver: str, *, bounded: bool, n_time: int | None = None) -> None:
+def check_cost(horizon, solver: str, *, bounded: bool, n_time: int | None = None,
+               n_states: int | None = None) -> None:
     """Refuse a window length, or a solver for the windows, whose run time or memory grows out of reach.
 
     Parameters
@@ -304,20 +309,31 @@ def check_cost(horizon, solver: str, *, bounded: bool, n_time: int | None = None
     bounded : bool
         Whether bounds are given (``input_bounds`` or ``state_bounds``).
     n_time : int, optional
-        Samples of the record (None: not known yet; the window count is then not checked).
+        Samples of the record (None: not known yet; the problem sizes are then not checked).
+    n_states : int, optional
+        Augmented states of the model.
 
     Raises
     ------
     vbitools.errors.ParameterError
-        Naming the setting, its value and the limit (:data:`MAX_HORIZON`, :data:`MAX_CASADI_WINDOWS`).
+        Naming the setting, its value and the limit (:data:`MAX_HORIZON`, :data:`MAX_CASADI_WINDOWS`,
+        :data:`MAX_CASADI_SIZE`).
     """
-    if isinstance(horizon, str) or isinstance(horizon, bool) or not isinstance(horizon, (int, float, np.integer)):
+    casadi = bounded and solver != "active-set" and n_time is not None
+    if isinstance(horizon, str):
+        if casadi and n_states is not None and n_time * n_states > MAX_CASADI_SIZE:
+            raise ParameterError(f"estimator.solver = {solver!r} on the bounded batch problem (horizon = 'full') of "
+                                 f"{n_time} samples x {n_states} augmented states is beyond the limit of "
+                                 f"{MAX_CASADI_SIZE} (CasADi's solvers take minutes there); use "
+                                 f"estimator.solver = 'active-set' (the default) or a shorter record")
+        return
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, float, np.integer)):
         return
     if horizon > MAX_HORIZON:
         raise ParameterError(f"estimator.horizon = {horizon!r} samples is beyond the limit of {MAX_HORIZON} samples "
                              f"(time and memory grow with the square of the window length); use "
                              f"estimator.horizon = 'full' for one batch problem over the record")
-    if bounded and solver != "active-set" and n_time is not None and n_time > MAX_CASADI_WINDOWS:
+    if casadi and n_time > MAX_CASADI_WINDOWS:
         raise ParameterError(f"estimator.solver = {solver!r} with a moving horizon solves every bounded window in "
                              f"CasADi, seconds each: the record's {n_time} windows are beyond the limit of "
                              f"{MAX_CASADI_WINDOWS}; use estimator.solver = 'active-set' (the default) or "
