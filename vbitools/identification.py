@@ -1012,7 +1012,8 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
     modes : int
         Number of bridge modes to identify.
     progress : callable, optional
-        ``progress(fraction)`` after each pass.
+        ``progress(fraction)`` after each pass (default: reported to the
+        :mod:`vbitools.progress` listener as ``"identification passes"``).
 
     Returns
     -------
@@ -1048,6 +1049,8 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
         results.append(identify_bridge_frequencies(outcome, modes=modes))
         if progress is not None:
             progress((k + 1) / passes)
+        else:   # a progress listener (vbitools.progress) hears the passes instead
+            report("identification passes", (k + 1) / passes)
     return combine_identifications(results)
 
 
