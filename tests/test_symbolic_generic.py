@@ -135,8 +135,10 @@ def test_derive_cli_prints_every_symbol_description_of_the_example(capsys):
     assert main(["derive", str(EXAMPLE)]) == 0
     out = capsys.readouterr().out
     sv = symbolic_vehicle(load_scenario(EXAMPLE).vehicle_description())
+    # The text is wrapped to the output width: compare word sequences, not lines.
+    words = " ".join(out.split())
     for name, text in sv.descriptions.items():
-        assert f"{name}  " in out and text in out
+        assert f"{name}  " in out and " ".join(text.split()) in words
     assert "basis route" in out and "A_c" in out
 
 
