@@ -438,6 +438,25 @@ def test_auto_input_variance_finds_true_random_walk_variance(two_axle_system):
     assert result.log_likelihood == pytest.approx(search.best_log_likelihood, rel=1e-9)
 
 
+
+def test_the_search_likelihoods_are_those_of_the_exact_filter(two_axle_system):
+    # The search converges its covariances to SEARCH_TOLERANCE (1e-10) instead of the filter's 1e-15;
+    # its log-likelihoods must still be the exact filter's (a relative 1e-9 is far below the
+    # differences between neighbouring candidates, which are 1e-3 relative or more).
+    from vbitools.estimation import augmented_model, kalman_filter
+    from vbitools.estimation.tuning import tune_input_variance
+
+    _, y = random_walk_data(two_axle_system, 2000, input_variance=0.5, noise_std=3e-3, seed=13)
+
+    def builder(q):
+        return augmented_model(two_axle_system, input_variance=q, state_variance=0.0,
+                               measurement_variance=9e-6)
+
+    grid = (0.05, 0.5, 5.0)
+    search = tune_input_variance(builder, y, grid=grid, refine=False)
+    exact = [kalman_filter(builder(q), y).log_likelihood for q in grid]
+    np.testing.assert_allclose(search.grid_log_likelihoods, exact, rtol=1e-9)
+
 # --------------------------------------------------------------------------- interface and errors
 
 def test_result_type_and_aliases(two_axle_system):

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vbitools.estimation.kalman import kalman_filter
+from vbitools.estimation.steady import steady_state
 from vbitools.progress import report
 
 __all__ = [
@@ -46,6 +47,14 @@ __all__ = [
 #: decade from 1e-10 to 1e6 (m/s^2)^2 covers contact-point accelerations sampled
 #: from 10 Hz to 10 kHz on any ISO 8608 road class.
 DEFAULT_INPUT_VARIANCE_GRID: tuple[float, ...] = tuple(float(v) for v in np.logspace(-10, 6, 17))
+
+#: Convergence tolerance of the covariances in the search's filters (the steady-state prior and
+#: the filter's own transient), unit-free as in :func:`vbitools.estimation.steady.steady_state`.
+#: The estimate itself is computed at the filter's default (1e-15); at 1e-10 the search's
+#: log-likelihoods differ from those by less than 1e-9 of their value and the chosen Q_lambda
+#: by less than 1e-8 relative on the paper's two-axle truck (noise-free and 2 % noise), at a
+#: third to a fifth of the time.
+SEARCH_TOLERANCE = 1e-10
 
 
 @dataclass(frozen=True)
@@ -115,7 +124,8 @@ def tune_input_variance(model_builder, measurements, *, x0=None, P0=None,
     The search has two stages:
 
     1. evaluate the innovation log-likelihood :math:`\\ell(q)` of the
-       time-varying augmented Kalman filter at every ``grid`` value;
+       time-varying augmented Kalman filter at every ``grid`` value (its
+       covariances converged to :data:`SEARCH_TOLERANCE`);
     2. refine with :func:`scipy.optimize.minimize_scalar` (bounded, on
        :math:`\\log_{10} q`) between the grid neighbours of the best grid
        point, to ``xatol`` decades.
@@ -173,7 +183,9 @@ def tune_input_variance(model_builder, measurements, *, x0=None, P0=None,
         nonlocal evaluations
         evaluations += 1
         try:
-            return kalman_filter(model_builder(q), measurements, x0=x0, P0=P0).log_likelihood
+            model = model_builder(q)
+            prior = steady_state(model, tolerance=SEARCH_TOLERANCE).predicted_covariance if P0 is None else P0
+            return kalman_filter(model, measurements, x0=x0, P0=prior, tolerance=SEARCH_TOLERANCE).log_likelihood
         except (np.linalg.LinAlgError, ValueError, FloatingPointError):
             return -np.inf
         finally:
