@@ -350,10 +350,22 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
             return out
         return np.interp(local_t - tau, local_t, values, left=0.0)
 
+    # What depends on the mode alone (its modal force and the shape seen by the observer), computed
+    # once: the fit evaluates hundreds of candidate columns per mode.
+    shape_terms: dict[int, tuple[np.ndarray, ...]] = {}
+
+    def mode_terms(index: int) -> tuple[np.ndarray, ...]:
+        if index not in shape_terms:
+            k = modes[index] * math.pi / length
+            forcing = -np.sum(np.where(on_loads, fl * np.sin(k * xl), 0.0), axis=1)
+            phi = np.sin(k * xo)
+            shape_terms[index] = (forcing, phi, 2 * v * k * np.cos(k * xo), (v * k) ** 2 * phi)
+        return shape_terms[index]
+
     def column(index: int, omega_d: float, sigma: float) -> np.ndarray:
         n = modes[index]
         k = n * math.pi / length
-        forcing = -np.sum(np.where(on_loads, fl * np.sin(k * xl), 0.0), axis=1)
+        forcing, phi, velocity_term, stiffness_term = mode_terms(index)
         y, dy, ddy = _oscillator_response(forcing, h, omega_d, sigma)
         if tau > 0.0 and not integer_shift:
             y_d, dy_d = _cubic_delay(local_t, y, dy, tau)
@@ -361,8 +373,7 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
         else:
             y_d, dy_d, ddy_d = delayed(y), delayed(dy), delayed(ddy)
         Y, dY, ddY = y - y_d, dy - dy_d, ddy - ddy_d
-        phi = np.sin(k * xo)
-        seen = np.where(on_local, phi * ddY + 2 * v * k * np.cos(k * xo) * dY - (v * k) ** 2 * phi * Y, 0.0)
+        seen = np.where(on_local, phi * ddY + velocity_term * dY - stiffness_term * Y, 0.0)
         for (sample, theta, which) in crossings:
             slope = k if which == 0 else k * math.cos(n * math.pi)
             sign = 1.0 if which == 0 else -1.0
