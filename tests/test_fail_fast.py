@@ -185,3 +185,15 @@ def test_an_estimate_that_is_not_finite_is_a_divergence_error():
     estimate_values[2, 1] = np.inf
     with pytest.raises(DivergenceError, match=r"'akf' diverged.*t = 0.002 s \(sample 2\)"):
         _check_finite(SimpleNamespace(input_estimate=estimate_values), "akf", np.arange(4) * 1e-3)
+
+
+def test_a_bounded_batch_problem_beyond_the_active_set_limit_is_refused():
+    # horizon = 'full' with bounds is one problem over the record; beyond MAX_ACTIVE_SET_BATCH samples
+    # the active-set method's time grows steeply (24 s at 400 samples), so it is refused at once
+    # and a moving horizon is suggested; unbounded batch problems (a smoother) stay allowed.
+    from vbitools.estimation.mhe import MAX_ACTIVE_SET_BATCH, check_cost
+
+    check_cost("full", "active-set", bounded=True, n_time=MAX_ACTIVE_SET_BATCH, n_states=10)
+    check_cost("full", "active-set", bounded=False, n_time=100 * MAX_ACTIVE_SET_BATCH, n_states=10)
+    with pytest.raises(ParameterError, match=f"limit of {MAX_ACTIVE_SET_BATCH} samples.*moving horizon"):
+        check_cost("full", "active-set", bounded=True, n_time=MAX_ACTIVE_SET_BATCH + 1, n_states=10)

@@ -105,6 +105,12 @@ MAX_CASADI_WINDOWS = 50
 #: augmented states: on the two-axle model (10 augmented states) 200 samples took Ipopt 3 s,
 #: OSQP 37 s and ProxQP over 150 s on two shared cores, 1,000 samples ProxQP over 5 minutes.
 MAX_CASADI_SIZE = 1000
+#: Longest bounded batch problem (``horizon = "full"``) given to the active-set method, samples:
+#: each active bound adds a column to the Schur complement of the whole record's KKT system, so
+#: with bounds active at most samples the time grows steeply with the record (the two-axle model
+#: with input bounds of +-5 m/s^2 at 2 % noise: 200 samples 0.6 s, 400 samples 24 s, 800 samples
+#: 70 s of CPU on two shared cores). A moving horizon solves any record length.
+MAX_ACTIVE_SET_BATCH = 250
 #: Iteration and time limits of one CasADi solve; the answer is checked afterwards, so a solver that
 #: stops early ends in a clear error instead of a run without end.
 _CASADI_MAX_ITERATIONS = 10000
@@ -317,10 +323,15 @@ def check_cost(horizon, solver: str, *, bounded: bool, n_time: int | None = None
     ------
     vbitools.errors.ParameterError
         Naming the setting, its value and the limit (:data:`MAX_HORIZON`, :data:`MAX_CASADI_WINDOWS`,
-        :data:`MAX_CASADI_SIZE`).
+        :data:`MAX_CASADI_SIZE`, :data:`MAX_ACTIVE_SET_BATCH`).
     """
     casadi = bounded and solver != "active-set" and n_time is not None
     if isinstance(horizon, str):
+        if bounded and solver == "active-set" and n_time is not None and n_time > MAX_ACTIVE_SET_BATCH:
+            raise ParameterError(f"estimator.horizon = 'full' with bounds solves one problem over the record's "
+                                 f"{n_time} samples, beyond the limit of {MAX_ACTIVE_SET_BATCH} samples for the "
+                                 f"active-set method (its time grows steeply with the active bounds); use a moving "
+                                 f"horizon, e.g. estimator.horizon = {DEFAULT_HORIZON}")
         if casadi and n_states is not None and n_time * n_states > MAX_CASADI_SIZE:
             raise ParameterError(f"estimator.solver = {solver!r} on the bounded batch problem (horizon = 'full') of "
                                  f"{n_time} samples x {n_states} augmented states is beyond the limit of "
