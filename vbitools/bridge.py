@@ -38,7 +38,8 @@ import scipy.linalg
 from vbitools._validation import available_memory, check_choice, check_finite, check_nonnegative, check_positive
 from vbitools.errors import ResourceLimitError
 
-__all__ = ["Support", "SUPPORT_KINDS", "BridgeModel", "DENSE_WORKSPACE", "available_memory"]
+__all__ = ["Support", "SUPPORT_KINDS", "Damage", "BridgeModel", "DENSE_WORKSPACE", "available_memory",
+           "REFERENCE_TEMPERATURE", "MODULUS_TEMPERATURE_COEFFICIENT"]
 
 #: Dense ``n_dofs x n_dofs`` float64 arrays held at once, at the peak, while the
 #: matrices are assembled and the modes solved (full and free M and K, the
@@ -50,6 +51,14 @@ SUPPORT_KINDS: tuple[str, ...] = ("pinned", "fixed", "spring")
 
 # Relative tolerance for a support position to count as lying on a node.
 _NODE_TOLERANCE = 1e-9
+
+#: Temperature at which ``flexural_rigidity`` holds, deg C.
+REFERENCE_TEMPERATURE = 20.0
+#: Default relative change of the elastic modulus per deg C, 1/deg C: E(T) = E(T_ref) (1 + c (T - T_ref)).
+#: The order reported for concrete bridges (frequencies falling by about 0.1-0.3 % per deg C above
+#: freezing, i.e. a modulus falling by 0.2-0.6 %); a documented choice, not a property of any one
+#: bridge: set ``modulus_temperature_coefficient`` from the bridge's own records.
+MODULUS_TEMPERATURE_COEFFICIENT = -0.004
 
 
 @dataclass(frozen=True)
@@ -92,6 +101,52 @@ class Support:
 
 
 @dataclass(frozen=True)
+class Damage:
+    r"""A local loss of flexural rigidity (a crack zone, corrosion, a damaged girder).
+
+    Parameters
+    ----------
+    position : float
+        Centre of the damaged zone, m from the left end of the bridge.
+    length : float
+        Length of the zone, m (> 0).  The zone must lie on the bridge.
+    stiffness_loss : float
+        Fraction of EI lost over the zone, in [0, 1): ``0.1`` leaves 90 % of
+        the rigidity there.
+
+    Notes
+    -----
+    Each element gets the rigidity averaged over its length,
+    :math:`EI_e = EI\,(1 - \delta\,\ell_e / h)` with :math:`\ell_e` the
+    part of the element inside the zone: exact for zones whose ends lie on
+    nodes, a smeared approximation otherwise (refine the mesh, or put the
+    zone's ends on nodes).
+    """
+
+    position: float
+    length: float
+    stiffness_loss: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", check_finite("damage position", self.position, "m"))
+        object.__setattr__(self, "length", check_positive("damage length", self.length, "m"))
+        loss = check_finite("damage stiffness_loss", self.stiffness_loss, "(fraction of EI)")
+        if not 0.0 <= loss < 1.0:
+            raise ValueError(f"damage stiffness_loss must lie in [0, 1) (fraction of EI), got {self.stiffness_loss!r}")
+        object.__setattr__(self, "stiffness_loss", loss)
+
+    @property
+    def start(self) -> float:
+        """Left end of the zone, m."""
+        return self.position - 0.5 * self.length
+
+    @property
+    def end(self) -> float:
+        """Right end of the zone, m."""
+        return self.position + 0.5 * self.length
+
+
+@dataclass(frozen=True)
 class BridgeModel:
     r"""Euler–Bernoulli beam bridge discretised with Hermite cubic elements.
 
@@ -116,6 +171,20 @@ class BridgeModel:
     damping_modes : tuple of int
         The two distinct 1-based mode numbers on which the Rayleigh damping
         is fitted, each <= the number of free DOFs.
+    damage : tuple of Damage
+        Local losses of flexural rigidity (default none); zones may overlap,
+        their losses then multiply.
+    temperature : float or None
+        Temperature of the bridge, deg C; None (the default) means
+        ``reference_temperature``.  The elastic modulus, and so every
+        element's EI, is scaled by
+        :math:`1 + c\,(T - T_{ref})` with ``c`` =
+        ``modulus_temperature_coefficient``.
+    modulus_temperature_coefficient : float
+        ``c``, 1/deg C (default :data:`MODULUS_TEMPERATURE_COEFFICIENT`).
+    reference_temperature : float
+        :math:`T_{ref}`, deg C, at which ``flexural_rigidity`` holds (default
+        :data:`REFERENCE_TEMPERATURE`).
 
     Notes
     -----
@@ -170,6 +239,10 @@ class BridgeModel:
     elements: int = 30
     supports: tuple[Support, ...] | None = None
     damping_modes: tuple[int, int] = (1, 2)
+    damage: tuple[Damage, ...] = ()
+    temperature: float | None = None
+    modulus_temperature_coefficient: float = MODULUS_TEMPERATURE_COEFFICIENT
+    reference_temperature: float = REFERENCE_TEMPERATURE
 
     def __post_init__(self) -> None:
         set_field = object.__setattr__
@@ -198,6 +271,7 @@ class BridgeModel:
                 if not isinstance(support, Support):
                     raise ValueError(f"supports[{index}] must be a Support, got {support!r}")
             set_field(self, "supports", supports)
+        self._check_damage_and_temperature()
         # Checks node positions, duplicates and rigid-body restraint.
         self._support_nodes  # noqa: B018
         if self.n_dofs < 2:
@@ -207,6 +281,49 @@ class BridgeModel:
             )
         self._check_damping_modes()
         self._check_memory()
+
+    def _check_damage_and_temperature(self) -> None:
+        set_field = object.__setattr__
+        try:
+            damage = tuple(self.damage)
+        except TypeError:
+            raise ValueError(f"damage must be a sequence of Damage, got {self.damage!r}") from None
+        for index, zone in enumerate(damage):
+            if not isinstance(zone, Damage):
+                raise ValueError(f"damage[{index}] must be a Damage, got {zone!r}")
+            tolerance = _NODE_TOLERANCE * self.length
+            if zone.start < -tolerance or zone.end > self.length + tolerance:
+                raise ValueError(f"damage[{index}] spans {zone.start:g} to {zone.end:g} m, beyond the bridge "
+                                 f"(0 to {self.length:g} m)")
+        set_field(self, "damage", damage)
+        set_field(self, "modulus_temperature_coefficient",
+                  check_finite("modulus_temperature_coefficient", self.modulus_temperature_coefficient, "1/deg C"))
+        set_field(self, "reference_temperature",
+                  check_finite("reference_temperature", self.reference_temperature, "deg C"))
+        if self.temperature is not None:
+            set_field(self, "temperature", check_finite("temperature", self.temperature, "deg C"))
+        if self.modulus_factor <= 0.0:
+            raise ValueError(f"temperature = {self.temperature!r} deg C with modulus_temperature_coefficient = "
+                             f"{self.modulus_temperature_coefficient!r} 1/deg C leaves no stiffness "
+                             f"(modulus factor {self.modulus_factor:g})")
+
+    @property
+    def modulus_factor(self) -> float:
+        """Elastic modulus at ``temperature`` over that at ``reference_temperature``, 1 + c (T - T_ref)."""
+        if self.temperature is None:
+            return 1.0
+        return 1.0 + self.modulus_temperature_coefficient * (self.temperature - self.reference_temperature)
+
+    @cached_property
+    def element_rigidity(self) -> np.ndarray:
+        """Flexural rigidity of each element, N m^2, shape ``(elements,)``: EI with temperature and damage."""
+        h = self.element_length
+        left = np.arange(self.elements) * h
+        factors = np.full(self.elements, self.modulus_factor)
+        for zone in self.damage:
+            inside = np.clip(np.minimum(left + h, zone.end) - np.maximum(left, zone.start), 0.0, h)
+            factors *= 1.0 - zone.stiffness_loss * inside / h
+        return _read_only(self.flexural_rigidity * factors)
 
     @property
     def memory_estimate(self) -> int:
@@ -365,12 +482,14 @@ class BridgeModel:
         ]) * (self.mass_per_length * h / 420.0)
         return _read_only(matrix)
 
-    def _assemble(self, element_matrix: np.ndarray) -> np.ndarray:
-        """Assemble identical element matrices into the full (unconstrained) matrix."""
+    def _assemble(self, element_matrix: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
+        """Assemble element matrices (``element_matrix`` times ``scale[e]`` for element e) into the full matrix."""
         full = np.zeros((self.n_full_dofs, self.n_full_dofs))
         dofs = self._element_full_dofs
-        np.add.at(full, (dofs[:, :, None], dofs[:, None, :]),
-                  np.broadcast_to(element_matrix, (self.elements, 4, 4)))
+        matrices = np.broadcast_to(element_matrix, (self.elements, 4, 4))
+        if scale is not None:
+            matrices = matrices * scale[:, None, None]
+        np.add.at(full, (dofs[:, :, None], dofs[:, None, :]), matrices)
         return full
 
     @cached_property
@@ -382,7 +501,9 @@ class BridgeModel:
     @cached_property
     def stiffness_matrix(self) -> np.ndarray:
         """Stiffness matrix :math:`k_b` of Eq. (2) over the free DOFs, with spring supports."""
-        full = self._assemble(self.element_stiffness_matrix)
+        # k_e is that of the nominal EI; each element's is scaled to its own rigidity (damage, temperature).
+        scale = self.element_rigidity / self.flexural_rigidity
+        full = self._assemble(self.element_stiffness_matrix, None if np.all(scale == 1.0) else scale)
         for node, support in self._support_nodes:
             if support.kind == "spring":
                 full[2 * node, 2 * node] += support.stiffness

@@ -94,6 +94,10 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], str]] | None] = {
         "elements": ((int,), ""),
         "supports": ((list,), "list of {position (m), kind, stiffness (N/m)}"),
         "damping_modes": ((list,), "two 1-based mode numbers"),
+        "damage": ((list,), "list of {position (m), length (m), stiffness_loss (fraction of EI)}"),
+        "temperature": (_NUMBER, "deg C"),
+        "modulus_temperature_coefficient": (_NUMBER, "1/deg C"),
+        "reference_temperature": (_NUMBER, "deg C"),
     },
     "vehicle": None,
     "road": {
@@ -143,6 +147,7 @@ _LIST_ITEMS: dict[tuple[str, str], tuple[tuple[type, ...] | None, str, int | Non
     ("bridge", "supports"): ((dict,), "a table {position = m, kind = 'pinned' | 'fixed' | 'spring', "
                                       "stiffness = N/m}", None),
     ("bridge", "damping_modes"): (None, "a 1-based mode number", 2),
+    ("bridge", "damage"): ((dict,), "a table {position = m, length = m, stiffness_loss = fraction of EI}", None),
     ("road", "wavenumber_band"): (None, "a wavenumber in cycle/m", 2),
     ("sensors", "accelerations"): ((str,), "a vehicle DOF name", None),
     ("sensors", "elongations"): ((str,), "a suspension name", None),
@@ -251,7 +256,7 @@ class Scenario:
     # --- builders -------------------------------------------------------------
     def bridge_model(self):
         """The :class:`vbitools.bridge.BridgeModel` of the ``[bridge]`` section."""
-        from vbitools.bridge import BridgeModel, Support
+        from vbitools.bridge import BridgeModel, Damage, Support
 
         spec = dict(self.sections["bridge"])
         supports = spec.pop("supports", None)
@@ -262,6 +267,22 @@ class Scenario:
                 raise ScenarioError(f"bridge.supports: {error}") from None
         if "damping_modes" in spec:
             spec["damping_modes"] = tuple(spec["damping_modes"])
+        if "damage" in spec:
+            zones = []
+            for index, item in enumerate(spec["damage"]):
+                keys = set(dict(item))
+                if keys != set(_DAMAGE_NUMBERS):
+                    unknown, missing = sorted(keys - set(_DAMAGE_NUMBERS)), sorted(set(_DAMAGE_NUMBERS) - keys)
+                    what = "; ".join(part for part in (
+                        f"unknown key(s) {', '.join(unknown)}" if unknown else "",
+                        f"missing {', '.join(missing)}" if missing else "") if part)
+                    raise ScenarioError(f"bridge.damage[{index}]: {what} (a zone is {{position = m, length = m, "
+                                        f"stiffness_loss = fraction of EI}})")
+                try:
+                    zones.append(Damage(**dict(item)))
+                except ValueError as error:
+                    raise ScenarioError(f"bridge.damage[{index}]: {error}") from None
+            spec["damage"] = tuple(zones)
         return _build("bridge", BridgeModel, spec)
 
     def vehicle_model(self):
@@ -640,6 +661,7 @@ def _check_estimator(given: dict, *, overridden: set[str] = frozenset(), compare
 # (or has no schema: every [vehicle] key but ``model`` is a number or a list of numbers).
 _NUMERIC_LISTS = {("road", "wavenumber_band"): "cycle/m", ("bridge", "damping_modes"): "1-based mode numbers"}
 _SUPPORT_NUMBERS = {"position": "m", "stiffness": "N/m"}
+_DAMAGE_NUMBERS = {"position": "m", "length": "m", "stiffness_loss": "fraction of EI"}
 _VEHICLE_UNITS = {"body_mass": "kg", "pitch_inertia": "kg m^2", "axle_masses": "kg", "suspension_stiffness": "N/m",
                   "suspension_damping": "N s/m", "tyre_stiffness": "N/m", "tyre_damping": "N s/m",
                   "axle_distances": "m", "force": "N"}
@@ -678,10 +700,11 @@ def _check_numbers_inside(section: str, values: dict) -> None:
             _check_number_tree(name, value, _NUMERIC_LISTS[section, key])
         elif section == "estimator" and isinstance(value, list):
             _check_number_tree(name, value, "covariance entries")
-        elif (section, key) == ("bridge", "supports") and isinstance(value, list):
+        elif (section, key) in (("bridge", "supports"), ("bridge", "damage")) and isinstance(value, list):
+            numbers = _SUPPORT_NUMBERS if key == "supports" else _DAMAGE_NUMBERS
             for index, item in enumerate(value):
                 if isinstance(item, dict):
-                    for field_name, unit in _SUPPORT_NUMBERS.items():
+                    for field_name, unit in numbers.items():
                         if field_name in item:
                             _check_number_tree(f"{name}[{index}].{field_name}", item[field_name], unit)
 
