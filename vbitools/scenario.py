@@ -125,6 +125,8 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], str]] | None] = {
         "elongations": ((list,), "suspension names"),
         "noise": (_NUMBER, "fraction of channel RMS"),
         "seed": ((int,), ""),
+        "acceleration_noise_density": (_NUMBER + (list,), "(m/s^2)/sqrt(Hz), one or one per acceleration"),
+        "elongation_noise_density": (_NUMBER + (list,), "m/sqrt(Hz), one or one per elongation"),
     },
     "model": {
         "contact_mass": (_NUMBER, "kg"),
@@ -659,7 +661,9 @@ def _check_estimator(given: dict, *, overridden: set[str] = frozenset(), compare
 
 # Keys whose value is a number or a (nested) list of numbers although the schema only says "list"
 # (or has no schema: every [vehicle] key but ``model`` is a number or a list of numbers).
-_NUMERIC_LISTS = {("road", "wavenumber_band"): "cycle/m", ("bridge", "damping_modes"): "1-based mode numbers"}
+_NUMERIC_LISTS = {("road", "wavenumber_band"): "cycle/m", ("bridge", "damping_modes"): "1-based mode numbers",
+                  ("sensors", "acceleration_noise_density"): "(m/s^2)/sqrt(Hz)",
+                  ("sensors", "elongation_noise_density"): "m/sqrt(Hz)"}
 _SUPPORT_NUMBERS = {"position": "m", "stiffness": "N/m"}
 _DAMAGE_NUMBERS = {"position": "m", "length": "m", "stiffness_loss": "fraction of EI"}
 _VEHICLE_UNITS = {"body_mass": "kg", "pitch_inertia": "kg m^2", "axle_masses": "kg", "suspension_stiffness": "N/m",

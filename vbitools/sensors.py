@@ -4,13 +4,22 @@ A :class:`SensorSpec` mirrors the scenario's ``[sensors]`` section: which
 vehicle DOF accelerations and which suspension elongations are measured,
 and how much white noise is added.  :func:`measure` picks those channels from
 a :class:`~vbitools.simulation.SimulationResult` and adds seeded Gaussian
-noise with a standard deviation of ``noise`` times each channel's RMS:
+noise of two kinds: a fraction ``noise`` of each channel's RMS, and the
+sensor's own noise floor in SI units, given as a noise density (what sensor
+data sheets state: (m/s²)/√Hz for an accelerometer, m/√Hz for an elongation
+sensor), which white noise sampled at :math:`f_s` turns into a standard
+deviation :math:`d_j \\sqrt{f_s / 2}` (the one-sided density over the band
+0 to :math:`f_s/2`):
 
 .. math::
 
     y_{k,j} = y^{\\mathrm{true}}_{k,j} + \\sigma_j\\, n_{k,j}, \\qquad
-    \\sigma_j = \\mathrm{noise}\\cdot\\sqrt{\\tfrac{1}{N}\\textstyle\\sum_k (y^{\\mathrm{true}}_{k,j})^2},
+    \\sigma_j^2 = \\Big(\\mathrm{noise}\\cdot\\sqrt{\\tfrac{1}{N}\\textstyle\\sum_k (y^{\\mathrm{true}}_{k,j})^2}\\Big)^2
+    + d_j^2\\,\\frac{f_s}{2},
     \\qquad n_{k,j} \\sim \\mathcal{N}(0, 1).
+
+The same :math:`\\sigma_j` is the measurement noise the estimators are told
+(``estimator.measurement_variance = "noise"``).
 
 Channel names follow the contact-point model's output names
 (:mod:`vbitools.model`): ``<dof>_acceleration`` and ``suspension<j>_elongation``.
@@ -42,12 +51,20 @@ class SensorSpec:
         White-noise standard deviation as a fraction of each channel's RMS (-).
     seed : int
         Seed of the noise generator.
+    acceleration_noise_density : float or sequence of float
+        Noise density of the accelerometers, (m/s²)/√Hz: one number for all,
+        or one per entry of ``accelerations`` (default 0).
+    elongation_noise_density : float or sequence of float
+        Noise density of the elongation sensors, m/√Hz: one number for all,
+        or one per entry of ``elongations`` (default 0).
     """
 
     accelerations: tuple[str, ...] = ()
     elongations: tuple[str, ...] = ()
     noise: float = 0.0
     seed: int = 0
+    acceleration_noise_density: float | tuple[float, ...] = 0.0
+    elongation_noise_density: float | tuple[float, ...] = 0.0
 
     def __post_init__(self):
         object.__setattr__(self, "accelerations", tuple(self.accelerations))
@@ -60,13 +77,45 @@ class SensorSpec:
                 raise ValueError(f"sensors: duplicate channel in {list(group)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
             raise ValueError(f"seed must be an integer, got {self.seed!r}")
+        for key, channels, unit in (("acceleration_noise_density", self.accelerations, "(m/s^2)/sqrt(Hz)"),
+                                    ("elongation_noise_density", self.elongations, "m/sqrt(Hz)")):
+            value = getattr(self, key)
+            values = np.atleast_1d(np.asarray(value, dtype=object))
+            if values.size == 1 and np.ndim(value) == 0:
+                values = np.repeat(values, len(channels))
+            if values.size != len(channels):
+                raise ValueError(f"sensors.{key} must be one number or one per channel ({len(channels)}), "
+                                 f"got {value!r} {unit}")
+            checked = tuple(check_nonnegative(f"sensors.{key}[{index}]", item, unit)
+                            for index, item in enumerate(values))
+            object.__setattr__(self, key, checked)
 
     @classmethod
     def from_section(cls, section: Mapping) -> SensorSpec:
         """Build from a scenario ``[sensors]`` table."""
         return cls(accelerations=tuple(section.get("accelerations", ())),
                    elongations=tuple(section.get("elongations", ())),
-                   noise=section.get("noise", 0.0), seed=section.get("seed", 0))
+                   noise=section.get("noise", 0.0), seed=section.get("seed", 0),
+                   acceleration_noise_density=section.get("acceleration_noise_density", 0.0),
+                   elongation_noise_density=section.get("elongation_noise_density", 0.0))
+
+    @property
+    def noise_densities(self) -> np.ndarray:
+        """Noise density of each channel, accelerations first ((m/s²)/√Hz, then m/√Hz)."""
+        return np.array(self.acceleration_noise_density + self.elongation_noise_density, dtype=float)
+
+    def noise_std(self, rms, time_step: float) -> np.ndarray:
+        """Standard deviation of each channel's noise, channel units.
+
+        Parameters
+        ----------
+        rms : array_like, shape (n_channels,)
+            RMS of each channel's true signal, channel units.
+        time_step : float
+            Sampling interval, s (the density covers 0 to half the sampling frequency).
+        """
+        relative = float(self.noise) * np.asarray(rms, dtype=float)
+        return np.sqrt(relative ** 2 + self.noise_densities ** 2 / (2.0 * float(time_step)))
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -159,7 +208,8 @@ def measure(simulation, spec: SensorSpec) -> Measurements:
     # NaN marks a missing sample (e.g. in a loaded simulation file); it stays missing.
     finite = np.isfinite(clean)
     rms = np.sqrt(np.sum(np.where(finite, clean, 0.0) ** 2, axis=0) / np.maximum(finite.sum(axis=0), 1))
-    noise_std = float(spec.noise) * rms
+    time = np.asarray(simulation.time, float)
+    noise_std = spec.noise_std(rms, time[1] - time[0]) if time.size > 1 else float(spec.noise) * rms
     rng = np.random.default_rng(spec.seed)
     values = clean + rng.standard_normal(clean.shape) * noise_std
     return Measurements(time=np.asarray(simulation.time, float), values=values, names=spec.names,

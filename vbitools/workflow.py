@@ -511,8 +511,9 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
                       f"[sensors]: {', '.join(spec.names)})", stacklevel=2)
     finite = np.isfinite(values)
     rms = np.sqrt(np.sum(np.where(finite, values, 0.0) ** 2, axis=0) / np.maximum(finite.sum(axis=0), 1))
+    step = float(np.median(np.diff(recording.time))) if recording.time.size > 1 else 1.0
     measurements = Measurements(time=recording.time, values=values, names=spec.names,
-                                noise_std=float(spec.noise) * rms)
+                                noise_std=spec.noise_std(rms, step))
 
     start = _time.perf_counter()
     vehicle = scenario.vehicle_model()
