@@ -7,6 +7,7 @@ import sys
 import pytest
 
 from vbitools.cli import main
+from vbitools.scenario import load_scenario
 
 # Finite-element frequencies of the paper bridge, Hz (tests/test_identification.py).
 F1, F2 = 4.164885668791712, 16.659563517010813
@@ -47,3 +48,29 @@ def test_identify_user_mistakes_give_one_line_and_status_2(argv, fragment):
     proc = subprocess.run([sys.executable, "-m", "vbitools.cli", *argv], capture_output=True, text=True)
     assert proc.returncode == 2
     assert fragment in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("supports", [
+    "[{position = 0.0, kind = 'fixed'}, {position = 30.0, kind = 'fixed'}]",
+    "[{position = 0.0, kind = 'pinned'}, {position = 15.0, kind = 'pinned'}, {position = 30.0, kind = 'pinned'}]",
+    "[{position = 0.0, kind = 'spring', stiffness = 1e9}, {position = 30.0, kind = 'pinned'}]",
+])
+def test_identify_refuses_supports_its_fit_does_not_model_before_simulating(tmp_path, capsys, monkeypatch,
+                                                                          supports):
+    # The moving-observer fit uses the simply supported span's shapes sin(n pi x / L): any other support
+    # is refused at once (the simulation must not start), with the supports named.
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("simulated although the bridge was refused first")
+
+    monkeypatch.setattr("vbitools.simulation.simulate", no_simulation)
+    status = main(["identify", "paper-two-axle", "--set", f"bridge.supports={supports}", "--out", str(tmp_path)])
+    error = capsys.readouterr().err.strip()
+    assert status == 2 and len(error.splitlines()) == 1
+    assert "simply supported span" in error and "bridge.supports (" in error
+
+
+def test_explicit_pins_at_both_ends_are_the_simply_supported_span():
+    from vbitools.identification import check_simply_supported
+
+    check_simply_supported(load_scenario("paper-two-axle", [
+        "bridge.supports=[{position = 30.0, kind = 'pinned'}, {position = 0.0, kind = 'pinned'}]"]).bridge_model())

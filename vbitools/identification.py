@@ -65,6 +65,7 @@ __all__ = [
     "fit_moving_observer_modes",
     "estimated_axle_forces",
     "BridgeIdentification",
+    "check_simply_supported",
     "identify_bridge_frequencies",
     "CombinedIdentification",
     "combine_identifications",
@@ -721,6 +722,41 @@ class BridgeIdentification:
         }
 
 
+def check_simply_supported(bridge) -> None:
+    """Refuse a bridge whose mode shapes are not those of one simply supported span.
+
+    The moving-observer fit models the residual through the shapes
+    :math:`\\sin(n\\pi x / L)` and their slopes at the two ends; a fixed end,
+    a spring support or an intermediate support changes the shapes (and the
+    jumps the observer sees where it enters and leaves the span), so the fit
+    does not apply there.  Local damage and temperature keep the supports and
+    change the shapes only slightly; they are accepted.
+
+    Parameters
+    ----------
+    bridge : vbitools.bridge.BridgeModel
+        The bridge as modelled.
+
+    Raises
+    ------
+    vbitools.errors.ParameterError
+        Naming the supports that the fit cannot represent.
+    """
+    if bridge.supports is None:
+        return
+    ends = sorted((float(support.position), support.kind) for support in bridge.supports)
+    length = float(bridge.length)
+    simple = (len(ends) == 2 and all(kind == "pinned" for _, kind in ends)
+              and math.isclose(ends[0][0], 0.0, abs_tol=1e-9 * length)
+              and math.isclose(ends[1][0], length, rel_tol=1e-9))
+    if not simple:
+        listed = ", ".join(f"{kind} at {position:g} m" for position, kind in ends)
+        raise ParameterError(f"the moving-observer identification models one simply supported span (mode shapes "
+                             f"sin(n pi x / L)); bridge.supports ({listed}) gives other shapes, which it does not "
+                             f"represent: use the raw spectral peaks of the residual (identification "
+                             f"'raw_peaks_hz') for this bridge")
+
+
 def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simulation=None, axle_forces=None,
                                 bridge_length: float | None = None, reference_frequencies=None,
                                 modes: int = 3, search_band: float = SEARCH_BAND, cutoff: float | None = None,
@@ -798,6 +834,7 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
             axle_forces = estimated_axle_forces(outcome.model, outcome.result, simulation.static_axle_loads)
         if bridge_length is None:
             bridge_length = outcome.scenario["bridge"]["length"]
+        check_simply_supported(outcome.scenario.bridge_model())
     if simulation is None or time is None or estimate is None or bridge_length is None:
         raise ValueError("identify_bridge_frequencies needs an outcome, or time, estimate, simulation and "
                          "bridge_length")
@@ -1043,6 +1080,7 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
     if n_axles < 2:
         raise ValueError("identifying bridge frequencies needs the residual of two axles; scenario "
                          f"{base.name!r} has a vehicle with {n_axles} axle(s)")
+    check_simply_supported(base.bridge_model())     # before any simulation
     speed_list = None
     if speeds is not None:
         speed_list = [check_positive("speeds", value, "m/s") for value in np.ravel(speeds)]
