@@ -23,6 +23,7 @@ be reported.
           ├── MismatchError        inputs that do not belong together (simulation file vs scenario)
           ├── ResourceLimitError   a request beyond the available memory
           ├── ObservabilityError   a sensor set that cannot determine the contact-point accelerations
+          ├── EstimationError      an estimator that cannot run on this model, record and settings
           └── DivergenceError      an estimate that overflowed (not finite)
 """
 
@@ -37,6 +38,7 @@ __all__ = [
     "MismatchError",
     "ResourceLimitError",
     "ObservabilityError",
+    "EstimationError",
     "DivergenceError",
 ]
 
@@ -71,6 +73,15 @@ class ResourceLimitError(VbitoolsError):
 
 class ObservabilityError(VbitoolsError):
     """The measured channels cannot determine the unknown inputs (the augmented system is not observable)."""
+
+
+class EstimationError(VbitoolsError):
+    """An estimator cannot run on this model, record and settings.
+
+    A condition of the method fails (a rank or detectability condition, too
+    few samples), or every candidate of an automatic search failed; the
+    message says what to change (more channels, explicit settings).
+    """
 
 
 class DivergenceError(VbitoolsError):
