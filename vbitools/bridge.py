@@ -36,7 +36,7 @@ import numpy as np
 import scipy.linalg
 
 from vbitools._validation import available_memory, check_choice, check_finite, check_nonnegative, check_positive
-from vbitools.errors import ResourceLimitError
+from vbitools.errors import ParameterError, ResourceLimitError
 
 __all__ = ["Support", "SUPPORT_KINDS", "Damage", "BridgeModel", "DENSE_WORKSPACE", "available_memory",
            "REFERENCE_TEMPERATURE", "MODULUS_TEMPERATURE_COEFFICIENT"]
@@ -93,7 +93,7 @@ class Support:
         else:
             stiffness = check_nonnegative("stiffness", self.stiffness, "N/m")
             if stiffness != 0.0:
-                raise ValueError(
+                raise ParameterError(
                     f"stiffness applies only to kind='spring'; got {self.stiffness!r} N/m "
                     f"for kind={self.kind!r}"
                 )
@@ -252,30 +252,30 @@ class BridgeModel:
                   check_positive("flexural_rigidity", self.flexural_rigidity, "N m^2"))
         damping_ratio = check_finite("damping_ratio", self.damping_ratio, "(dimensionless)")
         if not 0.0 <= damping_ratio < 1.0:
-            raise ValueError(
+            raise ParameterError(
                 f"damping_ratio must lie in [0, 1) (dimensionless), got {self.damping_ratio!r}"
             )
         set_field(self, "damping_ratio", damping_ratio)
         if isinstance(self.elements, bool) or not isinstance(self.elements, numbers.Integral) \
                 or self.elements < 1:
-            raise ValueError(f"elements must be an integer >= 1, got {self.elements!r}")
+            raise ParameterError(f"elements must be an integer >= 1, got {self.elements!r}")
         set_field(self, "elements", int(self.elements))
         if self.supports is not None:
             try:
                 supports = tuple(self.supports)
             except TypeError:
-                raise ValueError(
+                raise ParameterError(
                     f"supports must be a sequence of Support or None, got {self.supports!r}"
                 ) from None
             for index, support in enumerate(supports):
                 if not isinstance(support, Support):
-                    raise ValueError(f"supports[{index}] must be a Support, got {support!r}")
+                    raise ParameterError(f"supports[{index}] must be a Support, got {support!r}")
             set_field(self, "supports", supports)
         self._check_damage_and_temperature()
         # Checks node positions, duplicates and rigid-body restraint.
         self._support_nodes  # noqa: B018
         if self.n_dofs < 2:
-            raise ValueError(
+            raise ParameterError(
                 f"elements={self.elements} leaves {self.n_dofs} free DOF(s) with these supports; "
                 "at least 2 are needed (use more elements)"
             )
@@ -373,19 +373,19 @@ class BridgeModel:
         for index, support in enumerate(self.effective_supports):
             label = f"supports[{index}].position"
             if support.position > self.length + tolerance:
-                raise ValueError(
+                raise ParameterError(
                     f"{label} must lie on the bridge [0, {self.length!r}] m, "
                     f"got {support.position!r} m"
                 )
             node = int(round(support.position / spacing))
             node = min(max(node, 0), self.elements)
             if abs(node * spacing - support.position) > tolerance:
-                raise ValueError(
+                raise ParameterError(
                     f"{label} must coincide with a node (node spacing {spacing!r} m, "
                     f"nearest node at {node * spacing!r} m), got {support.position!r} m"
                 )
             if node in used:
-                raise ValueError(
+                raise ParameterError(
                     f"{label} duplicates supports[{used[node]}] at node {node} "
                     f"({node * spacing!r} m); got {support.position!r} m"
                 )
@@ -393,7 +393,7 @@ class BridgeModel:
             result.append((node, support))
         fixed = any(support.kind == "fixed" for _, support in result)
         if not fixed and len(result) < 2:
-            raise ValueError(
+            raise ParameterError(
                 "supports must prevent rigid-body motion: give a fixed support, or pinned/spring "
                 f"supports at two or more nodes; got {self.effective_supports!r}"
             )
@@ -404,14 +404,14 @@ class BridgeModel:
         try:
             modes = tuple(modes)
         except TypeError:
-            raise ValueError(f"damping_modes must be two mode numbers, got {modes!r}") from None
+            raise ParameterError(f"damping_modes must be two mode numbers, got {modes!r}") from None
         if len(modes) != 2 or any(
             isinstance(mode, bool) or not isinstance(mode, numbers.Integral) for mode in modes
         ):
-            raise ValueError(f"damping_modes must be two integer mode numbers, got {self.damping_modes!r}")
+            raise ParameterError(f"damping_modes must be two integer mode numbers, got {self.damping_modes!r}")
         modes = (int(modes[0]), int(modes[1]))
         if modes[0] == modes[1] or min(modes) < 1 or max(modes) > self.n_dofs:
-            raise ValueError(
+            raise ParameterError(
                 f"damping_modes must be two distinct 1-based mode numbers <= {self.n_dofs} "
                 f"(the number of free DOFs), got {self.damping_modes!r}"
             )
@@ -591,7 +591,7 @@ class BridgeModel:
         """
         if count is not None:
             if isinstance(count, bool) or not isinstance(count, numbers.Integral) or count < 1:
-                raise ValueError(f"count must be an integer >= 1, got {count!r}")
+                raise ParameterError(f"count must be an integer >= 1, got {count!r}")
             count = min(int(count), self.n_dofs)
         count = self._check_count(count)
         return self._eigen[0][:count] / (2.0 * np.pi)
@@ -601,7 +601,7 @@ class BridgeModel:
             return self.n_dofs
         if isinstance(count, bool) or not isinstance(count, numbers.Integral) \
                 or not 1 <= count <= self.n_dofs:
-            raise ValueError(f"count must be an integer in [1, {self.n_dofs}] (free DOFs), got {count!r}")
+            raise ParameterError(f"count must be an integer in [1, {self.n_dofs}] (free DOFs), got {count!r}")
         return int(count)
 
     # ------------------------------------------------------- shape functions
@@ -694,7 +694,7 @@ class BridgeModel:
             -, 1/m or 1/m^2 for ``w`` DOFs (times m for ``theta`` DOFs).
         """
         if isinstance(derivative, bool) or derivative not in (0, 1, 2):
-            raise ValueError(f"derivative must be 0, 1 or 2, got {derivative!r}")
+            raise ParameterError(f"derivative must be 0, 1 or 2, got {derivative!r}")
         dofs, *values = self.shape_function_rows(x)
         value = values[derivative]
         dense = np.zeros((dofs.shape[0], self.n_dofs))
@@ -721,7 +721,7 @@ class BridgeModel:
         """
         u = np.asarray(displacement, dtype=float)
         if u.ndim not in (1, 2) or u.shape[-1] != self.n_dofs:
-            raise ValueError(
+            raise ParameterError(
                 f"displacement must have shape ({self.n_dofs},) or (n_time, {self.n_dofs}), "
                 f"got {u.shape}"
             )
@@ -746,7 +746,7 @@ class BridgeModel:
         """
         if isinstance(mode, bool) or not isinstance(mode, numbers.Integral) \
                 or not 1 <= mode <= self.n_dofs:
-            raise ValueError(f"mode must be an integer in [1, {self.n_dofs}], got {mode!r}")
+            raise ParameterError(f"mode must be an integer in [1, {self.n_dofs}], got {mode!r}")
         return self.shape_functions(x, derivative) @ self._eigen[1][:, int(mode) - 1]
 
     # ----------------------------------------------------------------- loads
@@ -771,12 +771,12 @@ class BridgeModel:
         dofs, N, _, _ = self.shape_function_rows(positions)
         forces = np.atleast_1d(np.asarray(forces, dtype=float))
         if forces.ndim != 1 or forces.shape[0] != dofs.shape[0]:
-            raise ValueError(
+            raise ParameterError(
                 f"forces must be a 1-D array matching positions ({dofs.shape[0]}), got shape "
                 f"{forces.shape} N"
             )
         if not np.all(np.isfinite(forces)):
-            raise ValueError(f"forces must be finite, got {forces!r} N")
+            raise ParameterError(f"forces must be finite, got {forces!r} N")
         active = dofs >= 0
         vector = np.zeros(self.n_dofs)
         np.add.at(vector, dofs[active], (N * forces[:, None])[active])
@@ -814,9 +814,9 @@ class BridgeModel:
         if points.ndim == 0:
             points = points.reshape(1)
         elif points.ndim != 1:
-            raise ValueError(f"x must be a scalar or 1-D array of positions in m, got shape {points.shape}")
+            raise ParameterError(f"x must be a scalar or 1-D array of positions in m, got shape {points.shape}")
         if not np.all(np.isfinite(points)):
-            raise ValueError(f"x must be finite, got {points!r} m")
+            raise ParameterError(f"x must be finite, got {points!r} m")
         return points
 
 

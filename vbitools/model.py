@@ -58,6 +58,7 @@ import numpy as np
 import scipy.linalg
 
 from vbitools._validation import check_argument_type, check_choice, check_positive
+from vbitools.errors import ParameterError
 
 __all__ = [
     "RIGID_MODE_RTOL",
@@ -179,7 +180,7 @@ def modified_vehicle(vehicle, *, contact_mass: float = 1e-3) -> ModifiedVehicle:
     contact_mass = check_positive("contact_mass", contact_mass, "kg")
     n = int(vehicle.n_dofs)
     if n < 1:
-        raise ValueError(
+        raise ParameterError(
             f"vehicle must have at least one DOF for a contact-point model, got {vehicle.name!r} with "
             f"n_dofs = {n} (a moving force has no vehicle dynamics to estimate the contact acceleration from)")
     p = int(vehicle.n_axles)
@@ -395,16 +396,16 @@ def state_names(flexible_mode_count: int) -> tuple[str, ...]:
 def _select_channels(field_name: str, requested, valid: Sequence[str], suffix: str) -> tuple[str, ...]:
     """Validate channel names; accept ``name`` or ``name<suffix>``; return the bare names."""
     if isinstance(requested, str):
-        raise ValueError(f"{field_name} must be a sequence of names, got the string {requested!r}; "
-                         f"use [{requested!r}]")
+        raise ParameterError(f"{field_name} must be a sequence of names, got the string {requested!r}; "
+                             f"use [{requested!r}]")
     chosen: list[str] = []
     for entry in requested:
         name = entry[: -len(suffix)] if isinstance(entry, str) and entry.endswith(suffix) else entry
         if name not in valid:
-            raise ValueError(f"{field_name}: unknown channel {entry!r}; valid names are "
-                             f"{', '.join(valid) if valid else '(none)'}")
+            raise ParameterError(f"{field_name}: unknown channel {entry!r}; valid names are "
+                                 f"{', '.join(valid) if valid else '(none)'}")
         if name in chosen:
-            raise ValueError(f"{field_name}: channel {entry!r} is given twice")
+            raise ParameterError(f"{field_name}: channel {entry!r} is given twice")
         chosen.append(name)
     return tuple(chosen)
 
@@ -528,7 +529,7 @@ def contact_point_model(vehicle, *, accelerations: Sequence[str], elongations: S
     accelerations = _select_channels("accelerations", accelerations, tuple(vehicle.dof_names), "_acceleration")
     elongations = _select_channels("elongations", elongations, tuple(vehicle.suspension_names), "_elongation")
     if not accelerations and not elongations:
-        raise ValueError("accelerations and elongations: at least one measured channel is needed, got none")
+        raise ParameterError("accelerations and elongations: at least one measured channel is needed, got none")
 
     n, p = int(vehicle.n_dofs), int(vehicle.n_axles)
     M, K, C, W = modified.mass_matrix, modified.stiffness_matrix, modified.damping_matrix, modified.contact_matrix
@@ -539,12 +540,12 @@ def contact_point_model(vehicle, *, accelerations: Sequence[str], elongations: S
     if m0:
         damping_scale = max(np.linalg.norm(C, 2), np.finfo(float).tiny)
         if np.linalg.norm(C @ rigid, 2) > 1e-8 * damping_scale:
-            raise ValueError(f"vehicle {vehicle.name!r}: the damping matrix does not vanish on the rigid-body "
-                             f"modes of the stiffness matrix (a damper without a parallel spring?); the "
-                             f"rigid/flexible split of Eqs. 12-13 needs C Phi_rigid = 0")
+            raise ParameterError(f"vehicle {vehicle.name!r}: the damping matrix does not vanish on the rigid-body "
+                                 f"modes of the stiffness matrix (a damper without a parallel spring?); the "
+                                 f"rigid/flexible split of Eqs. 12-13 needs C Phi_rigid = 0")
         if Psi.size and np.linalg.norm(Psi @ rigid, 2) > 1e-8 * max(np.linalg.norm(Psi, 2), 1.0):
-            raise ValueError(f"vehicle {vehicle.name!r}: the elongation matrix Psi does not vanish on the "
-                             f"rigid-body modes; Eq. 21 needs Psi Phi_rigid = 0")
+            raise ParameterError(f"vehicle {vehicle.name!r}: the elongation matrix Psi does not vanish on the "
+                                 f"rigid-body modes; Eq. 21 needs Psi Phi_rigid = 0")
 
     # The basis coordinates (no contact mass anywhere): eta = L q = q_S - N_S q_R.
     pivots = _pivot_rows(rigid, n, p)
@@ -663,10 +664,10 @@ def discretize(model_or_sys, dt: float, *, method: Literal["tustin", "zoh", "foh
     check_choice("method", method, DISCRETIZATION_METHODS)
     sys = model_or_sys.continuous if isinstance(model_or_sys, ContactPointModel) else model_or_sys
     if not hasattr(sys, "sample") or not hasattr(sys, "A"):
-        raise ValueError(f"model_or_sys must be a ContactPointModel or a control.StateSpace, got "
-                         f"{type(model_or_sys).__name__}")
+        raise ParameterError(f"model_or_sys must be a ContactPointModel or a control.StateSpace, got "
+                             f"{type(model_or_sys).__name__}")
     if not sys.isctime(strict=True):
-        raise ValueError(f"model_or_sys must be a continuous-time system, got dt = {sys.dt!r} s")
+        raise ParameterError(f"model_or_sys must be a continuous-time system, got dt = {sys.dt!r} s")
     name = f"{sys.name}_{method}"
     return sys.sample(dt, method=method, name=name)
 
@@ -678,10 +679,10 @@ def discretize(model_or_sys, dt: float, *, method: Literal["tustin", "zoh", "foh
 
 def _check_discrete(sys_d, field_name: str = "sys_d") -> None:
     if not hasattr(sys_d, "A") or not hasattr(sys_d, "isdtime"):
-        raise ValueError(f"{field_name} must be a discrete control.StateSpace, got {type(sys_d).__name__}")
+        raise ParameterError(f"{field_name} must be a discrete control.StateSpace, got {type(sys_d).__name__}")
     if not sys_d.isdtime(strict=True):
-        raise ValueError(f"{field_name} must be a discrete-time system (use discretize first), "
-                         f"got dt = {sys_d.dt!r} s")
+        raise ParameterError(f"{field_name} must be a discrete-time system (use discretize first), "
+                             f"got dt = {sys_d.dt!r} s")
 
 
 def augmented_system(sys_d) -> tuple[np.ndarray, np.ndarray]:
@@ -1143,7 +1144,7 @@ def state_space_to_json(continuous, discrete) -> dict:
     """
     _check_discrete(discrete, "discrete")
     if not continuous.isctime(strict=True):
-        raise ValueError(f"continuous must be a continuous-time system, got dt = {continuous.dt!r} s")
+        raise ParameterError(f"continuous must be a continuous-time system, got dt = {continuous.dt!r} s")
 
     def matrices(sys) -> dict:
         return {key: np.asarray(getattr(sys, key), dtype=float).tolist() for key in ("A", "B", "C", "D")}

@@ -59,7 +59,7 @@ from vbitools._validation import (
     check_nonnegative,
     check_positive,
 )
-from vbitools.errors import ParameterError
+from vbitools.errors import DataFileError, ParameterError, ScenarioError
 
 __all__ = [
     "ISO8608_CLASSES",
@@ -334,7 +334,7 @@ class SpectralRoad(RoadProfile):
     def __post_init__(self):
         wavenumbers = as_float_array("wavenumbers", self.wavenumbers, "cycle/m", positive=True)
         if wavenumbers.size == 0:
-            raise ValueError("wavenumbers must hold at least one spatial frequency, got [] cycle/m")
+            raise ParameterError("wavenumbers must hold at least one spatial frequency, got [] cycle/m")
         count = wavenumbers.shape[0]
         amplitudes = as_float_array("amplitudes", self.amplitudes, "m", length=count, nonnegative=True)
         phases = as_float_array("phases", self.phases, "rad", length=count)
@@ -397,17 +397,17 @@ class MeasuredRoad(RoadProfile):
 
     def __post_init__(self):
         if isinstance(self.spline_degree, bool) or self.spline_degree not in (3, 5):
-            raise ValueError(f"spline_degree must be 3 or 5, got {self.spline_degree!r}")
+            raise ParameterError(f"spline_degree must be 3 or 5, got {self.spline_degree!r}")
         positions = as_float_array("positions", self.positions, "m")
         if positions.shape[0] < self.spline_degree + 1:
-            raise ValueError(
+            raise ParameterError(
                 f"positions must hold at least {self.spline_degree + 1} samples for a degree-"
                 f"{self.spline_degree} spline, got {positions.shape[0]}"
             )
         steps = np.diff(positions)
         if np.any(steps <= 0.0):
             first = int(np.argmax(steps <= 0.0))
-            raise ValueError(
+            raise ParameterError(
                 "positions must be strictly increasing, got "
                 f"{float(positions[first])!r} m followed by {float(positions[first + 1])!r} m at index {first + 1}"
             )
@@ -443,13 +443,13 @@ class MeasuredRoad(RoadProfile):
             arrays = load_arrays(path, name="road file")
             missing = [key for key in ("x", "elevation") if key not in arrays]
             if missing:
-                raise ValueError(f"file {os.fspath(path)!r} has no array {' or '.join(map(repr, missing))} "
-                                 f"(a road file holds x in m and elevation in m, as `vbitools road --out` "
-                                 f"writes; it has {', '.join(sorted(arrays))})")
+                raise DataFileError(f"file {os.fspath(path)!r} has no array {' or '.join(map(repr, missing))} "
+                                    f"(a road file holds x in m and elevation in m, as `vbitools road --out` "
+                                    f"writes; it has {', '.join(sorted(arrays))})")
             positions, elevations = (np.ravel(arrays[key]) for key in ("x", "elevation"))
             if positions.size != elevations.size:
-                raise ValueError(f"file {os.fspath(path)!r}: x has {positions.size} samples but elevation "
-                                 f"{elevations.size}")
+                raise DataFileError(f"file {os.fspath(path)!r}: x has {positions.size} samples but elevation "
+                                    f"{elevations.size}")
             return cls(positions, elevations, spline_degree=spline_degree)
         rows = []
         header_seen = False
@@ -463,20 +463,20 @@ class MeasuredRoad(RoadProfile):
                     values = [float(item) for item in fields]
                 except ValueError:
                     if rows or header_seen:
-                        raise ValueError(
+                        raise DataFileError(
                             f"file {os.fspath(path)!r} line {line_number}: expected two numbers "
                             f"(x m, r m), got {text!r}"
                         ) from None
                     header_seen = True
                     continue
                 if len(values) != 2:
-                    raise ValueError(
+                    raise DataFileError(
                         f"file {os.fspath(path)!r} line {line_number}: expected two columns "
                         f"(x m, r m), got {len(values)}"
                     )
                 rows.append(values)
         if not rows:
-            raise ValueError(f"file {os.fspath(path)!r} holds no (x m, r m) samples")
+            raise DataFileError(f"file {os.fspath(path)!r} holds no (x m, r m) samples")
         data = np.array(rows)
         return cls(data[:, 0], data[:, 1], spline_degree=spline_degree)
 
@@ -492,7 +492,7 @@ class MeasuredRoad(RoadProfile):
             first, last = float(self.positions[0]), float(self.positions[-1])
             if low < first or high > last:
                 outside = low if low < first else high
-                raise ValueError(
+                raise ParameterError(
                     f"x must lie within the measured range [{first!r}, {last!r}] m, got {outside!r} m"
                 )
         spline = self._spline
@@ -712,26 +712,26 @@ def road_from_spec(spec: Mapping | str, /, **params) -> RoadProfile:
     elif isinstance(spec, Mapping):
         table = dict(spec)
     else:
-        raise ValueError(f"spec must be a mapping or a profile name, got {spec!r}")
+        raise ScenarioError(f"spec must be a mapping or a profile name, got {spec!r}")
     for key, value in params.items():
         if key in table:
-            raise ValueError(f"road key {key!r} given twice")
+            raise ScenarioError(f"road key {key!r} given twice")
         table[key] = value
     if "road_class" in table:
         if "class" in table:
-            raise ValueError("road key 'class' given twice (as 'class' and 'road_class')")
+            raise ScenarioError("road key 'class' given twice (as 'class' and 'road_class')")
         table["class"] = table.pop("road_class")
     if "profile" not in table:
-        raise ValueError(f"road spec must name a profile ({' | '.join(_SPEC_KEYS)}), got keys {sorted(table)}")
+        raise ScenarioError(f"road spec must name a profile ({' | '.join(_SPEC_KEYS)}), got keys {sorted(table)}")
     profile = check_choice("profile", table["profile"], tuple(_SPEC_KEYS))
     required, optional = _SPEC_KEYS[profile]
     for key in table:
         if key not in required | optional:
             allowed = ", ".join(sorted((required | optional) - {"profile"})) or "none"
-            raise ValueError(f"unknown road key {key!r} for profile {profile!r} (allowed: {allowed})")
+            raise ScenarioError(f"unknown road key {key!r} for profile {profile!r} (allowed: {allowed})")
     missing = sorted(required - set(table))
     if missing:
-        raise ValueError(f"road profile {profile!r} needs key(s) {', '.join(map(repr, missing))}")
+        raise ScenarioError(f"road profile {profile!r} needs key(s) {', '.join(map(repr, missing))}")
 
     if profile == "smooth":
         return SmoothRoad()
@@ -750,15 +750,15 @@ def road_from_spec(spec: Mapping | str, /, **params) -> RoadProfile:
 def _check_road_class(road_class) -> str:
     letter = road_class.upper() if isinstance(road_class, str) else road_class
     if letter not in ISO8608_CLASSES:
-        raise ValueError(f"road_class must be one of {', '.join(ISO8608_CLASSES)} (ISO 8608); got {road_class!r}")
+        raise ParameterError(f"road_class must be one of {', '.join(ISO8608_CLASSES)} (ISO 8608); got {road_class!r}")
     return letter
 
 
 def _check_integer(name: str, value, *, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
+        raise ParameterError(f"{name} must be an integer, got {value!r}")
     if value < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+        raise ParameterError(f"{name} must be >= {minimum}, got {value!r}")
     return int(value)
 
 
@@ -766,11 +766,11 @@ def _check_band(band) -> tuple[float, float]:
     try:
         low, high = band
     except (TypeError, ValueError):
-        raise ValueError(f"wavenumber_band must be two numbers (n_min, n_max), got {band!r} cycle/m") from None
+        raise ParameterError(f"wavenumber_band must be two numbers (n_min, n_max), got {band!r} cycle/m") from None
     low = check_positive("wavenumber_band[0] (n_min)", low, "cycle/m")
     high = check_finite("wavenumber_band[1] (n_max)", high, "cycle/m")
     if not high > low:
-        raise ValueError(f"wavenumber_band must satisfy 0 < n_min < n_max, got {tuple(band)!r} cycle/m")
+        raise ParameterError(f"wavenumber_band must satisfy 0 < n_min < n_max, got {tuple(band)!r} cycle/m")
     return low, high
 
 
@@ -778,9 +778,9 @@ def _check_positive_array(name: str, value, unit: str) -> np.ndarray:
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be real numbers, got {value!r} {unit}") from None
+        raise ParameterError(f"{name} must be real numbers, got {value!r} {unit}") from None
     if not np.all(np.isfinite(array)) or np.any(array <= 0.0):
-        raise ValueError(f"{name} must be finite and positive, got {value!r} {unit}")
+        raise ParameterError(f"{name} must be finite and positive, got {value!r} {unit}")
     return array
 
 
@@ -788,9 +788,9 @@ def _flatten_positions(x) -> tuple[np.ndarray, tuple[int, ...]]:
     try:
         array = np.asarray(x, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"x must be real numbers, got {x!r} m") from None
+        raise ParameterError(f"x must be real numbers, got {x!r} m") from None
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"x must be finite, got {x!r} m")
+        raise ParameterError(f"x must be finite, got {x!r} m")
     return array.reshape(-1), array.shape
 
 

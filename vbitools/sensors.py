@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vbitools._validation import check_nonnegative
+from vbitools.errors import ParameterError
 
 __all__ = ["SensorSpec", "Measurements", "measure", "channel_names"]
 
@@ -71,12 +72,12 @@ class SensorSpec:
         object.__setattr__(self, "elongations", tuple(self.elongations))
         check_nonnegative("noise", self.noise, "(fraction of channel RMS)")
         if not self.accelerations and not self.elongations:
-            raise ValueError("sensors: at least one acceleration or elongation channel is needed")
+            raise ParameterError("sensors: at least one acceleration or elongation channel is needed")
         for group in (self.accelerations, self.elongations):
             if len(set(group)) != len(group):
-                raise ValueError(f"sensors: duplicate channel in {list(group)}")
+                raise ParameterError(f"sensors: duplicate channel in {list(group)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
-            raise ValueError(f"seed must be an integer, got {self.seed!r}")
+            raise ParameterError(f"seed must be an integer, got {self.seed!r}")
         for key, channels, unit in (("acceleration_noise_density", self.accelerations, "(m/s^2)/sqrt(Hz)"),
                                     ("elongation_noise_density", self.elongations, "m/sqrt(Hz)")):
             value = getattr(self, key)
@@ -84,8 +85,8 @@ class SensorSpec:
             if values.size == 1 and np.ndim(value) == 0:
                 values = np.repeat(values, len(channels))
             if values.size != len(channels):
-                raise ValueError(f"sensors.{key} must be one number or one per channel ({len(channels)}), "
-                                 f"got {value!r} {unit}")
+                raise ParameterError(f"sensors.{key} must be one number or one per channel ({len(channels)}), "
+                                     f"got {value!r} {unit}")
             checked = tuple(check_nonnegative(f"sensors.{key}[{index}]", item, unit)
                             for index, item in enumerate(values))
             object.__setattr__(self, key, checked)
@@ -152,12 +153,12 @@ class Measurements:
         if values.ndim == 1:
             values = values[:, None]
         if time.ndim != 1 or values.shape[0] != time.size:
-            raise ValueError(f"measurements: values shape {values.shape} does not match {time.size} time samples")
+            raise ParameterError(f"measurements: values shape {values.shape} does not match {time.size} time samples")
         if len(self.names) != values.shape[1]:
-            raise ValueError(f"measurements: {len(self.names)} names for {values.shape[1]} channels")
+            raise ParameterError(f"measurements: {len(self.names)} names for {values.shape[1]} channels")
         noise_std = np.zeros(values.shape[1]) if self.noise_std is None else np.asarray(self.noise_std, float)
         if noise_std.shape != (values.shape[1],) or np.any(noise_std < 0) or not np.all(np.isfinite(noise_std)):
-            raise ValueError(f"noise_std must be {values.shape[1]} non-negative numbers, got {self.noise_std!r}")
+            raise ParameterError(f"noise_std must be {values.shape[1]} non-negative numbers, got {self.noise_std!r}")
         object.__setattr__(self, "time", time)
         object.__setattr__(self, "values", values)
         object.__setattr__(self, "names", tuple(self.names))
@@ -197,11 +198,11 @@ def measure(simulation, spec: SensorSpec) -> Measurements:
     columns = []
     for name in spec.accelerations:
         if name not in dofs:
-            raise ValueError(f"sensors.accelerations: unknown DOF {name!r} (vehicle has {', '.join(dofs) or 'none'})")
+            raise ParameterError(f"sensors.accelerations: unknown DOF {name!r} (vehicle has {', '.join(dofs) or 'none'})")
         columns.append(np.asarray(simulation.vehicle_acceleration)[:, dofs.index(name)])
     for name in spec.elongations:
         if name not in suspensions:
-            raise ValueError(
+            raise ParameterError(
                 f"sensors.elongations: unknown suspension {name!r} (vehicle has {', '.join(suspensions) or 'none'})")
         columns.append(np.asarray(simulation.suspension_elongation)[:, suspensions.index(name)])
     clean = np.column_stack(columns)

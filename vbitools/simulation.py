@@ -71,7 +71,7 @@ import scipy.signal
 import scipy.sparse
 
 from vbitools._validation import check_argument_type, check_choice, check_memory, check_nonnegative, check_positive
-from vbitools.errors import ParameterError
+from vbitools.errors import DataFileError, ParameterError
 
 __all__ = [
     "SIMULATION_METHODS",
@@ -279,14 +279,14 @@ class SimulationResult:
             if value.size == 0:
                 value = value.reshape(n_time, columns)
             if value.shape != (n_time, columns):
-                raise ValueError(f"{name} must have shape ({n_time}, {columns}), got {value.shape}")
+                raise ParameterError(f"{name} must have shape ({n_time}, {columns}), got {value.shape}")
             value.setflags(write=False)
             object.__setattr__(self, name, value)
         for name in ("bridge_midspan_displacement", "bridge_midspan_acceleration"):
             if self.__dict__[name].shape != (n_time,):
-                raise ValueError(f"{name} must have shape ({n_time},), got {self.__dict__[name].shape}")
+                raise ParameterError(f"{name} must have shape ({n_time},), got {self.__dict__[name].shape}")
         if self.static_axle_loads.shape != (n_axles,):
-            raise ValueError(f"static_axle_loads must have shape ({n_axles},), got {self.static_axle_loads.shape}")
+            raise ParameterError(f"static_axle_loads must have shape ({n_axles},), got {self.static_axle_loads.shape}")
 
     @property
     def time_step(self) -> float:
@@ -319,7 +319,7 @@ class SimulationResult:
         names = [item.name for item in fields(cls)]
         missing = [name for name in names if name not in arrays]
         if missing:
-            raise ValueError(f"simulation arrays are missing field(s) {', '.join(missing)}")
+            raise DataFileError(f"simulation arrays are missing field(s) {', '.join(missing)}")
         values = {}
         for name in names:
             value = np.asarray(arrays[name])
@@ -461,17 +461,17 @@ def simulate(bridge, vehicle, road, run: RunSettings, *,
     tolerance = check_positive("tolerance", tolerance, "")
     if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) \
             or max_iterations < 1:
-        raise ValueError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
+        raise ParameterError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
     if bridge_modes is not None:
         if method != "modal":
-            raise ValueError(f"bridge_modes applies to method='modal' only, got method={method!r}")
+            raise ParameterError(f"bridge_modes applies to method='modal' only, got method={method!r}")
         if isinstance(bridge_modes, bool) or not isinstance(bridge_modes, (int, np.integer)) \
                 or not 1 <= bridge_modes <= bridge.n_dofs:
-            raise ValueError(f"bridge_modes must be an integer in [1, {bridge.n_dofs}] (bridge free DOFs) "
-                             f"or None, got {bridge_modes!r}")
+            raise ParameterError(f"bridge_modes must be an integer in [1, {bridge.n_dofs}] (bridge free DOFs) "
+                                 f"or None, got {bridge_modes!r}")
     if method == "modal" and (beta != 0.25 or gamma != 0.5):
-        raise ValueError(f"method='modal' integrates with newmark_beta=0.25, newmark_gamma=0.5 only, got "
-                         f"{beta!r}, {gamma!r}; use method='direct' for other Newmark schemes")
+        raise ParameterError(f"method='modal' integrates with newmark_beta=0.25, newmark_gamma=0.5 only, got "
+                             f"{beta!r}, {gamma!r}; use method='direct' for other Newmark schemes")
 
     setup = _Setup.build(bridge, vehicle, road, run)
     _warn_if_coarse(bridge, vehicle, run.integration_step)
@@ -586,7 +586,7 @@ def modal_truncation_error(bridge, modes: int, positions) -> np.ndarray:
     """
     omega, Phi = bridge.modes()
     if isinstance(modes, bool) or not isinstance(modes, (int, np.integer)) or not 1 <= modes <= omega.size:
-        raise ValueError(f"modes must be an integer in [1, {omega.size}], got {modes!r}")
+        raise ParameterError(f"modes must be an integer in [1, {omega.size}], got {modes!r}")
     shapes = bridge.shape_functions(np.atleast_1d(np.asarray(positions, dtype=float))) @ Phi
     flexibility = shapes ** 2 / np.where(omega > 0, omega, np.inf) ** 2
     total = flexibility.sum(axis=1)
@@ -618,7 +618,7 @@ class _Setup:
         t_end = end_time(bridge, vehicle, run)
         n_samples = int(round(t_end / dt))
         if n_samples < 1:
-            raise ValueError(f"time_step must be shorter than the run ({t_end!r} s), got {dt!r} s")
+            raise ParameterError(f"time_step must be shorter than the run ({t_end!r} s), got {dt!r} s")
         every = run.substeps
         step = run.integration_step
         steps = n_samples * every + 1

@@ -64,6 +64,8 @@ from typing import Literal
 import numpy as np
 import sympy as sp
 
+from vbitools.errors import ParameterError
+
 __all__ = [
     "SYMBOLIC_PRESETS",
     "MODAL_ROUTE_MAX_MODES",
@@ -241,10 +243,10 @@ _BUILDERS = {
 
 def _check_preset(preset_name: str) -> str:
     if preset_name == "moving-force":
-        raise ValueError("preset_name 'moving-force' has no vehicle DOF, so no contact-point model; "
-                         f"choose one of {', '.join(SYMBOLIC_PRESETS)}")
+        raise ParameterError("preset_name 'moving-force' has no vehicle DOF, so no contact-point model; "
+                             f"choose one of {', '.join(SYMBOLIC_PRESETS)}")
     if preset_name not in _BUILDERS:
-        raise ValueError(f"preset_name must be one of {', '.join(SYMBOLIC_PRESETS)}; got {preset_name!r}")
+        raise ParameterError(f"preset_name must be one of {', '.join(SYMBOLIC_PRESETS)}; got {preset_name!r}")
     return preset_name
 
 
@@ -290,9 +292,9 @@ def _generic_vehicle(description, name: str | None = None) -> SymbolicVehicle:
     slack = sorted(name for name, value in values.items() if name.startswith("k_suspension") and value == 0.0)
     if slack:
         # The rigid modes are derived for positive stiffnesses; a spring of zero stiffness changes them.
-        raise ValueError(f"symbolic derivation: {', '.join(slack)} = 0 N/m; the derivation takes every suspension "
-                         f"stiffness as positive (a zero one changes the rigid modes): remove that suspension or "
-                         f"give it a stiffness")
+        raise ParameterError(f"symbolic derivation: {', '.join(slack)} = 0 N/m; the derivation takes every suspension "
+                             f"stiffness as positive (a zero one changes the rigid modes): remove that suspension or "
+                             f"give it a stiffness")
     n, p = len(layout.dof_names), len(layout.tyre_order)
     W_v = sp.Matrix(matrices["contact_matrix"].tolist()) if n else sp.zeros(0, p)
     rigid = _generic_rigid_modes(layout, matrices, W_v)
@@ -378,8 +380,8 @@ def symbolic_vehicle(vehicle) -> SymbolicVehicle:
         return _generic_vehicle(PRESET_DESCRIPTIONS[vehicle](), name=vehicle)
     if isinstance(vehicle, str):
         return _BUILDERS[_check_preset(vehicle)]()
-    raise ValueError(f"vehicle must be a preset name ({', '.join(SYMBOLIC_PRESETS)}) or a VehicleDescription, "
-                     f"got {type(vehicle).__name__}")
+    raise ParameterError(f"vehicle must be a preset name ({', '.join(SYMBOLIC_PRESETS)}) or a VehicleDescription, "
+                         f"got {type(vehicle).__name__}")
 
 
 def parameter_values(preset_name, vehicle_or_params=None) -> dict[sp.Symbol, float]:
@@ -414,8 +416,8 @@ def parameter_values(preset_name, vehicle_or_params=None) -> dict[sp.Symbol, flo
         params.pop("model", None)
         vehicle = vehicle_from_preset(preset_name, **params)
     if tuple(vehicle.dof_names) != sv.dof_names:
-        raise ValueError(f"vehicle has DOFs {tuple(vehicle.dof_names)!r}, not those of preset "
-                         f"{preset_name!r} {sv.dof_names!r}")
+        raise ParameterError(f"vehicle has DOFs {tuple(vehicle.dof_names)!r}, not those of preset "
+                             f"{preset_name!r} {sv.dof_names!r}")
     M = np.asarray(vehicle.mass_matrix, dtype=float)
     K = np.asarray(vehicle.stiffness_matrix, dtype=float)
     C = np.asarray(vehicle.damping_matrix, dtype=float)
@@ -441,8 +443,8 @@ def _generic_parameter_values(sv, key, source, preset_descriptions, description_
     elif isinstance(source, description_type):
         numbers = _description_values(source)[0]
     elif isinstance(source, model_type):
-        raise ValueError(f"vehicle_or_params: the symbols of {sv.name!r} are those of its components; give its "
-                         f"VehicleDescription or [vehicle] section, not an assembled VehicleModel")
+        raise ParameterError(f"vehicle_or_params: the symbols of {sv.name!r} are those of its components; give its "
+                             f"VehicleDescription or [vehicle] section, not an assembled VehicleModel")
     elif isinstance(source, Mapping):
         params = dict(source)
         model = params.pop("model", None)
@@ -453,14 +455,14 @@ def _generic_parameter_values(sv, key, source, preset_descriptions, description_
         elif isinstance(key, str) and key in preset_descriptions and model in (None, key):
             numbers = _description_values(preset_descriptions[key](**params))[0]
         else:
-            raise ValueError(f"vehicle_or_params: vehicle.model = {model!r} does not describe {sv.name!r}")
+            raise ParameterError(f"vehicle_or_params: vehicle.model = {model!r} does not describe {sv.name!r}")
     else:
-        raise ValueError(f"vehicle_or_params must be a VehicleDescription or a mapping, got {type(source).__name__}")
+        raise ParameterError(f"vehicle_or_params must be a VehicleDescription or a mapping, got {type(source).__name__}")
     names = [symbol.name for symbol in sv.parameters]
     if set(numbers) != set(names):
         extra, missing = sorted(set(numbers) - set(names)), sorted(set(names) - set(numbers))
-        raise ValueError(f"vehicle_or_params: its components do not match those of {sv.name!r} "
-                         f"(symbols missing: {', '.join(missing) or 'none'}; unexpected: {', '.join(extra) or 'none'})")
+        raise ParameterError(f"vehicle_or_params: its components do not match those of {sv.name!r} "
+                             f"(symbols missing: {', '.join(missing) or 'none'}; unexpected: {', '.join(extra) or 'none'})")
     return {symbol: float(numbers[symbol.name]) for symbol in sv.parameters}
 
 
@@ -735,8 +737,8 @@ class SymbolicContactPointModel:
             by_name[key.name if isinstance(key, sp.Symbol) else str(key)] = value
         missing = [symbol.name for symbol in self.symbols if symbol.name not in by_name]
         if missing:
-            raise ValueError(f"values: missing value(s) for symbol(s) {', '.join(missing)} "
-                             f"(units: {'; '.join(self.vehicle.descriptions.get(m, m + ': contact mass, kg') for m in missing)})")
+            raise ParameterError(f"values: missing value(s) for symbol(s) {', '.join(missing)} "
+                                 f"(units: {'; '.join(self.vehicle.descriptions.get(m, m + ': contact mass, kg') for m in missing)})")
         return [float(by_name[symbol.name]) for symbol in self.symbols]
 
     def substitute(self, values: Mapping) -> dict[str, np.ndarray]:
@@ -810,7 +812,7 @@ def _pivot_contacts(N: sp.Matrix, n: int, p: int, values: Mapping | None = None)
     for rows in itertools.combinations(range(n, n + p), m0):
         if sp.simplify(N.extract(list(rows), list(range(m0))).det()) != 0:
             return list(rows)
-    raise ValueError("rigid modes: no set of contact coordinates determines the rigid-body motion")
+    raise ParameterError("rigid modes: no set of contact coordinates determines the rigid-body motion")
 
 
 def _closed_form_modes(V: sp.Matrix, M_eta: sp.Matrix, K_eta: sp.Matrix) -> sp.Matrix:
@@ -819,7 +821,7 @@ def _closed_form_modes(V: sp.Matrix, M_eta: sp.Matrix, K_eta: sp.Matrix) -> sp.M
     if size == 1:
         return sp.Matrix([[1 / sp.sqrt(M_eta[0, 0])]])
     if size != 2:
-        raise ValueError(f"route 'modal' needs at most 2 flexible modes for a closed form, got {size}")
+        raise ParameterError(f"route 'modal' needs at most 2 flexible modes for a closed form, got {size}")
     A = M_eta.inv() * K_eta                                   # eigenvalues omega^2 of (K_eta, M_eta)
     trace, determinant = A.trace(), A.det()
     discriminant = sp.sqrt(trace**2 - 4 * determinant)
@@ -893,7 +895,7 @@ def _derive_cached(preset_name: str, accelerations: tuple, elongations: tuple, k
     N = sp.Matrix(sv.rigid_modes)
     for label, matrix in (("K", K), ("C", C), ("Psi", Psi)):
         if any(sp.expand(entry) != 0 for entry in matrix * N):
-            raise ValueError(f"symbolic vehicle {sv.name!r}: {label} does not vanish on the rigid modes")
+            raise ParameterError(f"symbolic vehicle {sv.name!r}: {label} does not vanish on the rigid modes")
     m0 = N.shape[1]
     pivots = _pivot_contacts(N, n, p, sv.values)
     N = sp.Matrix(N * N.extract(pivots, list(range(m0))).inv()).applyfunc(sp.cancel)   # identity on pivots
@@ -993,8 +995,8 @@ def _derive_cached(preset_name: str, accelerations: tuple, elongations: tuple, k
     else:
         for name, matrix in simplified.items():
             if not limit_is_finite(matrix, eps):
-                raise ValueError(f"{sv.name}: {name} has no finite limit as the contact mass -> 0 "
-                                 f"in the {route} route")
+                raise ParameterError(f"{sv.name}: {name} has no finite limit as the contact mass -> 0 "
+                                     f"in the {route} route")
         simplified = {name: _simplify_matrix(matrix.subs(eps, 0), how="cancel") for name, matrix in simplified.items()}
         contact_symbol = None
     outputs = tuple(f"{name}_acceleration" for name in accelerations) + tuple(
@@ -1067,15 +1069,15 @@ def derive_contact_point_model(preset_name, *, accelerations: Sequence[str] | No
     elongations = sv.suspension_names if elongations is None else _select_channels(
         "elongations", elongations, sv.suspension_names, "_elongation")
     if not accelerations and not elongations:
-        raise ValueError("accelerations and elongations: at least one measured channel is needed, got none")
+        raise ParameterError("accelerations and elongations: at least one measured channel is needed, got none")
     if route == "auto":
         route = "modal" if preset_name == "sprung-mass" and contact_mass_symbol else "basis"
     flexible = sv.n_dofs + sv.n_axles - sv.rigid_modes.shape[1]
     if route == "modal" and flexible > MODAL_ROUTE_MAX_MODES:
-        raise ValueError(f"route 'modal' has no closed-form eigenvectors for {sv.name!r} ({flexible} flexible "
-                         f"modes; closed forms are implemented for at most {MODAL_ROUTE_MAX_MODES}); "
-                         f"use route='basis'")
+        raise ParameterError(f"route 'modal' has no closed-form eigenvectors for {sv.name!r} ({flexible} flexible "
+                             f"modes; closed forms are implemented for at most {MODAL_ROUTE_MAX_MODES}); "
+                             f"use route='basis'")
     if route == "modal" and not contact_mass_symbol:
-        raise ValueError("contact_mass_symbol=False (limit eps -> 0) needs route='basis': mass-normalised modes "
-                         "of the contact DOFs have no finite limit")
+        raise ParameterError("contact_mass_symbol=False (limit eps -> 0) needs route='basis': mass-normalised modes "
+                             "of the contact DOFs have no finite limit")
     return _derive_cached(preset_name, tuple(accelerations), tuple(elongations), bool(contact_mass_symbol), route)

@@ -47,6 +47,7 @@ import numpy as np
 import scipy.linalg
 
 from vbitools._validation import check_plausible
+from vbitools.errors import ScenarioError
 from vbitools.vehicles import PLAUSIBLE_RANGES, Axle, Body, Hinge, Suspension, Tyre, VehicleDescription
 
 __all__ = [
@@ -111,19 +112,19 @@ def vehicle_description_from_mapping(section: Mapping) -> VehicleDescription:
     section = dict(section)
     for key in section:
         if key not in GENERIC_VEHICLE_KEYS:
-            raise ValueError(f'vehicle.{key}: unknown key for model = "generic"; known keys are '
-                             f"{', '.join(GENERIC_VEHICLE_KEYS)}")
+            raise ScenarioError(f'vehicle.{key}: unknown key for model = "generic"; known keys are '
+                                f"{', '.join(GENERIC_VEHICLE_KEYS)}")
     tables = {kind: _tables(section, kind) for kind in COMPONENT_KEYS}
     if not tables["bodies"]:
-        raise ValueError("vehicle.bodies: missing; a generic vehicle needs at least one [[vehicle.bodies]] table")
+        raise ScenarioError("vehicle.bodies: missing; a generic vehicle needs at least one [[vehicle.bodies]] table")
     if not tables["tyres"]:
-        raise ValueError("vehicle.tyres: missing; a generic vehicle needs at least one [[vehicle.tyres]] table")
+        raise ScenarioError("vehicle.tyres: missing; a generic vehicle needs at least one [[vehicle.tyres]] table")
     name = section.get("name", "generic")
     if not isinstance(name, str) or not name.strip():
-        raise ValueError(f"vehicle.name: must be a non-empty string, got {name!r}")
+        raise ScenarioError(f"vehicle.name: must be a non-empty string, got {name!r}")
     gravity = section.get("gravity", 9.81)
     if isinstance(gravity, bool) or not isinstance(gravity, (int, float)) or not np.isfinite(gravity) or gravity < 0:
-        raise ValueError(f"vehicle.gravity: must be a non-negative number (m/s^2), got {gravity!r}")
+        raise ScenarioError(f"vehicle.gravity: must be a non-negative number (m/s^2), got {gravity!r}")
 
     # Names: bodies and axles share one namespace (they name DOFs).
     seen: dict[str, str] = {}
@@ -131,7 +132,7 @@ def vehicle_description_from_mapping(section: Mapping) -> VehicleDescription:
         for index, table in enumerate(tables[kind]):
             label = f"vehicle.{kind}[{index}].name"
             if table["name"] in seen:
-                raise ValueError(f'{label}: duplicate name "{table["name"]}" (also {seen[table["name"]]})')
+                raise ScenarioError(f'{label}: duplicate name "{table["name"]}" (also {seen[table["name"]]})')
             seen[table["name"]] = label
     body_names = [table["name"] for table in tables["bodies"]]
     axle_names = [table["name"] for table in tables["axles"]]
@@ -143,22 +144,22 @@ def vehicle_description_from_mapping(section: Mapping) -> VehicleDescription:
     suspensions_of: dict[str, list[dict]] = {axle: [] for axle in axle_names}
     for index, table in enumerate(tables["suspensions"]):
         if table["body"] not in bodies:
-            raise ValueError(f'vehicle.suspensions[{index}].body: no body named "{table["body"]}"; '
-                             f"{known('bodies', body_names)}")
+            raise ScenarioError(f'vehicle.suspensions[{index}].body: no body named "{table["body"]}"; '
+                                f"{known('bodies', body_names)}")
         if table["axle"] not in suspensions_of:
-            raise ValueError(f'vehicle.suspensions[{index}].axle: no axle named "{table["axle"]}"; '
-                             f"{known('axles', axle_names)}")
+            raise ScenarioError(f'vehicle.suspensions[{index}].axle: no axle named "{table["axle"]}"; '
+                                f"{known('axles', axle_names)}")
         suspensions_of[table["axle"]].append(table)
     tyre_of: dict[str, int] = {}
     tyres = []
     for index, table in enumerate(tables["tyres"]):
         on = table["on"]
         if on not in suspensions_of and on not in bodies:
-            raise ValueError(f'vehicle.tyres[{index}].on: no axle or body named "{on}"; '
-                             f"{known('axles', axle_names)}; {known('bodies', body_names)}")
+            raise ScenarioError(f'vehicle.tyres[{index}].on: no axle or body named "{on}"; '
+                                f"{known('axles', axle_names)}; {known('bodies', body_names)}")
         if on in tyre_of:
-            raise ValueError(f'vehicle.tyres[{index}].on: axle "{on}" already has a tyre (vehicle.tyres[{tyre_of[on]}]); '
-                             f"an axle carries exactly one tyre (put twin tyres into one stiffness)")
+            raise ScenarioError(f'vehicle.tyres[{index}].on: axle "{on}" already has a tyre (vehicle.tyres[{tyre_of[on]}]); '
+                                f"an axle carries exactly one tyre (put twin tyres into one stiffness)")
         position = table.get("position")
         if position is None:
             if on in bodies:
@@ -167,26 +168,26 @@ def vehicle_description_from_mapping(section: Mapping) -> VehicleDescription:
                 carrier = suspensions_of[on][0]
                 position = bodies[carrier["body"]].get("position", 0.0) + carrier["lever_arm"]
             else:
-                raise ValueError(f"vehicle.tyres[{index}].position: missing; axle \"{on}\" has "
-                                 f"{len(suspensions_of[on])} suspensions, so give the contact point's "
-                                 f"longitudinal position, m")
+                raise ScenarioError(f"vehicle.tyres[{index}].position: missing; axle \"{on}\" has "
+                                    f"{len(suspensions_of[on])} suspensions, so give the contact point's "
+                                    f"longitudinal position, m")
         if on in suspensions_of:
             tyre_of[on] = index
         tyres.append(Tyre(on, table["stiffness"], table["damping"], position=position))
     for index, axle in enumerate(axle_names):
         if axle not in tyre_of:
-            raise ValueError(f'vehicle.axles[{index}].name: axle "{axle}" has no tyre; add a [[vehicle.tyres]] '
-                             f'table with on = "{axle}"')
+            raise ScenarioError(f'vehicle.axles[{index}].name: axle "{axle}" has no tyre; add a [[vehicle.tyres]] '
+                                f'table with on = "{axle}"')
     hinges = []
     for index, table in enumerate(tables["hinges"]):
         pair = table["bodies"]
         for body in pair:
             if body not in bodies:
-                raise ValueError(f'vehicle.hinges[{index}].bodies: no body named "{body}"; '
-                                 f"{known('bodies', body_names)}")
+                raise ScenarioError(f'vehicle.hinges[{index}].bodies: no body named "{body}"; '
+                                    f"{known('bodies', body_names)}")
         if pair[0] == pair[1]:
-            raise ValueError(f'vehicle.hinges[{index}].bodies: a hinge joins two different bodies, got "{pair[0]}" '
-                             f"twice")
+            raise ScenarioError(f'vehicle.hinges[{index}].bodies: a hinge joins two different bodies, got "{pair[0]}" '
+                                f"twice")
         hinges.append(Hinge(tuple(pair), table["position"]))
 
     description = VehicleDescription(
@@ -200,7 +201,7 @@ def vehicle_description_from_mapping(section: Mapping) -> VehicleDescription:
     try:
         layout = description.layout()
     except ValueError as error:
-        raise ValueError(_hinge_label(str(error))) from None
+        raise ScenarioError(_hinge_label(str(error))) from None
     _check_standing(description, layout)
     return description
 
@@ -209,20 +210,20 @@ def vehicle_description_from_mapping(section: Mapping) -> VehicleDescription:
 def _tables(section: dict, kind: str) -> list[dict]:
     value = section.get(kind, [])
     if not isinstance(value, list) or not all(isinstance(item, Mapping) for item in value):
-        raise ValueError(f"vehicle.{kind}: must be an array of tables ([[vehicle.{kind}]]), got {value!r}")
+        raise ScenarioError(f"vehicle.{kind}: must be an array of tables ([[vehicle.{kind}]]), got {value!r}")
     schema = COMPONENT_KEYS[kind]
     checked = []
     for index, table in enumerate(value):
         label = f"vehicle.{kind}[{index}]"
         for key in table:
             if key not in schema:
-                raise ValueError(f"{label}.{key}: unknown key; known keys are {', '.join(schema)}")
+                raise ScenarioError(f"{label}.{key}: unknown key; known keys are {', '.join(schema)}")
         entry = {}
         for key, (check, unit, required) in schema.items():
             if key not in table:
                 if required:
                     what = f" ({unit})" if unit else ""
-                    raise ValueError(f"{label}.{key}: missing{what}")
+                    raise ScenarioError(f"{label}.{key}: missing{what}")
                 continue
             entry[key] = _checked(f"{label}.{key}", table[key], check, unit)
         checked.append(entry)
@@ -232,23 +233,23 @@ def _tables(section: dict, kind: str) -> list[dict]:
 def _checked(label: str, value, check: str, unit: str):
     if check == "name":
         if not isinstance(value, str) or not _NAME.match(value):
-            raise ValueError(f"{label}: must be a name of letters, digits and _ (not starting with a digit), "
-                             f"got {value!r}")
+            raise ScenarioError(f"{label}: must be a name of letters, digits and _ (not starting with a digit), "
+                                f"got {value!r}")
         return value
     if check == "pair":
         if (not isinstance(value, list) or len(value) != 2
                 or not all(isinstance(item, str) for item in value)):
-            raise ValueError(f"{label}: must be a list of two body names, got {value!r}")
+            raise ScenarioError(f"{label}: must be a list of two body names, got {value!r}")
         return list(value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{label}: must be a number ({unit}), got {value!r}")
+        raise ScenarioError(f"{label}: must be a number ({unit}), got {value!r}")
     number = float(value)
     if not np.isfinite(number):
-        raise ValueError(f"{label}: must be finite, got {value!r} {unit}")
+        raise ScenarioError(f"{label}: must be finite, got {value!r} {unit}")
     if check == "positive" and number <= 0:
-        raise ValueError(f"{label}: must be positive, got {value!r} {unit}")
+        raise ScenarioError(f"{label}: must be positive, got {value!r} {unit}")
     if check == "nonnegative" and number < 0:
-        raise ValueError(f"{label}: must be non-negative, got {value!r} {unit}")
+        raise ScenarioError(f"{label}: must be non-negative, got {value!r} {unit}")
     if unit in PLAUSIBLE_RANGES:
         low, high = PLAUSIBLE_RANGES[unit]
         check_plausible(label, number, low, high, unit)
@@ -287,6 +288,6 @@ def _check_standing(description: VehicleDescription, layout) -> None:
     index = max(energy, key=energy.get)
     body = description.bodies[index]
     support = "two points at different positions" if body.pitch_inertia is not None else "one point"
-    raise ValueError(f'vehicle.bodies[{index}]: body "{body.name}" does not stand on its tyres (a rigid-ground '
-                     f"motion of zero frequency strains no spring); support it by suspensions, tyres or hinges at "
-                     f"{support} at least")
+    raise ScenarioError(f'vehicle.bodies[{index}]: body "{body.name}" does not stand on its tyres (a rigid-ground '
+                        f"motion of zero frequency strains no spring); support it by suspensions, tyres or hinges at "
+                        f"{support} at least")

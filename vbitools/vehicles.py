@@ -61,6 +61,7 @@ import numpy as np
 import scipy.linalg
 
 from vbitools._validation import as_float_array, check_finite, check_nonnegative, check_plausible, check_positive
+from vbitools.errors import ParameterError
 
 __all__ = [
     "Body",
@@ -126,7 +127,7 @@ def _plausible(name: str, value, unit: str):
 
 def _check_name(field: str, value) -> str:
     if not isinstance(value, str) or not value.strip():
-        raise ValueError(f"{field} must be a non-empty string, got {value!r}")
+        raise ParameterError(f"{field} must be a non-empty string, got {value!r}")
     return value
 
 
@@ -300,11 +301,11 @@ class Hinge:
     def __post_init__(self) -> None:
         bodies = tuple(self.bodies) if isinstance(self.bodies, (list, tuple)) else None
         if bodies is None or len(bodies) != 2:
-            raise ValueError(f"Hinge.bodies must be two body names, got {self.bodies!r}")
+            raise ParameterError(f"Hinge.bodies must be two body names, got {self.bodies!r}")
         for body in bodies:
             _check_name("Hinge.bodies", body)
         if bodies[0] == bodies[1]:
-            raise ValueError(f"Hinge.bodies must name two different bodies, got {list(bodies)!r}")
+            raise ParameterError(f"Hinge.bodies must name two different bodies, got {list(bodies)!r}")
         object.__setattr__(self, "bodies", bodies)
         label = f"Hinge {bodies[0]!r}-{bodies[1]!r} position"
         object.__setattr__(self, "position", _plausible(label, check_finite(label, self.position, "m"), "m"))
@@ -325,13 +326,13 @@ def _matrix(name: str, value, shape: tuple[int, int], unit: str) -> np.ndarray:
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an array of real numbers, got {value!r} {unit}") from None
+        raise ParameterError(f"{name} must be an array of real numbers, got {value!r} {unit}") from None
     if array.size == 0 and 0 in shape:
         array = array.reshape(shape)
     if array.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got shape {array.shape} ({unit})")
+        raise ParameterError(f"{name} must have shape {shape}, got shape {array.shape} ({unit})")
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, got {array.tolist()!r} {unit}")
+        raise ParameterError(f"{name} must be finite, got {array.tolist()!r} {unit}")
     array.setflags(write=False)
     return array
 
@@ -342,7 +343,7 @@ def _check_symmetric(name: str, matrix: np.ndarray, unit: str) -> None:
     scale = max(float(np.max(np.abs(matrix))), np.finfo(float).tiny)
     asymmetry = float(np.max(np.abs(matrix - matrix.T)))
     if asymmetry > _MATRIX_RTOL * scale:
-        raise ValueError(f"{name} must be symmetric, got max |A - A^T| = {asymmetry!r} {unit}")
+        raise ParameterError(f"{name} must be symmetric, got max |A - A^T| = {asymmetry!r} {unit}")
 
 
 def _check_semidefinite(name: str, matrix: np.ndarray, unit: str) -> None:
@@ -351,7 +352,7 @@ def _check_semidefinite(name: str, matrix: np.ndarray, unit: str) -> None:
     eigenvalues = np.linalg.eigvalsh(matrix)
     scale = max(float(np.max(np.abs(eigenvalues))), np.finfo(float).tiny)
     if eigenvalues[0] < -_MATRIX_RTOL * scale:
-        raise ValueError(
+        raise ParameterError(
             f"{name} must be positive semi-definite, got smallest eigenvalue {eigenvalues[0]!r} {unit}")
 
 
@@ -360,7 +361,7 @@ def _check_unique(name: str, names: tuple[str, ...]) -> None:
         _check_name(name, entry)
     duplicates = sorted({entry for entry in names if names.count(entry) > 1})
     if duplicates:
-        raise ValueError(f"{name} must be unique, got duplicates {duplicates!r} in {names!r}")
+        raise ParameterError(f"{name} must be unique, got duplicates {duplicates!r} in {names!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -453,19 +454,19 @@ class VehicleModel:
         tyre_stiffness = as_float_array("tyre_stiffness", self.tyre_stiffness, "N/m", nonnegative=True)
         n_axles = tyre_stiffness.shape[0]
         if n_axles < 1:
-            raise ValueError(f"tyre_stiffness must have at least one entry (one per axle), got "
-                             f"{tyre_stiffness.tolist()!r} N/m")
+            raise ParameterError(f"tyre_stiffness must have at least one entry (one per axle), got "
+                                 f"{tyre_stiffness.tolist()!r} N/m")
         if n > 0 and np.any(tyre_stiffness <= 0):
-            raise ValueError(f"tyre_stiffness must be positive for a vehicle with DOFs, got "
-                             f"{tyre_stiffness.tolist()!r} N/m")
+            raise ParameterError(f"tyre_stiffness must be positive for a vehicle with DOFs, got "
+                                 f"{tyre_stiffness.tolist()!r} N/m")
         object.__setattr__(self, "tyre_stiffness", tyre_stiffness)
         object.__setattr__(self, "tyre_damping", as_float_array(
             "tyre_damping", self.tyre_damping, "N s/m", length=n_axles, nonnegative=True))
 
         offsets = as_float_array("axle_offsets", self.axle_offsets, "m", length=n_axles)
         if offsets[0] != 0.0 or np.any(np.diff(offsets) < 0):
-            raise ValueError(f"axle_offsets must start at 0 and be non-decreasing (axle 0 is the front axle), "
-                             f"got {offsets.tolist()!r} m")
+            raise ParameterError(f"axle_offsets must start at 0 and be non-decreasing (axle 0 is the front axle), "
+                                 f"got {offsets.tolist()!r} m")
         object.__setattr__(self, "axle_offsets", offsets)
 
         if self.axle_forces is None:
@@ -485,8 +486,8 @@ class VehicleModel:
             try:
                 np.linalg.cholesky(mass)
             except np.linalg.LinAlgError:
-                raise ValueError(f"mass_matrix must be positive definite, got eigenvalues "
-                                 f"{np.linalg.eigvalsh(mass).tolist()!r} kg") from None
+                raise ParameterError(f"mass_matrix must be positive definite, got eigenvalues "
+                                     f"{np.linalg.eigvalsh(mass).tolist()!r} kg") from None
         _check_semidefinite("stiffness_matrix", stiffness, "N/m")
         _check_semidefinite("damping_matrix", damping, "N s/m")
         object.__setattr__(self, "mass_matrix", mass)
@@ -500,7 +501,7 @@ class VehicleModel:
         if n == 0:
             translation = _readonly(np.zeros(0)) if np.size(self.translation_vector) == 0 else None
             if translation is None:
-                raise ValueError(f"translation_vector must have length 0, got {self.translation_vector!r}")
+                raise ParameterError(f"translation_vector must have length 0, got {self.translation_vector!r}")
         else:
             translation = as_float_array("translation_vector", self.translation_vector, "-", length=n)
         object.__setattr__(self, "translation_vector", translation)
@@ -509,27 +510,27 @@ class VehicleModel:
         if n > 0:
             wheel_motion = W_v.T @ translation
             if not np.allclose(wheel_motion, 1.0, rtol=0.0, atol=1e-9):
-                raise ValueError(f"translation_vector must move every wheel by 1 (W_v^T t = 1), got "
-                                 f"W_v^T t = {wheel_motion.tolist()!r} m per m")
+                raise ParameterError(f"translation_vector must move every wheel by 1 (W_v^T t = 1), got "
+                                     f"W_v^T t = {wheel_motion.tolist()!r} m per m")
             for field, matrix, unit in (("stiffness_matrix", stiffness, "N/m"), ("damping_matrix", damping, "N s/m")):
                 residual = matrix @ translation
                 scale = max(float(np.max(np.abs(matrix))), 1.0)
                 if np.max(np.abs(residual)) > 1e-9 * scale:
-                    raise ValueError(f"{field} must not resist a rigid translation ({field} @ t = 0), got "
-                                     f"{residual.tolist()!r} {unit}")
+                    raise ParameterError(f"{field} must not resist a rigid translation ({field} @ t = 0), got "
+                                         f"{residual.tolist()!r} {unit}")
             self._check_static_support()
         if Psi.shape[0] > 0:
             strain = Psi @ np.concatenate([translation, np.ones(n_axles)])
             if np.max(np.abs(strain)) > 1e-9:
-                raise ValueError(f"elongation_matrix must give zero elongation under a rigid translation, got "
-                                 f"{strain.tolist()!r} m per m")
+                raise ParameterError(f"elongation_matrix must give zero elongation under a rigid translation, got "
+                                     f"{strain.tolist()!r} m per m")
 
     def _check_static_support(self) -> None:
         # Rigid-ground eigenvalues omega^2 of (coupled_stiffness, mass_matrix); a (near) zero one is a
         # mechanism: the vehicle would not stand on its tyres and the static loads would be undefined.
         omega_squared = scipy.linalg.eigh(self.coupled_stiffness, self.mass_matrix, eigvals_only=True)
         if omega_squared[0] <= 1e-10 * omega_squared[-1]:
-            raise ValueError(
+            raise ParameterError(
                 "coupled_stiffness (stiffness_matrix + W_v diag(tyre_stiffness) W_v^T) must be positive "
                 "definite so that the vehicle stands on its tyres, got rigid-ground omega^2 = "
                 f"{omega_squared.tolist()!r} 1/s^2")
@@ -1064,15 +1065,15 @@ def vehicle_layout(bodies: Sequence[Body], axles: Sequence[Axle] = (), suspensio
     """
     bodies, axles, suspensions, tyres, hinges = (tuple(items) for items in (bodies, axles, suspensions, tyres, hinges))
     if not bodies:
-        raise ValueError("bodies must contain at least one Body, got ()")
+        raise ParameterError("bodies must contain at least one Body, got ()")
     if not tyres:
-        raise ValueError("tyres must contain at least one Tyre, got ()")
+        raise ParameterError("tyres must contain at least one Tyre, got ()")
     for field, items, kind in (("bodies", bodies, Body), ("axles", axles, Axle),
                                ("suspensions", suspensions, Suspension), ("tyres", tyres, Tyre),
                                ("hinges", hinges, Hinge)):
         for item in items:
             if not isinstance(item, kind):
-                raise ValueError(f"{field} must contain {kind.__name__} objects, got {item!r}")
+                raise ParameterError(f"{field} must contain {kind.__name__} objects, got {item!r}")
     body_index = {body.name: i for i, body in enumerate(bodies)}
     _check_unique("body names", tuple(body.name for body in bodies))
 
@@ -1083,17 +1084,17 @@ def vehicle_layout(bodies: Sequence[Body], axles: Sequence[Axle] = (), suspensio
     for h, hinge in enumerate(hinges):
         for body in hinge.bodies:
             if body not in body_index:
-                raise ValueError(f"Hinge.bodies must name bodies ({sorted(body_index)}), got {body!r}")
+                raise ParameterError(f"Hinge.bodies must name bodies ({sorted(body_index)}), got {body!r}")
         a, b = (body_index[body] for body in hinge.bodies)
         body_a, body_b = bodies[a], bodies[b]
         if body_a.pitch_inertia is None and body_b.pitch_inertia is None:
-            raise ValueError(f"hinge{h} joins two heave-only bodies {list(hinge.bodies)!r}: a pin joint between "
-                             f"bodies that cannot pitch welds them into one; give one a pitch_inertia (kg m^2) "
-                             f"or merge them")
+            raise ParameterError(f"hinge{h} joins two heave-only bodies {list(hinge.bodies)!r}: a pin joint between "
+                                 f"bodies that cannot pitch welds them into one; give one a pitch_inertia (kg m^2) "
+                                 f"or merge them")
         if hinge.position == body_a.position and hinge.position == body_b.position:
-            raise ValueError(f"hinge{h} between {list(hinge.bodies)!r} has zero lever arms: the joint (position "
-                             f"{hinge.position!r} m) is at the centre of gravity of both bodies; give the joint "
-                             f"and the bodies' centres of gravity their positions in the common vehicle frame, m")
+            raise ParameterError(f"hinge{h} between {list(hinge.bodies)!r} has zero lever arms: the joint (position "
+                                 f"{hinge.position!r} m) is at the centre of gravity of both bodies; give the joint "
+                                 f"and the bodies' centres of gravity their positions in the common vehicle frame, m")
         adjacency[a].append((b, h))
         adjacency[b].append((a, h))
     visited: set[int] = set()
@@ -1111,8 +1112,8 @@ def vehicle_layout(bodies: Sequence[Body], axles: Sequence[Axle] = (), suspensio
                 used.add(h)
                 if child in visited:
                     names = [bodies[i].name for i in sorted({parent, child})]
-                    raise ValueError(f"hinges form a closed loop (hinge{h} joins {names!r}, which other hinges "
-                                     f"already connect): a loop of pin joints welds the bodies; remove one")
+                    raise ParameterError(f"hinges form a closed loop (hinge{h} joins {names!r}, which other hinges "
+                                         f"already connect): a loop of pin joints welds the bodies; remove one")
                 visited.add(child)
                 dependent.add(child)
                 hinge_parents.append((h, parent, child))
@@ -1145,11 +1146,11 @@ def vehicle_layout(bodies: Sequence[Body], axles: Sequence[Axle] = (), suspensio
         if tyre.on in axle_set:
             tyre_counts[tyre.on] += 1
         elif tyre.on not in body_index:
-            raise ValueError(f"Tyre.on must name a body or an axle ({sorted(body_index) + sorted(axle_set)}), "
-                             f"got {tyre.on!r}")
+            raise ParameterError(f"Tyre.on must name a body or an axle ({sorted(body_index) + sorted(axle_set)}), "
+                                 f"got {tyre.on!r}")
     bad = {axle: count for axle, count in tyre_counts.items() if count != 1}
     if bad:
-        raise ValueError(f"every axle must carry exactly one tyre, got tyre counts {bad!r}")
+        raise ParameterError(f"every axle must carry exactly one tyre, got tyre counts {bad!r}")
     tyre_order = sorted(range(len(tyres)), key=lambda i: -tyres[i].position)
     positions = np.array([tyres[i].position for i in tyre_order])
 
@@ -1157,9 +1158,9 @@ def vehicle_layout(bodies: Sequence[Body], axles: Sequence[Axle] = (), suspensio
     rows: list[tuple[float, tuple[str, int]]] = []
     for i, suspension in enumerate(suspensions):
         if suspension.body not in body_index:
-            raise ValueError(f"Suspension.body must name a body ({sorted(body_index)}), got {suspension.body!r}")
+            raise ParameterError(f"Suspension.body must name a body ({sorted(body_index)}), got {suspension.body!r}")
         if suspension.axle not in axle_set:
-            raise ValueError(f"Suspension.axle must name an axle ({sorted(axle_set)}), got {suspension.axle!r}")
+            raise ParameterError(f"Suspension.axle must name an axle ({sorted(axle_set)}), got {suspension.axle!r}")
         rows.append((bodies[body_index[suspension.body]].position + suspension.lever_arm, ("suspension", i)))
     for column, tyre_index in enumerate(tyre_order):
         if tyres[tyre_index].on in body_index:
@@ -1425,8 +1426,8 @@ def three_axle(*, body_mass: float = 17000.0, pitch_inertia: float = 90000.0,
     distances = _plausible("axle_distances", as_float_array("axle_distances", axle_distances, "m", length=3,
                                                             nonnegative=True), "m")
     if not distances[1] < distances[2]:
-        raise ValueError(f"axle_distances must put the second rear axle behind the first "
-                         f"(axle_distances[1] < axle_distances[2]), got {distances.tolist()!r} m")
+        raise ParameterError(f"axle_distances must put the second rear axle behind the first "
+                             f"(axle_distances[1] < axle_distances[2]), got {distances.tolist()!r} m")
     return _rigid_body_on_axles(
         "three-axle", body_mass=body_mass, pitch_inertia=pitch_inertia, axle_masses=axle_masses,
         suspension_stiffness=suspension_stiffness, suspension_damping=suspension_damping,
@@ -1456,8 +1457,8 @@ def tractor_semitrailer_description(
     hitch = _plausible("fifth_wheel_distances", as_float_array("fifth_wheel_distances", fifth_wheel_distances, "m",
                                                                length=2, positive=True), "m")
     if not (d[2] < d[3] < d[4]):
-        raise ValueError(f"axle_distances must put the trailer axles one behind the other "
-                         f"(axle_distances[2] < [3] < [4]), got {d.tolist()!r} m")
+        raise ParameterError(f"axle_distances must put the trailer axles one behind the other "
+                             f"(axle_distances[2] < [3] < [4]), got {d.tolist()!r} m")
     trailer_position = -hitch[0] - hitch[1]                   # tractor centre of gravity at 0
     arms = (d[0], -d[1], -d[2], -d[3], -d[4])
     carriers = ("tractor", "tractor", "trailer", "trailer", "trailer")
@@ -1671,11 +1672,11 @@ def vehicle_from_preset(name: str, /, **params) -> VehicleModel:
 
         return vehicle_description_from_mapping({"model": "generic", **params}).assemble()
     if name not in PRESETS:
-        raise ValueError(f"vehicle preset must be one of {', '.join(PRESETS)} or generic; got {name!r}")
+        raise ParameterError(f"vehicle preset must be one of {', '.join(PRESETS)} or generic; got {name!r}")
     factory = PRESETS[name]
     accepted = [p for p in inspect.signature(factory).parameters]
     unknown = sorted(set(params) - set(accepted))
     if unknown:
-        raise ValueError(f"unknown parameter(s) {unknown!r} for vehicle preset {name!r}; "
-                         f"accepted: {', '.join(accepted)}")
+        raise ParameterError(f"unknown parameter(s) {unknown!r} for vehicle preset {name!r}; "
+                             f"accepted: {', '.join(accepted)}")
     return factory(**params)
