@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vbitools.errors import ParameterError
 from vbitools.estimation.augmented import system_matrices
 from vbitools.estimation.covariances import covariance_matrix, measurement_covariance_from_std
 from vbitools.estimation.registry import KALMAN_SETTINGS
@@ -109,8 +110,8 @@ def family_problem(system, measurements, *, state_variance=0.0, measurement_vari
     """
     A, B, C, D, dt, names = system_matrices(system)
     if (measurement_variance is None) == (measurement_std is None):
-        raise ValueError(f"{method}: give exactly one of measurement_variance ((output unit)^2) and "
-                         f"measurement_std (output unit); got {measurement_variance!r} and {measurement_std!r}")
+        raise ParameterError(f"{method}: give exactly one of measurement_variance ((output unit)^2) and "
+                             f"measurement_std (output unit); got {measurement_variance!r} and {measurement_std!r}")
     n_outputs = C.shape[0]
     if measurement_std is not None:
         R = measurement_covariance_from_std(measurement_std, n_outputs=n_outputs)
@@ -151,8 +152,8 @@ def split_prior(problem: FamilyProblem, x0, P0) -> tuple[np.ndarray, np.ndarray,
         x0 = np.zeros(n + m)
     x0 = np.array(x0, dtype=float).reshape(-1)
     if x0.shape[0] not in (n, n + m) or not np.all(np.isfinite(x0)):
-        raise ValueError(f"x0 must be a finite vector of length {n} (states) or {n + m} (states and "
-                         f"inputs), got shape {x0.shape}")
+        raise ParameterError(f"x0 must be a finite vector of length {n} (states) or {n + m} (states and "
+                             f"inputs), got shape {x0.shape}")
     x0 = np.concatenate([x0, np.zeros(n + m - x0.shape[0])])
     if P0 is None:
         return x0[:n], x0[n:], None, None

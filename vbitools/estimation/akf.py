@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vbitools.errors import ParameterError
 from vbitools.estimation.augmented import AugmentedModel, augmented_model, system_matrices
 from vbitools.estimation.covariances import measurement_covariance_from_std
 from vbitools.estimation.kalman import ForwardPass, _measurements, kalman_filter, steady_state_filter
@@ -99,10 +100,10 @@ def kalman_setup(system, measurements, *, input_variance, state_variance=0.0, me
     KalmanSetup
     """
     if input_variance is None:
-        raise ValueError("input_variance is required: a number, an array ((input unit)^2 per sample) or 'auto'")
+        raise ParameterError("input_variance is required: a number, an array ((input unit)^2 per sample) or 'auto'")
     if (measurement_variance is None) == (measurement_std is None):
-        raise ValueError("give exactly one of measurement_variance ((output unit)^2) and "
-                         f"measurement_std (output unit); got {measurement_variance!r} and {measurement_std!r}")
+        raise ParameterError("give exactly one of measurement_variance ((output unit)^2) and "
+                             f"measurement_std (output unit); got {measurement_variance!r} and {measurement_std!r}")
     n_outputs = system_matrices(system)[2].shape[0]
     if measurement_std is not None:
         measurement_variance = measurement_covariance_from_std(measurement_std, n_outputs=n_outputs)
@@ -110,7 +111,7 @@ def kalman_setup(system, measurements, *, input_variance, state_variance=0.0, me
     details: dict = {}
     if isinstance(input_variance, str):
         if input_variance != "auto":
-            raise ValueError(f"input_variance must be a number, an array or 'auto', got {input_variance!r}")
+            raise ParameterError(f"input_variance must be a number, an array or 'auto', got {input_variance!r}")
 
         def builder(q: float) -> AugmentedModel:
             return augmented_model(system, input_variance=q, state_variance=state_variance,

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from vbitools.errors import ParameterError
 from vbitools.estimation.covariances import covariance_matrix
 from vbitools.model import augmented_system, warn_if_unobservable
 
@@ -68,14 +69,14 @@ class AugmentedModel:
         A = np.array(self.A, dtype=float)
         n = A.shape[0] if A.ndim == 2 else -1
         if A.ndim != 2 or A.shape != (n, n):
-            raise ValueError(f"A must be a square matrix, got shape {A.shape}")
+            raise ParameterError(f"A must be a square matrix, got shape {A.shape}")
         G = np.array(self.G, dtype=float)
         if G.ndim != 2 or G.shape[1] != n:
-            raise ValueError(f"G must have shape (n_outputs, {n}), got {G.shape}")
+            raise ParameterError(f"G must have shape (n_outputs, {n}), got {G.shape}")
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(G))):
-            raise ValueError("A and G must be finite")
+            raise ParameterError("A and G must be finite")
         if not 0 <= int(self.n_states) < n:
-            raise ValueError(f"n_states must lie in [0, {n - 1}], got {self.n_states!r}")
+            raise ParameterError(f"n_states must lie in [0, {n - 1}], got {self.n_states!r}")
         Q = covariance_matrix(self.Q, n, name="Q")
         R = covariance_matrix(self.R, G.shape[0], name="R", positive_definite=True)
         for name, value in (("A", A), ("G", G)):
@@ -88,7 +89,7 @@ class AugmentedModel:
                             ("output_names", G.shape[0])):
             names = tuple(str(item) for item in getattr(self, name))
             if len(names) != count:
-                raise ValueError(f"{name} must have {count} entries, got {len(names)}: {names!r}")
+                raise ParameterError(f"{name} must have {count} entries, got {len(names)}: {names!r}")
             object.__setattr__(self, name, names)
 
     @property
@@ -239,8 +240,8 @@ def _system_matrices(system):
     if _is_state_space(system):
         dt = system.dt
         if dt is None or (not isinstance(dt, bool) and dt == 0):
-            raise ValueError(f"system must be discrete (dt > 0 s or True), got dt={dt!r} s; "
-                             "discretise it first (vbitools.model.discretize)")
+            raise ParameterError(f"system must be discrete (dt > 0 s or True), got dt={dt!r} s; "
+                                 "discretise it first (vbitools.model.discretize)")
         A, B, C, D = (np.array(getattr(system, name), dtype=float) for name in ("A", "B", "C", "D"))
         names = (tuple(system.state_labels), tuple(system.input_labels), tuple(system.output_labels))
         dt = None if isinstance(dt, bool) else float(dt)
@@ -248,17 +249,17 @@ def _system_matrices(system):
         try:
             A, B, C, D = (np.atleast_2d(np.array(matrix, dtype=float)) for matrix in system)
         except (TypeError, ValueError):
-            raise ValueError("system must be a discrete control.StateSpace or a tuple (A_d, B_d, G_d, J_d) "
-                             f"of arrays, got {type(system).__name__}") from None
+            raise ParameterError("system must be a discrete control.StateSpace or a tuple (A_d, B_d, G_d, J_d) "
+                                 f"of arrays, got {type(system).__name__}") from None
         dt = None
         names = (tuple(f"x[{i}]" for i in range(A.shape[0])), tuple(f"u[{i}]" for i in range(B.shape[1])),
                  tuple(f"y[{i}]" for i in range(C.shape[0])))
     n = A.shape[0]
     if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n or D.shape != (C.shape[0], B.shape[1]):
-        raise ValueError(f"system matrices have inconsistent shapes: A {A.shape}, B {B.shape}, "
-                         f"G {C.shape}, J {D.shape}")
+        raise ParameterError(f"system matrices have inconsistent shapes: A {A.shape}, B {B.shape}, "
+                             f"G {C.shape}, J {D.shape}")
     if B.shape[1] == 0:
-        raise ValueError("system must have at least one (unknown) input, got 0")
+        raise ParameterError("system must have at least one (unknown) input, got 0")
     return A, B, C, D, dt, names
 
 

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vbitools.errors import ParameterError
+
 __all__ = [
     "covariance_matrix",
     "measurement_covariance_from_std",
@@ -55,37 +57,37 @@ def covariance_matrix(value, size: int, *, name: str, unit: str = "", positive_d
         Read-only symmetric covariance matrix.
     """
     if isinstance(value, str):
-        raise ValueError(f"{name} must be a number or an array, got {value!r}")
+        raise ParameterError(f"{name} must be a number or an array, got {value!r}")
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number or array, got {value!r} {unit}".rstrip()) from None
+        raise ParameterError(f"{name} must be a real number or array, got {value!r} {unit}".rstrip()) from None
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, got {value!r} {unit}".rstrip())
+        raise ParameterError(f"{name} must be finite, got {value!r} {unit}".rstrip())
     if array.ndim == 0:
         matrix = float(array) * np.eye(size)
     elif array.ndim == 1:
         if array.shape[0] != size:
-            raise ValueError(f"{name} must have length {size}, got {array.shape[0]} ({value!r} {unit})".rstrip())
+            raise ParameterError(f"{name} must have length {size}, got {array.shape[0]} ({value!r} {unit})".rstrip())
         matrix = np.diag(array)
     elif array.ndim == 2:
         if array.shape != (size, size):
-            raise ValueError(f"{name} must have shape ({size}, {size}), got {array.shape}")
+            raise ParameterError(f"{name} must have shape ({size}, {size}), got {array.shape}")
         scale = max(np.max(np.abs(array)), np.finfo(float).tiny) if size else 1.0
         if size and np.max(np.abs(array - array.T)) > 1e-12 * scale:
-            raise ValueError(f"{name} must be symmetric, got {value!r} {unit}".rstrip())
+            raise ParameterError(f"{name} must be symmetric, got {value!r} {unit}".rstrip())
         matrix = 0.5 * (array + array.T)
     else:
-        raise ValueError(f"{name} must be a scalar, a 1-D or a 2-D array, got shape {array.shape}")
+        raise ParameterError(f"{name} must be a scalar, a 1-D or a 2-D array, got shape {array.shape}")
     if size:
         eigenvalues = np.linalg.eigvalsh(matrix)
         scale = max(np.max(np.abs(eigenvalues)), np.finfo(float).tiny)
         if positive_definite and eigenvalues[0] <= 0.0:
-            raise ValueError(f"{name} must be positive definite, got smallest eigenvalue "
-                             f"{eigenvalues[0]!r} {unit}".rstrip())
+            raise ParameterError(f"{name} must be positive definite, got smallest eigenvalue "
+                                 f"{eigenvalues[0]!r} {unit}".rstrip())
         if eigenvalues[0] < -1e-12 * scale:
-            raise ValueError(f"{name} must be positive semi-definite, got smallest eigenvalue "
-                             f"{eigenvalues[0]!r} {unit}".rstrip())
+            raise ParameterError(f"{name} must be positive semi-definite, got smallest eigenvalue "
+                                 f"{eigenvalues[0]!r} {unit}".rstrip())
     matrix = np.array(matrix)
     matrix.setflags(write=False)
     return matrix
@@ -110,13 +112,13 @@ def measurement_covariance_from_std(std, *, n_outputs: int | None = None) -> np.
     """
     array = np.atleast_1d(np.array(std, dtype=float))
     if array.ndim != 1:
-        raise ValueError(f"std must be a scalar or a 1-D array, got shape {array.shape}")
+        raise ParameterError(f"std must be a scalar or a 1-D array, got shape {array.shape}")
     if array.shape[0] == 1 and n_outputs is not None:
         array = np.full(n_outputs, array[0])
     if n_outputs is not None and array.shape[0] != n_outputs:
-        raise ValueError(f"std must have length {n_outputs}, got {array.shape[0]} ({std!r})")
+        raise ParameterError(f"std must have length {n_outputs}, got {array.shape[0]} ({std!r})")
     if not np.all(np.isfinite(array)) or np.any(array <= 0):
-        raise ValueError(f"std must be finite and positive, got {std!r} (output units)")
+        raise ParameterError(f"std must be finite and positive, got {std!r} (output units)")
     return covariance_matrix(array**2, array.shape[0], name="std**2", positive_definite=True)
 
 

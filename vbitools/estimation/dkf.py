@@ -76,6 +76,7 @@ import warnings
 import numpy as np
 import scipy.linalg
 
+from vbitools.errors import DivergenceError, ParameterError
 from vbitools.estimation._family import (
     GAIN_TOLERANCE,
     MAX_TRANSIENT_STEPS,
@@ -164,10 +165,10 @@ def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **sett
     input_variance = settings["input_variance"]
     details: dict = {}
     if input_variance is None:
-        raise ValueError("dkf: input_variance is required: a number, an array ((input unit)^2 per sample) or 'auto'")
+        raise ParameterError("dkf: input_variance is required: a number, an array ((input unit)^2 per sample) or 'auto'")
     if isinstance(input_variance, str):
         if input_variance != "auto":
-            raise ValueError(f"input_variance must be a number, an array or 'auto', got {input_variance!r}")
+            raise ParameterError(f"input_variance must be a number, an array or 'auto', got {input_variance!r}")
 
         def builder(q: float):
             return augmented_model(system, input_variance=q, state_variance=problem.Q_x,
@@ -273,8 +274,8 @@ def _constant_gain_run(A, B, G, J, Ku, Kx, y, x_pred, u_filt, x_filt, start) -> 
     try:
         s = linear_recursion(transition, y @ drive.T, s0)
     except FloatingPointError:
-        raise ValueError(f"dkf diverged (filter pole of modulus {radius:.6g} > 1): lower input_variance or "
-                         "raise state_variance, or measure more channels") from None
+        raise DivergenceError(f"dkf diverged (filter pole of modulus {radius:.6g} > 1): lower input_variance or "
+                              "raise state_variance, or measure more channels") from None
     stop = start + y.shape[0]
     x_pred[start:stop + 1] = s[:, :n]
     u_filt[start:stop] = s[:-1] @ E_u.T + y @ f_u.T

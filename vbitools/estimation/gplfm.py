@@ -110,6 +110,7 @@ import scipy
 import scipy.linalg
 import scipy.optimize
 
+from vbitools.errors import EstimationError, ParameterError
 from vbitools.estimation._family import COMMON_SETTINGS, family_problem, family_result
 from vbitools.estimation.augmented import AugmentedModel
 from vbitools.estimation.covariances import _covariance_step, _frozen, _is_psd, covariance_matrix
@@ -204,7 +205,7 @@ def matern_state_space(kernel: str, *, length_scale: float, force_variance: floa
     for name, value, unit in (("length_scale", length_scale, "s"), ("force_variance", force_variance, "(m/s^2)^2"),
                               ("dt", dt, "s")):
         if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a positive finite number ({unit}), got {value!r}")
+            raise ParameterError(f"{name} must be a positive finite number ({unit}), got {value!r}")
     s2 = float(force_variance)
     if kernel == "matern32":
         lam = math.sqrt(3.0) / length_scale
@@ -216,7 +217,7 @@ def matern_state_space(kernel: str, *, length_scale: float, force_variance: floa
         kappa = lam**2 * s2 / 3.0
         P = np.array([[s2, 0.0, -kappa], [0.0, kappa, 0.0], [-kappa, 0.0, lam**4 * s2]])
     else:
-        raise ValueError(f"kernel must be one of {', '.join(map(repr, KERNELS))}, got {kernel!r}")
+        raise ParameterError(f"kernel must be one of {', '.join(map(repr, KERNELS))}, got {kernel!r}")
     Phi = scipy.linalg.expm(F * dt)
     Q = P - Phi @ P @ Phi.T
     return Phi, 0.5 * (Q + Q.T), P
@@ -243,7 +244,7 @@ def latent_force_model(problem, *, kernel: str, length_scale: float, force_varia
         (value, rate, ...), input by input.
     """
     if problem.dt is None:
-        raise ValueError("gplfm needs the sampling time of the system (a control.StateSpace with dt > 0 s)")
+        raise ParameterError("gplfm needs the sampling time of the system (a control.StateSpace with dt > 0 s)")
     Phi_1, Q_1, _ = matern_state_space(kernel, length_scale=length_scale, force_variance=force_variance,
                                        dt=problem.dt)
     d = Phi_1.shape[0]
@@ -336,12 +337,12 @@ def fit_hyperparameters(problem, *, kernel: str, length_scale="auto", force_vari
     HyperparameterSearch
     """
     if problem.dt is None:
-        raise ValueError("gplfm needs the sampling time of the system (a control.StateSpace with dt > 0 s)")
+        raise ParameterError("gplfm needs the sampling time of the system (a control.StateSpace with dt > 0 s)")
     if not isinstance(search_samples, (int, np.integer)) or isinstance(search_samples, bool) or search_samples < 2:
-        raise ValueError(f"search_samples must be an integer >= 2 (samples), got {search_samples!r}")
+        raise ParameterError(f"search_samples must be an integer >= 2 (samples), got {search_samples!r}")
     if search_samples > MAX_SEARCH_SAMPLES:   # each of the search's filter runs is linear in it
-        raise ValueError(f"estimator.search_samples = {search_samples!r} samples is beyond the limit of "
-                         f"{MAX_SEARCH_SAMPLES} samples (the default is {DEFAULT_SEARCH_SAMPLES})")
+        raise ParameterError(f"estimator.search_samples = {search_samples!r} samples is beyond the limit of "
+                             f"{MAX_SEARCH_SAMPLES} samples (the default is {DEFAULT_SEARCH_SAMPLES})")
     y = problem.y[: int(search_samples)]
     grid_y = y[:GRID_SAMPLES] if y.shape[0] > 2 * GRID_SAMPLES else y
     log_ells = np.log(np.array(LENGTH_SCALE_GRID_STEPS) * problem.dt if length_scale == "auto"
@@ -371,15 +372,15 @@ def fit_hyperparameters(problem, *, kernel: str, length_scale="auto", force_vari
 
     grid = np.array([[log_likelihood(a, b, grid_y) for b in log_variances] for a in log_ells])
     if not np.any(np.isfinite(grid)):
-        raise ValueError("gplfm: the filter failed for every length scale and force variance of the search "
-                         "grid; give length_scale and force_variance explicitly")
+        raise EstimationError("gplfm: the filter failed for every length scale and force variance of the search "
+                              "grid; give length_scale and force_variance explicitly")
     i, j = (int(v) for v in np.unravel_index(np.argmax(grid), grid.shape))
     best_value = float(grid[i, j])
     if grid_y is not y:
         i, j, best_value = _climb(lambda a, b: log_likelihood(log_ells[a], log_variances[b], y), grid.shape, (i, j))
         if not np.isfinite(best_value):
-            raise ValueError("gplfm: the filter failed on the search record at the best points of the grid; give "
-                             "length_scale and force_variance explicitly")
+            raise EstimationError("gplfm: the filter failed on the search record at the best points of the grid; give "
+                                  "length_scale and force_variance explicitly")
     best = np.array([log_ells[i], log_variances[j]])
     if free.any():
         steps = np.array([_grid_step(log_ells, i), _grid_step(log_variances, j)])[free]
@@ -437,8 +438,8 @@ def _search_steady_state(model: AugmentedModel) -> SteadyState:
             P = None
         if P is None or not np.all(np.isfinite(P)) or not _riccati_residual(P, A, G, Q, R) <= 1e-9 \
                 or not _is_psd(P):
-            raise ValueError("gplfm: the filter Riccati equation has no stabilising solution for these "
-                             "hyperparameters (the augmented pair is probably not detectable)")
+            raise EstimationError("gplfm: the filter Riccati equation has no stabilising solution for these "
+                                  "hyperparameters (the augmented pair is probably not detectable)")
     K, P_filtered, _, S, _, _ = _covariance_step(P, A, G, R, Q)
     return SteadyState(predicted_covariance=_frozen(P), filtered_covariance=_frozen(P_filtered), gain=_frozen(K),
                        innovation_covariance=_frozen(S), solver=solver, iterations=int(steps))
@@ -579,11 +580,11 @@ def _refine(objective, start: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray
 def _check_hyperparameter(name: str, value, unit: str):
     if isinstance(value, str):
         if value != "auto":
-            raise ValueError(f"{name} must be a positive number ({unit}) or 'auto', got {value!r}")
+            raise ParameterError(f"{name} must be a positive number ({unit}) or 'auto', got {value!r}")
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not math.isfinite(value) \
             or value <= 0:
-        raise ValueError(f"{name} must be a positive number ({unit}) or 'auto', got {value!r}")
+        raise ParameterError(f"{name} must be a positive number ({unit}) or 'auto', got {value!r}")
     return float(value)
 
 
@@ -592,7 +593,7 @@ def _run(system, measurements, *, method: str, smooth: bool, time, settings) -> 
                              **{k: settings[k] for k in ("state_variance", "measurement_variance", "measurement_std")})
     kernel = settings["kernel"]
     if kernel not in KERNELS:
-        raise ValueError(f"kernel must be one of {', '.join(map(repr, KERNELS))}, got {kernel!r}")
+        raise ParameterError(f"kernel must be one of {', '.join(map(repr, KERNELS))}, got {kernel!r}")
     length_scale = _check_hyperparameter("length_scale", settings["length_scale"], "s")
     force_variance = _check_hyperparameter("force_variance", settings["force_variance"], "(m/s^2)^2")
     details: dict = {"kernel": kernel}
@@ -646,8 +647,8 @@ def _prior(problem, model: AugmentedModel, kernel, length_scale, force_variance,
             if given.shape[0] == n + m:
                 x0[values] = given[n:]
         else:
-            raise ValueError(f"x0 must have length {n} (states), {n + m} (states and inputs) or {size} "
-                             f"(states and latent states), got {given.shape[0]}")
+            raise ParameterError(f"x0 must have length {n} (states), {n + m} (states and inputs) or {size} "
+                                 f"(states and latent states), got {given.shape[0]}")
     if P0 is None:
         return x0, (steady_state(model) if steady is None else steady).predicted_covariance
     shape0 = np.shape(P0)[0] if np.ndim(P0) else None
@@ -658,8 +659,8 @@ def _prior(problem, model: AugmentedModel, kernel, length_scale, force_variance,
                                             dt=problem.dt)
         P_states = covariance_matrix(P0, n, name="P0", unit="(state units)^2")
         return x0, scipy.linalg.block_diag(P_states, np.kron(np.eye(m), P_latent))
-    raise ValueError(f"P0 must be a scalar or have size {n} (states, the latent prior is the stationary one) "
-                     f"or {size} (states and latent states), got shape {np.shape(P0)}")
+    raise ParameterError(f"P0 must be a scalar or have size {n} (states, the latent prior is the stationary one) "
+                         f"or {size} (states and latent states), got shape {np.shape(P0)}")
 
 
 @register_estimator("gplfm", summary="Gaussian-process latent force model: Matérn inputs in state-space form, "

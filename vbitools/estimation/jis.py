@@ -158,6 +158,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vbitools.errors import DivergenceError, EstimationError
 from vbitools.estimation._family import (
     COMMON_SETTINGS,
     GAIN_TOLERANCE,
@@ -279,12 +280,12 @@ def joint_input_state_model(problem: FamilyProblem, channels=None) -> JointInput
     J_white = whitening @ D
     m, p = problem.n_inputs, channels.size
     if p == 0:
-        raise ValueError("jis needs at least one measured channel")
+        raise EstimationError("jis needs at least one measured channel")
     if p < m:
-        raise ValueError(f"jis needs at least as many measured channels as inputs: {p} channels, {m} inputs")
+        raise EstimationError(f"jis needs at least as many measured channels as inputs: {p} channels, {m} inputs")
     U, singular, Vt = np.linalg.svd(J_white)
     if singular[-1] <= FEEDTHROUGH_RANK_RTOL * _feedthrough_scale(singular, G_white, B):
-        raise ValueError(
+        raise EstimationError(
             f"jis needs a feedthrough of full column rank ({m}) in one of its two forms (J_d, or G_d B_d "
             f"where J_d = 0): its whitened singular values are {', '.join(f'{s:.3g}' for s in singular)}; "
             "some input reaches no measured channel within one sample (e.g. body accelerations or "
@@ -343,7 +344,7 @@ def feedthrough_form(problem: FamilyProblem) -> str:
         return "direct"
     if rank == 0:
         return "delayed"
-    raise ValueError(
+    raise EstimationError(
         f"jis needs a feedthrough J_d of full column rank ({problem.n_inputs}) or J_d = 0; its whitened singular "
         f"values are {', '.join(f'{s:.3g}' for s in direct)} (rank {rank}): the general-rank extension is not "
         "implemented; use an estimator with an input model (akf, dkf, gplfm)")
@@ -484,7 +485,7 @@ def _forward(problem: FamilyProblem, x0: np.ndarray, P0: np.ndarray, *, toleranc
                 except FloatingPointError:
                     poles = np.linalg.eigvals(transition)
                     pole = poles[np.argmax(np.abs(poles))]
-                    raise ValueError(
+                    raise DivergenceError(
                         f"jis diverged: the estimate overflowed because the filter has a pole outside the unit "
                         f"circle (z = {pole.real:.5g}{pole.imag:+.3g}j, |z| = {abs(pole):.5g}), an invariant zero "
                         "of the discrete model (a first-order hold or Tustin model has such zeros on the negative "
@@ -574,7 +575,7 @@ def _smooth(problem: FamilyProblem, forward: _Forward) -> tuple:
     if all(np.all(np.isfinite(array)) for array in smoothed):
         return smoothed
     worst = max(float(np.linalg.cond(P)) for P in forward.P_next[:: max(1, len(forward.P_next) // 50)])
-    raise ValueError(
+    raise DivergenceError(
         "jis-smoother: the backward pass overflowed (forward covariance "
         f"{'converged' if forward.covariance_converged else 'not converged'}, condition number up to "
         f"{worst:.3g}): the measured channels barely determine the inputs within one sample (e.g. no axle "
@@ -640,8 +641,8 @@ def _solve(problem: FamilyProblem, x0, P0, *, smooth: bool, stacklevel: int) -> 
     # shifted problem; its filter at index k holds x_{k|k} in `predicted[k]` and u_k in `inputs[k]`.
     N = problem.y.shape[0]
     if N < 2:
-        raise ValueError(f"jis: without feedthrough (J_d = 0) the input u_k is estimated from y_(k+1), so at "
-                         f"least 2 samples are needed, got {N}")
+        raise EstimationError(f"jis: without feedthrough (J_d = 0) the input u_k is estimated from y_(k+1), so at "
+                              f"least 2 samples are needed, got {N}")
     x00, P00, log_likelihood = _first_update(problem, x0, P0)
     shifted = delayed_problem(problem)
     model = joint_input_state_model(shifted)

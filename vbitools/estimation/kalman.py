@@ -78,6 +78,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vbitools.errors import ParameterError
 from vbitools.estimation.augmented import AugmentedModel
 from vbitools.estimation.covariances import (
     FLOOR_STEPS as _FLOOR_STEPS,
@@ -692,9 +693,9 @@ def _measurements(measurements, n_outputs: int) -> np.ndarray:
     if y.ndim == 1 and n_outputs == 1:
         y = y[:, None]
     if y.ndim != 2 or y.shape[1] != n_outputs:
-        raise ValueError(f"measurements must have shape (n_time, {n_outputs}), got {y.shape}")
+        raise ParameterError(f"measurements must have shape (n_time, {n_outputs}), got {y.shape}")
     if np.any(np.isinf(y)):
-        raise ValueError("measurements must be finite or NaN (missing), got an infinite value")
+        raise ParameterError("measurements must be finite or NaN (missing), got an infinite value")
     return y
 
 
@@ -705,7 +706,7 @@ def _prior(model: AugmentedModel, x0, P0) -> tuple[np.ndarray, np.ndarray]:
     else:
         x0 = np.array(x0, dtype=float).reshape(-1)
         if x0.shape != (n,) or not np.all(np.isfinite(x0)):
-            raise ValueError(f"x0 must be a finite vector of length {n} (augmented state), got shape {x0.shape}")
+            raise ParameterError(f"x0 must be a finite vector of length {n} (augmented state), got shape {x0.shape}")
     if P0 is None:
         P0 = steady_state(model).predicted_covariance
     else:

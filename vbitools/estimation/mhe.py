@@ -269,14 +269,14 @@ def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, h
     n = model.n_augmented
     full = isinstance(horizon, str)
     if full and horizon != "full":
-        raise ValueError(f"estimator.horizon must be a positive integer (samples) or 'full', got {horizon!r}")
+        raise ParameterError(f"estimator.horizon must be a positive integer (samples) or 'full', got {horizon!r}")
     if not full and (isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1):
-        raise ValueError(f"estimator.horizon must be a positive integer (samples) or 'full', got {horizon!r}")
+        raise ParameterError(f"estimator.horizon must be a positive integer (samples) or 'full', got {horizon!r}")
     if solver in _REFUSED_SOLVERS:
         raise ParameterError(f"estimator.solver = {solver!r} is not offered: {_REFUSED_SOLVERS[solver]}; use one "
                              f"of {', '.join(MHE_SOLVERS)}")
     if solver not in MHE_SOLVERS:
-        raise ValueError(f"estimator.solver must be one of {', '.join(MHE_SOLVERS)}, got {solver!r}")
+        raise ParameterError(f"estimator.solver must be one of {', '.join(MHE_SOLVERS)}, got {solver!r}")
     lower, upper = _bounds(model, input_bounds, state_bounds)
     bounded = bool(np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
     check_cost(horizon, solver, bounded=bounded, n_time=setup.measurements.shape[0], n_states=n)
@@ -684,15 +684,15 @@ def _bounds(model, input_bounds, state_bounds) -> tuple[np.ndarray, np.ndarray]:
         try:
             pairs = np.array(value, dtype=float)
         except (TypeError, ValueError):
-            raise ValueError(f"estimator.{name} must be [lo, hi] or a list of [lo, hi] pairs ({unit}), "
-                             f"got {value!r}") from None
+            raise ParameterError(f"estimator.{name} must be [lo, hi] or a list of [lo, hi] pairs ({unit}), "
+                                 f"got {value!r}") from None
         if pairs.shape == (2,) and name == "input_bounds":
             pairs = np.tile(pairs, (count, 1))
         if pairs.shape != (count, 2):
-            raise ValueError(f"estimator.{name} must be {'[lo, hi] or ' if name == 'input_bounds' else ''}"
-                             f"{count} [lo, hi] pair(s) ({unit}), got {value!r}")
+            raise ParameterError(f"estimator.{name} must be {'[lo, hi] or ' if name == 'input_bounds' else ''}"
+                                 f"{count} [lo, hi] pair(s) ({unit}), got {value!r}")
         if np.any(np.isnan(pairs)) or np.any(pairs[:, 0] > pairs[:, 1]):
-            raise ValueError(f"estimator.{name} needs lo <= hi in every pair ({unit}), got {value!r}")
+            raise ParameterError(f"estimator.{name} needs lo <= hi in every pair ({unit}), got {value!r}")
         lower[offset:offset + count], upper[offset:offset + count] = pairs[:, 0], pairs[:, 1]
     return lower, upper
 

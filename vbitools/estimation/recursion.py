@@ -134,7 +134,7 @@ def time_varying_recursion(transitions, index, forcing, z0, *, block: int | None
     forcing = np.asarray(forcing, dtype=float)
     N, n = forcing.shape
     if index.shape != (N,):
-        raise ValueError(f"index must have shape ({N},) like the forcing rows, got {index.shape}")
+        raise RuntimeError(f"index must have shape ({N},) like the forcing rows, got {index.shape}")
     out = np.empty((N + 1, n))
     out[0] = z0
     if N < 64:

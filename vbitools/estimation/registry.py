@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from vbitools._validation import check_argument_type, check_memory, check_sample_times, check_samples
+from vbitools.errors import ParameterError
 from vbitools.estimation.result import EstimationResult
 
 __all__ = [
@@ -106,11 +107,11 @@ class Setting:
             if "a number" in names and "an integer" in names:
                 names.remove("an integer")
             unit = f" ({self.unit})" if self.unit else ""
-            raise ValueError(f"{name} must be {' or '.join(names)}{unit}, got {value!r}")
+            raise ParameterError(f"{name} must be {' or '.join(names)}{unit}, got {value!r}")
         if isinstance(value, str) and self.choices is not None and value not in self.choices:
             number = " or a number" if float in self.types or int in self.types else ""
-            raise ValueError(f"{name} must be {' or '.join(map(repr, self.choices))}{number} "
-                             f"({self.unit}), got {value!r}".replace(" ()", ""))
+            raise ParameterError(f"{name} must be {' or '.join(map(repr, self.choices))}{number} "
+                                 f"({self.unit}), got {value!r}".replace(" ()", ""))
         return value
 
 
@@ -133,10 +134,10 @@ class Crossing:
     def __post_init__(self) -> None:
         speed = float(self.speed)
         if not np.isfinite(speed) or speed <= 0:
-            raise ValueError(f"crossing speed must be positive and finite, got {self.speed!r} m/s")
+            raise ParameterError(f"crossing speed must be positive and finite, got {self.speed!r} m/s")
         offsets = np.array(self.axle_offsets, dtype=float).reshape(-1)
         if offsets.size == 0 or not np.all(np.isfinite(offsets)):
-            raise ValueError(f"crossing axle_offsets must be finite, got {self.axle_offsets!r} m")
+            raise ParameterError(f"crossing axle_offsets must be finite, got {self.axle_offsets!r} m")
         offsets.setflags(write=False)
         object.__setattr__(self, "speed", speed)
         object.__setattr__(self, "axle_offsets", offsets)
@@ -193,14 +194,14 @@ class Estimator:
             defaults = {key: value for key, value in _SCENARIO_DEFAULTS.items() if key in self.settings}
         unknown = [key for key in defaults if key not in self.settings]
         if unknown:
-            raise ValueError(f"estimator {self.name!r}: scenario_defaults {', '.join(unknown)} are not its settings")
+            raise ParameterError(f"estimator {self.name!r}: scenario_defaults {', '.join(unknown)} are not its settings")
         for key, value in defaults.items():
             self.settings[key].check(f"{self.name}: scenario_defaults {key}", value)
         object.__setattr__(self, "scenario_defaults", MappingProxyType(dict(defaults)))
         methods = tuple(self.discretizations)
         if not methods or any(method not in DISCRETIZATIONS for method in methods):
-            raise ValueError(f"estimator {self.name!r}: discretizations must be some of "
-                             f"{', '.join(DISCRETIZATIONS)}, got {self.discretizations!r}")
+            raise ParameterError(f"estimator {self.name!r}: discretizations must be some of "
+                                 f"{', '.join(DISCRETIZATIONS)}, got {self.discretizations!r}")
         object.__setattr__(self, "discretizations", methods)
 
     def defaults(self) -> dict[str, Any]:
@@ -274,8 +275,8 @@ def register_estimator(name: str, *, summary: str, settings: Mapping[str, Settin
         The decorator; it returns the function unchanged.
     """
     if not isinstance(name, str) or not name or name in _REGISTRY:
-        raise ValueError(f"estimator name must be a new non-empty string, got {name!r} "
-                         f"(registered: {', '.join(_REGISTRY)})")
+        raise ParameterError(f"estimator name must be a new non-empty string, got {name!r} "
+                             f"(registered: {', '.join(_REGISTRY)})")
 
     def decorator(function: Callable) -> Callable:
         _REGISTRY[name] = Estimator(name=name, summary=summary, function=function, settings=settings,
@@ -305,7 +306,7 @@ def get_estimator(name: str) -> Estimator:
         Unknown name; the message lists the registered ones.
     """
     if not isinstance(name, str) or name not in _REGISTRY:
-        raise ValueError(f"unknown estimator method {name!r}; estimators are {', '.join(_REGISTRY)}")
+        raise ParameterError(f"unknown estimator method {name!r}; estimators are {', '.join(_REGISTRY)}")
     return _REGISTRY[name]
 
 
@@ -340,12 +341,12 @@ def check_settings(method: str, settings: Mapping[str, Any], *, prefix: str = "e
     for key, value in settings.items():
         if key not in estimator.settings:
             known = ", ".join(estimator.settings) or "none"
-            raise ValueError(f"{prefix}.{key} is not a setting of estimator {method!r} "
-                             f"(its settings: {known}){_auto_note(estimator, value, prefix)}")
+            raise ParameterError(f"{prefix}.{key} is not a setting of estimator {method!r} "
+                                 f"(its settings: {known}){_auto_note(estimator, value, prefix)}")
         try:
             checked[key] = estimator.settings[key].check(f"{prefix}.{key}", value)
         except ValueError as error:
-            raise ValueError(f"{error}{_auto_note(estimator, value, prefix)}") from None
+            raise ParameterError(f"{error}{_auto_note(estimator, value, prefix)}") from None
     return checked
 
 

@@ -79,6 +79,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
+from vbitools.errors import ParameterError
 from vbitools.estimation.augmented import system_matrices
 from vbitools.estimation.covariances import covariance_matrix, measurement_covariance_from_std
 from vbitools.estimation.registry import Setting, register_estimator
@@ -168,33 +169,33 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
     """
     started = _time.perf_counter()
     if crossing is None:
-        raise ValueError("estimator 'residual' needs the crossing (vehicle speed and axle offsets)")
+        raise ParameterError("estimator 'residual' needs the crossing (vehicle speed and axle offsets)")
     A, B, C, D, dt, names = system_matrices(system)
     n_states, n_inputs, n_outputs = A.shape[0], B.shape[1], C.shape[0]
     offsets = np.asarray(crossing.axle_offsets, dtype=float)
     if offsets.size != n_inputs:
-        raise ValueError(f"crossing axle_offsets has {offsets.size} axles, the model {n_inputs} inputs")
+        raise ParameterError(f"crossing axle_offsets has {offsets.size} axles, the model {n_inputs} inputs")
     if n_inputs < 2:
-        raise ValueError("estimator 'residual' needs a vehicle with two or more axles")
+        raise ParameterError("estimator 'residual' needs a vehicle with two or more axles")
     y = np.array(measurements, dtype=float)
     if y.ndim != 2 or y.shape[1] != n_outputs:
-        raise ValueError(f"measurements must be (n_time, {n_outputs}), got shape {y.shape}")
+        raise ParameterError(f"measurements must be (n_time, {n_outputs}), got shape {y.shape}")
     missing = ~np.isfinite(y)
     if np.any(np.all(missing, axis=0)):
-        raise ValueError("a measurement channel is missing (NaN) at every sample")
+        raise ParameterError("a measurement channel is missing (NaN) at every sample")
     y = np.where(missing, 0.0, y)
     n_time = y.shape[0]
     if time is not None:
         time = np.array(time, dtype=float).reshape(-1)
         if time.size != n_time:
-            raise ValueError(f"time must have {n_time} samples, got {time.size}")
+            raise ParameterError(f"time must have {n_time} samples, got {time.size}")
     if dt is None or dt <= 0:
         if time is None or time.size < 2:
-            raise ValueError("estimator 'residual' needs the sampling time: a discrete system or time")
+            raise ParameterError("estimator 'residual' needs the sampling time: a discrete system or time")
         dt = float(time[1] - time[0])
     if (measurement_variance is None) == (measurement_std is None):
-        raise ValueError("give exactly one of measurement_variance ((output unit)^2) and measurement_std "
-                         f"(output unit); got {measurement_variance!r} and {measurement_std!r}")
+        raise ParameterError("give exactly one of measurement_variance ((output unit)^2) and measurement_std "
+                             f"(output unit); got {measurement_variance!r} and {measurement_std!r}")
     if measurement_std is not None:
         Q_y = measurement_covariance_from_std(measurement_std, n_outputs=n_outputs)
     else:
@@ -203,7 +204,7 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
     Q_x = covariance_matrix(state_variance, n_states, name="state_variance", unit="(state unit)^2")
     bandwidth = float(residual_bandwidth)
     if not math.isfinite(bandwidth) or bandwidth <= 0:
-        raise ValueError(f"residual_bandwidth must be positive, got {residual_bandwidth!r} Hz")
+        raise ParameterError(f"residual_bandwidth must be positive, got {residual_bandwidth!r} Hz")
     delays = (offsets - offsets[0]) / float(crossing.speed) / dt          # samples, >= 0
 
     # Transform.  For the record k = 0..N-1 the DFT of x_{k+1} = A x_k + B u_k is exactly
@@ -253,7 +254,7 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
     # blocks are one irfft each, taken at the sample-index differences.
     heads = [int(math.ceil(delay - 1e-9)) for delay in delays[1:]]
     if max(heads, default=0) >= n_time:
-        raise ValueError(f"the axle delays {delays * dt} s must be shorter than the record ({n_time * dt} s)")
+        raise ParameterError(f"the axle delays {delays * dt} s must be shorter than the record ({n_time * dt} s)")
     group_columns = [H[:, :, 1 + i] for i in range(n_inputs - 1)]
     groups = [(np.arange(count), True) for count in heads]                  # (samples, random walk?)
     for channel in np.flatnonzero(np.any(missing, axis=0)):
@@ -417,14 +418,14 @@ def _full_grid_mean(half: np.ndarray, n: int) -> float:
 def _scalar_variance(value, name: str) -> float | None:
     if isinstance(value, str):
         if value != "auto":
-            raise ValueError(f"{name} must be a number or 'auto', got {value!r}")
+            raise ParameterError(f"{name} must be a number or 'auto', got {value!r}")
         return None
     if value is None:
-        raise ValueError(f"{name} is required: a number ((m/s^2)^2) or 'auto'")
+        raise ParameterError(f"{name} is required: a number ((m/s^2)^2) or 'auto'")
     array = np.asarray(value, dtype=float)
     scalar = float(array.ravel()[0] if array.ndim < 2 else array[0, 0])
     if not math.isfinite(scalar) or scalar <= 0:
-        raise ValueError(f"{name} must be positive, got {value!r} (m/s^2)^2")
+        raise ParameterError(f"{name} must be positive, got {value!r} (m/s^2)^2")
     return scalar
 
 

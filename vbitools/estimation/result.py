@@ -13,13 +13,15 @@ from typing import Any
 
 import numpy as np
 
+from vbitools.errors import ParameterError
+
 __all__ = ["EstimationResult", "sample_times"]
 
 
 def _readonly(name: str, value, ndim: int) -> np.ndarray:
     array = np.array(value, dtype=float)
     if array.ndim != ndim:
-        raise ValueError(f"{name} must have {ndim} dimension(s), got shape {array.shape}")
+        raise ParameterError(f"{name} must have {ndim} dimension(s), got shape {array.shape}")
     array.setflags(write=False)
     return array
 
@@ -40,7 +42,7 @@ def sample_times(time, n_time: int, dt: float | None) -> np.ndarray:
         return np.arange(n_time) * (dt if dt is not None else 1.0)
     time = np.array(time, dtype=float)
     if time.shape != (n_time,):
-        raise ValueError(f"time must have shape ({n_time},) s, got {time.shape}")
+        raise ParameterError(f"time must have shape ({n_time},) s, got {time.shape}")
     return time
 
 
@@ -125,18 +127,18 @@ class EstimationResult:
         n_time = self.time.shape[0]
         for name in ("input_estimate", "input_std", "states", "state_std", "innovations"):
             if getattr(self, name).shape[0] != n_time:
-                raise ValueError(f"{name} must have {n_time} rows (one per sample of time), "
-                                 f"got shape {getattr(self, name).shape}")
+                raise ParameterError(f"{name} must have {n_time} rows (one per sample of time), "
+                                     f"got shape {getattr(self, name).shape}")
         if self.input_std.shape != self.input_estimate.shape:
-            raise ValueError(f"input_std must have shape {self.input_estimate.shape}, got {self.input_std.shape}")
+            raise ParameterError(f"input_std must have shape {self.input_estimate.shape}, got {self.input_std.shape}")
         if self.state_std.shape != self.states.shape:
-            raise ValueError(f"state_std must have shape {self.states.shape}, got {self.state_std.shape}")
+            raise ParameterError(f"state_std must have shape {self.states.shape}, got {self.state_std.shape}")
         for name, names, width in (("input_names", self.input_names, self.input_estimate.shape[1]),
                                    ("state_names", self.state_names, self.states.shape[1]),
                                    ("output_names", self.output_names, self.innovations.shape[1])):
             names = tuple(str(item) for item in names)
             if len(names) != width:
-                raise ValueError(f"{name} must have {width} entries, got {len(names)}: {names!r}")
+                raise ParameterError(f"{name} must have {width} entries, got {len(names)}: {names!r}")
             object.__setattr__(self, name, names)
         object.__setattr__(self, "log_likelihood", float(self.log_likelihood))
         object.__setattr__(self, "run_time", float(self.run_time))

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from vbitools.errors import EstimationError
 from vbitools.estimation.augmented import AugmentedModel
 from vbitools.estimation.covariances import (
     FLOOR_STEPS as _FLOOR_STEPS,
@@ -129,9 +130,9 @@ def steady_state(model: AugmentedModel, *, tolerance: float = 1e-13,
         except np.linalg.LinAlgError:
             P, change = np.full_like(Q, np.nan), np.inf
         if not np.all(np.isfinite(P)) or change > max(1e3 * tolerance, _FLOOR_TOLERANCE):
-            raise ValueError("steady_state: the Riccati recursion does not converge; the augmented "
-                             "pair (A^a, G^a) is probably not detectable (an input or a marginally "
-                             "stable state is not seen by the measured outputs)")
+            raise EstimationError("steady_state: the Riccati recursion does not converge; the augmented "
+                                  "pair (A^a, G^a) is probably not detectable (an input or a marginally "
+                                  "stable state is not seen by the measured outputs)")
     K, P_filtered, _, S, _, _ = _covariance_step(P, A, G, R, Q)
     return SteadyState(predicted_covariance=_frozen(P), filtered_covariance=_frozen(P_filtered),
                        gain=_frozen(K), innovation_covariance=_frozen(S), solver=solver,

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vbitools.errors import EstimationError, ParameterError
 from vbitools.estimation.kalman import kalman_filter
 from vbitools.estimation.steady import steady_state
 from vbitools.progress import report
@@ -173,7 +174,7 @@ def tune_input_variance(model_builder, measurements, *, x0=None, P0=None,
 
     candidates = np.array(sorted(float(q) for q in grid), dtype=float)
     if candidates.size < 2 or not np.all(np.isfinite(candidates)) or np.any(candidates <= 0):
-        raise ValueError(f"grid must hold at least two positive finite variances, got {grid!r} (input unit)^2")
+        raise ParameterError(f"grid must hold at least two positive finite variances, got {grid!r} (input unit)^2")
     evaluations = 0
     # Progress: the grid, then the refinement (bounded Brent search: about this many filter runs).
     expected = candidates.size + (_REFINE_EVALUATIONS if refine else 0)
@@ -193,8 +194,8 @@ def tune_input_variance(model_builder, measurements, *, x0=None, P0=None,
 
     values = np.array([log_likelihood(q) for q in candidates])
     if not np.any(np.isfinite(values)):
-        raise ValueError("auto input_variance: the filter failed for every grid value; "
-                         "give input_variance explicitly")
+        raise EstimationError("auto input_variance: the filter failed for every grid value; "
+                              "give input_variance explicitly")
     best_index = int(np.argmax(values))
     best, best_value = float(candidates[best_index]), float(values[best_index])
     if refine:
