@@ -539,7 +539,7 @@ def write_csv(path: str | os.PathLike, columns: Mapping[str, np.ndarray]) -> Non
     values = [np.asarray(columns[name], dtype=float).ravel() for name in names]
     lengths = {column.size for column in values}
     if len(lengths) > 1:
-        raise ValueError(f"CSV columns must have equal lengths, got {dict(zip(names, map(len, values)))}")
+        raise RuntimeError(f"CSV columns must have equal lengths, got {dict(zip(names, map(len, values)))}")
     cells = [["" if item != item else repr(item) for item in column.tolist()] for column in values]
     with open(path, "w", encoding="utf-8", newline="") as handle:
         handle.write(",".join(names) + "\n")

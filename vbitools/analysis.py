@@ -61,6 +61,7 @@ from vbitools._validation import (
     check_nonnegative,
     check_positive,
 )
+from vbitools.errors import ParameterError
 
 __all__ = [
     "SHIFT_METHODS",
@@ -181,7 +182,7 @@ def correlation(a, b, *, axis: int = 0) -> np.ndarray | float:
     """
     a_array, b_array = _same_shape("a", a, "b", b)
     if a_array.shape[axis] < 2:
-        raise ValueError(f"a must have at least 2 samples along axis {axis}, got {a_array.shape[axis]}")
+        raise ParameterError(f"a must have at least 2 samples along axis {axis}, got {a_array.shape[axis]}")
     a_centred = a_array - a_array.mean(axis=axis, keepdims=True)
     b_centred = b_array - b_array.mean(axis=axis, keepdims=True)
     numerator = np.sum(a_centred * b_centred, axis=axis)
@@ -222,7 +223,7 @@ def time_window_mask(time, start: float | None = None, stop: float | None = None
     lower = -np.inf if start is None else check_finite("start", start, "s")
     upper = np.inf if stop is None else check_finite("stop", stop, "s")
     if lower > upper:
-        raise ValueError(f"stop must not be before start ({lower!r} s), got {upper!r} s")
+        raise ParameterError(f"stop must not be before start ({lower!r} s), got {upper!r} s")
     return (time_array >= lower) & (time_array <= upper)
 
 
@@ -310,7 +311,7 @@ def delay_signal(
     delay_value = check_nonnegative("delay", delay, "s")
     check_choice("method", method, SHIFT_METHODS)
     if isinstance(half_width, bool) or not isinstance(half_width, (int, np.integer)) or half_width < 2:
-        raise ValueError(f"half_width must be an integer >= 2, got {half_width!r} samples")
+        raise ParameterError(f"half_width must be an integer >= 2, got {half_width!r} samples")
     beta = check_positive("kaiser_beta", kaiser_beta, "")
 
     n_time = time_array.size
@@ -411,25 +412,25 @@ def residual_response(
     spacing_value = check_positive("axle_spacing", axle_spacing, "m")
     values = np.asarray(contact_acceleration, dtype=float)
     if values.ndim != 2:
-        raise ValueError(
+        raise ParameterError(
             f"contact_acceleration must be 2-D (n_time, n_axles), got shape {values.shape} m/s^2"
         )
     if values.shape[0] != time_array.size:
-        raise ValueError(
+        raise ParameterError(
             f"contact_acceleration must have {time_array.size} rows (len(time)), got {values.shape[0]}"
         )
     n_axles = values.shape[1]
     rear_index = _channel_index("rear", rear, n_axles)
     front_index = _channel_index("front", front, n_axles)
     if rear_index == front_index:
-        raise ValueError(f"rear must differ from front ({front_index}), got {rear_index}")
+        raise ParameterError(f"rear must differ from front ({front_index}), got {rear_index}")
     if not np.all(np.isfinite(values[:, [front_index, rear_index]])):
-        raise ValueError("contact_acceleration must be finite in the front and rear columns (m/s^2)")
+        raise ParameterError("contact_acceleration must be finite in the front and rear columns (m/s^2)")
 
     delay = spacing_value / speed_value
     step = _uniform_step(time_array)
     if delay >= time_array[-1] - time_array[0] + step * _INTEGER_SHIFT_TOL:
-        raise ValueError(
+        raise ParameterError(
             f"axle_spacing / speed = {delay!r} s must be shorter than the record "
             f"({time_array[-1] - time_array[0]!r} s); axle_spacing={spacing_value!r} m, speed={speed_value!r} m/s"
         )
@@ -557,13 +558,13 @@ def power_spectral_density(
         duration = check_positive("segment_duration", segment_duration, "s")
         segment_samples = int(round(duration / step))
         if not 2 <= segment_samples <= time_array.size:
-            raise ValueError(
+            raise ParameterError(
                 f"segment_duration must span 2 to {time_array.size} samples "
                 f"(<= {time_array[-1] - time_array[0] + step!r} s), got {duration!r} s"
             )
     overlap_value = check_finite("overlap", overlap, "")
     if not 0.0 <= overlap_value < 1.0:
-        raise ValueError(f"overlap must lie in [0, 1) (fraction of a segment), got {overlap!r}")
+        raise ParameterError(f"overlap must lie in [0, 1) (fraction of a segment), got {overlap!r}")
     if detrend is not False:
         check_choice("detrend", detrend, ("constant", "linear"))
     frequency, psd = _signal.welch(
@@ -623,9 +624,9 @@ def lowpass(time, signal, cutoff: float, *, order: int = 4) -> np.ndarray:
     nyquist = 0.5 / step
     cutoff_value = check_positive("cutoff", cutoff, "Hz")
     if cutoff_value >= nyquist:
-        raise ValueError(f"cutoff must be below the Nyquist frequency {nyquist!r} Hz, got {cutoff!r} Hz")
+        raise ParameterError(f"cutoff must be below the Nyquist frequency {nyquist!r} Hz, got {cutoff!r} Hz")
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
-        raise ValueError(f"order must be a positive integer, got {order!r}")
+        raise ParameterError(f"order must be a positive integer, got {order!r}")
     sos = _signal.butter(int(order), cutoff_value, btype="lowpass", fs=1.0 / step, output="sos")
     padlen = min(3 * (2 * sos.shape[0] + 1), time_array.size - 1)
     filtered = _signal.sosfiltfilt(sos, values, axis=0, padlen=padlen)
@@ -718,21 +719,21 @@ def identify_frequencies(
     .. [3] Derivation in ``docs/analysis.md``.
     """
     if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-        raise ValueError(f"count must be a positive integer, got {count!r}")
+        raise ParameterError(f"count must be a positive integer, got {count!r}")
     check_choice("interpolation", interpolation, PEAK_INTERPOLATIONS)
     prominence_value = check_finite("prominence", prominence, "")
     if not 0.0 <= prominence_value < 1.0:
-        raise ValueError(f"prominence must lie in [0, 1) (fraction of the largest amplitude), got {prominence!r}")
+        raise ParameterError(f"prominence must lie in [0, 1) (fraction of the largest amplitude), got {prominence!r}")
     time_array = _time_vector(time, minimum_length=4)
     step = _uniform_step(time_array)
     values, _ = _signal_matrix(signal, time_array.size)
     if values.shape[1] != 1:
-        raise ValueError(f"signal must be a single channel, got shape {np.shape(signal)}")
+        raise ParameterError(f"signal must be a single channel, got shape {np.shape(signal)}")
     nyquist = 0.5 / step
     fmin_value = check_nonnegative("fmin", fmin, "Hz")
     fmax_value = nyquist if fmax is None else check_positive("fmax", fmax, "Hz")
     if fmax_value <= fmin_value:
-        raise ValueError(f"fmax must exceed fmin ({fmin_value!r} Hz), got {fmax_value!r} Hz")
+        raise ParameterError(f"fmax must exceed fmin ({fmin_value!r} Hz), got {fmax_value!r} Hz")
 
     frequency, spectrum, weight_sum, _, _ = _windowed_fft(time_array, values, window=window, detrend=True,
                                                           n_fft=n_fft)
@@ -795,9 +796,9 @@ def match_frequencies(identified, reference) -> np.ndarray:
     identified_array = np.asarray(identified, dtype=float).ravel()
     reference_array = np.asarray(reference, dtype=float).ravel()
     if reference_array.size == 0 or not np.all(np.isfinite(reference_array)) or np.any(reference_array <= 0):
-        raise ValueError(f"reference must be non-empty, finite and positive, got {reference!r} Hz")
+        raise ParameterError(f"reference must be non-empty, finite and positive, got {reference!r} Hz")
     if not np.all(np.isfinite(identified_array)):
-        raise ValueError(f"identified must be finite, got {identified!r} Hz")
+        raise ParameterError(f"identified must be finite, got {identified!r} Hz")
     if identified_array.size == 0:
         return np.full(reference_array.shape, np.nan)
     nearest = np.argmin(np.abs(identified_array[None, :] - reference_array[:, None]), axis=1)
@@ -855,14 +856,14 @@ def residual_metrics(
     time_array = _time_vector(time, minimum_length=2)
     estimate_array, actual_array = _same_shape("estimate", estimate, "actual", actual)
     if estimate_array.shape[0] != time_array.size:
-        raise ValueError(f"estimate must have {time_array.size} samples (len(time)), got {estimate_array.shape[0]}")
+        raise ParameterError(f"estimate must have {time_array.size} samples (len(time)), got {estimate_array.shape[0]}")
     if cutoff is not None:
         estimate_array = lowpass(time_array, estimate_array, cutoff, order=order)
         actual_array = lowpass(time_array, actual_array, cutoff, order=order)
     mask = time_window_mask(time_array, start, stop)
     samples = int(mask.sum())
     if samples < 2:
-        raise ValueError(f"the window [{start!r}, {stop!r}] s holds {samples} sample(s); at least 2 are needed")
+        raise ParameterError(f"the window [{start!r}, {stop!r}] s holds {samples} sample(s); at least 2 are needed")
     estimate_window = estimate_array[mask]
     actual_window = actual_array[mask]
 
@@ -891,15 +892,15 @@ def _time_vector(time, *, minimum_length: int) -> np.ndarray:
     try:
         array = np.asarray(time, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"time must be an array of real numbers, got {time!r} s") from None
+        raise ParameterError(f"time must be an array of real numbers, got {time!r} s") from None
     if array.ndim != 1:
-        raise ValueError(f"time must be 1-D, got shape {array.shape} (s)")
+        raise ParameterError(f"time must be 1-D, got shape {array.shape} (s)")
     if array.size < minimum_length:
-        raise ValueError(f"time must have at least {minimum_length} samples, got {array.size}")
+        raise ParameterError(f"time must have at least {minimum_length} samples, got {array.size}")
     if not np.all(np.isfinite(array)):
-        raise ValueError("time must be finite (s)")
+        raise ParameterError("time must be finite (s)")
     if array.size > 1 and np.any(np.diff(array) <= 0.0):
-        raise ValueError("time must be strictly increasing (s)")
+        raise ParameterError("time must be strictly increasing (s)")
     return array
 
 
@@ -907,7 +908,7 @@ def _uniform_step(time_array: np.ndarray) -> float:
     steps = np.diff(time_array)
     step = (time_array[-1] - time_array[0]) / (time_array.size - 1)
     if np.max(np.abs(steps - step)) > _UNIFORM_RTOL * step + 1e-12 * max(abs(time_array[-1]), 1.0):
-        raise ValueError(
+        raise ParameterError(
             f"time must be uniformly sampled; steps range from {steps.min()!r} to {steps.max()!r} s"
         )
     return float(step)
@@ -917,16 +918,16 @@ def _signal_matrix(signal, n_time: int) -> tuple[np.ndarray, bool]:
     try:
         array = np.array(signal, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError("signal must be an array of real numbers") from None
+        raise ParameterError("signal must be an array of real numbers") from None
     was_1d = array.ndim == 1
     if was_1d:
         array = array[:, None]
     if array.ndim != 2:
-        raise ValueError(f"signal must be (n_time,) or (n_time, n_channels), got shape {array.shape}")
+        raise ParameterError(f"signal must be (n_time,) or (n_time, n_channels), got shape {array.shape}")
     if array.shape[0] != n_time:
-        raise ValueError(f"signal must have {n_time} samples (len(time)), got {array.shape[0]}")
+        raise ParameterError(f"signal must have {n_time} samples (len(time)), got {array.shape[0]}")
     if not np.all(np.isfinite(array)):
-        raise ValueError("signal must be finite")
+        raise ParameterError("signal must be finite")
     return array, was_1d
 
 
@@ -934,19 +935,19 @@ def _same_shape(name_a: str, a, name_b: str, b) -> tuple[np.ndarray, np.ndarray]
     a_array = np.asarray(a, dtype=float)
     b_array = np.asarray(b, dtype=float)
     if a_array.shape != b_array.shape:
-        raise ValueError(f"{name_a} and {name_b} must have the same shape, got {a_array.shape} and {b_array.shape}")
+        raise ParameterError(f"{name_a} and {name_b} must have the same shape, got {a_array.shape} and {b_array.shape}")
     if a_array.size == 0:
-        raise ValueError(f"{name_a} must not be empty")
+        raise ParameterError(f"{name_a} must not be empty")
     if not (np.all(np.isfinite(a_array)) and np.all(np.isfinite(b_array))):
-        raise ValueError(f"{name_a} and {name_b} must be finite")
+        raise ParameterError(f"{name_a} and {name_b} must be finite")
     return a_array, b_array
 
 
 def _channel_index(name: str, index, n_channels: int) -> int:
     if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer axle index, got {index!r}")
+        raise ParameterError(f"{name} must be an integer axle index, got {index!r}")
     if not -n_channels <= index < n_channels:
-        raise ValueError(f"{name} must be an axle index in [0, {n_channels - 1}], got {index!r}")
+        raise ParameterError(f"{name} must be an axle index in [0, {n_channels - 1}], got {index!r}")
     return int(index) % n_channels
 
 
@@ -1014,7 +1015,7 @@ def _windowed_fft(time, signal, *, window, detrend, n_fft):
     elif detrend == "linear":
         values = _signal.detrend(values, type="linear", axis=0)
     elif detrend is not False:
-        raise ValueError(f"detrend must be True, False, 'constant' or 'linear', got {detrend!r}")
+        raise ParameterError(f"detrend must be True, False, 'constant' or 'linear', got {detrend!r}")
     name = _window_name(window)
     if name == "boxcar":
         weights = np.ones(n_time)
@@ -1022,12 +1023,12 @@ def _windowed_fft(time, signal, *, window, detrend, n_fft):
         try:
             weights = _signal.get_window(window, n_time, fftbins=True)
         except (ValueError, TypeError) as error:
-            raise ValueError(f"window must be a scipy.signal window name, got {window!r} ({error})") from None
+            raise ParameterError(f"window must be a scipy.signal window name, got {window!r} ({error})") from None
     if n_fft is None:
         n_fft_value = n_time
     else:
         if isinstance(n_fft, bool) or not isinstance(n_fft, (int, np.integer)) or n_fft < n_time:
-            raise ValueError(f"n_fft must be an integer >= n_time ({n_time}), got {n_fft!r} samples")
+            raise ParameterError(f"n_fft must be an integer >= n_time ({n_time}), got {n_fft!r} samples")
         n_fft_value = int(n_fft)
     spectrum = np.fft.rfft(values * weights[:, None], n=n_fft_value, axis=0)
     frequency = np.fft.rfftfreq(n_fft_value, d=step)

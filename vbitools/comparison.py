@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vbitools.errors import ParameterError
+
 __all__ = ["EstimatorComparison", "ComparisonRow", "compare_estimators"]
 
 
@@ -159,11 +161,11 @@ def compare_estimators(scenario, estimators=None, *, simulation=None, progress=N
 
     names = list(estimator_names() if estimators is None else estimators)
     if not names:
-        raise ValueError("--estimators must name at least one estimator")
+        raise ParameterError("--estimators must name at least one estimator")
     for name in names:
         get_estimator(name)  # unknown names fail before any work
     if len(set(names)) != len(names):
-        raise ValueError(f"--estimators names an estimator twice: {','.join(names)}")
+        raise ParameterError(f"--estimators names an estimator twice: {','.join(names)}")
     problem = prepare_estimation(scenario, simulation=simulation)
     rows = []
     for index, name in enumerate(names):

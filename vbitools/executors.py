@@ -44,6 +44,8 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from vbitools.errors import MismatchError, ParameterError, VbitoolsError
+
 __all__ = [
     "Executor",
     "SerialExecutor",
@@ -171,7 +173,7 @@ class ProcessExecutor(Executor):
         if workers is None:
             workers = default_workers()
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ValueError(f"workers must be a positive integer (processes), got {workers!r}")
+            raise ParameterError(f"workers must be a positive integer (processes), got {workers!r}")
         self.workers = workers
         self.description = f"{workers} local worker process{'es' if workers > 1 else ''}"
         self._pool = None
@@ -254,14 +256,14 @@ class DaskExecutor(Executor):
         try:
             from distributed import Client
         except ImportError:
-            raise ValueError("--scheduler needs Dask distributed: pip install 'vbitools[distributed]' "
-                             "(or pip install 'dask[distributed]')") from None
+            raise VbitoolsError("--scheduler needs Dask distributed: pip install 'vbitools[distributed]' "
+                                "(or pip install 'dask[distributed]')") from None
         if isinstance(scheduler, Client):
             self._client, self._own_client = scheduler, False
         else:
             address = str(scheduler)
             if "://" not in address and ":" not in address:
-                raise ValueError(f"scheduler address must look like tcp://HOST:PORT, got {address!r}")
+                raise ParameterError(f"scheduler address must look like tcp://HOST:PORT, got {address!r}")
             try:
                 self._client = Client(address, timeout=timeout, set_as_default=False)
             except (OSError, TimeoutError) as error:
@@ -338,12 +340,12 @@ def _check_worker_versions(client) -> None:
         versions = client.run(_worker_version)
     except Exception as error:  # raised on a worker: vbitools missing or broken there
         message = " ".join(str(error).split()) or type(error).__name__
-        raise ValueError(f"the Dask workers cannot run vbitools ({type(error).__name__}: {message}); "
-                         f"install vbitools {local} where the workers run") from None
+        raise MismatchError(f"the Dask workers cannot run vbitools ({type(error).__name__}: {message}); "
+                            f"install vbitools {local} where the workers run") from None
     others = sorted({str(version) for version in versions.values() if version != local})
     if others:
-        raise ValueError(f"Dask workers run vbitools {', '.join(others)}, this process {local}: "
-                         f"install the same version on every worker")
+        raise MismatchError(f"Dask workers run vbitools {', '.join(others)}, this process {local}: "
+                            f"install the same version on every worker")
 
 
 def _start_worker(parent: int, kernel: bool = True) -> None:

@@ -170,7 +170,7 @@ class ModalFit:
         if len({getattr(self, name).size for name in ("mode_numbers", "frequencies", "frequency_std",
                                                        "damping_ratios", "damping_ratio_std", "gains",
                                                        "at_band_edge")}) != 1:
-            raise ValueError("ModalFit arrays must all have one entry per mode")
+            raise ParameterError("ModalFit arrays must all have one entry per mode")
 
 
 def fit_moving_observer_modes(time, record, *, span_length: float, speed: float, observer_position,
@@ -259,44 +259,44 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     v = check_positive("speed", speed, "m/s")
     tau = float(delay)
     if not math.isfinite(tau) or tau < 0:
-        raise ValueError(f"delay must be finite and >= 0, got {delay!r} s")
+        raise ParameterError(f"delay must be finite and >= 0, got {delay!r} s")
     band = float(search_band)
     if not 0.0 < band < 0.5:
-        raise ValueError(f"search_band must lie in (0, 0.5) (relative), got {search_band!r}")
+        raise ParameterError(f"search_band must lie in (0, 0.5) (relative), got {search_band!r}")
     a = np.asarray(record, dtype=float).reshape(-1)
     x_obs = np.asarray(observer_position, dtype=float).reshape(-1)
     if a.size != n_time or x_obs.size != n_time:
-        raise ValueError(f"record and observer_position must have {n_time} samples (len(time)), "
-                         f"got {a.size} and {x_obs.size}")
+        raise ParameterError(f"record and observer_position must have {n_time} samples (len(time)), "
+                             f"got {a.size} and {x_obs.size}")
     x_load = np.asarray(load_position, dtype=float)
     f_load = np.asarray(load_force, dtype=float)
     if x_load.ndim == 1:
         x_load, f_load = x_load[:, None], f_load.reshape(-1, 1) if f_load.ndim == 1 else f_load
     if x_load.shape != f_load.shape or x_load.shape[0] != n_time:
-        raise ValueError(f"load_position and load_force must both be ({n_time}, n_loads), got "
-                         f"{x_load.shape} m and {f_load.shape} N")
+        raise ParameterError(f"load_position and load_force must both be ({n_time}, n_loads), got "
+                             f"{x_load.shape} m and {f_load.shape} N")
     reference = np.asarray(initial_frequencies, dtype=float).reshape(-1)
     if reference.size == 0 or not np.all(np.isfinite(reference)) or np.any(reference <= 0):
-        raise ValueError(f"initial_frequencies must be positive and finite, got {initial_frequencies!r} Hz")
+        raise ParameterError(f"initial_frequencies must be positive and finite, got {initial_frequencies!r} Hz")
     modes = np.arange(1, reference.size + 1) if mode_numbers is None else np.asarray(mode_numbers).reshape(-1)
     if modes.size != reference.size or np.any(modes < 1) or not np.all(modes == np.round(modes)):
-        raise ValueError(f"mode_numbers must be one positive integer per initial frequency, got {mode_numbers!r}")
+        raise ParameterError(f"mode_numbers must be one positive integer per initial frequency, got {mode_numbers!r}")
     modes = modes.astype(int)
     if isinstance(nuisance_degree, bool) or not isinstance(nuisance_degree, (int, np.integer)) \
             or nuisance_degree < -1:
-        raise ValueError(f"nuisance_degree must be an integer >= -1, got {nuisance_degree!r}")
+        raise ParameterError(f"nuisance_degree must be an integer >= -1, got {nuisance_degree!r}")
     fs = 1.0 / h
     if cutoff is None:
         cutoff_value = min(1.25 * float(np.max(reference + modes * v / (2 * length))), 0.4 * fs)
     else:
         cutoff_value = check_positive("cutoff", cutoff, "Hz")
         if cutoff_value >= 0.5 * fs:
-            raise ValueError(f"cutoff must be below the Nyquist frequency {0.5 * fs!r} Hz, got {cutoff!r} Hz")
+            raise ParameterError(f"cutoff must be below the Nyquist frequency {0.5 * fs!r} Hz, got {cutoff!r} Hz")
 
     on = np.flatnonzero((x_obs >= 0.0) & (x_obs <= length))
     if on.size < 8:
-        raise ValueError(f"the observer is on the span (0 <= x <= {length!r} m) for {on.size} samples; "
-                         "at least 8 are needed")
+        raise ParameterError(f"the observer is on the span (0 <= x <= {length!r} m) for {on.size} samples; "
+                             "at least 8 are needed")
     margin = int(math.ceil(2.0 / cutoff_value / h))
     stop = min(int(on[-1]) + margin, n_time - 1)
     loaded = np.flatnonzero(np.any((x_load >= 0.0) & (x_load <= length), axis=1))
@@ -305,9 +305,9 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     fit_start = max(int(on[0]) - margin, begin)
     span = slice(begin, stop + 1)
     if not np.all(np.isfinite(a[span])):
-        raise ValueError("record must be finite from the first load's entry to the observer's exit (m/s^2)")
+        raise ParameterError("record must be finite from the first load's entry to the observer's exit (m/s^2)")
     if not (np.all(np.isfinite(x_load[span])) and np.all(np.isfinite(f_load[span]))):
-        raise ValueError("load_position and load_force must be finite while the loads are on the span")
+        raise ParameterError("load_position and load_force must be finite while the loads are on the span")
 
     local_t = t[span] - t[begin]
     xo = x_obs[span]
@@ -328,7 +328,7 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     filtered = smooth(a[span])[rows]
     scale = float(np.sqrt(np.mean(filtered ** 2)))
     if scale == 0.0:
-        raise ValueError("record is identically zero while the observer is on the span")
+        raise ParameterError("record is identically zero while the observer is on the span")
     u = np.linspace(-1.0, 1.0, rows.size)
     nuisance = [np.polynomial.legendre.Legendre.basis(j)(u) for j in range(nuisance_degree + 1)]
     # Noise model: where the observer is off the span and no load has reached it, the record holds only
@@ -615,7 +615,7 @@ def estimated_axle_forces(model, result, static_axle_loads) -> np.ndarray:
     modes = model.flexible_mode_count
     states = np.asarray(result.states, dtype=float)
     if states.shape[1] != 2 * modes:
-        raise ValueError(f"result.states must have {2 * modes} columns (the model's states), got {states.shape[1]}")
+        raise ParameterError(f"result.states must have {2 * modes} columns (the model's states), got {states.shape[1]}")
     # Coordinates q with the estimated deformation: the states are eta = L q (L N = 0 for the rigid
     # modes N); any q with L q = eta has the same tyre forces (K N = 0, C N = 0), e.g. q = L^+ eta.
     left_inverse = getattr(model, "left_inverse", None)
@@ -625,7 +625,7 @@ def estimated_axle_forces(model, result, static_axle_loads) -> np.ndarray:
     dynamic = (q @ np.asarray(model.K).T + dq @ np.asarray(model.C).T) @ np.asarray(model.W)
     static = np.asarray(static_axle_loads, dtype=float).reshape(-1)
     if static.size != dynamic.shape[1]:
-        raise ValueError(f"static_axle_loads must have {dynamic.shape[1]} entries (axles), got {static.size} N")
+        raise ParameterError(f"static_axle_loads must have {dynamic.shape[1]} entries (axles), got {static.size} N")
     return static[None, :] + dynamic
 
 
@@ -836,30 +836,30 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
             bridge_length = outcome.scenario["bridge"]["length"]
         check_simply_supported(outcome.scenario.bridge_model())
     if simulation is None or time is None or estimate is None or bridge_length is None:
-        raise ValueError("identify_bridge_frequencies needs an outcome, or time, estimate, simulation and "
-                         "bridge_length")
+        raise ParameterError("identify_bridge_frequencies needs an outcome, or time, estimate, simulation and "
+                             "bridge_length")
     check_argument_type("simulation", simulation, SimulationResult, "a vbitools.simulation.SimulationResult")
     t = _time_vector(time, minimum_length=8)
     values = np.asarray(estimate, dtype=float)
     if values.ndim != 2 or values.shape[0] != t.size:
-        raise ValueError(f"estimate must be ({t.size}, n_axles) m/s^2, got shape {values.shape}")
+        raise ParameterError(f"estimate must be ({t.size}, n_axles) m/s^2, got shape {values.shape}")
     n_axles = values.shape[1]
     if n_axles < 2:
-        raise ValueError("identifying bridge frequencies needs the residual of two axles; the vehicle has "
-                         f"{n_axles} axle(s)")
+        raise ParameterError("identifying bridge frequencies needs the residual of two axles; the vehicle has "
+                             f"{n_axles} axle(s)")
     front_index, rear_index = (_axle_index(name, index, n_axles) for name, index in (("front", front),
                                                                                      ("rear", rear)))
     if front_index == rear_index:
-        raise ValueError(f"rear ({rear}) and front ({front}) must be different axles")
+        raise ParameterError(f"rear ({rear}) and front ({front}) must be different axles")
     positions = np.asarray(simulation.axle_position, dtype=float)
     if positions.shape != values.shape:
-        raise ValueError(f"simulation.axle_position {positions.shape} does not match estimate {values.shape}")
+        raise MismatchError(f"simulation.axle_position {positions.shape} does not match estimate {values.shape}")
     speed = float(simulation.speed)
     offsets = np.asarray(simulation.axle_offsets, dtype=float)
     spacing = float(offsets[rear_index] - offsets[front_index])
     if spacing <= 0:
-        raise ValueError(f"the rear axle ({rear_index}) must be behind the front axle ({front_index}); "
-                         f"spacing {spacing!r} m")
+        raise ParameterError(f"the rear axle ({rear_index}) must be behind the front axle ({front_index}); "
+                             f"spacing {spacing!r} m")
     length = check_positive("bridge_length", bridge_length, "m")
     _check_span_of_record(length, simulation)
     if axle_forces is None:
@@ -867,10 +867,10 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     else:
         forces = np.asarray(axle_forces, dtype=float)
         if forces.shape != values.shape:
-            raise ValueError(f"axle_forces must have shape {values.shape} (N), got {forces.shape}")
+            raise ParameterError(f"axle_forces must have shape {values.shape} (N), got {forces.shape}")
     if reference_frequencies is None:
         if isinstance(modes, bool) or not isinstance(modes, (int, np.integer)) or modes < 1:
-            raise ValueError(f"modes must be a positive integer, got {modes!r}")
+            raise ParameterError(f"modes must be a positive integer, got {modes!r}")
         available = np.asarray(simulation.bridge_frequencies, dtype=float)
         reference = available[:int(modes)]
     else:
@@ -1005,10 +1005,10 @@ def combine_identifications(identifications: Sequence[BridgeIdentification]) -> 
     """
     passes = tuple(identifications)
     if not passes:
-        raise ValueError("combine_identifications needs at least one pass")
+        raise ParameterError("combine_identifications needs at least one pass")
     modes = passes[0].mode_numbers
     if any(p.mode_numbers.shape != modes.shape or np.any(p.mode_numbers != modes) for p in passes):
-        raise ValueError("all passes must identify the same modes")
+        raise ParameterError("all passes must identify the same modes")
     values = np.array([p.identified_hz for p in passes])
     stds = np.array([p.uncertainty_hz for p in passes])
     m = modes.size
@@ -1072,20 +1072,20 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
     from vbitools.workflow import run_estimation
 
     if isinstance(passes, bool) or not isinstance(passes, (int, np.integer)) or passes < 1:
-        raise ValueError(f"passes must be a positive integer, got {passes!r}")
+        raise ParameterError(f"passes must be a positive integer, got {passes!r}")
     base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if method is not None:
         base = base.for_estimator(method)   # its own defaults and discretisation, the --set overrides kept
     n_axles = base.vehicle_model().n_axles
     if n_axles < 2:
-        raise ValueError("identifying bridge frequencies needs the residual of two axles; scenario "
-                         f"{base.name!r} has a vehicle with {n_axles} axle(s)")
+        raise ParameterError("identifying bridge frequencies needs the residual of two axles; scenario "
+                             f"{base.name!r} has a vehicle with {n_axles} axle(s)")
     check_simply_supported(base.bridge_model())     # before any simulation
     speed_list = None
     if speeds is not None:
         speed_list = [check_positive("speeds", value, "m/s") for value in np.ravel(speeds)]
         if not speed_list:
-            raise ValueError("speeds must hold at least one speed (m/s)")
+            raise ParameterError("speeds must hold at least one speed (m/s)")
     results = []
     for k in range(int(passes)):
         overrides = [f"sensors.seed={int(base['sensors'].get('seed', 0)) + k}"]

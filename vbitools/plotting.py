@@ -37,6 +37,7 @@ import numpy as np
 from vbitools import analysis as _analysis
 from vbitools._io import atomic_path
 from vbitools._validation import check_positive
+from vbitools.errors import ParameterError
 
 __all__ = [
     "plot_time_and_spectrum",
@@ -226,7 +227,7 @@ def plot_wheels(
     else:
         labels = [str(label) for label in wheel_labels]
         if len(labels) != n_axles:
-            raise ValueError(f"wheel_labels must have {n_axles} entries (one per column), got {len(labels)}")
+            raise ParameterError(f"wheel_labels must have {n_axles} entries (one per column), got {len(labels)}")
     fmax_value = _check_fmax(fmax)
     scored = _scored_window(time_array, scored_from)
     note = _window_note(time_array, scored)
@@ -318,15 +319,15 @@ def plot_estimator_comparison(
     """
     time_array, actual_array, _ = _check_signals(time, actual, None, ndim=2)
     if not 0 <= int(wheel) < actual_array.shape[1]:
-        raise ValueError(f"wheel must lie in [0, {actual_array.shape[1] - 1}], got {wheel!r}")
+        raise ParameterError(f"wheel must lie in [0, {actual_array.shape[1] - 1}], got {wheel!r}")
     wheel = int(wheel)
     if not estimates and not errors:
-        raise ValueError("estimates must name at least one estimator")
+        raise ParameterError("estimates must name at least one estimator")
     start, stop = (time_array[0], time_array[-1]) if shown is None else (float(shown[0]), float(shown[1]))
     drawn = (time_array >= start) & (time_array <= stop)
     if np.count_nonzero(drawn) < 2:
-        raise ValueError(f"shown must cover at least two samples within {time_array[0]:g}..{time_array[-1]:g} s, "
-                         f"got {shown!r} s")
+        raise ParameterError(f"shown must cover at least two samples within {time_array[0]:g}..{time_array[-1]:g} s, "
+                             f"got {shown!r} s")
     checked = {name: _check_signals(time_array, actual_array, estimate, ndim=2)[2]
                for name, estimate in (estimates or {}).items()}
     count = len(checked)
@@ -476,7 +477,7 @@ def plot_study_summary(
         columns = ["run"]
     metric_names = list(metrics)
     if not metric_names:
-        raise ValueError("metrics must name at least one result column")
+        raise ParameterError("metrics must name at least one result column")
     figure = _new_figure((max(4.0, 3.4 * len(columns)), 2.8 * len(metric_names) + 0.6))
     axes = figure.subplots(len(metric_names), len(columns), squeeze=False)
     colours = {name: f"C{index}" for index, name in enumerate(estimators)}
@@ -680,7 +681,7 @@ def plot_identification_study(x, errors, *, labels: Sequence[str], xlabel: str, 
     for label in labels:
         curve = 100.0 * np.asarray(errors[label], dtype=float).ravel()
         if curve.shape != values.shape:
-            raise ValueError(f"errors[{label!r}] must have {values.size} entries, got {curve.size}")
+            raise ParameterError(f"errors[{label!r}] must have {values.size} entries, got {curve.size}")
         axis.plot(values, curve, marker="o", linewidth=1.0, label=label)
     if tolerance is not None:
         axis.axhspan(-100 * tolerance, 100 * tolerance, color="gray", alpha=0.15, linewidth=0,
@@ -751,23 +752,23 @@ def _check_signals(time, actual, estimate, *, ndim: int):
         time_array = np.asarray(time, dtype=float)
         actual_array = np.asarray(actual, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError("time (s) and actual must be arrays of real numbers") from None
+        raise ParameterError("time (s) and actual must be arrays of real numbers") from None
     if time_array.ndim != 1 or time_array.size < 2:
-        raise ValueError(f"time must be 1-D with at least 2 samples, got shape {time_array.shape} (s)")
+        raise ParameterError(f"time must be 1-D with at least 2 samples, got shape {time_array.shape} (s)")
     if ndim == 1 and actual_array.ndim == 2 and actual_array.shape[1] == 1:
         actual_array = actual_array[:, 0]
     if actual_array.ndim != ndim or actual_array.shape[0] != time_array.size:
         expected = "(n_time,)" if ndim == 1 else "(n_time, n_axles)"
-        raise ValueError(f"actual must have shape {expected} with n_time = {time_array.size}, "
-                         f"got {actual_array.shape}")
+        raise ParameterError(f"actual must have shape {expected} with n_time = {time_array.size}, "
+                             f"got {actual_array.shape}")
     estimate_array = None
     if estimate is not None:
         estimate_array = np.asarray(estimate, dtype=float)
         if ndim == 1 and estimate_array.ndim == 2 and estimate_array.shape[1] == 1:
             estimate_array = estimate_array[:, 0]
         if estimate_array.shape != actual_array.shape:
-            raise ValueError(f"estimate must have the shape of actual {actual_array.shape}, "
-                             f"got {estimate_array.shape}")
+            raise ParameterError(f"estimate must have the shape of actual {actual_array.shape}, "
+                                 f"got {estimate_array.shape}")
     return time_array, actual_array, estimate_array
 
 
@@ -829,11 +830,11 @@ def _scored_window(time: np.ndarray, scored_from) -> np.ndarray:
     try:
         start = float(scored_from)
     except (TypeError, ValueError):
-        raise ValueError(f"scored_from must be a time in s, got {scored_from!r}") from None
+        raise ParameterError(f"scored_from must be a time in s, got {scored_from!r}") from None
     scored = time >= start
     if np.count_nonzero(scored) < 2:
-        raise ValueError(f"scored_from must leave at least two samples of the record "
-                         f"{time[0]:g}..{time[-1]:g} s, got {scored_from!r} s")
+        raise ParameterError(f"scored_from must leave at least two samples of the record "
+                             f"{time[0]:g}..{time[-1]:g} s, got {scored_from!r} s")
     return scored
 
 
@@ -884,7 +885,7 @@ def _draw_spectrum(axis, time, actual, estimate, label_actual, label_estimate, u
     if bridge_frequencies is not None:
         marks = np.asarray(bridge_frequencies, dtype=float).ravel()
         if not np.all(np.isfinite(marks)) or np.any(marks <= 0):
-            raise ValueError(f"bridge_frequencies must be finite and positive, got {bridge_frequencies!r} Hz")
+            raise ParameterError(f"bridge_frequencies must be finite and positive, got {bridge_frequencies!r} Hz")
         for index, value in enumerate(marks):
             axis.axvline(value, label="bridge frequencies" if index == 0 else None, **_BRIDGE_STYLE)
     for index, (where, text) in enumerate(annotations or ()):

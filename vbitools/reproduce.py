@@ -48,6 +48,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vbitools.errors import OutputPathError
+
 __all__ = ["reproduce", "PAPER_CASES", "RESIDUAL_CUTOFF"]
 
 #: The scenarios of the paper's §4, in order.
@@ -83,7 +85,7 @@ def reproduce(out: str | os.PathLike = "vbitools-reproduce", *, overrides=()) ->
 
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
-        raise ValueError(f"--out {str(folder)!r} exists and is not a folder")
+        raise OutputPathError(f"--out {str(folder)!r} exists and is not a folder")
     folder.mkdir(parents=True, exist_ok=True)
     started = _time.perf_counter()
     outcomes = {name: run_estimation(load_scenario(name, overrides)) for name in PAPER_CASES}

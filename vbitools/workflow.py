@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vbitools.errors import MismatchError, ParameterError
+
 __all__ = ["EstimationProblem", "EstimationOutcome", "RecordingOutcome", "prepare_estimation", "solve_estimation",
            "run_estimation", "estimate_recording", "check_simulation_matches", "estimator_settings",
            "measurement_covariance", "estimate_columns", "save_estimate", "NOISE_FLOOR", "ERROR_START",
@@ -135,12 +137,12 @@ def measurement_covariance(measurements, variance="noise", *, floor: float = NOI
     n = len(measurements.names)
     if isinstance(variance, str):
         if variance != "noise":
-            raise ValueError(f"estimator.measurement_variance must be a number or 'noise', got {variance!r}")
+            raise ParameterError(f"estimator.measurement_variance must be a number or 'noise', got {variance!r}")
         rms = np.sqrt(np.nanmean(measurements.values ** 2, axis=0))
         std = np.maximum(measurements.noise_std, floor * rms)
         if np.any(std <= 0):
             bad = [name for name, s in zip(measurements.names, std) if s <= 0]
-            raise ValueError(f"measurement channel(s) {', '.join(bad)} are identically zero: cannot set Q_y")
+            raise ParameterError(f"measurement channel(s) {', '.join(bad)} are identically zero: cannot set Q_y")
         return np.diag(std ** 2)
     return check_positive("estimator.measurement_variance", variance, "(output unit)^2") * np.eye(n)
 
@@ -259,7 +261,7 @@ def prepare_estimation(scenario, *, simulation=None, progress=None, method: str 
         report = _check_observable(scenario, vehicle, spec, system)
     timings["model"] += _time.perf_counter() - start
     if tuple(system.output_labels) != measurements.names:
-        raise ValueError(f"model outputs {system.output_labels} do not match measured channels {measurements.names}")
+        raise MismatchError(f"model outputs {system.output_labels} do not match measured channels {measurements.names}")
     crossing = Crossing(speed=float(simulation.speed), axle_offsets=np.asarray(simulation.axle_offsets))
     return EstimationProblem(scenario=scenario, simulation=simulation, measurements=measurements, model=model,
                              system=system, crossing=crossing, timings=timings,
