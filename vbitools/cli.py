@@ -58,16 +58,16 @@ class UsageError(VbitoolsError):
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status.
 
-    A user mistake (:class:`vbitools.errors.VbitoolsError`, a ``ValueError``
-    raised by vbitools' own checks, or an ``OSError`` on a file) prints one
-    line on stderr and returns 2; any other exception is a bug: its
-    traceback is printed and 1 returned.  SIGINT returns 130 and SIGTERM 143,
-    after the temporary files of unfinished outputs are removed; a closed
-    output pipe (``vbitools model --json | head -c 10``) ends quietly.
-    Warnings are shown as ``vbitools: warning: ...`` lines during the run
-    only (the global ``warnings.showwarning`` is restored afterwards);
-    NumPy's floating-point warnings are not shown (the code checks the
-    results they would concern).
+    A user mistake (:class:`vbitools.errors.VbitoolsError`, an ``OSError`` on
+    a file or a ``UnicodeError`` decoding one, a ``MemoryError``) prints one
+    line on stderr and returns 2; any other exception -- a plain
+    ``ValueError`` among them -- is a bug: its traceback is printed and 1
+    returned.  SIGINT returns 130 and SIGTERM 143, after the temporary files
+    of unfinished outputs are removed; a closed output pipe
+    (``vbitools model --json | head -c 10``) ends quietly.  Warnings are
+    shown as ``vbitools: warning: ...`` lines during the run only (the global
+    ``warnings.showwarning`` is restored afterwards); NumPy's floating-point
+    warnings are not shown (the code checks the results they would concern).
 
     Parameters
     ----------
@@ -107,7 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"ask for fewer samples (a shorter run or a longer step) or a coarser mesh", file=sys.stderr)
             return EXIT_USER_ERROR
         except Exception as error:
-            if not _is_user_error(error):
+            if not isinstance(error, _USER_ERRORS):
                 traceback.print_exc()
                 print(f"{command}: internal error (a bug in vbitools; please report it with the traceback "
                       f"above)", file=sys.stderr)
@@ -899,24 +899,8 @@ def _closed_pipe() -> int:
     return 128 + 13
 
 
-_PACKAGE_FOLDER = str(Path(__file__).resolve().parent)
-
-
-def _is_user_error(error: BaseException) -> bool:
-    """A user mistake: the project's family, a file error, or a ValueError raised by vbitools' own checks.
-
-    A plain ``ValueError`` counts as a user mistake only when vbitools raised
-    it itself (the innermost frame is in the package); one raised inside
-    NumPy or SciPy (a ``LinAlgError``, a shape mismatch) is a bug.
-    """
-    if isinstance(error, VbitoolsError):
-        return True
-    if isinstance(error, (OSError, UnicodeError)):   # a file that cannot be opened or decoded
-        return True
-    if isinstance(error, ValueError):
-        frames = traceback.extract_tb(error.__traceback__)
-        return bool(frames) and str(Path(frames[-1].filename).resolve()).startswith(_PACKAGE_FOLDER + os.sep)
-    return False
+#: What a user can cause: the project's error family, and a file that cannot be opened, written or decoded.
+_USER_ERRORS = (VbitoolsError, OSError, UnicodeError)
 
 
 def _raised_here(error: BaseException) -> bool:
