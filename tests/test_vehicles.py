@@ -547,3 +547,11 @@ def test_model_is_immutable():
         vehicle.name = "other"  # frozen dataclass
     with pytest.raises(ValueError):
         vehicle.coupled_stiffness[0, 0] = 1.0
+
+
+def test_a_ragged_per_axle_value_is_a_parameter_error_naming_the_field():
+    # [1, [2]] is not an array: NumPy's own ValueError must not escape as if it were a bug of vbitools.
+    from vbitools.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="tyre_stiffness must be an array of real numbers"):
+        two_axle(tyre_stiffness=[1, [2]])

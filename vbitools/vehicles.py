@@ -1182,7 +1182,11 @@ def vehicle_layout(bodies: Sequence[Body], axles: Sequence[Axle] = (), suspensio
 
 def _per_axle(name: str, value, count: int, unit: str, *, positive: bool = False) -> np.ndarray:
     """A scalar (applied to every axle) or a sequence of exactly ``count`` values."""
-    if np.ndim(value) == 0:
+    try:
+        scalar = np.ndim(value) == 0
+    except ValueError:      # a ragged nested list such as [1, [2]]: as_float_array names the field
+        scalar = False
+    if scalar:
         value = [value] * count
     return _plausible(name, as_float_array(name, value, unit, length=count, positive=positive,
                                            nonnegative=not positive), unit)
