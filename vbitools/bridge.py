@@ -132,7 +132,7 @@ class Damage:
         object.__setattr__(self, "length", check_positive("damage length", self.length, "m"))
         loss = check_finite("damage stiffness_loss", self.stiffness_loss, "(fraction of EI)")
         if not 0.0 <= loss < 1.0:
-            raise ValueError(f"damage stiffness_loss must lie in [0, 1) (fraction of EI), got {self.stiffness_loss!r}")
+            raise ParameterError(f"damage stiffness_loss must lie in [0, 1) (fraction of EI), got {self.stiffness_loss!r}")
         object.__setattr__(self, "stiffness_loss", loss)
 
     @property
@@ -287,14 +287,14 @@ class BridgeModel:
         try:
             damage = tuple(self.damage)
         except TypeError:
-            raise ValueError(f"damage must be a sequence of Damage, got {self.damage!r}") from None
+            raise ParameterError(f"damage must be a sequence of Damage, got {self.damage!r}") from None
         for index, zone in enumerate(damage):
             if not isinstance(zone, Damage):
-                raise ValueError(f"damage[{index}] must be a Damage, got {zone!r}")
+                raise ParameterError(f"damage[{index}] must be a Damage, got {zone!r}")
             tolerance = _NODE_TOLERANCE * self.length
             if zone.start < -tolerance or zone.end > self.length + tolerance:
-                raise ValueError(f"damage[{index}] spans {zone.start:g} to {zone.end:g} m, beyond the bridge "
-                                 f"(0 to {self.length:g} m)")
+                raise ParameterError(f"damage[{index}] spans {zone.start:g} to {zone.end:g} m, beyond the bridge "
+                                     f"(0 to {self.length:g} m)")
         set_field(self, "damage", damage)
         set_field(self, "modulus_temperature_coefficient",
                   check_finite("modulus_temperature_coefficient", self.modulus_temperature_coefficient, "1/deg C"))
@@ -303,9 +303,9 @@ class BridgeModel:
         if self.temperature is not None:
             set_field(self, "temperature", check_finite("temperature", self.temperature, "deg C"))
         if self.modulus_factor <= 0.0:
-            raise ValueError(f"temperature = {self.temperature!r} deg C with modulus_temperature_coefficient = "
-                             f"{self.modulus_temperature_coefficient!r} 1/deg C leaves no stiffness "
-                             f"(modulus factor {self.modulus_factor:g})")
+            raise ParameterError(f"temperature = {self.temperature!r} deg C with modulus_temperature_coefficient = "
+                                 f"{self.modulus_temperature_coefficient!r} 1/deg C leaves no stiffness "
+                                 f"(modulus factor {self.modulus_factor:g})")
 
     @property
     def modulus_factor(self) -> float:
