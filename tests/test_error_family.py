@@ -81,7 +81,8 @@ def test_the_scan_finds_bare_raises_and_only_those(tmp_path):
     # The scanner on a small tree: bare raises with and without a call, in a method, a function and at module
     # level, are found with their function; a family member, a re-raise and RuntimeError are not.
     (tmp_path / "sub").mkdir()
-    (tmp_path / "a.py").write_text("class C:\n    def m(self, x):\n        if x:\n            raise ValueError(f'bad {x}')\n"
+    (tmp_path / "a.py").write_text("class C:\n    def m(self, x):\n        if x:\n"
+                                   "            raise ValueError(f'bad {x}')\n"
                                    "        raise ParameterError('fine')\n"
                                    "def f():\n    try:\n        pass\n    except ValueError:\n        raise\n"
                                    "    raise RuntimeError('invariant')\n")
