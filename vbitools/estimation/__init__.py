@@ -34,6 +34,7 @@ References
 from __future__ import annotations
 
 import importlib
+import pkgutil
 
 from vbitools.estimation.augmented import AugmentedModel, augmented_model, detectability, system_matrices
 from vbitools.estimation.covariances import covariance_matrix, measurement_covariance_from_std
@@ -97,18 +98,18 @@ __all__ = [
     "tune_input_variance",
 ]
 
-#: Modules whose import registers the built-in estimators, in the order they
-#: are listed (the command line and ``compare`` show them in this order).
-#: A new estimator module adds its name here.
-_BUILTIN_MODULES: tuple[str, ...] = (
-    "vbitools.estimation.akf",
-    "vbitools.estimation.mhe",
-    "vbitools.estimation.jis",
-    "vbitools.estimation.dkf",
-    "vbitools.estimation.gplfm",
-    "vbitools.estimation.residual",
-)
+def _import_estimator_modules() -> None:
+    """Import every public module of this package, so that the estimators they register are known.
 
-for _module in _BUILTIN_MODULES:
-    importlib.import_module(_module)
-del _module
+    No list to keep: a new module here that calls :func:`register_estimator`
+    is found by name. The modules are imported in sorted order; the listing
+    order of the estimators is their ``order`` (:attr:`Estimator.order`), not
+    the import order. Private modules (``_name``) register nothing.
+    """
+    names = sorted(info.name for info in pkgutil.iter_modules(__path__, prefix=f"{__name__}."))
+    for name in names:
+        if not name.rpartition(".")[2].startswith("_"):
+            importlib.import_module(name)
+
+
+_import_estimator_modules()

@@ -177,7 +177,7 @@ def _forward_result(setup: KalmanSetup, forward: ForwardPass, estimates, std, *,
 
 
 @register_estimator("akf", summary="augmented Kalman filter (Eqs. 30-35), time-varying gain, Joseph form",
-                    settings=KALMAN_SETTINGS)
+                    settings=KALMAN_SETTINGS, order=10)
 def augmented_kalman_filter(system, measurements, *, time=None, crossing=None, **settings) -> EstimationResult:
     """Time-varying augmented Kalman filter (Eqs. 34-35): :math:`\\hat{\\mathbf x}^a_{k|k}`.
 
@@ -200,7 +200,7 @@ def augmented_kalman_filter(system, measurements, *, time=None, crossing=None, *
 
 
 @register_estimator("akf-steady", summary="steady-state augmented Kalman filter (gain from the Riccati equation)",
-                    settings=KALMAN_SETTINGS)
+                    settings=KALMAN_SETTINGS, order=11)
 def steady_augmented_kalman_filter(system, measurements, *, time=None, crossing=None,
                                    **settings) -> EstimationResult:
     """Steady-state augmented Kalman filter: the stationary gain at every sample.
@@ -225,7 +225,7 @@ def steady_augmented_kalman_filter(system, measurements, *, time=None, crossing=
 
 
 @register_estimator("aks", summary="augmented Kalman smoother (Rauch-Tung-Striebel), offline",
-                    settings=KALMAN_SETTINGS, offline=True)
+                    settings=KALMAN_SETTINGS, offline=True, order=12)
 def augmented_kalman_smoother(system, measurements, *, time=None, crossing=None, **settings) -> EstimationResult:
     """Augmented Kalman filter followed by the RTS backward pass: :math:`\\hat{\\mathbf x}^a_{k|N}`.
 

@@ -123,7 +123,7 @@ DKF_SETTINGS = {
 @register_estimator("dkf", summary="dual Kalman filter (Eftekhar Azam et al. 2015): input and state filters in "
                     "turn, random-walk input", settings=DKF_SETTINGS,
                     scenario_defaults={"input_variance": SCENARIO_INPUT_VARIANCE, "measurement_variance": "noise"},
-                    discretizations=("tustin",))
+                    discretizations=("tustin",), order=40)
 def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **settings) -> EstimationResult:
     """Dual Kalman filter: successive input and state filters (module notes).
 

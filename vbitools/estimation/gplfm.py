@@ -663,7 +663,7 @@ def _prior(problem, model: AugmentedModel, kernel, length_scale, force_variance,
 
 
 @register_estimator("gplfm", summary="Gaussian-process latent force model: Matérn inputs in state-space form, "
-                    "Kalman filter", settings=GPLFM_SETTINGS)
+                    "Kalman filter", settings=GPLFM_SETTINGS, order=50)
 def latent_force_filter(system, measurements, *, time=None, crossing=None, **settings) -> EstimationResult:
     """Latent force model, filtered: :math:`\\hat u_{k|k}` (module notes).
 
@@ -698,7 +698,7 @@ def latent_force_filter(system, measurements, *, time=None, crossing=None, **set
 
 
 @register_estimator("gplfm-smoother", summary="Gaussian-process latent force model, Rauch-Tung-Striebel smoother, "
-                    "offline", settings=GPLFM_SETTINGS, offline=True)
+                    "offline", settings=GPLFM_SETTINGS, offline=True, order=51)
 def latent_force_smoother(system, measurements, *, time=None, crossing=None, **settings) -> EstimationResult:
     """Latent force model, smoothed: :math:`\\hat u_{k|N}` (module notes).
 

@@ -681,7 +681,7 @@ def _solve(problem: FamilyProblem, x0, P0, *, smooth: bool, stacklevel: int) -> 
 
 @register_estimator("jis", summary="joint input-state filter (Gillijns & De Moor 2007), no input model; direct "
                     "or, where J_d = 0 (zoh), one-sample-delay form", settings=COMMON_SETTINGS,
-                    discretizations=("zoh",))
+                    discretizations=("zoh",), order=30)
 def joint_input_state_filter(system, measurements, *, time=None, crossing=None, **settings) -> EstimationResult:
     """Joint input-state filter of Gillijns & De Moor (2007): :math:`\\hat{\\mathbf u}_{k}`, :math:`\\hat{\\mathbf x}_{k|k}`.
 
@@ -738,7 +738,8 @@ def _result(problem: FamilyProblem, method: str, time, solution: _Solution) -> E
 
 
 @register_estimator("jis-smoother", summary="joint input-state smoother: Gillijns-De Moor filter and an RTS pass, "
-                    "offline", settings=COMMON_SETTINGS, offline=True, discretizations=("zoh",))
+                    "offline", settings=COMMON_SETTINGS, offline=True, discretizations=("zoh",),
+                    order=31)
 def joint_input_state_smoother(system, measurements, *, time=None, crossing=None, **settings) -> EstimationResult:
     """Joint input-state smoother: the filter of :func:`joint_input_state_filter` and an RTS backward pass.
 

@@ -226,7 +226,7 @@ class MovingHorizonRecord:
 
 
 @register_estimator("mhe", summary="moving-horizon estimator (CasADi QP) on the augmented model, optional bounds",
-                    settings=MHE_SETTINGS)
+                    settings=MHE_SETTINGS, order=20)
 def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, horizon=DEFAULT_HORIZON,
                             input_bounds=None, state_bounds=None, solver=DEFAULT_SOLVER,
                             **kalman_settings):

@@ -64,6 +64,9 @@ _SCENARIO_DEFAULTS = {"input_variance": "auto", "state_variance": 0.0, "measurem
 #: the first-order hold (a zero-order hold's input is held over the sample: half a sample of lag).
 _DEFAULT_DISCRETIZATIONS = ("tustin", "foh")
 
+#: Listing position of an estimator that gives none: after the built-in ones (:attr:`Estimator.order`).
+DEFAULT_ORDER = 1000
+
 
 @dataclass(frozen=True)
 class Setting:
@@ -176,6 +179,11 @@ class Estimator:
         the one it needs first: a scenario that does not choose one, or
         whose choice was made for another estimator and is not in this
         list, gets the first.
+    order : int
+        Position in the listings (:func:`estimator_names`, ``--help``,
+        ``vbitools compare``, the docs' tables): lower first, estimators of
+        equal order in registration order. The built-in estimators use 10-60;
+        the default, 1000, lists an estimator after them.
     """
 
     name: str
@@ -185,9 +193,13 @@ class Estimator:
     offline: bool = False
     scenario_defaults: Mapping[str, Any] = field(default=None, repr=False)
     discretizations: tuple[str, ...] = _DEFAULT_DISCRETIZATIONS
+    order: int = DEFAULT_ORDER
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "settings", MappingProxyType(dict(self.settings)))
+        if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)):
+            raise ValueError(f"estimator {self.name!r}: order must be an integer, got {self.order!r}")
+        object.__setattr__(self, "order", int(self.order))
         defaults = self.scenario_defaults
         if defaults is None:
             defaults = {key: value for key, value in _SCENARIO_DEFAULTS.items() if key in self.settings}
@@ -219,7 +231,7 @@ class Estimator:
 
 _REGISTRY: dict[str, Estimator] = {}
 
-#: Read-only view of the registry, name -> :class:`Estimator`, in registration order.
+#: Read-only view of the registry, name -> :class:`Estimator`, in listing order (:attr:`Estimator.order`).
 ESTIMATORS: Mapping[str, Estimator] = MappingProxyType(_REGISTRY)
 
 #: The settings shared by the Kalman-type estimators (the paper's Eqs. 28-33).
@@ -249,7 +261,8 @@ KALMAN_SETTINGS: Mapping[str, Setting] = MappingProxyType({
 
 def register_estimator(name: str, *, summary: str, settings: Mapping[str, Setting],
                        offline: bool = False, scenario_defaults: Mapping[str, Any] | None = None,
-                       discretizations: tuple[str, ...] = _DEFAULT_DISCRETIZATIONS) -> Callable:
+                       discretizations: tuple[str, ...] = _DEFAULT_DISCRETIZATIONS,
+                       order: int = DEFAULT_ORDER) -> Callable:
     """Decorator that registers an estimator function under ``name``.
 
     Parameters
@@ -267,6 +280,9 @@ def register_estimator(name: str, *, summary: str, settings: Mapping[str, Settin
     discretizations : tuple of str
         The discretisations it works with, the one it needs first
         (:attr:`Estimator.discretizations`); default Tustin, then FOH.
+    order : int
+        Position in the listings, lower first (:attr:`Estimator.order`);
+        default after the built-in estimators.
 
     Returns
     -------
@@ -278,16 +294,21 @@ def register_estimator(name: str, *, summary: str, settings: Mapping[str, Settin
                          f"(registered: {', '.join(_REGISTRY)})")
 
     def decorator(function: Callable) -> Callable:
-        _REGISTRY[name] = Estimator(name=name, summary=summary, function=function, settings=settings,
-                                    offline=offline, scenario_defaults=scenario_defaults,
-                                    discretizations=discretizations)
+        estimator = Estimator(name=name, summary=summary, function=function, settings=settings,
+                              offline=offline, scenario_defaults=scenario_defaults,
+                              discretizations=discretizations, order=order)
+        # Keep the registry sorted by order (a stable sort: registration order among equals), whatever
+        # order the modules were imported in.
+        listed = sorted([*_REGISTRY.values(), estimator], key=lambda item: item.order)
+        _REGISTRY.clear()
+        _REGISTRY.update((item.name, item) for item in listed)
         return function
 
     return decorator
 
 
 def estimator_names() -> tuple[str, ...]:
-    """Names of the registered estimators, in registration order."""
+    """Names of the registered estimators, in listing order (:attr:`Estimator.order`)."""
     return tuple(_REGISTRY)
 
 
@@ -396,7 +417,8 @@ def estimate(system, measurements, *, method: str = "akf", time=None, crossing: 
     Returns
     -------
     EstimationResult
-        ``run_time`` covers the whole call.
+        ``method`` is the registered name ``method`` (whatever the function
+        set), ``run_time`` covers the whole call.
 
     Examples
     --------
@@ -420,6 +442,7 @@ def estimate(system, measurements, *, method: str = "akf", time=None, crossing: 
     if not isinstance(result, EstimationResult):
         raise TypeError(f"estimator {method!r} returned {type(result).__name__}, not an EstimationResult")
     object.__setattr__(result, "run_time", float(_time.perf_counter() - started))
+    object.__setattr__(result, "method", estimator.name)
     from vbitools.estimation.diagnostics import warn_if_ringing_estimate   # Nyquist-rate ringing that costs accuracy
 
     warn_if_ringing_estimate(result, stacklevel=3)

@@ -123,7 +123,7 @@ RESIDUAL_SETTINGS = {
 
 @register_estimator("residual", summary="residual-aware smoother: one road under all wheels (delayed by "
                     "axle spacing / speed) plus band-limited residuals, exact in the frequency domain",
-                    settings=RESIDUAL_SETTINGS, offline=True)
+                    settings=RESIDUAL_SETTINGS, offline=True, order=60)
 def residual_estimator(system, measurements, *, time=None, crossing=None, input_variance=None,
                        state_variance=0.0, measurement_variance=None, measurement_std=None,
                        residual_variance=0.01, residual_bandwidth: float = 20.0) -> EstimationResult:
