@@ -485,3 +485,119 @@ def _accepts(types: tuple[type, ...], value: Any) -> bool:
 def _type_name(kind: type) -> str:
     return {int: "an integer", float: "a number", str: "a string", list: "a list", tuple: "a list",
             np.ndarray: "an array", dict: "a table", bool: "true or false"}.get(kind, kind.__name__)
+
+
+# -- The docs' tables, generated from the registry (``python docs/_generate.py`` writes them) --
+
+def settings_table(method: str | None = None) -> str:
+    """The ``[estimator]`` settings as a Markdown table, generated from the registered :class:`Setting` objects.
+
+    Parameters
+    ----------
+    method : str, optional
+        One registered estimator: its settings only. Default: every key of
+        every registered estimator, one row per distinct setting (a key whose
+        definition or scenario default differs between estimators has a row
+        for each, naming the estimators).
+
+    Returns
+    -------
+    str
+        The table (Markdown, no trailing newline). *Default* is a scenario
+        run's (:attr:`Estimator.scenario_defaults` over the setting's own);
+        where the Python default of :func:`estimate` differs it follows in
+        brackets.
+    """
+    estimators = [get_estimator(method)] if method is not None else list(_REGISTRY.values())
+    rows: list[tuple[str, Setting, Any, list[str]]] = []
+    for estimator in estimators:
+        for key, setting in estimator.settings.items():
+            default = estimator.scenario_defaults.get(key, setting.default)
+            for row_key, row_setting, row_default, names in rows:
+                if row_key == key and row_setting == setting and _same(row_default, default):
+                    names.append(estimator.name)
+                    break
+            else:
+                rows.append((key, setting, default, [estimator.name]))
+    keys = list(dict.fromkeys(key for key, _, _, _ in rows))
+    rows.sort(key=lambda row: keys.index(row[0]))          # stable: a key's rows in estimator order
+    every = [estimator.name for estimator in estimators]
+    header = ["Key", "Accepts", "Unit", "Default", "Meaning"]
+    if method is None:
+        header.insert(1, "Estimators")
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for key, setting, default, names in rows:
+        shown = _doc_value(default)
+        if not _same(default, setting.default):
+            shown += f" ({_doc_value(setting.default)} in Python)"
+        cells = [f"`estimator.{key}`", _accepted(setting), setting.unit, shown, setting.description]
+        if method is None:
+            cells.insert(1, "all" if names == every else ", ".join(f"`{name}`" for name in names))
+        lines.append("| " + " | ".join(_cell(cell) for cell in cells) + " |")
+    return "\n".join(lines)
+
+
+def estimators_table() -> str:
+    """The registered estimators as a Markdown table: summary, offline, scenario defaults, discretisations.
+
+    Returns
+    -------
+    str
+        One row per estimator in listing order (Markdown, no trailing newline).
+    """
+    lines = ["| Estimator | Summary | Uses later samples | Scenario defaults (over the settings' own) | "
+             "Discretisations (first: default) |", "|---|---|---|---|---|"]
+    for estimator in _REGISTRY.values():
+        defaults = ", ".join(f"`{key} = {_doc_value(value, code=False)}`"
+                             for key, value in estimator.scenario_defaults.items()) or "—"
+        cells = [f"`{estimator.name}`", estimator.summary, "yes" if estimator.offline else "no", defaults,
+                 ", ".join(f"`{name}`" for name in estimator.discretizations)]
+        lines.append("| " + " | ".join(_cell(cell) for cell in cells) + " |")
+    return "\n".join(lines)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal defaults of the same type (``0`` and ``0.0`` differ in a table only by type; arrays compare whole)."""
+    if type(a) is not type(b):
+        return False
+    if a is None or isinstance(a, (str, bool, int, float)):
+        return a == b
+    return bool(np.array_equal(a, b))
+
+
+def _doc_value(value: Any, *, code: bool = True) -> str:
+    """A value as a scenario file writes it (TOML), in backticks unless ``code`` is False; None is "none"."""
+    if value is None:
+        return "none"
+    if isinstance(value, (bool, np.bool_)):
+        text = "true" if value else "false"
+    elif isinstance(value, str):
+        text = f'"{value}"'
+    elif isinstance(value, (float, np.floating)):
+        text = f"{float(value):g}"
+    elif isinstance(value, (int, np.integer)):
+        text = str(int(value))
+    else:
+        text = repr(np.asarray(value).tolist())
+    return f"`{text}`" if code else text
+
+
+def _accepted(setting: Setting) -> str:
+    """What a setting accepts, e.g. ``number | array | "auto"``."""
+    kinds = []
+    for kind in setting.types:
+        if kind is str:
+            kinds.extend(f'`"{choice}"`' for choice in setting.choices) if setting.choices else kinds.append("string")
+        elif kind is int:
+            kinds.append("number" if float in setting.types else "integer")
+        elif kind in (list, tuple, np.ndarray):
+            kinds.append("array")
+        else:
+            kinds.append({float: "number", bool: "true/false", dict: "table"}.get(kind, kind.__name__))
+    return " | ".join(dict.fromkeys(kinds))
+
+
+def _cell(text: str) -> str:
+    """Text for a Markdown table cell (a bar would end the cell)."""
+    return " ".join(str(text).split()).replace("|", "\\|")
+
