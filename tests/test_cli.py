@@ -229,3 +229,17 @@ def test_unobservable_sensor_set_fails_cleanly_before_the_simulation(tmp_path, c
     assert "not observable (rank 9 of 10, PBH rank 9 at z = 1)" in lines[0] and "contact1_acceleration" in lines[0]
     assert "pitch_acceleration" in lines[0]      # a sensor that makes it observable
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["estimate", "identify", "compare"])
+def test_help_lists_every_registered_estimator_with_its_summary(capsys, monkeypatch, command):
+    from vbitools.estimation import ESTIMATORS
+
+    monkeypatch.setenv("COLUMNS", "400")        # one line per estimator: no wrapping to compare against
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "--help"])
+    assert exit_info.value.code == 0
+    lines = capsys.readouterr().out.splitlines()
+    listed = lines[lines.index("estimators (their settings: docs/scenarios.md):") + 1:]
+    assert [line.split(None, 1) for line in listed] == [[name, estimator.summary]
+                                                        for name, estimator in ESTIMATORS.items()]

@@ -25,8 +25,10 @@ import argparse
 import contextlib
 import json
 import os
+import shutil
 import signal
 import sys
+import textwrap
 import time as _time
 import traceback
 import warnings
@@ -182,7 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
                                     "(one per DOF) and elongation sensors (one per suspension)")
     observability.set_defaults(handler=_cmd_observability)
 
-    estimate = commands.add_parser("estimate", help="estimate the contact-point acceleration of a scenario")
+    estimators = dict(formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_estimator_list())
+    estimate = commands.add_parser("estimate", help="estimate the contact-point acceleration of a scenario",
+                                   **estimators)
     _scenario_arguments(estimate)
     estimate.add_argument("--out", required=True, help="output .npz, .mat or .csv (time, contact<i>_acceleration, "
                           "contact<i>_acceleration_std)")
@@ -190,21 +194,21 @@ def build_parser() -> argparse.ArgumentParser:
                           help="estimate from this recording (.csv, .npz, .mat: time in s and the scenario's "
                           "sensor channels) instead of simulating; see docs/measured-data.md")
     estimate.add_argument("--estimator", choices=estimator_names(), default=None,
-                          help="run this estimator with its own defaults (not the scenario's [estimator] "
-                               "settings of another method); --set estimator.KEY applies to it")
+                          help="run this estimator (listed below) with its own defaults (not the scenario's "
+                               "[estimator] settings of another method); --set estimator.KEY applies to it")
     estimate.add_argument("--simulation", metavar="RUN", default=None,
                           help="use this `vbitools simulate` file instead of simulating")
     estimate.add_argument("--metrics", metavar="JSON", default=None, help="write metrics JSON here")
     estimate.set_defaults(handler=_cmd_estimate)
 
     identify = commands.add_parser("identify", help="identify the bridge frequencies from the estimated "
-                                   "residual contact-point response")
+                                   "residual contact-point response", **estimators)
     _scenario_arguments(identify)
     identify.add_argument("--passes", type=int, default=1,
                           help="number of passes (road and sensor seeds increase by one per pass; default 1)")
     identify.add_argument("--estimator", choices=estimator_names(), default=None,
-                          help="run this estimator with its own defaults (not the scenario's [estimator] "
-                               "settings of another method); --set estimator.KEY applies to it")
+                          help="run this estimator (listed below) with its own defaults (not the scenario's "
+                               "[estimator] settings of another method); --set estimator.KEY applies to it")
     identify.add_argument("--speeds", type=float, nargs="+", default=None, metavar="V",
                           help="vehicle speeds of the passes, m/s, used in turn (default the scenario's)")
     identify.add_argument("--modes", type=int, default=3, help="number of bridge modes (default 3)")
@@ -214,7 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     identify.add_argument("--json", action="store_true", help="print the result as JSON only")
     identify.set_defaults(handler=_cmd_identify)
 
-    compare = commands.add_parser("compare", help="run several estimators on the same measurements and compare")
+    compare = commands.add_parser("compare", help="run several estimators on the same measurements and compare",
+                                  **estimators)
     _scenario_arguments(compare)
     compare.add_argument("--estimators", nargs="+", default=None, metavar="NAME",
                          help=f"estimators to run, separated by spaces or commas (default all: "
@@ -260,6 +265,19 @@ class _ArgumentParser(argparse.ArgumentParser):
 
     def error(self, message: str):
         self.exit(EXIT_USER_ERROR, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
+def _estimator_list() -> str:
+    """The registered estimators, one per line with the registry's summary (the epilog of a command's help)."""
+    from vbitools.estimation.registry import ESTIMATORS
+
+    width = max(60, shutil.get_terminal_size().columns - 2)
+    indent = 2 + max(len(name) for name in ESTIMATORS) + 2
+    lines = ["estimators (their settings: docs/scenarios.md):"]
+    for name, estimator in ESTIMATORS.items():
+        lines.extend(textwrap.wrap(estimator.summary, width, initial_indent=f"  {name:<{indent - 4}}  ",
+                                   subsequent_indent=" " * indent))
+    return "\n".join(lines)
 
 
 # --- sub-commands ------------------------------------------------------------------
