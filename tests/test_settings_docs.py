@@ -73,3 +73,20 @@ def test_the_tool_rewrites_a_stale_page_and_check_reports_it(tmp_path, capsys):
     page.write_text("<!-- no-such-table:start -->\n<!-- no-such-table:end -->\n")
     with pytest.raises(ValueError, match="no-such-table"):
         main(["--check"], docs=tmp_path)
+
+
+def test_the_scenario_table_documents_exactly_the_keys_of_the_schema():
+    # The keys of the other sections come from the loader's schema: a key it accepts and the table
+    # leaves out (or a documented key it refuses) fails here.
+    from vbitools.scenario import _SCHEMA, _TOP_LEVEL
+
+    text = (DOCS / "scenarios.md").read_text(encoding="utf-8")
+    table = text[text.index("| Section.key |"):]
+    table = table[:table.index("\n\n")]
+    documented = {key for row in _rows(table) for key in re.findall(r"`([\w.*]+)`", row[0])}
+    schema = set(_TOP_LEVEL) | {f"{section}.{key}" for section, keys in _SCHEMA.items() if keys for key in keys}
+    free = {section for section, keys in _SCHEMA.items() if keys is None}   # checked by their builders
+    assert free == {"vehicle", "estimator"}
+    assert schema - documented == set()
+    assert {key for key in documented - schema if key.split(".")[0] not in free} == set()
+    assert {"vehicle.model", "estimator.method"} <= documented
