@@ -2,27 +2,18 @@
 
 One interface, :func:`estimate`, one result type, :class:`EstimationResult`,
 and a registry of estimators by name (:func:`estimator_names`,
-:func:`get_estimator`, :func:`register_estimator`):
-
-``"akf"``
-    time-varying augmented Kalman filter (Eqs. 34-35, Joseph form);
-``"akf-steady"``
-    steady-state augmented Kalman filter (gain from the algebraic Riccati
-    equation);
-``"aks"``
-    augmented Kalman smoother (Rauch--Tung--Striebel), offline;
-``"mhe"``
-    moving-horizon estimator (CasADi) on the same augmented model, with
-    optional bounds on the inputs and states, and a full-horizon mode.
+:func:`get_estimator`, :func:`register_estimator`); the registered
+estimators, each with its one-line summary, are listed below the modules
+(read from the registry when the package is imported).
 
 The modules, one concern each: :mod:`~vbitools.estimation.covariances`
 (checked covariance matrices, the Joseph step), :mod:`~.augmented` (the
 augmented model of Eqs. 31-33), :mod:`~.kalman` (the filter),
 :mod:`~.steady` (the Riccati equation), :mod:`~.smoother`, :mod:`~.tuning`
 (maximum-likelihood Q_lambda), :mod:`~.diagnostics` (warnings),
-:mod:`~.recursion`, :mod:`~.registry`, and the registered estimators
-:mod:`~.akf` and :mod:`~.mhe`. The building blocks are public for
-step-by-step use.
+:mod:`~.recursion`, :mod:`~.registry`, and the modules that register the
+estimators (every public module of the package is imported, so each is found
+without a list). The building blocks are public for step-by-step use.
 
 References
 ----------
@@ -113,3 +104,10 @@ def _import_estimator_modules() -> None:
 
 
 _import_estimator_modules()
+
+if __doc__ is not None:   # python -OO drops docstrings
+    _head, _references, _tail = __doc__.partition("\nReferences\n")
+    __doc__ = (_head + "\nThe registered estimators:\n\n"
+               + "".join(f"``{name!r}``\n    {estimator.summary}.\n" for name, estimator in ESTIMATORS.items())
+               + _references + _tail)
+    del _head, _references, _tail
