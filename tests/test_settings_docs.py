@@ -26,7 +26,7 @@ def test_the_generated_tables_of_the_docs_agree_with_the_code(page):
 
 def _rows(table: str) -> list[list[str]]:
     """The body cells of a Markdown table (a bar escaped as \\| stays in its cell)."""
-    lines = table.splitlines()[2:]
+    lines = [line for line in table.splitlines()[2:] if line.startswith("|")]
     return [[cell.strip().replace("\\|", "|") for cell in re.split(r"(?<!\\)\|", line)[1:-1]] for line in lines]
 
 
@@ -76,8 +76,8 @@ def test_the_tool_rewrites_a_stale_page_and_check_reports_it(tmp_path, capsys):
 
 
 def test_the_scenario_table_documents_exactly_the_keys_of_the_schema():
-    # The keys of the other sections come from the loader's schema: a key it accepts and the table
-    # leaves out (or a documented key it refuses) fails here.
+    # Read back from the page: a key the loader accepts and the table leaves out (or a documented key
+    # it refuses) fails here.
     from vbitools.scenario import _SCHEMA, _TOP_LEVEL
 
     text = (DOCS / "scenarios.md").read_text(encoding="utf-8")
@@ -90,3 +90,14 @@ def test_the_scenario_table_documents_exactly_the_keys_of_the_schema():
     assert schema - documented == set()
     assert {key for key in documented - schema if key.split(".")[0] not in free} == set()
     assert {"vehicle.model", "estimator.method"} <= documented
+
+
+def test_the_scenario_table_takes_its_defaults_from_the_code():
+    from vbitools.scenario import _DEFAULTS, scenario_table
+    from vbitools.simulation import RunSettings
+
+    rows = {row[0].strip("`"): row for row in _rows(scenario_table())}
+    assert rows["run.entry_time"][2] == f"`{RunSettings(speed=1.0, time_step=1.0).entry_time:g}`"
+    assert rows["bridge.length"][2] == "required"
+    assert rows["estimator.method"][2] == f'`"{_DEFAULTS["estimator"]["method"]}"`'
+    assert rows["bridge.length"][1] == "number, m"                       # type and unit of the schema

@@ -168,6 +168,64 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
     "estimator": {"method": "gplfm-smoother"},
 }
 
+#: What each key means, for the table of docs/scenarios.md (:func:`scenario_table`): "section.key" ->
+#: (default where neither ``_DEFAULTS`` nor the section's dataclass gives one, meaning). The type and
+#: unit come from ``_SCHEMA``; the keys of the free sections (vehicle, estimator) are listed here.
+_KEY_NOTES: dict[str, tuple[str, str]] = {
+    "name": ("file stem", "scenario name"),
+    "description": ("", "free text"),
+    "bridge.length": ("", "span length"),
+    "bridge.mass_per_length": ("", ""),
+    "bridge.flexural_rigidity": ("", "EI"),
+    "bridge.damping_ratio": ("", "Rayleigh damping on `damping_modes`"),
+    "bridge.elements": ("", "Hermite beam elements"),
+    "bridge.supports": ("pinned at both ends", "continuous spans: `kind` is `pinned`, `fixed` or `spring`"),
+    "bridge.damping_modes": ("", "modes the Rayleigh fit uses"),
+    "bridge.damage": ("", "local losses of flexural rigidity, `[[bridge.damage]]` tables "
+                          "([bridge](bridge.md#damage-and-temperature))"),
+    "bridge.temperature": ("the reference temperature", "scales the elastic modulus: "
+                                                        "E(T) = E(T_ref) (1 + c (T − T_ref))"),
+    "bridge.modulus_temperature_coefficient": ("", "c of that relation (a documented choice; set the bridge's own)"),
+    "bridge.reference_temperature": ("", "T_ref, at which `flexural_rigidity` holds"),
+    "vehicle.model": ("required", "preset, or a vehicle described component by component "
+                                  "([below](#generic-vehicles))"),
+    "vehicle.*": ("paper values", "`body_mass` (kg), `pitch_inertia` (kg m²), `axle_masses` (kg), "
+                                  "`suspension_stiffness` (N/m), `suspension_damping` (N s/m), `tyre_stiffness` "
+                                  "(N/m), `tyre_damping` (N s/m), `axle_distances` (m, centre of gravity to front "
+                                  "and to rear axle), `force` (N, moving-force); the keywords of "
+                                  "`tractor_semitrailer` and `three_axle_walking_beam` for those presets — see "
+                                  "[vehicles](vehicles.md)"),
+    "road.profile": ("required", ""),
+    "road.class": ("–", "ISO 8608"),
+    "road.seed": ("–", "ISO 8608"),
+    "road.wavenumber_band": ("[0.011, 2.83]", "ISO 8608"),
+    "road.components": ("2000", "ISO 8608"),
+    "road.amplitude": ("", "sine"),
+    "road.wavelength": ("", "sine"),
+    "road.frequency_jitter": ("0", "ISO 8608: moves each component's wavenumber inside its bin, 0–1, so a long "
+                                   "profile does not repeat ([road](road.md))"),
+    "road.file": ("", "measured profile; relative to the scenario file's folder"),
+    "road.spline_degree": ("5", "degree of the interpolating B-spline"),
+    "run.speed": ("", "constant speed"),
+    "run.time_step": ("", "sampling step (and integration step when `substeps` = 1)"),
+    "run.entry_time": ("", "time at which the front axle reaches the left support"),
+    "run.tail_time": ("", "time simulated after the last axle leaves the bridge"),
+    "run.substeps": ("", "≥ 1: integrate at `time_step / substeps`, sample at `time_step` (validation "
+                         "against a finer world than the estimators' model, docs/simulation.md)"),
+    "sensors.accelerations": ("", "measured absolute DOF accelerations (m/s²)"),
+    "sensors.elongations": ("", "measured suspension elongations (m)"),
+    "sensors.noise": ("", "white-noise std"),
+    "sensors.seed": ("", "noise seed"),
+    "sensors.acceleration_noise_density": ("0", "the accelerometers' noise floor: σ² adds d² f_s/2 "
+                                               "([sensors](sensors.md))"),
+    "sensors.elongation_noise_density": ("0", "the elongation sensors' noise floor"),
+    "model.contact_mass": ("", "ε of the modified vehicle (cancels exactly)"),
+    "model.discretization": ("the estimator's (`tustin`; `zoh` for `jis`)", "Eqs. 28–29"),
+    "estimator.method": ("", "the other `estimator.*` keys must be settings of this method (a key it does not "
+                             "take is an error) and start from its defaults (the table below); the paper "
+                             "scenarios use `akf` (docs/estimation.md, \"Defaults\")"),
+}
+
 BUILTIN_SCENARIOS = ("paper-sprung-mass", "paper-two-axle")
 
 
@@ -726,3 +784,83 @@ def _build(section: str, cls, spec: dict):
         return cls(**spec)
     except TypeError as error:
         raise ScenarioError(f"[{section}]: {error}") from None
+
+
+def scenario_table() -> str:
+    """The keys of a scenario file as a Markdown table (docs/scenarios.md), generated from the schema.
+
+    The type and unit of a key come from the loader's schema, its default from
+    the loader's defaults or the field of the dataclass the section builds
+    (``[bridge]``: :class:`~vbitools.bridge.BridgeModel`, ``[run]``:
+    :class:`~vbitools.simulation.RunSettings`; "required" for a field
+    without one), otherwise from ``_KEY_NOTES``, which holds the meaning.
+    The presets of ``vehicle.model`` and the estimators of
+    ``estimator.method`` are those registered.
+
+    Returns
+    -------
+    str
+        The table (Markdown, no trailing newline).
+
+    Raises
+    ------
+    ValueError
+        A key of the schema without a note, or a note for no key.
+    """
+    import dataclasses
+
+    from vbitools.bridge import BridgeModel
+    from vbitools.estimation.registry import estimator_names
+    from vbitools.simulation import RunSettings
+    from vbitools.vehicles import PRESETS
+
+    fields = {section: {item.name: item for item in dataclasses.fields(cls) if item.init}
+              for section, cls in (("bridge", BridgeModel), ("run", RunSettings))}
+    choices = {"vehicle.model": " | ".join(f"`{name}`" for name in (*PRESETS, "generic")),
+               "vehicle.*": "preset parameters",
+               "estimator.method": "a registered estimator: " + " | ".join(f"`{name}`" for name in estimator_names())}
+    keys = [(key, _TOP_LEVEL[key], "") for key in _TOP_LEVEL]
+    for section, schema in _SCHEMA.items():
+        if schema is None:
+            keys += [(key, None, "") for key in _KEY_NOTES if key.partition(".")[0] == section]
+        else:
+            keys += [(f"{section}.{key}", types, unit) for key, (types, unit) in schema.items()]
+    unknown = set(_KEY_NOTES) - {key for key, _, _ in keys}
+    missing = [key for key, _, _ in keys if key not in _KEY_NOTES]
+    if unknown or missing:
+        raise ValueError(f"scenario keys without a note: {', '.join(missing) or 'none'}; notes for no key: "
+                         f"{', '.join(sorted(unknown)) or 'none'}")
+    lines = ["| Section.key | Type / unit | Default | Meaning |", "|---|---|---|---|"]
+    for key, types, unit in keys:
+        section, _, name = key.rpartition(".")
+        default, meaning = _KEY_NOTES[key]
+        field_ = fields.get(section, {}).get(name)
+        if name in _DEFAULTS.get(section, {}):
+            default = _table_value(_DEFAULTS[section][name])
+        elif field_ is not None and field_.default is dataclasses.MISSING:
+            default = "required"
+        elif field_ is not None and field_.default is not None:
+            default = _table_value(field_.default)
+        kind = choices.get(key) or ", ".join(part for part in (_type_text(types), unit) if part)
+        cells = [f"`{key}`", kind, default, meaning]
+        lines.append("| " + " | ".join(" ".join(cell.split()).replace("|", "\\|") for cell in cells) + " |")
+    return "\n".join(lines)
+
+
+def _type_text(types: tuple[type, ...]) -> str:
+    names = {int: "integer", float: "number", str: "string", list: "list", dict: "table"}
+    kinds = list(dict.fromkeys(names.get(kind, kind.__name__) for kind in types))
+    if "integer" in kinds and "number" in kinds:
+        kinds.remove("integer")                       # an integer is a number
+    return " or ".join(kinds)
+
+
+def _table_value(value: Any) -> str:
+    """A default as a scenario file writes it: ``0.02``, ``[1, 2]``, ``"gplfm-smoother"`` (in backticks)."""
+    if isinstance(value, str):
+        return f'`"{value}"`'
+    if isinstance(value, (tuple, list)):
+        return "`[" + ", ".join(_table_value(item).strip("`") for item in value) + "]`"
+    if isinstance(value, float):
+        return f"`{value:g}`"
+    return f"`{value}`"

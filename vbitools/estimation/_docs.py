@@ -1,4 +1,4 @@
-"""The tables of the docs generated from the estimator registry, and the tool that writes them.
+"""The tables of the docs generated from the code (estimator registry, scenario schema), and their tool.
 
 A page holds a generated table between two marker comments::
 
@@ -19,6 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from vbitools.estimation.registry import estimators_table, settings_table
+from vbitools.scenario import scenario_table
 
 __all__ = ["BLOCKS", "render", "marked_pages", "main"]
 
@@ -27,6 +28,7 @@ __all__ = ["BLOCKS", "render", "marked_pages", "main"]
 BLOCKS: dict[str, Callable[[], str]] = {
     "settings-table": settings_table,
     "estimators-table": estimators_table,
+    "scenario-table": scenario_table,
 }
 
 _NOTE = "<!-- generated from the code by `python docs/_generate.py`: edit the code, not this table -->"
