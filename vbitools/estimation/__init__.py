@@ -92,10 +92,13 @@ __all__ = [
 def _import_estimator_modules() -> None:
     """Import every public module of this package, so that the estimators they register are known.
 
-    No list to keep: a new module here that calls :func:`register_estimator`
-    is found by name. The modules are imported in sorted order; the listing
-    order of the estimators is their ``order`` (:attr:`Estimator.order`), not
-    the import order. Private modules (``_name``) register nothing.
+    No list to keep: a new module of this folder that calls
+    :func:`register_estimator` is found without being named anywhere. The
+    modules are imported in sorted order; the estimators are listed by their
+    ``order`` (:attr:`Estimator.order`), not by the import order. Private
+    modules (``_name``) are helpers, imported by the modules that use them;
+    heavy optional packages (CasADi) are imported inside functions, so this
+    import stays light.
     """
     names = sorted(info.name for info in pkgutil.iter_modules(__path__, prefix=f"{__name__}."))
     for name in names:
