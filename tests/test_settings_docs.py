@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from vbitools.estimation import ESTIMATORS, get_estimator
-from vbitools.estimation._docs import main, marked_pages, render
+from vbitools._doctables import main, marked_pages, render
 from vbitools.estimation.registry import estimators_table, settings_table
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
