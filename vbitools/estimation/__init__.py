@@ -2,27 +2,18 @@
 
 One interface, :func:`estimate`, one result type, :class:`EstimationResult`,
 and a registry of estimators by name (:func:`estimator_names`,
-:func:`get_estimator`, :func:`register_estimator`):
-
-``"akf"``
-    time-varying augmented Kalman filter (Eqs. 34-35, Joseph form);
-``"akf-steady"``
-    steady-state augmented Kalman filter (gain from the algebraic Riccati
-    equation);
-``"aks"``
-    augmented Kalman smoother (Rauch--Tung--Striebel), offline;
-``"mhe"``
-    moving-horizon estimator (CasADi) on the same augmented model, with
-    optional bounds on the inputs and states, and a full-horizon mode.
+:func:`get_estimator`, :func:`register_estimator`); the registered
+estimators, each with its one-line summary, are listed below the modules
+(read from the registry when the package is imported).
 
 The modules, one concern each: :mod:`~vbitools.estimation.covariances`
 (checked covariance matrices, the Joseph step), :mod:`~.augmented` (the
 augmented model of Eqs. 31-33), :mod:`~.kalman` (the filter),
 :mod:`~.steady` (the Riccati equation), :mod:`~.smoother`, :mod:`~.tuning`
 (maximum-likelihood Q_lambda), :mod:`~.diagnostics` (warnings),
-:mod:`~.recursion`, :mod:`~.registry`, and the registered estimators
-:mod:`~.akf` and :mod:`~.mhe`. The building blocks are public for
-step-by-step use.
+:mod:`~.recursion`, :mod:`~.registry`, and the modules that register the
+estimators (every public module of the package is imported, so each is found
+without a list). The building blocks are public for step-by-step use.
 
 References
 ----------
@@ -34,6 +25,7 @@ References
 from __future__ import annotations
 
 import importlib
+import pkgutil
 
 from vbitools.estimation.augmented import AugmentedModel, augmented_model, detectability, system_matrices
 from vbitools.estimation.covariances import covariance_matrix, measurement_covariance_from_std
@@ -97,18 +89,28 @@ __all__ = [
     "tune_input_variance",
 ]
 
-#: Modules whose import registers the built-in estimators, in the order they
-#: are listed (the command line and ``compare`` show them in this order).
-#: A new estimator module adds its name here.
-_BUILTIN_MODULES: tuple[str, ...] = (
-    "vbitools.estimation.akf",
-    "vbitools.estimation.mhe",
-    "vbitools.estimation.jis",
-    "vbitools.estimation.dkf",
-    "vbitools.estimation.gplfm",
-    "vbitools.estimation.residual",
-)
+def _import_estimator_modules() -> None:
+    """Import every public module of this package, so that the estimators they register are known.
 
-for _module in _BUILTIN_MODULES:
-    importlib.import_module(_module)
-del _module
+    No list to keep: a new module of this folder that calls
+    :func:`register_estimator` is found without being named anywhere. The
+    modules are imported in sorted order; the estimators are listed by their
+    ``order`` (:attr:`Estimator.order`), not by the import order. Private
+    modules (``_name``) are helpers, imported by the modules that use them;
+    heavy optional packages (CasADi) are imported inside functions, so this
+    import stays light.
+    """
+    names = sorted(info.name for info in pkgutil.iter_modules(__path__, prefix=f"{__name__}."))
+    for name in names:
+        if not name.rpartition(".")[2].startswith("_"):
+            importlib.import_module(name)
+
+
+_import_estimator_modules()
+
+if __doc__ is not None:   # python -OO drops docstrings
+    _head, _references, _tail = __doc__.partition("\nReferences\n")
+    __doc__ = (_head + "\nThe registered estimators:\n\n"
+               + "".join(f"``{name!r}``\n    {estimator.summary}.\n" for name, estimator in ESTIMATORS.items())
+               + _references + _tail)
+    del _head, _references, _tail
