@@ -1,6 +1,6 @@
 """CLI errors: one line naming file, field and value, exit status 2, no traceback; bugs exit 1; outputs never lost.
 
-Issue 11, items 3 and 4.  Most cases run ``main()`` in-process (fast; the
+Most cases run ``main()`` in-process (fast; the
 traceback a bug would print goes to the same captured stderr); the process
 behaviour itself -- signals, a closed pipe -- runs in a subprocess.
 """
@@ -321,7 +321,7 @@ def test_closed_pipe_ends_quietly():
     pytest.param(signal.SIGINT, 130, "interrupted", marks=pytest.mark.slow),   # same clean-up path as SIGTERM
 ])
 def test_killed_simulation_keeps_the_previous_output_and_leaves_no_temporary(tmp_path, signum, status, word):
-    """Issue 11: a simulation killed mid-run leaves the previous output intact and no temporary file."""
+    """A simulation killed mid-run leaves the previous output intact and no temporary file."""
     out = tmp_path / "run.npz"
     out.write_bytes(b"the previous run")
     # The direct solver reports progress every 1 % of its step loop; with 60 s of tail at 1 ms the run

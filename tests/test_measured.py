@@ -43,7 +43,7 @@ def _recording_columns(result, *, missing=0.0, seed=0):
 
 
 def test_csv_with_one_percent_missing_samples_estimates_within_5_percent(paper_run, tmp_path, capsys):
-    """Issue 11: a CSV recording with 1 % missing samples, through the CLI, within 5 % relative RMS error."""
+    """A CSV recording with 1 % missing samples, through the CLI, within 5 % relative RMS error."""
     result, _ = paper_run
     columns = _recording_columns(result, missing=0.01, seed=11)
     share = np.mean(np.isnan(np.column_stack(list(columns.values())[1:])))

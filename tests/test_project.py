@@ -59,7 +59,7 @@ def test_the_project_refers_to_nothing_outside_its_repository():
     # Code, tests, docs and examples cite files of the repository or public works by their title:
     # no planning documents, issue numbers or folders beside the checkout.
     root = Path(__file__).resolve().parents[1]
-    banned = re.compile(r"ARCHITECTURE\.md|STYLE\.md|DEVELOPERS|project brief|\bissues? \d+|\(issue\b|"
+    banned = re.compile(r"ARCHITECTURE\.md|STYLE\.md|DEVELOPERS(?!\w)|(?i:project brief|\bissues? \d+|\(issue\b)|"
                         r"\.\./shared|/work/")
     files = [path for folder in ("vbitools", "tests", "docs", "examples", "benchmarks", "derivations")
              for path in (root / folder).rglob("*") if path.suffix in (".py", ".md", ".toml")

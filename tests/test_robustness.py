@@ -93,7 +93,7 @@ def test_paper_scenarios_keep_the_papers_fixed_akf_settings(name):
 
 
 def test_noisy_two_axle_with_default_estimator_settings(tmp_path):
-    # Issue 11: paper-two-axle with 2 % sensor noise and the default estimator settings, within 15 %.
+    # paper-two-axle with 2 % sensor noise and the default estimator settings, within 15 %.
     # With the paper's fixed settings the error is 585 %. Measured with the defaults (the latent force
     # smoother, length scale and variance by likelihood): 8.4 % (seed 0); the tuned AKF smoother gives 15.4 %.
     scenario = tmp_path / "noisy.toml"

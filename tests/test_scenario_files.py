@@ -89,7 +89,7 @@ _REPLACEMENTS = ["", "=", "[", "]", '"', "-1", "1e400", "nan", "inf", "[1, 2]", 
 @settings(max_examples=80, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_random_edits_are_accepted_or_raise_the_projects_error(tmp_path, data):
-    """Issue 11, item 6: on random line edits of a valid file the loader accepts or raises ScenarioError only."""
+    """On random line edits of a valid file the loader accepts or raises ScenarioError only."""
     lines = list(_LINES)
     for _ in range(data.draw(st.integers(1, 4), label="edits")):
         index = data.draw(st.integers(0, len(lines) - 1), label="line")

@@ -71,7 +71,7 @@ def test_the_tool_rewrites_a_stale_page_and_check_reports_it(tmp_path, capsys):
     assert settings_table("mhe") in text and text.startswith("intro\n") and text.endswith("end\n")
     assert main(["--check"], docs=tmp_path) == 0
     page.write_text("<!-- no-such-table:start -->\n<!-- no-such-table:end -->\n")
-    with pytest.raises(ValueError, match="no-such-table"):
+    with pytest.raises(RuntimeError, match="no-such-table"):
         main(["--check"], docs=tmp_path)
 
 

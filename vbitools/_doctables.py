@@ -39,7 +39,7 @@ _MARKED = re.compile(r"(?P<start><!-- (?P<name>[\w-]+(?: [\w-]+)?):start -->\n)(
 def _block(name: str) -> str:
     kind, _, method = name.partition(" ")
     if kind not in BLOCKS:
-        raise ValueError(f"unknown generated block {name!r}; blocks are {', '.join(BLOCKS)}")
+        raise RuntimeError(f"unknown generated block {name!r}; blocks are {', '.join(BLOCKS)}")
     text = settings_table(method) if method else BLOCKS[kind]()
     return f"{_NOTE}\n\n{text}\n"
 

@@ -828,7 +828,7 @@ def scenario_table() -> str:
     unknown = set(_KEY_NOTES) - {key for key, _, _ in keys}
     missing = [key for key, _, _ in keys if key not in _KEY_NOTES]
     if unknown or missing:
-        raise ValueError(f"scenario keys without a note: {', '.join(missing) or 'none'}; notes for no key: "
+        raise RuntimeError(f"scenario keys without a note: {', '.join(missing) or 'none'}; notes for no key: "
                          f"{', '.join(sorted(unknown)) or 'none'}")
     lines = ["| Section.key | Type / unit | Default | Meaning |", "|---|---|---|---|"]
     for key, types, unit in keys:

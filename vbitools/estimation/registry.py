@@ -199,7 +199,7 @@ class Estimator:
     def __post_init__(self) -> None:
         object.__setattr__(self, "settings", MappingProxyType(dict(self.settings)))
         if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)):
-            raise ValueError(f"estimator {self.name!r}: order must be an integer, got {self.order!r}")
+            raise ParameterError(f"estimator {self.name!r}: order must be an integer, got {self.order!r}")
         object.__setattr__(self, "order", int(self.order))
         defaults = self.scenario_defaults
         if defaults is None:
