@@ -30,7 +30,10 @@ def _is_zero(expression, how: str) -> bool:
     if how == "expand":
         return sp.expand(expression) == 0
     if how == "cancel":
-        return sp.cancel(sp.together(expression)) == 0
+        # One fraction n/d (together); it is zero exactly when its numerator expands to zero, which
+        # is cheaper to decide than cancelling the common factors of n and d first.
+        numerator, _ = sp.fraction(sp.together(expression))
+        return sp.expand(numerator) == 0
     if how == "algebraic":
         # A constant built from rationals and radicals is an algebraic number; it is zero
         # exactly when its minimal polynomial over the rationals is x itself.
