@@ -457,6 +457,16 @@ def test_the_search_likelihoods_are_those_of_the_exact_filter(two_axle_system):
     exact = [kalman_filter(builder(q), y).log_likelihood for q in grid]
     np.testing.assert_allclose(search.grid_log_likelihoods, exact, rtol=1e-9)
 
+
+def test_a_bad_prior_is_named_by_the_search_not_hidden_as_a_failed_filter(two_axle_system):
+    # The search skips candidates whose filter fails, but an argument error is the same for every
+    # candidate: it must reach the user as itself.
+    from vbitools.errors import ParameterError
+
+    _, y = random_walk_data(two_axle_system, 300, input_variance=0.5, noise_std=3e-3, seed=13)
+    with pytest.raises(ParameterError, match="x0 must be a finite vector of length 10"):
+        estimate(two_axle_system, y, method="aks", input_variance="auto", measurement_std=3e-3, x0=[1.0, 2.0])
+
 # --------------------------------------------------------------------------- interface and errors
 
 def test_result_type_and_aliases(two_axle_system):

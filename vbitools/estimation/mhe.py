@@ -225,7 +225,8 @@ class MovingHorizonRecord:
                 "input_bounds": pairs(self.input_bounds), "state_bounds": pairs(self.state_bounds)}
 
 
-@register_estimator("mhe", summary="moving-horizon estimator (CasADi QP) on the augmented model, optional bounds",
+@register_estimator("mhe", summary="moving-horizon estimator on the augmented model, optional bounds "
+                           "(exact active-set QP; CasADi solvers selectable)",
                     settings=MHE_SETTINGS, order=20)
 def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, horizon=DEFAULT_HORIZON,
                             input_bounds=None, state_bounds=None, solver=DEFAULT_SOLVER,

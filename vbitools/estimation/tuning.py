@@ -187,6 +187,8 @@ def tune_input_variance(model_builder, measurements, *, x0=None, P0=None,
             model = model_builder(q)
             prior = steady_state(model, tolerance=SEARCH_TOLERANCE).predicted_covariance if P0 is None else P0
             return kalman_filter(model, measurements, x0=x0, P0=prior, tolerance=SEARCH_TOLERANCE).log_likelihood
+        except ParameterError:
+            raise   # a bad argument (x0, P0, measurements) is the same for every candidate: say it
         except (np.linalg.LinAlgError, ValueError, FloatingPointError):
             return -np.inf
         finally:
