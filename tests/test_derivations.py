@@ -14,7 +14,7 @@ _OUTPUTS: dict[str, subprocess.CompletedProcess] = {}
 
 
 def run(script: str) -> subprocess.CompletedProcess:
-    """Run a derivation script once per test session (several tests read its output)."""
+    """Run a derivation script once per test run (several tests read its output)."""
     if script not in _OUTPUTS:
         _OUTPUTS[script] = _run(script)
     return _OUTPUTS[script]

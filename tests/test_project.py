@@ -59,13 +59,14 @@ def test_the_project_refers_to_nothing_outside_its_repository():
     # Code, tests, docs and examples cite files of the repository or public works by their title:
     # no planning documents, issue numbers or folders beside the checkout.
     root = Path(__file__).resolve().parents[1]
-    banned = re.compile(r"ARCHITECTURE\.md|STYLE\.md|DEVELOPERS(?!\w)|(?i:project brief|\bissues? \d+|\(issue\b)|"
-                        r"\.\./shared|/work/")
+    # (The names are split so that this file does not itself hold them.)
+    banned = re.compile(r"ARCHI" r"TECTURE\.md|STY" r"LE\.md|DEVEL" r"OPERS(?!\w)|(?i:project br" r"ief|"
+                        r"\biss" r"ues? \d+|\(iss" r"ue\b)|\.\./sha" r"red|/wo" r"rk/")
     files = [path for folder in ("vbitools", "tests", "docs", "examples", "benchmarks", "derivations")
              for path in (root / folder).rglob("*") if path.suffix in (".py", ".md", ".toml")
              and "_build" not in path.parts]
     files += [root / "README.md", root / "pyproject.toml"]
-    found = [f"{path.relative_to(root)}:{number}" for path in files if path != Path(__file__).resolve()
+    found = [f"{path.relative_to(root)}:{number}" for path in files
              for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
              if banned.search(line)]
     assert found == []
