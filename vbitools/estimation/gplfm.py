@@ -102,7 +102,6 @@ References
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -113,12 +112,12 @@ import scipy.optimize
 from vbitools.errors import EstimationError, ParameterError
 from vbitools.estimation._family import COMMON_SETTINGS, family_problem, family_result
 from vbitools.estimation.augmented import AugmentedModel
-from vbitools.estimation.covariances import _covariance_step, _frozen, _is_psd, covariance_matrix
+from vbitools.estimation.covariances import _covariance_step, _frozen, covariance_matrix
 from vbitools.estimation.kalman import kalman_filter, steady_state_filter
 from vbitools.estimation.registry import Setting, register_estimator
 from vbitools.estimation.result import EstimationResult
 from vbitools.estimation.smoother import rts_smoother
-from vbitools.estimation.steady import SteadyState, _riccati_doubling, _riccati_residual, steady_state
+from vbitools.estimation.steady import SteadyState, _riccati_doubling, dare_solution, steady_state
 from vbitools.progress import report
 
 __all__ = ["KERNELS", "matern_state_space", "latent_force_model", "HyperparameterSearch",
@@ -429,15 +428,8 @@ def _search_steady_state(model: AugmentedModel) -> SteadyState:
     solver = "doubling"
     if P is None or not np.all(np.isfinite(P)) or not change <= _SEARCH_ACCEPTED_CHANGE:
         solver, steps = "dare", 0
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                P = scipy.linalg.solve_discrete_are(A.T, G.T, Q, R)
-            P = 0.5 * (P + P.T)
-        except (np.linalg.LinAlgError, ValueError):
-            P = None
-        if P is None or not np.all(np.isfinite(P)) or not _riccati_residual(P, A, G, Q, R) <= 1e-9 \
-                or not _is_psd(P):
+        P = dare_solution(A, G, Q, R)
+        if P is None:
             raise EstimationError("gplfm: the filter Riccati equation has no stabilising solution for these "
                                   "hyperparameters (the augmented pair is probably not detectable)")
     K, P_filtered, _, S, _, _ = _covariance_step(P, A, G, R, Q)

@@ -111,17 +111,8 @@ def steady_state(model: AugmentedModel, *, tolerance: float = 1e-13,
         not detectable: some input or state cannot be seen in the outputs).
     """
     A, G, Q, R = model.A, model.G, model.Q, model.R
-    P = None
     solver, iterations = "dare", 0
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            candidate = scipy.linalg.solve_discrete_are(A.T, G.T, Q, R)
-        candidate = 0.5 * (candidate + candidate.T)
-        if _riccati_residual(candidate, A, G, Q, R) <= 1e-9 and _is_psd(candidate):
-            P = candidate
-    except (np.linalg.LinAlgError, ValueError):
-        P = None
+    P = dare_solution(A, G, Q, R)
     if P is None:
         solver = "doubling"
         try:
@@ -141,6 +132,32 @@ def steady_state(model: AugmentedModel, *, tolerance: float = 1e-13,
 
 # --------------------------------------------------------------------------- internals
 
+#: Largest unit-free Riccati residual (:func:`_scaled_change` of one step) at which a DARE solution
+#: is accepted.
+DARE_RESIDUAL_TOLERANCE = 1e-9
+
+
+def dare_solution(A, G, Q, R) -> np.ndarray | None:
+    """The filter DARE's stabilising solution from SciPy, symmetrised, or None if it cannot be trusted.
+
+    ``scipy.linalg.solve_discrete_are(A.T, G.T, Q, R)`` is accepted when it is
+    finite, positive semi-definite and its Riccati residual is at most
+    :data:`DARE_RESIDUAL_TOLERANCE`; None when the solver fails or the
+    answer fails a check (the callers then iterate the recursion instead).
+    """
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            P = scipy.linalg.solve_discrete_are(A.T, G.T, Q, R)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    P = 0.5 * (P + P.T)
+    if not np.all(np.isfinite(P)) or not _riccati_residual(P, A, G, Q, R) <= DARE_RESIDUAL_TOLERANCE \
+            or not _is_psd(P):
+        return None
+    return P
+
+
 def _stationary_prior(A, G, Q, R, *, tolerance: float, max_steps: int = 5_000) -> np.ndarray | None:
     """Fixed point of the Joseph-form covariance step for one set of channels, or None.
 
@@ -154,14 +171,8 @@ def _stationary_prior(A, G, Q, R, *, tolerance: float, max_steps: int = 5_000) -
     """
     if G.shape[0] == 0:
         return None
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            P = scipy.linalg.solve_discrete_are(A.T, G.T, Q, R)
-    except (np.linalg.LinAlgError, ValueError):
-        return None
-    P = 0.5 * (P + P.T)
-    if not np.all(np.isfinite(P)) or _riccati_residual(P, A, G, Q, R) > 1e-9 or not _is_psd(P):
+    P = dare_solution(A, G, Q, R)
+    if P is None:
         return None
     smallest, since_smallest = np.inf, 0
     for _ in range(max_steps):
