@@ -20,21 +20,11 @@ from vbitools.cli import main
 from vbitools.scenario import load_scenario
 from vbitools.simulation import simulate
 
+from cli_checks import user_error   # tests/cli_checks.py
+
 SHORT = ["--set", "run.entry_time=0.2", "--set", "run.tail_time=0.1", "--set", "run.time_step=2e-3"]
 
 
-def _user_error(capsys, argv, *fragments):
-    """Run ``main(argv)``; assert exit 2 and one error line on stderr, no traceback, holding every fragment."""
-    status = main([str(arg) for arg in argv])
-    err = capsys.readouterr().err
-    assert status == 2, err
-    # warnings (``vbitools: warning: ...``) may precede it; the error itself is one line
-    lines = [line for line in err.splitlines() if line.strip() and not line.startswith("vbitools: warning: ")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    assert lines[0].startswith(f"vbitools {argv[0]}: error: "), err
-    for fragment in fragments:
-        assert fragment in lines[0], (fragment, lines[0])
-    return lines[0]
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +45,7 @@ def short_simulation(tmp_path_factory):
 def test_broken_simulation_files(tmp_path, capsys, name, content, fragment):
     path = tmp_path / name
     path.write_bytes(content)
-    _user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", tmp_path / "e.npz"],
+    user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", tmp_path / "e.npz"],
                 name, fragment, "--simulation")
 
 
@@ -64,14 +54,14 @@ def test_truncated_simulation_file(short_simulation, tmp_path, capsys, suffix):
     result, _ = short_simulation
     data = result.save(tmp_path / f"whole{suffix}").read_bytes()
     (tmp_path / f"cut{suffix}").write_bytes(data[: len(data) * 2 // 3])
-    _user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", tmp_path / f"cut{suffix}",
+    user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", tmp_path / f"cut{suffix}",
                          "--out", tmp_path / "e.npz"], f"cut{suffix}", "truncated or corrupt")
 
 
 def test_matlab_v73_data_file(tmp_path, capsys):
     path = tmp_path / "rec.mat"
     path.write_bytes(b"MATLAB 7.3 MAT-file, Platform: GLNXA64".ljust(512, b" ") + b"\x89HDF\r\n\x1a\n" + b"\0" * 64)
-    _user_error(capsys, ["estimate", "paper-two-axle", "--data", path, "--out", tmp_path / "e.csv"],
+    user_error(capsys, ["estimate", "paper-two-axle", "--data", path, "--out", tmp_path / "e.csv"],
                 "rec.mat", "v7.3", "-v7")
 
 
@@ -86,7 +76,7 @@ def test_matlab_v73_data_file(tmp_path, capsys):
 def test_broken_data_files(tmp_path, capsys, content, fragments):
     path = tmp_path / "rec.csv"
     path.write_bytes(content)
-    _user_error(capsys, ["estimate", "paper-two-axle", "--data", path, "--out", tmp_path / "e.csv"],
+    user_error(capsys, ["estimate", "paper-two-axle", "--data", path, "--out", tmp_path / "e.csv"],
                 "rec.csv", *fragments)
 
 
@@ -97,7 +87,7 @@ def test_one_sample_simulation_file(short_simulation, tmp_path, capsys):
     one = {key: (np.asarray(value)[:1] if np.ndim(value) and np.shape(value)[0] == n_time else value)
            for key, value in arrays.items()}
     path = save_arrays(tmp_path / "one.npz", one)
-    _user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", tmp_path / "e.npz"],
+    user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", tmp_path / "e.npz"],
                 "one.npz", "1 sample")
 
 
@@ -107,7 +97,7 @@ def test_inf_in_simulation_file(short_simulation, tmp_path, capsys):
     arrays["suspension_elongation"] = np.array(arrays["suspension_elongation"])
     arrays["suspension_elongation"][3, 1] = np.inf
     path = save_arrays(tmp_path / "inf.npz", arrays)
-    _user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", tmp_path / "e.npz"],
+    user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", tmp_path / "e.npz"],
                 "inf.npz", "'suspension_elongation'", "(3, 1)")
 
 
@@ -128,7 +118,7 @@ def test_folders_and_paths(tmp_path, capsys, argv, fragments):
     folder = tmp_path / "folder.npz"
     folder.mkdir()
     argv = [arg.replace("{dir}", str(folder)).replace("{tmp}", str(tmp_path)) for arg in argv]
-    _user_error(capsys, argv, *fragments)
+    user_error(capsys, argv, *fragments)
 
 
 # --- scenario files ----------------------------------------------------------------------
@@ -147,7 +137,7 @@ def _scenario_text():
 def test_scenario_file_encodings_refused(tmp_path, capsys, encode, fragment):
     path = tmp_path / "case.toml"
     path.write_bytes(encode(_scenario_text()))
-    _user_error(capsys, ["model", path, "--json"], "case.toml", fragment)
+    user_error(capsys, ["model", path, "--json"], "case.toml", fragment)
 
 
 def test_scenario_file_with_utf8_bom_is_accepted(tmp_path, capsys):
@@ -166,7 +156,7 @@ def test_scenario_file_with_utf8_bom_is_accepted(tmp_path, capsys):
     ("sensors.seed=-5", ("sensors.seed", "-5")),
 ])
 def test_scenario_values(tmp_path, capsys, override, fragments):
-    _user_error(capsys, ["simulate", "paper-two-axle", "--set", override, "--out", tmp_path / "s.npz"], *fragments)
+    user_error(capsys, ["simulate", "paper-two-axle", "--set", override, "--out", tmp_path / "s.npz"], *fragments)
     assert not (tmp_path / "s.npz").exists()
 
 
@@ -174,10 +164,10 @@ def test_missing_required_key(tmp_path, capsys):
     text = _scenario_text().replace("length = 30.0", "")
     path = tmp_path / "nolength.toml"
     path.write_text(text, encoding="utf-8")
-    _user_error(capsys, ["simulate", path, "--out", tmp_path / "s.npz"], "bridge.length", "missing")
+    user_error(capsys, ["simulate", path, "--out", tmp_path / "s.npz"], "bridge.length", "missing")
     text = _scenario_text().replace("speed = 20.0", "")
     path.write_text(text, encoding="utf-8")
-    _user_error(capsys, ["simulate", path, "--out", tmp_path / "s.npz"], "run.speed", "missing")
+    user_error(capsys, ["simulate", path, "--out", tmp_path / "s.npz"], "run.speed", "missing")
 
 
 def _must_not_run(what):
@@ -194,7 +184,7 @@ def test_mesh_too_large_for_memory_is_refused_before_allocating(tmp_path, capsys
     monkeypatch.setattr(vbitools.bridge, "available_memory", lambda: 2 * 2 ** 30)
     # Refused when the bridge model is built, before the simulation (which would assemble it).
     monkeypatch.setattr("vbitools.simulation.simulate", _must_not_run("the simulation"))
-    line = _user_error(capsys, ["simulate", "paper-two-axle", "--set", "bridge.elements=10000",
+    line = user_error(capsys, ["simulate", "paper-two-axle", "--set", "bridge.elements=10000",
                                 "--out", tmp_path / "s.npz"], "bridge.elements = 10000", "GiB")
     assert "35.8 GiB" in line
 
@@ -203,11 +193,11 @@ def test_mesh_too_large_for_memory_is_refused_before_allocating(tmp_path, capsys
 def test_output_equal_to_an_input_is_refused(short_simulation, tmp_path, capsys):
     _, path = short_simulation
     before = path.read_bytes()
-    _user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", path],
+    user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", path],
                 "--out", "same file as --simulation")
-    _user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", tmp_path / "e.npz",
+    user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", tmp_path / "e.npz",
                          "--metrics", path], "--metrics", "same file as --simulation")
-    _user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--out", tmp_path / "x.npz",
+    user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--out", tmp_path / "x.npz",
                          "--metrics", tmp_path / "x.npz"], "--metrics", "same file as --out")
     assert path.read_bytes() == before
 
@@ -216,10 +206,10 @@ def test_symlink_and_read_only_outputs_are_not_replaced(tmp_path, capsys):
     target = tmp_path / "target.npz"
     target.write_bytes(b"precious")
     (tmp_path / "link.npz").symlink_to(target)
-    _user_error(capsys, ["simulate", "paper-two-axle", *SHORT, "--out", tmp_path / "link.npz"], "symbolic link")
+    user_error(capsys, ["simulate", "paper-two-axle", *SHORT, "--out", tmp_path / "link.npz"], "symbolic link")
     target.chmod(0o444)
     try:
-        _user_error(capsys, ["simulate", "paper-two-axle", *SHORT, "--out", target], "read-only")
+        user_error(capsys, ["simulate", "paper-two-axle", *SHORT, "--out", target], "read-only")
     finally:
         target.chmod(0o644)
     assert target.read_bytes() == b"precious"
@@ -231,7 +221,7 @@ def test_a_failed_run_changes_no_earlier_output(short_simulation, tmp_path, caps
     out.write_bytes(b"earlier estimate")
     metrics.write_text("{}")
     # checked before any work: the --metrics folder does not exist
-    _user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", out,
+    user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", out,
                          "--metrics", tmp_path / "missing" / "m.json"], "--metrics", "does not exist")
     assert out.read_bytes() == b"earlier estimate"
 
@@ -242,7 +232,7 @@ def test_a_failed_run_changes_no_earlier_output(short_simulation, tmp_path, caps
         raise OSError(28, "No space left on device", str(target))
 
     monkeypatch.setattr(vbitools._io, "write_json", failing_write_json)
-    _user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", out,
+    user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", out,
                          "--metrics", metrics], "No space left on device")
     assert out.read_bytes() == b"earlier estimate" and metrics.read_text() == "{}"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["e.npz", "m.json", "missing"] or \
@@ -349,12 +339,12 @@ def test_reproduce_checks_its_outputs_before_any_work(tmp_path, capsys, monkeypa
     # refused before the two simulations (which take several seconds)
     monkeypatch.setattr("vbitools.reproduce.reproduce", _must_not_run("reproduce"))
     try:
-        _user_error(capsys, ["reproduce", "--out", folder], "fig5_two_axle.png", "read-only")
+        user_error(capsys, ["reproduce", "--out", folder], "fig5_two_axle.png", "read-only")
     finally:
         locked.chmod(0o644)
     assert sorted(p.name for p in folder.iterdir()) == [locked.name]
     (tmp_path / "plain").write_text("x")
-    _user_error(capsys, ["reproduce", "--out", tmp_path / "plain"], "not a folder")
+    user_error(capsys, ["reproduce", "--out", tmp_path / "plain"], "not a folder")
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="address-space limit via resource (Linux)")

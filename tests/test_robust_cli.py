@@ -22,18 +22,7 @@ from vbitools._io import remove_stale_temporaries, save_arrays
 from vbitools.cli import main
 from vbitools.studies import MAX_RUNS, load_study
 
-
-def _user_error(capsys, argv, *fragments):
-    """Run ``main(argv)``; assert exit 2, one error line without a traceback holding every fragment."""
-    status = main([str(arg) for arg in argv])
-    err = capsys.readouterr().err
-    assert status == 2, err
-    lines = [line for line in err.splitlines() if line.strip() and not line.startswith("vbitools: warning: ")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    assert lines[0].startswith(f"vbitools {argv[0]}: error: "), err
-    for fragment in fragments:
-        assert fragment in lines[0], (fragment, lines[0])
-    return lines[0]
+from cli_checks import user_error   # tests/cli_checks.py
 
 
 def _snapshot(folder: Path) -> dict:
@@ -184,13 +173,13 @@ def test_summary_of_a_damaged_study_folder_is_one_line(tmp_path, capsys, damage,
     folder = _study_folder(tmp_path / "study")
     damage(folder)
     before = _snapshot(folder)
-    _user_error(capsys, ["study", "--summary", folder], *fragments)
+    user_error(capsys, ["study", "--summary", folder], *fragments)
     assert _snapshot(folder) == before
 
 
 # --- memory and time ----------------------------------------------------------------------------------------
 def test_a_road_of_1e8_components_is_refused_before_any_allocation(tmp_path, capsys):
-    _user_error(capsys, ["simulate", "paper-two-axle", "--set", "road.components=100000000",
+    user_error(capsys, ["simulate", "paper-two-axle", "--set", "road.components=100000000",
                          "--out", tmp_path / "run.npz"], "components", "100,000,000", "at most 1,000,000")
     assert list(tmp_path.iterdir()) == []
 
@@ -198,13 +187,13 @@ def test_a_road_of_1e8_components_is_refused_before_any_allocation(tmp_path, cap
 def test_a_road_beyond_the_available_memory_names_the_field_and_the_memory(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(vbitools._validation, "available_memory", lambda: 2 ** 20)   # 1 MiB
     # 10,000 components need about 2.4 MiB (ROAD_BYTES_PER_COMPONENT = 256 bytes each)
-    _user_error(capsys, ["road", "--components", "10000", "--out", tmp_path / "road.npz"],
+    user_error(capsys, ["road", "--components", "10000", "--out", tmp_path / "road.npz"],
                 "road components = 10,000", "2 MiB", "1 MiB available")
     assert list(tmp_path.iterdir()) == []
 
 
 def test_a_run_beyond_the_available_memory_names_the_time_step(tmp_path, capsys):
-    _user_error(capsys, ["simulate", "paper-two-axle", "--set", "run.time_step=1e-9", "--out", tmp_path / "r.npz"],
+    user_error(capsys, ["simulate", "paper-two-axle", "--set", "run.time_step=1e-9", "--out", tmp_path / "r.npz"],
                 "run.time_step = 1e-09 s", "GiB available")
     assert list(tmp_path.iterdir()) == []
 
@@ -213,7 +202,7 @@ def test_a_study_of_a_million_random_samples_is_refused_at_once(tmp_path, capsys
     study = tmp_path / "study.toml"
     study.write_text('scenario = "paper-two-axle"\n[random]\nsamples = 1000000\n'
                      '"run.speed" = { uniform = [10.0, 20.0] }\n')
-    _user_error(capsys, ["study", study, "--out", tmp_path / "out"], "1,000,000 runs", f"{MAX_RUNS:,}",
+    user_error(capsys, ["study", study, "--out", tmp_path / "out"], "1,000,000 runs", f"{MAX_RUNS:,}",
                 "random.samples")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["study.toml"]
 
@@ -225,7 +214,7 @@ def test_a_full_disk_names_the_output(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(vbitools._io, "write_arrays", full_disk)
     out = tmp_path / "road.npz"
-    _user_error(capsys, ["road", "--out", out], "No space left on device", str(out))
+    user_error(capsys, ["road", "--out", out], "No space left on device", str(out))
     assert list(tmp_path.iterdir()) == []            # no temporary file left either
 
 
@@ -236,7 +225,7 @@ def test_a_full_disk_names_the_output(tmp_path, capsys, monkeypatch):
     ("vehicle.pitch_inertia=1e12", ["pitch_inertia = 1000000000000.0 kg m^2", "not plausible"]),
 ])
 def test_implausible_vehicle_parameters_name_field_value_and_unit(capsys, setting, fragments):
-    line = _user_error(capsys, ["model", "paper-two-axle", "--set", setting], *fragments)
+    line = user_error(capsys, ["model", "paper-two-axle", "--set", setting], *fragments)
     assert "stand on its tyres" not in line
 
 
@@ -271,7 +260,7 @@ def test_a_study_file_with_a_byte_order_mark_is_read_like_one_without(tmp_path):
 def test_a_study_file_that_is_not_utf8_is_one_line(tmp_path, capsys):
     study = tmp_path / "study.toml"
     study.write_bytes(b'scenario = "paper-two-axle"\nname = "\xff"\n')
-    _user_error(capsys, ["study", study, "--out", tmp_path / "out"], "study.toml", "not UTF-8", "0xff")
+    user_error(capsys, ["study", study, "--out", tmp_path / "out"], "study.toml", "not UTF-8", "0xff")
 
 
 @pytest.mark.parametrize("given, missing", [
@@ -280,7 +269,7 @@ def test_a_study_file_that_is_not_utf8_is_one_line(tmp_path, capsys):
     (["--wavelength", "5"], "--amplitude A"),
 ])
 def test_a_sine_road_needs_its_amplitude_and_wavelength(tmp_path, capsys, given, missing):
-    _user_error(capsys, ["road", "--profile", "sine", *given, "--out", tmp_path / "road.npz"],
+    user_error(capsys, ["road", "--profile", "sine", *given, "--out", tmp_path / "road.npz"],
                 f"--profile sine needs {missing}")
     assert list(tmp_path.iterdir()) == []
 
@@ -307,7 +296,7 @@ def test_compare_names_the_error_of_every_failed_estimator(capsys, monkeypatch):
 
     monkeypatch.setattr(vbitools.comparison, "compare_estimators", failing)
     monkeypatch.setattr(EstimatorComparison, "to_dict", lambda self: {"estimators": []})
-    line = _user_error(capsys, ["compare", "paper-two-axle", "--json"], "every estimator failed",
+    line = user_error(capsys, ["compare", "paper-two-axle", "--json"], "every estimator failed",
                        "akf: input_variance is required", "mhe: the window problem is infeasible")
     assert line.count(";") == 1
 
@@ -322,7 +311,7 @@ def test_implausible_parameters_of_a_generic_vehicle_name_the_toml_key(tmp_path,
     assert source.count(line) == 1
     scenario = tmp_path / "truck.toml"
     scenario.write_text(source.replace(line, replacement))
-    _user_error(capsys, ["model", scenario], fragment)
+    user_error(capsys, ["model", scenario], fragment)
 
 
 def test_an_output_name_near_the_length_limit_is_still_written(tmp_path):
