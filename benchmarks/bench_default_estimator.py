@@ -16,7 +16,7 @@ Run::
         [--reference aks [--reference-set estimator.input_variance=1e6 ...]] [--repeats 1]
 
 For each preset and noise level it prints the estimation time (wall and CPU
-of the process, all threads, of ``vbitools.workflow.solve_estimation``; the
+of the process, all threads, of ``vbitools.pipeline.estimate.solve_estimation``; the
 simulation is not counted), the relative RMS error per wheel after the first
 second, the hyperparameters found, their log-likelihood and the number of
 likelihood evaluations; with ``--reference NAME`` the same figures for the
@@ -38,9 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vbitools.scenario import load_scenario
-from vbitools.vehicles import PRESETS
-from vbitools.workflow import prepare_estimation, solve_estimation
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.physics.vehicles import PRESETS
+from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
 
 ROOT = Path(__file__).resolve().parent.parent
 ARTICULATED = ROOT / "examples" / "articulated_truck.toml"

@@ -29,8 +29,8 @@ import tracemalloc  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from vbitools import model as contact_model  # noqa: E402
-from vbitools import vehicles  # noqa: E402
+from vbitools.modelling import contact_point as contact_model  # noqa: E402
+from vbitools.physics import vehicles  # noqa: E402
 from vbitools.estimation import augmented_model, kalman_filter, rts_smoother, steady_state_filter  # noqa: E402
 
 INPUT_VARIANCE = 1.0          # (m/s^2)^2 per sample, random-walk increment

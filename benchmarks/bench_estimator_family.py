@@ -34,8 +34,8 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from vbitools import model as contact_model  # noqa: E402
-from vbitools import vehicles  # noqa: E402
+from vbitools.modelling import contact_point as contact_model  # noqa: E402
+from vbitools.physics import vehicles  # noqa: E402
 from vbitools.estimation import estimate, linear_recursion  # noqa: E402
 from vbitools.estimation.gplfm import matern_state_space  # noqa: E402
 

@@ -51,9 +51,9 @@ def main() -> None:
     args = parser.parse_args()
 
     from vbitools.estimation import estimate
-    from vbitools.identification import identify_bridge_frequencies
-    from vbitools.scenario import load_scenario
-    from vbitools.workflow import measurement_covariance, prepare_estimation, solve_estimation
+    from vbitools.identification.moving_observer import identify_bridge_frequencies
+    from vbitools.pipeline.scenario import load_scenario
+    from vbitools.pipeline.estimate import measurement_covariance, prepare_estimation, solve_estimation
 
     wall = _identify_command(args.passes)
     print(f"vbitools identify paper-two-axle --passes {args.passes}: {wall:.1f} s wall")

@@ -38,8 +38,8 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.signal import dlsim  # noqa: E402
 
-from vbitools import model as contact_model  # noqa: E402
-from vbitools import vehicles  # noqa: E402
+from vbitools.modelling import contact_point as contact_model  # noqa: E402
+from vbitools.physics import vehicles  # noqa: E402
 from vbitools.estimation import estimate  # noqa: E402
 
 SETTINGS = dict(input_variance=1.0, state_variance=0.0, measurement_std=1e-3)
@@ -105,8 +105,8 @@ def main() -> None:
                   f"start-up window); {info.constrained_windows}/{info.windows} bounded, last objective "
                   f"{info.objective:.10g}")
 
-    from vbitools.scenario import load_scenario
-    from vbitools.workflow import prepare_estimation, solve_estimation
+    from vbitools.pipeline.scenario import load_scenario
+    from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
 
     problem = prepare_estimation(load_scenario("paper-two-axle", ["estimator.method=mhe"]))
     for method in ("akf", "mhe"):

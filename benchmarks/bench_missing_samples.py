@@ -34,8 +34,8 @@ import numpy as np  # noqa: E402
 from scipy.signal import dlsim  # noqa: E402
 
 from vbitools.estimation import augmented_model, estimate, kalman_filter  # noqa: E402
-from vbitools.scenario import load_scenario  # noqa: E402
-from vbitools.workflow import prepare_estimation  # noqa: E402
+from vbitools.pipeline.scenario import load_scenario  # noqa: E402
+from vbitools.pipeline.estimate import prepare_estimation  # noqa: E402
 
 MISSING_FRACTION = 0.01      # of the samples, one random channel each
 NOISE_FRACTION = 0.02        # noise std / channel std

@@ -11,7 +11,7 @@ Run::
     OMP_NUM_THREADS=1 python benchmarks/bench_recording.py [--samples 1000000]
 
 Prints rows/s for CSV write (``vbitools._io.save_csv``), CSV read (the
-numpy.loadtxt path of ``vbitools.measured.read_recording``), the careful
+numpy.loadtxt path of ``vbitools.sensing.recordings.read_recording``), the careful
 cell-by-cell CSV parser (forced by a quoted header), NPZ write and read,
 and samples/s of ``estimate_recording`` with the scenario's AKF on the
 first ``--estimate-samples`` rows, complete and with the 1 % missing cells.
@@ -44,8 +44,8 @@ def main() -> None:
     args = parser.parse_args()
 
     from vbitools._io import load_arrays, save_arrays, save_csv
-    from vbitools.measured import Recording, read_recording
-    from vbitools.workflow import estimate_recording
+    from vbitools.sensing.recordings import Recording, read_recording
+    from vbitools.pipeline.estimate import estimate_recording
 
     n = args.samples
     rng = np.random.default_rng(0)

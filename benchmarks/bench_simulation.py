@@ -34,14 +34,14 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from vbitools.bridge import BridgeModel  # noqa: E402
-from vbitools.road import iso8608_road  # noqa: E402
-from vbitools.simulation import CoarseTimeStepWarning, RunSettings, simulate  # noqa: E402
+from vbitools.physics.bridge import BridgeModel  # noqa: E402
+from vbitools.physics.road import iso8608_road  # noqa: E402
+from vbitools.simulation.coupled import CoarseTimeStepWarning, RunSettings, simulate  # noqa: E402
 
 # The warm-up and the short direct-vs-modal runs use coarse steps on purpose (few steps
 # across the bridge); the timed paper runs use 1 ms.
 warnings.simplefilter("ignore", CoarseTimeStepWarning)
-from vbitools.vehicles import two_axle  # noqa: E402
+from vbitools.physics.vehicles import two_axle  # noqa: E402
 
 
 def best_time(function, repeats: int) -> tuple[float, object]:

@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from vbitools.studies import Study, read_results, run_study
+from vbitools.studies.study import Study, read_results, run_study
 
 
 def benchmark_study(runs: int) -> Study:

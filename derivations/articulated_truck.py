@@ -22,8 +22,8 @@ from pathlib import Path
 import sympy as sp
 from _proofs import check, check_transfer_against_base_excitation, finish, free_of, prove, show
 
-from vbitools.scenario import load_scenario
-from vbitools.symbolic import CONTACT_MASS, derive_contact_point_model, parameter_values
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.modelling.symbolic import CONTACT_MASS, derive_contact_point_model, parameter_values
 
 description = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "articulated_truck.toml"
                             ).vehicle_description()

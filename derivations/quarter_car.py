@@ -16,7 +16,7 @@ the quadratic formula (route "modal").  Proves:
 import sympy as sp
 from _proofs import base_excitation_transfer, check, finish, free_of, prove, show, transfer_function
 
-from vbitools.symbolic import CONTACT_MASS, derive_contact_point_model
+from vbitools.modelling.symbolic import CONTACT_MASS, derive_contact_point_model
 
 modal = derive_contact_point_model("quarter-car", route="modal")
 basis = derive_contact_point_model("quarter-car", route="basis")

@@ -15,7 +15,7 @@ Proves, for every contact mass epsilon > 0:
 import sympy as sp
 from _proofs import base_excitation_transfer, check, finish, free_of, prove, show, transfer_function
 
-from vbitools.symbolic import CONTACT_MASS, derive_contact_point_model
+from vbitools.modelling.symbolic import CONTACT_MASS, derive_contact_point_model
 
 model = derive_contact_point_model("sprung-mass", route="modal")
 m, k, c = model.vehicle.parameters

@@ -15,7 +15,7 @@ import sympy as sp
 from _proofs import (check, check_transfer_against_base_excitation, finish, free_of, prove, show,
                      vehicle_impedance)
 
-from vbitools.symbolic import CONTACT_MASS, derive_contact_point_model, parameter_values
+from vbitools.modelling.symbolic import CONTACT_MASS, derive_contact_point_model, parameter_values
 
 model = derive_contact_point_model("three-axle")
 sv = model.vehicle

@@ -26,7 +26,7 @@ import sympy as sp
 from _proofs import (check, check_transfer_against_base_excitation, finish, free_of, prove, show,
                      vehicle_impedance)
 
-from vbitools.symbolic import CONTACT_MASS, derive_contact_point_model, limit_is_finite
+from vbitools.modelling.symbolic import CONTACT_MASS, derive_contact_point_model, limit_is_finite
 
 model = derive_contact_point_model("two-axle")
 eps = CONTACT_MASS

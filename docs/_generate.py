@@ -12,7 +12,7 @@ from pathlib import Path
 DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS.parent))
 
-from vbitools._doctables import main  # noqa: E402  (after the checkout is put first on the path)
+from vbitools.pipeline._doctables import main  # noqa: E402  (after the checkout is put first on the path)
 
 if __name__ == "__main__":
     raise SystemExit(main(docs=DOCS))

@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vbitools.model import contact_point_model, observability_survey
-from vbitools.scenario import load_scenario
-from vbitools.symbolic import derive_contact_point_model
-from vbitools.workflow import run_estimation
+from vbitools.modelling.contact_point import contact_point_model, observability_survey
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.modelling.symbolic import derive_contact_point_model
+from vbitools.pipeline.estimate import run_estimation
 
 SCENARIO = Path(__file__).with_name("articulated_truck.toml")
 

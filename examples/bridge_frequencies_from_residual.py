@@ -9,9 +9,9 @@ FE frequencies.
 
 import numpy as np
 
-from vbitools.analysis import identify_frequencies, lowpass, residual_response
-from vbitools.scenario import load_scenario
-from vbitools.workflow import run_estimation
+from vbitools.signals.analysis import identify_frequencies, lowpass, residual_response
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.pipeline.estimate import run_estimation
 
 
 def main() -> None:

@@ -6,8 +6,8 @@ likelihood at each speed ("auto"), and prints the per-wheel relative RMS
 error of the contact-point acceleration and the tuned Q_lambda.
 """
 
-from vbitools.scenario import load_scenario
-from vbitools.workflow import run_estimation
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.pipeline.estimate import run_estimation
 
 
 def main(speeds=(10.0, 15.0, 20.0, 25.0)) -> None:

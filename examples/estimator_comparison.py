@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vbitools.scenario import load_scenario
-from vbitools.workflow import prepare_estimation, solve_estimation
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
 
 ESTIMATORS = ("akf", "aks", "mhe", "mhe bounded")
 

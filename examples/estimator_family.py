@@ -31,10 +31,10 @@ import warnings
 
 import numpy as np
 
-from vbitools.analysis import relative_rms_error
+from vbitools.signals.analysis import relative_rms_error
 from vbitools.estimation import estimate
-from vbitools.scenario import load_scenario
-from vbitools.workflow import ERROR_START, measurement_covariance, prepare_estimation
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.pipeline.estimate import ERROR_START, measurement_covariance, prepare_estimation
 
 SENSOR_SETS = {
     "all": ('["body", "pitch", "axle0", "axle1"]', '["suspension0", "suspension1"]'),

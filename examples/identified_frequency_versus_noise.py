@@ -5,7 +5,7 @@ channel's RMS; at each level ``passes`` passes (road and sensor seeds 1, 2,
 ...) are estimated with every estimator named (the per-wheel smoother with
 automatic tuning, and the residual-aware estimator with the smoother's tuned
 road variance), identified by the moving-observer fit and combined
-(:func:`vbitools.identification.combine_identifications`).  Prints the
+(:func:`vbitools.identification.moving_observer.combine_identifications`).  Prints the
 combined f1, f2 and their errors, and the largest noise level at which each
 is still found within 3 %; with ``figure=`` it draws the errors against noise.
 """
@@ -13,9 +13,9 @@ is still found within 3 %; with ``figure=`` it draws the errors against noise.
 import numpy as np
 
 from vbitools.estimation import estimate
-from vbitools.identification import combine_identifications, identify_bridge_frequencies
-from vbitools.scenario import load_scenario
-from vbitools.workflow import EstimationOutcome, measurement_covariance, prepare_estimation
+from vbitools.identification.moving_observer import combine_identifications, identify_bridge_frequencies
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.pipeline.estimate import EstimationOutcome, measurement_covariance, prepare_estimation
 
 TOLERANCE = 0.03
 

@@ -3,7 +3,7 @@
 The paper's two-axle case (noise-free, class A road) at speeds from 5 to
 30 m/s: each pass is estimated with every estimator named and its residual
 contact-point response identified by the moving-observer fit
-(:func:`vbitools.identification.identify_bridge_frequencies`).  Prints the
+(:func:`vbitools.identification.moving_observer.identify_bridge_frequencies`).  Prints the
 identified f1, f2 with their errors against the finite-element values, and
 the raw spectral peaks for comparison; with ``figure=`` it draws the errors
 against speed.
@@ -11,9 +11,9 @@ against speed.
 
 import numpy as np
 
-from vbitools.identification import identify_bridge_frequencies
-from vbitools.scenario import load_scenario
-from vbitools.workflow import prepare_estimation, solve_estimation
+from vbitools.identification.moving_observer import identify_bridge_frequencies
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
 
 
 def main(speeds=(5.0, 10.0, 15.0, 20.0, 25.0, 30.0), estimators=("aks", "residual"), noise=0.0,

@@ -6,8 +6,8 @@ sets at the paper's 1 ms sampling: body acceleration only, all DOF
 accelerations, suspension elongations only, accelerations + elongations.
 """
 
-from vbitools.model import observability_survey
-from vbitools.vehicles import vehicle_from_preset
+from vbitools.modelling.contact_point import observability_survey
+from vbitools.physics.vehicles import vehicle_from_preset
 
 
 def main() -> None:

@@ -2,7 +2,7 @@
 
 Runs the study file ``speed_road_noise_sensors.toml`` beside this script (a
 2 x 2 x 2 x 2 grid of short runs of the paper's two-axle truck, 16 runs) with
-:mod:`vbitools.studies`, the same as::
+:mod:`vbitools.studies.study`, the same as::
 
     vbitools study examples/speed_road_noise_sensors.toml --out study-out
 
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from vbitools.executors import ProcessExecutor, SerialExecutor
-from vbitools.studies import load_study, read_results, run_study
+from vbitools.studies.study import load_study, read_results, run_study
 
 STUDY = Path(__file__).with_name("speed_road_noise_sensors.toml")
 

@@ -7,7 +7,7 @@ wavenumbers with G_d(n) = G_d(n0) (n/n0)^-2 (ISO 8608:2016).
 import numpy as np
 from scipy.signal import welch
 
-from vbitools.road import iso8608_psd, iso8608_road
+from vbitools.physics.road import iso8608_psd, iso8608_road
 
 
 def main() -> None:

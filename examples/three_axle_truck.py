@@ -9,9 +9,9 @@ suspension elongations makes it observable, and the AKF then recovers every
 wheel's contact-point acceleration.
 """
 
-from vbitools.model import contact_point_model, discretize, observability
-from vbitools.scenario import load_scenario
-from vbitools.workflow import run_estimation
+from vbitools.modelling.contact_point import contact_point_model, discretize, observability
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.pipeline.estimate import run_estimation
 
 ACCELERATIONS = ["body", "pitch", "axle0", "axle1", "axle2"]
 ELONGATIONS = ["suspension0", "suspension1", "suspension2"]

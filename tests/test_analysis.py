@@ -1,4 +1,4 @@
-"""Tests of vbitools.analysis against closed forms and independent computations."""
+"""Tests of vbitools.signals.analysis against closed forms and independent computations."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from vbitools.analysis import (
+from vbitools.signals.analysis import (
     amplitude_spectrum,
     correlation,
     delay_signal,

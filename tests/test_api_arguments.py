@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 
 from vbitools._validation import as_float_array, check_plausible, check_sample_times, check_samples
-from vbitools.bridge import Support
+from vbitools.physics.bridge import Support
 from vbitools.errors import MismatchError, ParameterError, VbitoolsError
 from vbitools.estimation.registry import estimate
-from vbitools.identification import _check_span_of_record, estimated_axle_forces, identify_bridge_frequencies
-from vbitools.measured import Recording
-from vbitools.model import contact_point_model, discretize, modified_vehicle
-from vbitools.scenario import load_scenario
-from vbitools.simulation import RunSettings, SimulationResult, end_time, simulate
-from vbitools.vehicles import Body, Suspension, two_axle
+from vbitools.identification.moving_observer import _check_span_of_record, estimated_axle_forces, identify_bridge_frequencies
+from vbitools.sensing.recordings import Recording
+from vbitools.modelling.contact_point import contact_point_model, discretize, modified_vehicle
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.simulation.coupled import RunSettings, SimulationResult, end_time, simulate
+from vbitools.physics.vehicles import Body, Suspension, two_axle
 
 #: A one-state discrete system (A, B, G, J) and 100 samples of its output.
 SYSTEM = (np.array([[0.9]]), np.array([[0.1]]), np.array([[1.0]]), np.array([[0.0]]))
@@ -101,9 +101,9 @@ def test_identify_refuses_an_axle_index_outside_the_record(crossing, axle, index
 
 
 def test_identify_refuses_arguments_of_another_type(crossing):
-    with pytest.raises(ParameterError, match="outcome must be a vbitools.workflow.EstimationOutcome"):
+    with pytest.raises(ParameterError, match="outcome must be a vbitools.pipeline.estimate.EstimationOutcome"):
         identify_bridge_frequencies("x")
-    with pytest.raises(ParameterError, match="simulation must be a vbitools.simulation.SimulationResult"):
+    with pytest.raises(ParameterError, match="simulation must be a vbitools.simulation.coupled.SimulationResult"):
         _identify(crossing, simulation=crossing[0])
 
 
@@ -132,17 +132,17 @@ def test_simulate_names_an_argument_given_in_the_wrong_place(crossing):
     scenario, _ = crossing
     bridge, vehicle, road, run = (scenario.bridge_model(), scenario.vehicle_model(), scenario.road_profile(),
                                   scenario.run_settings())
-    with pytest.raises(ParameterError, match="^bridge must be a vbitools.bridge.BridgeModel, got VehicleModel"):
+    with pytest.raises(ParameterError, match="^bridge must be a vbitools.physics.bridge.BridgeModel, got VehicleModel"):
         simulate(vehicle, bridge, road, run)
-    with pytest.raises(ParameterError, match="^road must be a vbitools.road.RoadProfile, got RunSettings"):
+    with pytest.raises(ParameterError, match="^road must be a vbitools.physics.road.RoadProfile, got RunSettings"):
         simulate(bridge, vehicle, run, road)
 
 
 @pytest.mark.parametrize("call, fragment", [
-    (lambda: contact_point_model(None, accelerations=["body"]), "vehicle must be a vbitools.vehicles.VehicleModel"),
-    (lambda: modified_vehicle(None), "vehicle must be a vbitools.vehicles.VehicleModel"),
+    (lambda: contact_point_model(None, accelerations=["body"]), "vehicle must be a vbitools.physics.vehicles.VehicleModel"),
+    (lambda: modified_vehicle(None), "vehicle must be a vbitools.physics.vehicles.VehicleModel"),
     (lambda: Recording(time=np.arange(20) * 0.01, channels=[1, 2, 3]), "channels must be a mapping"),
-    (lambda: estimated_axle_forces(None, None, [1.0, 2.0]), "model must be a vbitools.model.ContactPointModel"),
+    (lambda: estimated_axle_forces(None, None, [1.0, 2.0]), "model must be a vbitools.modelling.contact_point.ContactPointModel"),
     (lambda: SimulationResult.load(None), "path must be a file name"),
     (lambda: end_time(two_axle(), RunSettings(speed=20.0, time_step=1e-3), None), "bridge must be a"),
 ], ids=["contact-point-model", "modified-vehicle", "recording", "axle-forces", "load", "end-time"])
@@ -205,7 +205,7 @@ def test_estimate_refuses_a_record_beyond_the_available_memory(monkeypatch):
 
 
 def test_identify_refuses_a_bridge_length_that_contradicts_the_outcomes_scenario(crossing):
-    from vbitools.workflow import EstimationOutcome
+    from vbitools.pipeline.estimate import EstimationOutcome
 
     scenario, result = crossing
     # only the scenario is read before the refusal: the other parts are not needed for this check

@@ -1,4 +1,4 @@
-"""Tests of vbitools.bridge against closed-form beam solutions.
+"""Tests of vbitools.physics.bridge against closed-form beam solutions.
 
 Closed forms used (sources in each test):
 - Simply supported beam: f_n = n^2 pi / (2 L^2) sqrt(EI/m)  (Blevins 1979, Table 8-1).
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from vbitools.bridge import BridgeModel, Support
+from vbitools.physics.bridge import BridgeModel, Support
 
 # The paper's bridge (Section 4): L = 30 m, 36 t/m, EI = 205 GN m^2, zeta = 2 %.
 LENGTH = 30.0

@@ -13,9 +13,9 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 
-from vbitools.bridge import MODULUS_TEMPERATURE_COEFFICIENT, BridgeModel, Damage
+from vbitools.physics.bridge import MODULUS_TEMPERATURE_COEFFICIENT, BridgeModel, Damage
 from vbitools.cli import main
-from vbitools.scenario import load_scenario
+from vbitools.pipeline.scenario import load_scenario
 
 LENGTH, MASS, EI = 30.0, 36e3, 205e9   # the paper's bridge: 30 m, 36 t/m, 205 GN m^2
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from vbitools.cli import main
-from vbitools.road import road_from_spec
+from vbitools.physics.road import road_from_spec
 
 
 def test_road_command_writes_the_specified_arrays(tmp_path, capsys):
@@ -214,12 +214,12 @@ def test_derive_rejects_mismatched_scenario(capsys):
 def test_unobservable_sensor_set_fails_cleanly_before_the_simulation(tmp_path, capsys, monkeypatch):
     # Two-axle truck with the body accelerometer only: one constant combination of the two
     # contact accelerations is invisible (PBH rank 9 of 10); the check comes before the simulation.
-    import vbitools.simulation
+    import vbitools.simulation.coupled
 
     def no_simulation(*args, **kwargs):
         raise AssertionError("simulated although the sensor set cannot be estimated from")
 
-    monkeypatch.setattr(vbitools.simulation, "simulate", no_simulation)
+    monkeypatch.setattr(vbitools.simulation.coupled, "simulate", no_simulation)
     out = tmp_path / "est.npz"
     assert main(["estimate", "paper-two-axle", "--set", 'sensors.accelerations=["body"]',
                  "--set", "sensors.elongations=[]", "--out", str(out)]) == 2

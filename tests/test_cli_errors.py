@@ -17,8 +17,8 @@ import pytest
 
 from vbitools._io import save_arrays, save_csv
 from vbitools.cli import main
-from vbitools.scenario import load_scenario
-from vbitools.simulation import simulate
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.simulation.coupled import simulate
 
 from cli_checks import user_error   # tests/cli_checks.py
 
@@ -178,12 +178,12 @@ def _must_not_run(what):
 
 
 def test_mesh_too_large_for_memory_is_refused_before_allocating(tmp_path, capsys, monkeypatch):
-    import vbitools.bridge
+    import vbitools.physics.bridge
 
     # 2 GiB available: 10000 elements need 8 * 12 * 20002^2 B = 36 GiB (DENSE_WORKSPACE arrays)
-    monkeypatch.setattr(vbitools.bridge, "available_memory", lambda: 2 * 2 ** 30)
+    monkeypatch.setattr(vbitools.physics.bridge, "available_memory", lambda: 2 * 2 ** 30)
     # Refused when the bridge model is built, before the simulation (which would assemble it).
-    monkeypatch.setattr("vbitools.simulation.simulate", _must_not_run("the simulation"))
+    monkeypatch.setattr("vbitools.simulation.coupled.simulate", _must_not_run("the simulation"))
     line = user_error(capsys, ["simulate", "paper-two-axle", "--set", "bridge.elements=10000",
                                 "--out", tmp_path / "s.npz"], "bridge.elements = 10000", "GiB")
     assert "35.8 GiB" in line
@@ -254,12 +254,12 @@ def test_metrics_json_is_strict(short_simulation, tmp_path, capsys):
 
 # --- bugs, warnings, process behaviour -----------------------------------------------------
 def test_an_internal_error_shows_a_traceback_and_exits_1(monkeypatch, capsys, tmp_path):
-    import vbitools.workflow
+    import vbitools.pipeline.estimate
 
     def broken(*args, **kwargs):
         return np.linalg.inv(np.zeros((2, 2)))    # LinAlgError is a ValueError, but raised inside NumPy: a bug
 
-    monkeypatch.setattr(vbitools.workflow, "run_estimation", broken)
+    monkeypatch.setattr(vbitools.pipeline.estimate, "run_estimation", broken)
     status = main(["estimate", "paper-two-axle", "--out", str(tmp_path / "e.npz")])
     err = capsys.readouterr().err
     assert status == 1 and "Traceback" in err and "LinAlgError" in err and "internal error" in err
@@ -337,7 +337,7 @@ def test_reproduce_checks_its_outputs_before_any_work(tmp_path, capsys, monkeypa
     locked.write_bytes(b"an earlier figure")
     locked.chmod(0o444)
     # refused before the two simulations (which take several seconds)
-    monkeypatch.setattr("vbitools.reproduce.reproduce", _must_not_run("reproduce"))
+    monkeypatch.setattr("vbitools.pipeline.reproduce.reproduce", _must_not_run("reproduce"))
     try:
         user_error(capsys, ["reproduce", "--out", folder], "fig5_two_axle.png", "read-only")
     finally:

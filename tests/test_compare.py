@@ -1,4 +1,4 @@
-"""Tests of `vbitools compare` and vbitools.comparison: several estimators on one record."""
+"""Tests of `vbitools compare` and vbitools.pipeline.compare: several estimators on one record."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from vbitools.cli import main
-from vbitools.comparison import compare_estimators
-from vbitools.workflow import run_estimation
+from vbitools.pipeline.compare import compare_estimators
+from vbitools.pipeline.estimate import run_estimation
 
 
 #: The paper's fixed variances for every compared estimator (each would otherwise start from its own
@@ -19,7 +19,7 @@ PAPER_VARIANCES = ["--set", "estimator.input_variance=1e6", "--set", "estimator.
 
 
 def test_compare_json_on_the_sprung_mass_matches_single_runs(capsys):
-    from vbitools.scenario import load_scenario
+    from vbitools.pipeline.scenario import load_scenario
 
     status = main(["compare", "paper-sprung-mass", "--estimators", "akf,aks,mhe", "--json", *PAPER_VARIANCES])
     assert status == 0
@@ -53,14 +53,14 @@ def test_compare_writes_table_csv_and_figure_on_the_two_axle_case(tmp_path, caps
 
 
 def test_compare_refuses_an_output_it_may_not_replace_before_any_work(tmp_path, capsys, monkeypatch):
-    import vbitools.comparison
+    import vbitools.pipeline.compare
 
     out = tmp_path / "cmp"
     out.mkdir()
     (tmp_path / "elsewhere.csv").write_text("keep\n")
     (out / "comparison.csv").symlink_to(tmp_path / "elsewhere.csv")
     called = []
-    monkeypatch.setattr(vbitools.comparison, "compare_estimators", lambda *a, **k: called.append(1))
+    monkeypatch.setattr(vbitools.pipeline.compare, "compare_estimators", lambda *a, **k: called.append(1))
     status = main(["compare", "paper-sprung-mass", "--estimators", "akf", "--out", str(out)])
     assert status == 2 and not called
     err = capsys.readouterr().err.strip()
@@ -97,7 +97,7 @@ def test_compare_bad_estimator_lists_are_one_line_errors(argv, message, capsys):
 def test_a_failing_estimator_is_a_row_with_its_error():
     # input_bounds of the wrong shape (two pairs for the sprung mass's one wheel) is only
     # seen when the MHE runs; the other estimators still run and the row says why.
-    from vbitools.scenario import load_scenario
+    from vbitools.pipeline.scenario import load_scenario
 
     scenario = load_scenario("paper-sprung-mass", ["estimator.method=mhe", "estimator.horizon=5",
                                                    "estimator.input_bounds=[[-1e3, 1e3], [-1e3, 1e3]]"])

@@ -8,12 +8,12 @@ import pytest
 from vbitools.estimation import RingingWarning, estimate
 from vbitools.estimation.diagnostics import RINGING_LIMIT, ringing_energy, warn_if_ringing_estimate
 from vbitools.estimation.quality import NoiseMismatchWarning, noise_consistency, warn_if_noise_contradicts
-from vbitools.measured import ImplausibleRecordingWarning, Recording, check_plausibility
-from vbitools.model import contact_point_model, discretize
-from vbitools.scenario import load_scenario
-from vbitools.simulation import simulate
-from vbitools.vehicles import two_axle
-from vbitools.workflow import estimate_recording
+from vbitools.sensing.recordings import ImplausibleRecordingWarning, Recording, check_plausibility
+from vbitools.modelling.contact_point import contact_point_model, discretize
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.simulation.coupled import simulate
+from vbitools.physics.vehicles import two_axle
+from vbitools.pipeline.estimate import estimate_recording
 
 # The docs' truck.toml (docs/measured-data.md): noise = 0 and a fixed Q_lambda.
 DOCS_TRUCK = {
@@ -277,7 +277,7 @@ def short_file(tmp_path_factory):
 
 
 def test_simulations_own_contact_acceleration_is_its_velocitys_derivative(short_file):
-    from vbitools.workflow import CONTACT_TOLERANCE, _contact_derivative_ratio
+    from vbitools.pipeline.estimate import CONTACT_TOLERANCE, _contact_derivative_ratio
 
     run, _, _ = short_file
     # central difference exact to (2 pi 10 Hz 2 ms)^2/6 = 0.26 % in the band; the tolerance is 1 %

@@ -14,11 +14,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vbitools.model import contact_point_model, discretize, observability, observability_survey
-from vbitools.scenario import load_scenario
-from vbitools.simulation import simulate
-from vbitools.vehicles import PRESETS
-from vbitools.workflow import run_estimation
+from vbitools.modelling.contact_point import contact_point_model, discretize, observability, observability_survey
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.simulation.coupled import simulate
+from vbitools.physics.vehicles import PRESETS
+from vbitools.pipeline.estimate import run_estimation
 
 CONTACT_MASSES = (1e-9, 1e-6, 1e-5, 1e-3, 1.0, 1e3, 1e6)      # kg
 DOF_PRESETS = ("sprung-mass", "quarter-car", "two-axle", "three-axle")
@@ -93,9 +93,9 @@ def test_paper_two_axle_estimate_does_not_depend_on_the_contact_mass(two_axle_ru
 
 @pytest.mark.parametrize("name", DOF_PRESETS)
 def test_numeric_model_equals_the_symbolic_basis_route(name):
-    # Independent derivation: SymPy's basis route (vbitools.symbolic, same pivot rule) substituted
+    # Independent derivation: SymPy's basis route (vbitools.modelling.symbolic, same pivot rule) substituted
     # with the preset's numbers gives the same A_c, B_c, G, J to 1e-12 of their scale.
-    from vbitools.symbolic import derive_contact_point_model
+    from vbitools.modelling.symbolic import derive_contact_point_model
 
     vehicle = PRESETS[name]()
     symbolic = derive_contact_point_model(name, route="basis").numeric_state_space(vehicle, contact_mass=1e-3)

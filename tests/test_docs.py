@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from vbitools.road import RoadProfile, road_from_spec
-from vbitools.vehicles import VehicleModel, vehicle_from_preset
+from vbitools.physics.road import RoadProfile, road_from_spec
+from vbitools.physics.vehicles import VehicleModel, vehicle_from_preset
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 SNIPPETS = [(path.name, index, match.group(1))

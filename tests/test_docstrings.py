@@ -6,11 +6,11 @@ import re
 
 import pytest
 
-MODULES = ["vbitools.bridge", "vbitools.road", "vbitools.vehicles", "vbitools.simulation", "vbitools.model",
-           "vbitools.symbolic", "vbitools.sensors", "vbitools.estimation", "vbitools.analysis",
-           "vbitools.plotting", "vbitools.scenario", "vbitools.workflow", "vbitools.reproduce",
-           "vbitools.measured", "vbitools.errors", "vbitools._io",
-           "vbitools.studies", "vbitools.executors", "vbitools.identification"]
+MODULES = ["vbitools.physics.bridge", "vbitools.physics.road", "vbitools.physics.vehicles", "vbitools.simulation.coupled", "vbitools.modelling.contact_point",
+           "vbitools.modelling.symbolic", "vbitools.sensing.sensors", "vbitools.estimation", "vbitools.signals.analysis",
+           "vbitools.plotting", "vbitools.pipeline.scenario", "vbitools.pipeline.estimate", "vbitools.pipeline.reproduce",
+           "vbitools.sensing.recordings", "vbitools.errors", "vbitools._io",
+           "vbitools.studies.study", "vbitools.executors", "vbitools.identification.moving_observer"]
 
 
 def _documented_names(doc: str) -> set[str]:

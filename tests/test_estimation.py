@@ -17,8 +17,8 @@ import scipy.linalg
 import scipy.stats
 from scipy.signal import dlsim
 
-from vbitools import model as contact_model
-from vbitools import vehicles
+from vbitools.modelling import contact_point as contact_model
+from vbitools.physics import vehicles
 from vbitools.estimation import (
     EstimationResult,
     RingingWarning,

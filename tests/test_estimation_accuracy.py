@@ -20,8 +20,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vbitools import bridge, road, simulation, vehicles
-from vbitools import model as contact_model
+from vbitools.physics import bridge
+
+from vbitools.physics import road
+
+from vbitools.simulation import coupled as simulation
+
+from vbitools.physics import vehicles
+from vbitools.modelling import contact_point as contact_model
 from vbitools.estimation import RingingWarning, estimate
 
 INPUT_VARIANCE = 100.0        # (m/s^2)^2 per sample
@@ -91,9 +97,9 @@ def test_against_a_finer_simulation_the_foh_model_recovers_the_residual():
     # step. Residual (rear minus front, below 45 Hz) while both axles are on the bridge, 0.1 s in from
     # each end (the deck-end impulses depend on the time step): measured 2.8 % on FOH, 9.1 % on Tustin
     # (docs/estimation.md).
-    from vbitools.analysis import relative_rms_error, residual_metrics, residual_response
-    from vbitools.scenario import load_scenario
-    from vbitools.workflow import measurement_covariance, prepare_estimation
+    from vbitools.signals.analysis import relative_rms_error, residual_metrics, residual_response
+    from vbitools.pipeline.scenario import load_scenario
+    from vbitools.pipeline.estimate import measurement_covariance, prepare_estimation
 
     problem = prepare_estimation(load_scenario("paper-two-axle", ["run.substeps=10"]))
     run, measurements = problem.simulation, problem.measurements

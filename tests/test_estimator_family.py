@@ -22,13 +22,13 @@ import warnings
 import numpy as np
 import pytest
 
-from vbitools import model as contact_model
-from vbitools import vehicles
+from vbitools.modelling import contact_point as contact_model
+from vbitools.physics import vehicles
 from vbitools.estimation import estimate, estimator_names, get_estimator, linear_recursion
 from vbitools.estimation._family import family_problem
 from vbitools.estimation.gplfm import fit_hyperparameters, matern_state_space
 from vbitools.estimation.jis import UnstableInversionWarning
-from vbitools.workflow import prepare_estimation, solve_estimation
+from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
 
 FAMILY = ("jis", "jis-smoother", "dkf", "gplfm", "gplfm-smoother")
 
@@ -260,7 +260,7 @@ def test_jis_on_a_zoh_model_without_axle_accelerations_warns_of_the_sampling_zer
 def test_jis_warns_of_the_tustin_zero_at_minus_one():
     # Tustin maps the vehicle's zeros at infinity to z = -1: JIS has a pole there and its error is a
     # Nyquist-rate oscillation (compare tests/test_estimation_accuracy.py's ringing test).
-    from vbitools.scenario import load_scenario
+    from vbitools.pipeline.scenario import load_scenario
 
     # Tustin given explicitly: jis would otherwise run on the ZOH model it needs (Scenario.for_estimator)
     problem = prepare_estimation(load_scenario("paper-sprung-mass", ["model.discretization=tustin"]))
@@ -416,8 +416,8 @@ def test_jis_smoother_refuses_a_backward_pass_that_overflows():
     # Body accelerations and elongations only, ZOH: the inputs reach the outputs with relative degree 2,
     # G_d B_d is of order dt^2 and the forward covariance reaches a condition number of 1e19; the RTS
     # pass overflows, which must be an error, not an estimate full of NaN.
-    from vbitools.scenario import load_scenario
-    from vbitools.workflow import measurement_covariance
+    from vbitools.pipeline.scenario import load_scenario
+    from vbitools.pipeline.estimate import measurement_covariance
 
     problem = prepare_estimation(load_scenario("paper-two-axle", [
         'sensors.accelerations=["body", "pitch"]', "sensors.noise=0.0", "model.discretization=zoh"]))
@@ -444,9 +444,9 @@ NOISE_FREE = {
 
 @pytest.mark.parametrize("case", list(NOISE_FREE))
 def test_noise_free_paper_two_axle_within_three_percent(case):
-    from vbitools.analysis import relative_rms_error
-    from vbitools.scenario import load_scenario
-    from vbitools.workflow import ERROR_START, measurement_covariance
+    from vbitools.signals.analysis import relative_rms_error
+    from vbitools.pipeline.scenario import load_scenario
+    from vbitools.pipeline.estimate import ERROR_START, measurement_covariance
 
     method, overrides, settings = NOISE_FREE[case]
     problem = prepare_estimation(load_scenario("paper-two-axle", overrides))
@@ -463,7 +463,7 @@ def test_noise_free_jis_filter_on_the_sprung_mass_within_three_percent():
     # The direct form of the filter meets 3 % on the sprung mass with a stable inverse (FOH, body
     # acceleration + elongation: 0.68 %); on the two-axle truck FOH leaves a filter pole near -1 and
     # 16-23 %, so there the ZOH model and the delayed form are the choice (docs/estimation.md).
-    from vbitools.scenario import load_scenario
+    from vbitools.pipeline.scenario import load_scenario
 
     scenario = load_scenario("paper-sprung-mass", ["model.discretization=foh", 'sensors.elongations=["suspension0"]',
                                                    "estimator.state_variance=0"])
@@ -477,7 +477,7 @@ def test_family_with_two_percent_noise_on_paper_two_axle():
     # Every member runs with its own documented defaults (Scenario.for_estimator: Q_lambda and gplfm's
     # hyperparameters by maximum likelihood, jis on ZOH, dkf with Q_u = 1); all errors are finite and the
     # best is within the noisy-smoother target, 15 %.
-    from vbitools.scenario import load_scenario
+    from vbitools.pipeline.scenario import load_scenario
 
     problem = prepare_estimation(load_scenario("paper-two-axle", ["sensors.noise=0.02"]))
     errors = {}

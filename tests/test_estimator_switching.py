@@ -18,7 +18,7 @@ import pytest
 from vbitools.cli import main
 from vbitools.errors import ScenarioError
 from vbitools.estimation import estimator_names, get_estimator
-from vbitools.scenario import load_scenario
+from vbitools.pipeline.scenario import load_scenario
 
 #: The paper scenario's own [estimator] settings (fixed Q_lambda and Q_x chosen for its AKF).
 PAPER_AKF = {"method": "akf", "input_variance": 1e6, "state_variance": 4e-11, "measurement_variance": "noise"}
@@ -119,7 +119,7 @@ def test_compared_estimators_share_the_overrides_that_each_takes():
 
 
 def test_study_runs_get_their_estimators_settings_and_share_one_simulation(tmp_path):
-    from vbitools.studies import _group_by_scenario, load_study
+    from vbitools.studies.study import _group_by_scenario, load_study
 
     study_file = tmp_path / "study.toml"
     study_file.write_text('scenario = "paper-two-axle"\nestimators = ["akf", "jis", "mhe"]\n'
@@ -248,7 +248,7 @@ def test_compare_runs_each_estimator_on_the_model_it_needs(capsys):
 
 
 def test_study_worker_runs_each_estimator_with_its_own_scenario(tmp_path):
-    from vbitools.studies import _execute_runs, _group_by_scenario, load_study
+    from vbitools.studies.study import _execute_runs, _group_by_scenario, load_study
 
     study_file = tmp_path / "study.toml"
     study_file.write_text('scenario = "paper-two-axle"\nestimators = ["akf", "jis"]\n[set]\n'

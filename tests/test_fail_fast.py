@@ -14,15 +14,15 @@ import pytest
 import scipy.linalg
 
 import vbitools.estimation.tuning
-import vbitools.simulation
-from vbitools import vehicles
+import vbitools.simulation.coupled
+from vbitools.physics import vehicles
 from vbitools.errors import DivergenceError, ObservabilityError, ParameterError
 from vbitools.estimation import estimate, estimator_names
-from vbitools.measured import Recording
-from vbitools.model import augmented_system, contact_point_model, discretize, observability
-from vbitools.preflight import check_observable, observing_sensor_sets, unobservable_directions
-from vbitools.scenario import load_scenario
-from vbitools.workflow import estimate_recording, run_estimation
+from vbitools.sensing.recordings import Recording
+from vbitools.modelling.contact_point import augmented_system, contact_point_model, discretize, observability
+from vbitools.pipeline.preflight import check_observable, observing_sensor_sets, unobservable_directions
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.pipeline.estimate import estimate_recording, run_estimation
 
 BODY_ONLY = ['sensors.accelerations=["body"]', "sensors.elongations=[]"]
 THREE_AXLE_ACCELERATIONS = ["vehicle.model=three-axle", 'sensors.accelerations=["body", "pitch", "axle0", "axle1", '
@@ -35,7 +35,7 @@ def no_work(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("work started although the run was to be refused first")
 
-    monkeypatch.setattr(vbitools.simulation, "simulate", forbidden)
+    monkeypatch.setattr(vbitools.simulation.coupled, "simulate", forbidden)
     monkeypatch.setattr(vbitools.estimation.tuning, "kalman_filter", forbidden)
 
 
@@ -48,7 +48,7 @@ def _system(vehicle, accelerations, elongations=(), method="tustin"):
 
 @pytest.mark.parametrize("method", estimator_names())
 def test_every_estimator_refuses_the_body_only_two_axle_truck_before_simulating(no_work, method):
-    # Every estimator needs the augmented pair observable (see vbitools.preflight for the evidence,
+    # Every estimator needs the augmented pair observable (see vbitools.pipeline.preflight for the evidence,
     # including the residual estimator, whose residual response is shrunk to zero there).
     with pytest.raises(ObservabilityError, match=r"not observable \(rank 9 of 10, PBH rank 9 at z = 1\)") as caught:
         run_estimation(load_scenario("paper-two-axle", BODY_ONLY + ["estimator.input_variance='auto'"]),
@@ -179,7 +179,7 @@ def test_an_unstable_inversion_is_an_error_naming_the_pole():
 def test_an_estimate_that_is_not_finite_is_a_divergence_error():
     from types import SimpleNamespace
 
-    from vbitools.workflow import _check_finite
+    from vbitools.pipeline.estimate import _check_finite
 
     estimate_values = np.zeros((4, 2))
     estimate_values[2, 1] = np.inf

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from vbitools import vehicles
-from vbitools.bridge import BridgeModel
-from vbitools.road import SineRoad
-from vbitools.scenario import ScenarioError, load_scenario
-from vbitools.simulation import RunSettings, simulate
-from vbitools.vehicle_description import vehicle_description_from_mapping
-from vbitools.vehicles import Axle, Body, Hinge, Suspension, Tyre, assemble_vehicle
+from vbitools.physics import vehicles
+from vbitools.physics.bridge import BridgeModel
+from vbitools.physics.road import SineRoad
+from vbitools.pipeline.scenario import ScenarioError, load_scenario
+from vbitools.simulation.coupled import RunSettings, simulate
+from vbitools.physics.vehicles.description import vehicle_description_from_mapping
+from vbitools.physics.vehicles import Axle, Body, Hinge, Suspension, Tyre, assemble_vehicle
 
 G = 9.81
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -393,7 +393,7 @@ def test_scenario_builds_the_generic_vehicle_and_wraps_errors():
 def test_tractor_semitrailer_noise_free_estimation_on_the_paper_bridge_within_3_percent():
     # Paper §4.2 set-up (30 m bridge, class A road, 72 km/h, 1 ms) with the five-axle preset, every
     # DOF accelerometer and every elongation, no noise: the paper's 3 % target on every wheel.
-    from vbitools.workflow import run_estimation
+    from vbitools.pipeline.estimate import run_estimation
 
     accelerations = ["tractor", "tractor_pitch", "trailer_pitch"] + [f"axle{i}" for i in range(5)]
     elongations = [f"suspension{i}" for i in range(5)]

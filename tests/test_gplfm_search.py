@@ -20,8 +20,8 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from vbitools import model as contact_model
-from vbitools import vehicles
+from vbitools.modelling import contact_point as contact_model
+from vbitools.physics import vehicles
 from vbitools.estimation import estimate
 from vbitools.estimation import gplfm
 from vbitools.estimation._family import family_problem

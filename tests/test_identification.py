@@ -1,4 +1,4 @@
-"""Bridge-frequency identification from the residual contact-point response (vbitools.identification).
+"""Bridge-frequency identification from the residual contact-point response (vbitools.identification.moving_observer).
 
 References used below:
 
@@ -19,14 +19,14 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from vbitools.analysis import (
+from vbitools.identification.moving_observer import (
     BridgeIdentification,
     combine_identifications,
     fit_moving_observer_modes,
     identify_bridge_frequencies,
 )
-from vbitools.scenario import load_scenario
-from vbitools.workflow import run_estimation
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.pipeline.estimate import run_estimation
 
 LENGTH, MASS, EI = 30.0, 36000.0, 205e9
 F1, F2 = 4.164885668791712, 16.659563517010813     # FE values of the paper bridge (30 elements), Hz
@@ -98,7 +98,7 @@ def test_a_design_model_off_by_ten_percent_still_gives_the_bridge_frequencies(no
 
 
 def test_the_parts_give_the_same_identification_as_the_outcome(noise_free_72):
-    from vbitools.analysis import estimated_axle_forces
+    from vbitools.identification.moving_observer import estimated_axle_forces
 
     outcome = noise_free_72
     forces = estimated_axle_forces(outcome.model, outcome.result, outcome.simulation.static_axle_loads)
@@ -161,7 +161,7 @@ def test_five_noisy_passes_with_the_residual_aware_estimator():
     # The same five passes estimated by the residual-aware estimator (road variance from the smoother's
     # automatic tuning): f1 within 3 % with a spread covering the FE value (mean +- 2 spread).
     from vbitools.estimation import estimate
-    from vbitools.workflow import EstimationOutcome, measurement_covariance, prepare_estimation
+    from vbitools.pipeline.estimate import EstimationOutcome, measurement_covariance, prepare_estimation
 
     passes = []
     for seed in range(1, 6):
@@ -184,7 +184,7 @@ def test_five_noisy_passes_with_the_residual_aware_estimator():
 
 
 def _identification(values, stds):
-    from vbitools.identification import ModalFit
+    from vbitools.identification.moving_observer import ModalFit
 
     m = len(values)
     fit = ModalFit(mode_numbers=np.arange(1, m + 1), frequencies=values, frequency_std=stds,
@@ -231,7 +231,7 @@ def test_bad_input_is_a_value_error_naming_it():
 def test_the_fit_filter_is_scipys_zero_phase_filter(samples, padlen):
     # The fit designs its low-pass once and filters every candidate column through it; it must be
     # scipy.signal.sosfiltfilt (same operations in the same order, so equal to round-off).
-    from vbitools.identification import _zero_phase_filter
+    from vbitools.identification.moving_observer import _zero_phase_filter
 
     sos = scipy.signal.butter(4, 45.0, fs=1000.0, output="sos")
     values = np.random.default_rng(3).normal(size=samples)

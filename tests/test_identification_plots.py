@@ -8,9 +8,9 @@ from vbitools.plotting import plot_identification, plot_identification_study
 
 @pytest.fixture(scope="module")
 def identification():
-    from vbitools.identification import identify_bridge_frequencies
-    from vbitools.scenario import load_scenario
-    from vbitools.workflow import run_estimation
+    from vbitools.identification.moving_observer import identify_bridge_frequencies
+    from vbitools.pipeline.scenario import load_scenario
+    from vbitools.pipeline.estimate import run_estimation
 
     return identify_bridge_frequencies(run_estimation(load_scenario("paper-two-axle"), method="aks"), modes=2)
 

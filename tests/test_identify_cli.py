@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from vbitools.cli import main
-from vbitools.scenario import load_scenario
+from vbitools.pipeline.scenario import load_scenario
 
 # Finite-element frequencies of the paper bridge, Hz (tests/test_identification.py).
 F1, F2 = 4.164885668791712, 16.659563517010813
@@ -62,7 +62,7 @@ def test_identify_refuses_supports_its_fit_does_not_model_before_simulating(tmp_
     def no_simulation(*args, **kwargs):
         raise AssertionError("simulated although the bridge was refused first")
 
-    monkeypatch.setattr("vbitools.simulation.simulate", no_simulation)
+    monkeypatch.setattr("vbitools.simulation.coupled.simulate", no_simulation)
     status = main(["identify", "paper-two-axle", "--set", f"bridge.supports={supports}", "--out", str(tmp_path)])
     error = capsys.readouterr().err.strip()
     assert status == 2 and len(error.splitlines()) == 1
@@ -70,7 +70,7 @@ def test_identify_refuses_supports_its_fit_does_not_model_before_simulating(tmp_
 
 
 def test_explicit_pins_at_both_ends_are_the_simply_supported_span():
-    from vbitools.identification import check_simply_supported
+    from vbitools.identification.moving_observer import check_simply_supported
 
     check_simply_supported(load_scenario("paper-two-axle", [
         "bridge.supports=[{position = 30.0, kind = 'pinned'}, {position = 0.0, kind = 'pinned'}]"]).bridge_model())

@@ -22,7 +22,7 @@ from vbitools._io import (
     save_json,
 )
 from vbitools.errors import DataFileError, OutputPathError, VbitoolsError
-from vbitools.measured import read_recording
+from vbitools.sensing.recordings import read_recording
 
 
 def _leftovers(folder):
@@ -308,7 +308,7 @@ def test_fast_and_careful_csv_parsers_agree(tmp_path, delimiter):
     plain, quoted = tmp_path / "plain.csv", tmp_path / "quoted.csv"
     plain.write_text(text, newline="")
     quoted.write_text(text.replace("time", '"time"', 1), newline="")
-    from vbitools.measured import _read_plain_csv
+    from vbitools.sensing.recordings import _read_plain_csv
 
     assert _read_plain_csv(text) is not None and _read_plain_csv(quoted.read_text()) is None
     fast, careful = read_recording(plain), read_recording(quoted)

@@ -8,10 +8,10 @@ import pytest
 from vbitools._io import load_arrays, save_arrays, save_csv
 from vbitools.cli import main
 from vbitools.errors import DataFileError, MismatchError
-from vbitools.measured import Recording, read_recording, sampling_interval
-from vbitools.scenario import load_scenario
-from vbitools.simulation import SimulationResult, simulate
-from vbitools.workflow import ERROR_START, check_simulation_matches, estimate_recording, run_estimation
+from vbitools.sensing.recordings import Recording, read_recording, sampling_interval
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.simulation.coupled import SimulationResult, simulate
+from vbitools.pipeline.estimate import ERROR_START, check_simulation_matches, estimate_recording, run_estimation
 
 
 def _relative_rms(estimate, actual):
@@ -237,7 +237,7 @@ def test_simulation_loader_survives_random_array_damage(short_run, tmp_path):
     from hypothesis import strategies as st
 
     from vbitools.errors import VbitoolsError
-    from vbitools.workflow import _load_simulation
+    from vbitools.pipeline.estimate import _load_simulation
 
     result, _ = short_run
     arrays = result.to_arrays()

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from scipy.signal import dlsim
 
-from vbitools import model as contact_model
-from vbitools import vehicles
+from vbitools.modelling import contact_point as contact_model
+from vbitools.physics import vehicles
 from vbitools.estimation import Crossing, EstimationResult, estimate, estimator_names, get_estimator
 
 DT = 1e-3  # s
@@ -276,8 +276,8 @@ def test_bad_mhe_settings_name_the_field(sprung_record, settings, field):
 
 def test_paper_two_axle_with_noise_mhe_is_as_good_as_the_akf():
     # Issue requirement: with 2 % sensor noise, MHE error <= 1.2 x AKF error + 0.01.
-    from vbitools.scenario import load_scenario
-    from vbitools.workflow import prepare_estimation, solve_estimation
+    from vbitools.pipeline.scenario import load_scenario
+    from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
 
     problem = prepare_estimation(load_scenario("paper-two-axle", [
         "sensors.noise=0.02", "estimator.input_variance=1e3", "estimator.method=mhe"]))

@@ -31,8 +31,8 @@ import numpy as np
 import pytest
 from scipy.signal import dlsim
 
-from vbitools import model as contact_model
-from vbitools import vehicles
+from vbitools.modelling import contact_point as contact_model
+from vbitools.physics import vehicles
 from vbitools.estimation import augmented_model, estimate, kalman_filter, rts_smoother, steady_state
 
 DT = 1e-3  # s

@@ -1,4 +1,4 @@
-"""Tests of vbitools.model: the contact-point state space, discretisation, observability."""
+"""Tests of vbitools.modelling.contact_point: the contact-point state space, discretisation, observability."""
 
 import json
 import warnings
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from vbitools.model import (
+from vbitools.modelling.contact_point import (
     UnobservableWarning,
     augmented_system,
     contact_point_model,
@@ -20,7 +20,7 @@ from vbitools.model import (
     state_space_to_json,
     warn_if_unobservable,
 )
-from vbitools.vehicles import PRESETS
+from vbitools.physics.vehicles import PRESETS
 
 DOF_PRESETS = ("sprung-mass", "quarter-car", "two-axle", "three-axle")
 FREQUENCIES = 2 * np.pi * np.logspace(-1, 2, 60)          # 0.1 - 100 Hz, rad/s

@@ -15,7 +15,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from vbitools import vehicles
+from vbitools.physics import vehicles
 from vbitools.cli import EXIT_NOT_OBSERVABLE, _name_list, build_parser, main
 from vbitools.plotting import (plot_estimator_comparison, plot_identification, plot_time_and_spectrum,
                                plot_wheels, wheel_names)
@@ -127,7 +127,7 @@ def test_comparison_bars_leave_out_a_quantity_no_estimator_has():
 
 
 def test_compare_lists_every_estimators_error_when_all_fail(monkeypatch, capsys):
-    import vbitools.comparison as comparison
+    import vbitools.pipeline.compare as comparison
 
     problem = SimpleNamespace(scenario=SimpleNamespace(name="paper-sprung-mass"),
                               model=SimpleNamespace(continuous=SimpleNamespace(input_labels=("contact0_acceleration",))))
@@ -188,7 +188,7 @@ def test_estimator_lists_read_alike_in_compare_and_study(given):
 # --- road.file reads what `vbitools road` writes -----------------------------------------------------------
 
 def test_road_file_reads_the_output_of_vbitools_road(tmp_path, capsys):
-    from vbitools.road import road_from_spec
+    from vbitools.physics.road import road_from_spec
 
     path = tmp_path / "road.npz"
     assert main(["road", "--class", "B", "--start", "-20", "--length", "60", "--dx", "0.05", "--seed", "4",
@@ -208,7 +208,7 @@ def test_road_file_reads_the_output_of_vbitools_road(tmp_path, capsys):
 # --- study results: one wheel name, older results still read ---------------------------------------------
 
 def test_older_study_results_are_read_and_resumed_under_the_current_names(tmp_path):
-    from vbitools import studies
+    from vbitools.studies import study as studies
 
     columns = studies._columns(["run.speed"], 2)
     assert "rel_rms_error_contact1" in columns and not any("axle" in name for name in columns)
@@ -237,7 +237,7 @@ def sprung_mhe():
     """The sprung mass with a random-walk input, 300 samples; the MHE with and without input bounds."""
     from scipy.signal import dlsim
 
-    from vbitools import model as contact_model
+    from vbitools.modelling import contact_point as contact_model
     from vbitools.estimation import estimate
 
     vehicle = vehicles.sprung_mass()
@@ -255,7 +255,7 @@ def sprung_mhe():
 
 
 def test_mhe_metrics_record_the_solver_the_bounds_and_the_active_windows(sprung_mhe):
-    from vbitools.workflow import _estimator_record
+    from vbitools.pipeline.estimate import _estimator_record
 
     free, bounded, (lo, hi) = sprung_mhe
     record = json.loads(json.dumps(_estimator_record(bounded)))["mhe"]
@@ -287,7 +287,7 @@ def test_derive_wraps_to_100_columns_off_a_terminal(capsys):
     assert max(map(len, lines)) <= 100
     assert any(line.startswith("A_c") for line in lines) and any(line.startswith("symbols:") for line in lines)
     # LaTeX: broken only where TeX reads a newline as a space (after \\ and &), comments as comments.
-    from vbitools import symbolic
+    from vbitools.modelling import symbolic
 
     assert main(["derive", "quarter-car", "--latex"]) == 0
     wrapped = capsys.readouterr().out.splitlines()
@@ -311,14 +311,14 @@ def test_observability_exit_status_says_whether_the_set_is_observable(capsys):
 
 
 def test_survey_lists_exactly_the_minimal_observable_sets(capsys):
-    from vbitools.model import contact_point_model, discretize, observability
+    from vbitools.modelling.contact_point import contact_point_model, discretize, observability
 
     assert main(["observability", "paper-two-axle", "--survey", "--json"]) == 0
     survey = json.loads(capsys.readouterr().out)["survey"]
     found = {(tuple(entry["accelerations"]), tuple(entry["elongations"])) for entry in survey["minimal"]}
     # Independently: every subset of the six sensors, its own model and observability(), then the
     # minimal ones by definition (observable, no observable proper subset).
-    from vbitools.scenario import load_scenario
+    from vbitools.pipeline.scenario import load_scenario
 
     vehicle = load_scenario("paper-two-axle").vehicle_model()
     sensors = [("a", name) for name in vehicle.dof_names] + [("e", name) for name in vehicle.suspension_names]

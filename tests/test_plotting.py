@@ -25,7 +25,7 @@ def _signals(n_axles: int = 2, seed: int = 4):
 
 def test_importing_analysis_and_plotting_does_not_import_matplotlib():
     # matplotlib is imported inside the plotting functions only.
-    code = "import vbitools.analysis, vbitools.plotting, sys; print('matplotlib' in sys.modules)"
+    code = "import vbitools.signals.analysis, vbitools.plotting, sys; print('matplotlib' in sys.modules)"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "False"
 

@@ -147,9 +147,9 @@ def test_numpy_floating_point_warnings_are_not_shown_but_other_warnings_are(monk
 def test_the_input_variance_search_and_the_mhe_windows_report_their_progress():
     from scipy.signal import dlsim
 
-    from vbitools import vehicles
+    from vbitools.physics import vehicles
     from vbitools.estimation import augmented_model, estimate, tune_input_variance
-    from vbitools.model import contact_point_model, discretize
+    from vbitools.modelling.contact_point import contact_point_model, discretize
 
     system = discretize(contact_point_model(vehicles.sprung_mass(), accelerations=["body"]).continuous, 1e-3)
     rng = np.random.default_rng(2)

@@ -29,8 +29,8 @@ def test_ci_runs_readme_test_command_verbatim():
 
 
 def test_import_does_not_load_casadi_or_matplotlib():
-    code = ("import sys, vbitools, vbitools.bridge, vbitools.road, vbitools.vehicles, vbitools.scenario, "
-            "vbitools.sensors, vbitools.cli; "
+    code = ("import sys, vbitools, vbitools.physics.bridge, vbitools.physics.road, vbitools.physics.vehicles, vbitools.pipeline.scenario, "
+            "vbitools.sensing.sensors, vbitools.cli; "
             "print(sorted(m for m in ('casadi', 'matplotlib') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

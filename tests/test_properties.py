@@ -21,9 +21,9 @@ import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vbitools import vehicles
+from vbitools.physics import vehicles
 from vbitools.estimation import augmented_model, predict, update
-from vbitools.model import contact_point_model, discretize
+from vbitools.modelling.contact_point import contact_point_model, discretize
 
 FREQUENCIES = 2 * np.pi * np.logspace(-1, 2.5, 25)      # 0.1 - 316 Hz, rad/s
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from vbitools.estimation import Crossing, estimate, estimator_names, get_estimator
-from vbitools.scenario import load_scenario
-from vbitools.workflow import measurement_covariance, prepare_estimation, residual_comparison, solve_estimation
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.pipeline.estimate import measurement_covariance, prepare_estimation, residual_comparison, solve_estimation
 
 
 def test_residual_estimator_is_registered_as_an_offline_estimator():

@@ -1,4 +1,4 @@
-"""Tests for vbitools.road: ISO 8608 spectra, spectral-representation samples,
+"""Tests for vbitools.physics.road: ISO 8608 spectra, spectral-representation samples,
 exact derivatives, sine / smooth / measured roads and the spec factory.
 
 Every random profile is seeded; every tolerance names where it comes from.
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from vbitools import road as road_module
-from vbitools.road import (
+from vbitools.physics import road as road_module
+from vbitools.physics.road import (
     DEFAULT_WAVENUMBER_BAND,
     ISO8608_CLASSES,
     MeasuredRoad,

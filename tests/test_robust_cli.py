@@ -20,7 +20,7 @@ import vbitools._io
 import vbitools._validation
 from vbitools._io import remove_stale_temporaries, save_arrays
 from vbitools.cli import main
-from vbitools.studies import MAX_RUNS, load_study
+from vbitools.studies.study import MAX_RUNS, load_study
 
 from cli_checks import user_error   # tests/cli_checks.py
 
@@ -284,8 +284,8 @@ def test_a_sine_road_with_both_options_is_written(tmp_path, capsys):
 
 
 def test_compare_names_the_error_of_every_failed_estimator(capsys, monkeypatch):
-    import vbitools.comparison
-    from vbitools.comparison import ComparisonRow, EstimatorComparison
+    import vbitools.pipeline.compare
+    from vbitools.pipeline.compare import ComparisonRow, EstimatorComparison
 
     rows = [ComparisonRow(name=name, relative_rms_error=[], residual_error=float("nan"), run_time=float("nan"),
                           error=error) for name, error in (("akf", "input_variance is required"),
@@ -294,7 +294,7 @@ def test_compare_names_the_error_of_every_failed_estimator(capsys, monkeypatch):
     def failing(scenario, names=None, *, progress=None):   # the comparison's result when every estimator fails
         return EstimatorComparison(problem=None, rows=tuple(rows))
 
-    monkeypatch.setattr(vbitools.comparison, "compare_estimators", failing)
+    monkeypatch.setattr(vbitools.pipeline.compare, "compare_estimators", failing)
     monkeypatch.setattr(EstimatorComparison, "to_dict", lambda self: {"estimators": []})
     line = user_error(capsys, ["compare", "paper-two-axle", "--json"], "every estimator failed",
                        "akf: input_variance is required", "mhe: the window problem is infeasible")

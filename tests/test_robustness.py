@@ -22,9 +22,9 @@ from vbitools.errors import ParameterError
 from vbitools.estimation import estimate
 from vbitools.estimation.quality import PoorEstimateWarning, estimate_quality
 from vbitools.estimation.tuning import TuningBoundaryWarning
-from vbitools.model import contact_point_model, discretize
-from vbitools.scenario import ScenarioError, load_scenario
-from vbitools.vehicles import two_axle
+from vbitools.modelling.contact_point import contact_point_model, discretize
+from vbitools.pipeline.scenario import ScenarioError, load_scenario
+from vbitools.physics.vehicles import two_axle
 
 
 def run_cli(*argv):
@@ -121,7 +121,7 @@ def test_papers_fixed_settings_with_noisy_sensors_warn(tmp_path):
 
 
 def test_noise_free_paper_run_does_not_warn():
-    from vbitools.workflow import run_estimation
+    from vbitools.pipeline.estimate import run_estimation
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", PoorEstimateWarning)
@@ -288,7 +288,7 @@ def test_strings_where_numbers_belong_give_one_line_in_the_cli(capsys, override,
 
 
 def test_road_sampled_below_its_nyquist_wavenumber_warns():
-    from vbitools.road import SineRoad, UndersampledRoadWarning, iso8608_road, warn_if_undersampled
+    from vbitools.physics.road import SineRoad, UndersampledRoadWarning, iso8608_road, warn_if_undersampled
 
     # A 0.05 m sine sampled every 0.05 m reads as zero everywhere: the warning names the limit 0.025 m.
     with pytest.warns(UndersampledRoadWarning, match="use a spacing <= 0.025 m"):
@@ -316,7 +316,7 @@ def _paper_parts(overrides=()):
 
 
 def test_road_excitation_above_the_sampling_nyquist_frequency_warns():
-    from vbitools.simulation import UnresolvedInputWarning, simulate
+    from vbitools.simulation.coupled import UnresolvedInputWarning, simulate
 
     # 40 m/s over the 0.353 m shortest ISO wavelength (2.83 cycle/m) is 113 Hz, above 100 Hz at a 5 ms step.
     with pytest.warns(UnresolvedInputWarning, match="113.2 Hz, above the sampling Nyquist frequency 100 Hz"):
@@ -324,7 +324,7 @@ def test_road_excitation_above_the_sampling_nyquist_frequency_warns():
 
 
 def test_a_mesh_too_coarse_for_the_first_mode_warns():
-    from vbitools.simulation import UnresolvedInputWarning, simulate
+    from vbitools.simulation.coupled import UnresolvedInputWarning, simulate
 
     # One Hermite element: f1 = 4.62 Hz against 4.165 Hz (pi/(2 L^2) sqrt(EI/m), Euler-Bernoulli).
     with pytest.warns(UnresolvedInputWarning, match="bridge.elements = 1 is too coarse.*10.6 %"):
@@ -332,7 +332,7 @@ def test_a_mesh_too_coarse_for_the_first_mode_warns():
 
 
 def test_the_paper_run_gives_no_sampling_or_mesh_warning():
-    from vbitools.simulation import UnresolvedInputWarning, simulate
+    from vbitools.simulation.coupled import UnresolvedInputWarning, simulate
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnresolvedInputWarning)

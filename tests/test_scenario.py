@@ -2,7 +2,7 @@
 
 import pytest
 
-from vbitools.scenario import BUILTIN_SCENARIOS, ScenarioError, load_scenario, parse_override
+from vbitools.pipeline.scenario import BUILTIN_SCENARIOS, ScenarioError, load_scenario, parse_override
 
 
 @pytest.mark.parametrize("name", BUILTIN_SCENARIOS)
@@ -79,7 +79,7 @@ def test_switching_the_vehicle_preset_drops_the_old_presets_parameters():
     # truck: the switched section starts from the new preset's defaults (paper Table 1).
     import numpy as np
 
-    from vbitools.vehicles import two_axle
+    from vbitools.physics.vehicles import two_axle
 
     switched = load_scenario("paper-sprung-mass", ["vehicle.model=two-axle"])
     assert dict(switched["vehicle"]) == {"model": "two-axle"}
@@ -95,7 +95,7 @@ def test_switching_the_vehicle_preset_drops_the_old_presets_parameters():
 
 
 def test_switching_the_road_profile_drops_the_old_profiles_keys():
-    from vbitools.road import SineRoad, SmoothRoad
+    from vbitools.physics.road import SineRoad, SmoothRoad
 
     assert isinstance(load_scenario("paper-two-axle", ["road.profile=smooth"]).road_profile(), SmoothRoad)
     sine = load_scenario("paper-two-axle", ["road.profile=sine", "road.amplitude=0.002",

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from vbitools.cli import main
 from vbitools.errors import ScenarioError, VbitoolsError
-from vbitools.scenario import load_scenario
+from vbitools.pipeline.scenario import load_scenario
 
 _TEXT = resources.files("vbitools.scenarios").joinpath("paper-two-axle.toml").read_text(encoding="utf-8")
 

@@ -10,9 +10,9 @@ import pytest
 import scipy.signal
 
 from vbitools.cli import main
-from vbitools.scenario import load_scenario
-from vbitools.sensors import SensorSpec
-from vbitools.workflow import measurement_covariance, prepare_estimation
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.sensing.sensors import SensorSpec
+from vbitools.pipeline.estimate import measurement_covariance, prepare_estimation
 
 DENSITY_ACC, DENSITY_ELONG = 1e-3, [1e-6, 2e-6]   # (m/s^2)/sqrt(Hz); m/sqrt(Hz)
 OVERRIDES = [f"sensors.acceleration_noise_density={DENSITY_ACC}",

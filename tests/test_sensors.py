@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from vbitools.sensors import Measurements, SensorSpec, measure
+from vbitools.sensing.sensors import Measurements, SensorSpec, measure
 
 
 def _fake_simulation(n_time=20000):

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from vbitools.estimation import ESTIMATORS, get_estimator
-from vbitools._doctables import main, marked_pages, render
+from vbitools.pipeline._doctables import main, marked_pages, render
 from vbitools.estimation.registry import estimators_table, settings_table
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
@@ -78,7 +78,7 @@ def test_the_tool_rewrites_a_stale_page_and_check_reports_it(tmp_path, capsys):
 def test_the_scenario_table_documents_exactly_the_keys_of_the_schema():
     # Read back from the page: a key the loader accepts and the table leaves out (or a documented key
     # it refuses) fails here.
-    from vbitools.scenario import _SCHEMA, _TOP_LEVEL
+    from vbitools.pipeline.scenario import _SCHEMA, _TOP_LEVEL
 
     text = (DOCS / "scenarios.md").read_text(encoding="utf-8")
     table = text[text.index("| Section.key |"):]
@@ -93,8 +93,8 @@ def test_the_scenario_table_documents_exactly_the_keys_of_the_schema():
 
 
 def test_the_scenario_table_takes_its_defaults_from_the_code():
-    from vbitools.scenario import _DEFAULTS, scenario_table
-    from vbitools.simulation import RunSettings
+    from vbitools.pipeline.scenario import _DEFAULTS, scenario_table
+    from vbitools.simulation.coupled import RunSettings
 
     rows = {row[0].strip("`"): row for row in _rows(scenario_table())}
     assert rows["run.entry_time"][2] == f"`{RunSettings(speed=1.0, time_step=1.0).entry_time:g}`"

@@ -1,4 +1,4 @@
-"""Tests of the coupled vehicle-bridge simulation (vbitools.simulation).
+"""Tests of the coupled vehicle-bridge simulation (vbitools.simulation.coupled).
 
 References used below:
 
@@ -20,9 +20,9 @@ import warnings
 import numpy as np
 import pytest
 
-from vbitools.bridge import BridgeModel
-from vbitools.road import SineRoad, SmoothRoad, iso8608_road
-from vbitools.simulation import (
+from vbitools.physics.bridge import BridgeModel
+from vbitools.physics.road import SineRoad, SmoothRoad, iso8608_road
+from vbitools.simulation.coupled import (
     MIN_STEPS_PER_PERIOD,
     CoarseTimeStepWarning,
     RunSettings,
@@ -32,7 +32,7 @@ from vbitools.simulation import (
     modal_truncation_error,
     simulate,
 )
-from vbitools.vehicles import moving_force, quarter_car, sprung_mass, two_axle
+from vbitools.physics.vehicles import moving_force, quarter_car, sprung_mass, two_axle
 
 # Paper §4: 30 m simply supported bridge, 36 t/m, EI = 205 GN m^2, 2 % damping.
 LENGTH, MASS, EI = 30.0, 36000.0, 205e9
@@ -268,7 +268,7 @@ def test_initial_state_and_sampling():
 
 
 # A crawl (quasi-static) run: 12 steps per period of the first mode is enough and intended.
-@pytest.mark.filterwarnings("ignore::vbitools.simulation.CoarseTimeStepWarning")
+@pytest.mark.filterwarnings("ignore::vbitools.simulation.coupled.CoarseTimeStepWarning")
 def test_modal_truncation_error_estimate():
     # Simply supported beam, load and response at mid-span: e = 1 - (96/pi^4) sum_{n<=m, odd} n^-4.
     bridge = paper_bridge()
@@ -442,7 +442,7 @@ def test_contact_velocity_is_first_derivative_of_contact_displacement(fine_sine_
 
 def _two_forces(force: float, spacing: float):
     """Two constant downward forces ``spacing`` apart and no DOFs (a 'moving force' pair)."""
-    from vbitools.vehicles import VehicleModel
+    from vbitools.physics.vehicles import VehicleModel
 
     return VehicleModel(
         name="two-forces", dof_names=(), mass_matrix=np.zeros((0, 0)), stiffness_matrix=np.zeros((0, 0)),

@@ -22,8 +22,8 @@ import pytest
 
 from vbitools.cli import main
 from vbitools.executors import Executor, SerialExecutor
-from vbitools.scenario import load_scenario
-from vbitools.studies import (
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.studies.study import (
     RESULTS_FILE,
     Study,
     StudyError,
@@ -31,7 +31,7 @@ from vbitools.studies import (
     read_results,
     run_study,
 )
-from vbitools.workflow import run_estimation
+from vbitools.pipeline.estimate import run_estimation
 
 SHORT = {"run.entry_time": 0.5, "run.time_step": 2e-3}
 SHORT_TOML = '[set]\n"run.entry_time" = 0.5\n"run.time_step" = 2e-3\n'
@@ -175,7 +175,7 @@ def test_random_draws_are_reproducible_from_seed(tmp_path):
     draws = study.draws()
     assert draws == again.draws()             # same seed: same draws, whatever the key order
     assert draws != other.draws()
-    # The documented recipe, computed here with numpy directly (module docstring of vbitools.studies).
+    # The documented recipe, computed here with numpy directly (module docstring of vbitools.studies.study).
     entropy = int.from_bytes(hashlib.sha256(b"sensors.noise").digest()[:8], "little")
     expected = np.random.default_rng(np.random.SeedSequence([7, entropy])).uniform(0.0, 0.05, size=50)
     assert draws["sensors.noise"] == [float(v) for v in expected]
@@ -266,7 +266,7 @@ def test_keep_arrays_and_list_valued_keys(tmp_path):
                                                      "suspension0_elongation", "suspension1_elongation"]
         estimate, actual = arrays["contact_acceleration_estimate"], arrays["contact_acceleration"]
     # The stored arrays are those the row was scored on: recompute the worst-wheel error after
-    # the filter start-up (vbitools.workflow.ERROR_START = 1 s) from them.
+    # the filter start-up (vbitools.pipeline.estimate.ERROR_START = 1 s) from them.
     with np.load(tmp_path / "arrays" / "run-00001.npz") as arrays:
         window = arrays["time"] >= arrays["time"][0] + 1.0
     error = np.linalg.norm(estimate[window] - actual[window], axis=0) / np.linalg.norm(actual[window], axis=0)
@@ -324,7 +324,7 @@ def test_progress_bar_shows_runs_and_eta():
     import io
 
     from vbitools.cli import _StudyProgressBar
-    from vbitools.studies import StudyProgress
+    from vbitools.studies.study import StudyProgress
 
     stream = io.StringIO()  # not a terminal: one line per report, at most every `interval` s
     with _StudyProgressBar("study s", stream=stream, interval=0.0) as bar:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vbitools.executors import SerialExecutor
-from vbitools.studies import POOR_ERROR, Study, StudyReport, count_runs, read_results, run_study
+from vbitools.studies.study import POOR_ERROR, Study, StudyReport, count_runs, read_results, run_study
 
 
 def _row(error, f1=4.1, status="ok", estimator="akf", speed=10.0):

@@ -1,18 +1,18 @@
-"""Tests of vbitools.symbolic: the SymPy route against the numeric route and closed forms."""
+"""Tests of vbitools.modelling.symbolic: the SymPy route against the numeric route and closed forms."""
 
 import numpy as np
 import pytest
 import sympy as sp
 
-from vbitools.model import contact_point_model
-from vbitools.symbolic import (
+from vbitools.modelling.contact_point import contact_point_model
+from vbitools.modelling.symbolic import (
     CONTACT_MASS,
     derive_contact_point_model,
     limit_is_finite,
     parameter_values,
     symbolic_vehicle,
 )
-from vbitools.vehicles import PRESETS
+from vbitools.physics.vehicles import PRESETS
 
 FREQUENCIES = 2 * np.pi * np.logspace(-1, 2, 40)          # 0.1 - 100 Hz, rad/s
 

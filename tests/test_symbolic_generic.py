@@ -13,10 +13,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vbitools.cli import main
-from vbitools.model import contact_point_model, rigid_mode_basis
-from vbitools.scenario import load_scenario
-from vbitools.symbolic import CONTACT_MASS, derive_contact_point_model, parameter_values, symbolic_vehicle
-from vbitools.vehicles import Axle, Body, Hinge, Suspension, Tyre, VehicleDescription
+from vbitools.modelling.contact_point import contact_point_model, rigid_mode_basis
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.modelling.symbolic import CONTACT_MASS, derive_contact_point_model, parameter_values, symbolic_vehicle
+from vbitools.physics.vehicles import Axle, Body, Hinge, Suspension, Tyre, VehicleDescription
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "articulated_truck.toml"
 FREQUENCIES = 2 * np.pi * np.logspace(-1, 2, 30)          # 0.1 - 100 Hz, rad/s
@@ -194,7 +194,7 @@ def test_zero_suspension_stiffness_is_rejected_by_the_symbolic_route():
 
 @pytest.mark.parametrize("name", ["tractor-semitrailer", "three-axle-walking-beam"])
 def test_new_presets_symbolic_equals_numeric(name):
-    from vbitools.vehicles import PRESETS
+    from vbitools.physics.vehicles import PRESETS
 
     vehicle = PRESETS[name]()
     derived = derive_contact_point_model(name)

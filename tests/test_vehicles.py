@@ -1,4 +1,4 @@
-"""Tests of vbitools.vehicles: matrices, statics, frequencies, conventions, validation.
+"""Tests of vbitools.physics.vehicles: matrices, statics, frequencies, conventions, validation.
 
 Sources of reference values are named next to each check: the
 contact-point estimation paper (§4.1 sprung mass, Table 1 two-axle truck),
@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vbitools.vehicles import (
+from vbitools.physics.vehicles import (
     GOLDEN_CAR_RATIOS,
     PRESETS,
     Axle,

@@ -10,8 +10,8 @@ closely" (Fig. 6).
 import numpy as np
 import pytest
 
-from vbitools.scenario import load_scenario
-from vbitools.workflow import measurement_covariance, run_estimation
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.pipeline.estimate import measurement_covariance, run_estimation
 
 
 @pytest.fixture(scope="module")

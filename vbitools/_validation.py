@@ -207,7 +207,7 @@ def check_argument_type(name: str, value, types: type | tuple[type, ...], expect
         Accepted types.
     expected : str
         What the argument should be, for the message (e.g. ``"a
-        vbitools.bridge.BridgeModel"``).
+        vbitools.physics.bridge.BridgeModel"``).
     """
     if not isinstance(value, types):
         shown = repr(value)

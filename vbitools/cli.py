@@ -290,7 +290,7 @@ def _scenario_arguments(parser: argparse.ArgumentParser) -> None:
 def _load(args, **options):
     """The scenario of ``args`` with its ``--set`` overrides; ``options`` go to ``load_scenario``
     (``estimator=`` for ``--estimator``, ``compared=`` for ``compare --estimators``)."""
-    from vbitools.scenario import load_scenario
+    from vbitools.pipeline.scenario import load_scenario
 
     return load_scenario(args.scenario, args.overrides, **options)
 
@@ -305,7 +305,7 @@ def _check_array_out(args) -> None:
 def _cmd_road(args) -> int:
     from vbitools._io import save_arrays
     from vbitools._validation import check_positive
-    from vbitools.road import road_from_spec, warn_if_undersampled
+    from vbitools.physics.road import road_from_spec, warn_if_undersampled
 
     _check_array_out(args)
     _check_road_options(args)
@@ -364,7 +364,7 @@ def _cmd_simulate(args) -> int:
     _check_array_out(args)
     check_distinct_paths({"--out": args.out}, {"SCENARIO": _scenario_file(args)})
     scenario = _load(args)
-    from vbitools.simulation import simulate
+    from vbitools.simulation.coupled import simulate
 
     with ProgressBar(f"simulate {scenario.name}", stage="simulation") as bar:
         start = _time.perf_counter()
@@ -381,7 +381,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_model(args) -> int:
-    from vbitools.model import state_space_to_json
+    from vbitools.modelling.contact_point import state_space_to_json
 
     scenario = _load(args)
     continuous, discrete = _scenario_state_space(scenario)
@@ -417,8 +417,8 @@ def _print_models(continuous, discrete, method: str, dt: float) -> None:
 def _cmd_derive(args) -> int:
     import time as clock
 
-    from vbitools import symbolic
-    from vbitools.model import discretize, state_space_to_json
+    from vbitools.modelling import symbolic
+    from vbitools.modelling.contact_point import discretize, state_space_to_json
 
     target = _derive_target(args.model, args.overrides)
     if args.overrides and target["scenario"] is None and target["numbers"] is None and not args.substitute:
@@ -501,8 +501,8 @@ def _derive_target(name: str, overrides) -> dict:
     import tomllib
     from pathlib import Path
 
-    from vbitools import symbolic
-    from vbitools.scenario import BUILTIN_SCENARIOS, load_scenario, parse_override
+    from vbitools.modelling import symbolic
+    from vbitools.pipeline.scenario import BUILTIN_SCENARIOS, load_scenario, parse_override
 
     target = {"key": None, "numbers": None, "scenario": None, "accelerations": None, "elongations": None,
               "label": name, "model": None}
@@ -535,7 +535,7 @@ def _derive_target(name: str, overrides) -> dict:
     model = vehicle.get("model")
     target["model"] = model
     if model == "generic":
-        from vbitools.vehicle_description import vehicle_description_from_mapping
+        from vbitools.physics.vehicles.description import vehicle_description_from_mapping
 
         target["key"] = vehicle_description_from_mapping(vehicle)
     elif model in symbolic.SYMBOLIC_PRESETS or model == "moving-force":
@@ -554,7 +554,7 @@ def _derive_target(name: str, overrides) -> dict:
 
 
 def _cmd_observability(args) -> int:
-    from vbitools.model import minimal_observable_sensor_sets, observability
+    from vbitools.modelling.contact_point import minimal_observable_sensor_sets, observability
 
     scenario = _load(args)
     _, discrete = _scenario_state_space(scenario)
@@ -616,7 +616,7 @@ _SURVEY_LINES = 40
 
 def _cmd_estimate(args) -> int:
     from vbitools._io import check_distinct_paths, check_input_file, check_output_path
-    from vbitools.workflow import ESTIMATE_SUFFIXES, estimate_recording, run_estimation
+    from vbitools.pipeline.estimate import ESTIMATE_SUFFIXES, estimate_recording, run_estimation
 
     if args.data is not None and args.simulation is not None:
         raise UsageError("give --data (a recording) or --simulation (a simulation file), not both")
@@ -629,7 +629,7 @@ def _cmd_estimate(args) -> int:
             check_input_file(path, name=option)
     check_distinct_paths({"--out": args.out, "--metrics": args.metrics}, {**inputs, "SCENARIO": _scenario_file(args)})
     if args.data is not None:
-        from vbitools.scenario import load_scenario
+        from vbitools.pipeline.scenario import load_scenario
 
         # a recording needs the vehicle, sensors, model and estimator only: no bridge, road or run
         scenario = load_scenario(args.scenario, args.overrides, required_sections=("vehicle",),
@@ -649,7 +649,7 @@ def _cmd_identify(args) -> int:
     from pathlib import Path
 
     from vbitools._io import save_json
-    from vbitools.identification import identify_scenario
+    from vbitools.identification.moving_observer import identify_scenario
 
     if args.passes < 1:
         raise UsageError(f"--passes must be a positive integer, got {args.passes}")
@@ -692,7 +692,7 @@ def _cmd_identify(args) -> int:
 def _cmd_compare(args) -> int:
     from pathlib import Path
 
-    from vbitools.comparison import compare_estimators
+    from vbitools.pipeline.compare import compare_estimators
 
     names = _name_list(args.estimators)
     out = None
@@ -717,7 +717,7 @@ def _cmd_compare(args) -> int:
 
         out.mkdir(exist_ok=True)
         comparison.save_csv(out / "comparison.csv")
-        from vbitools.workflow import ERROR_START
+        from vbitools.pipeline.estimate import ERROR_START
 
         simulation = comparison.problem.simulation
         # After the filters' start-up (as the error metrics), and one second of the crossing drawn.
@@ -761,7 +761,7 @@ _REPRODUCE_OUTPUTS = ("fig4_sprung_mass.png", "fig5_two_axle.png", "fig6_residua
 
 def _cmd_reproduce(args) -> int:
     from vbitools._io import check_output_path
-    from vbitools.reproduce import reproduce
+    from vbitools.pipeline.reproduce import reproduce
 
     folder = Path(args.out)
     if folder.exists() and not folder.is_dir():
@@ -779,7 +779,7 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    from vbitools.studies import load_study, run_study, summarize_study
+    from vbitools.studies.study import load_study, run_study, summarize_study
 
     if args.summary is not None:
         if args.study is not None or args.out is not None:
@@ -866,7 +866,7 @@ def _duration(seconds: float) -> str:
 
 
 def _scenario_state_space(scenario):
-    from vbitools.model import contact_point_model, discretize
+    from vbitools.modelling.contact_point import contact_point_model, discretize
 
     sensors, model = scenario["sensors"], scenario["model"]
     vehicle = scenario.vehicle_model()

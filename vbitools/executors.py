@@ -12,7 +12,7 @@ One interface, :class:`Executor`, with three implementations:
 
 An executor calls one function on many independent items and yields each
 result as soon as it is ready, in completion order, with the index of its
-item: the caller (:func:`vbitools.studies.run_study`) writes every result
+item: the caller (:func:`vbitools.studies.study.run_study`) writes every result
 the moment it arrives, so nothing that finished is lost when the study is
 stopped.
 

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vbitools import analysis as _analysis
+from vbitools.signals import analysis as _analysis
 from vbitools._io import atomic_path
 from vbitools._validation import check_positive
 from vbitools.errors import ParameterError
@@ -80,7 +80,7 @@ def plot_time_and_spectrum(
 ):
     r"""Two panels: (a) time history, (b) Fourier amplitude spectrum (paper Figs. 4, 6).
 
-    The spectrum is :func:`vbitools.analysis.amplitude_spectrum` (single
+    The spectrum is :func:`vbitools.signals.analysis.amplitude_spectrum` (single
     sided, window-corrected, so a sinusoid of amplitude A shows a peak of
     height A):
 
@@ -112,7 +112,7 @@ def plot_time_and_spectrum(
         Window of the spectrum (default "hann").
     scored_from : float, optional
         Start of the scored window, s (e.g. after the estimator's start-up,
-        :data:`vbitools.workflow.ERROR_START` after the first sample).  The
+        :data:`vbitools.pipeline.estimate.ERROR_START` after the first sample).  The
         earlier part is shaded "start-up (not scored)" in (a), the y-range
         of (a) is set by the scored window alone (a start-up transient does
         not flatten the rest), and the spectrum (b) is of the scored window.
@@ -444,7 +444,7 @@ def plot_study_summary(
     Parameters
     ----------
     rows : sequence of dict
-        Study results, as :func:`vbitools.studies.read_results` returns them.
+        Study results, as :func:`vbitools.studies.study.read_results` returns them.
     keys : sequence of str
         The varied keys (columns of ``rows``); ``"estimator"`` is added when
         the rows hold more than one estimator.
@@ -564,7 +564,7 @@ def plot_identification(identification, *, title: str | None = None, fmax: float
 
     One line per pass: the zero-padded Hann amplitude spectrum of the
     residual contact-point acceleration while the rear wheel is on the span
-    (:attr:`vbitools.identification.BridgeIdentification.spectrum_amplitude`).
+    (:attr:`vbitools.identification.moving_observer.BridgeIdentification.spectrum_amplitude`).
     Dashed blue lines: the finite-element frequencies, drawn over broad
     solid red lines with a shaded band: the identified frequencies
     :math:`\pm 2\sigma` (where the two agree, the red shows on both sides
@@ -575,7 +575,7 @@ def plot_identification(identification, *, title: str | None = None, fmax: float
     Parameters
     ----------
     identification : BridgeIdentification or CombinedIdentification
-        One pass or several (:mod:`vbitools.identification`).
+        One pass or several (:mod:`vbitools.identification.moving_observer`).
     title : str, optional
         Figure title.
     fmax : float, optional

@@ -12,7 +12,7 @@ the discrete system
 is modelled as a random walk, :math:`\\mathbf u_{k+1} = \\mathbf u_k +
 \\boldsymbol\\eta_k` (Eq. 30), and appended to the state. The matrices
 :math:`\\mathbf A^a, \\mathbf G^a` (Eq. 32) come from
-:func:`vbitools.model.augmented_system`, the one place that builds them;
+:func:`vbitools.modelling.contact_point.augmented_system`, the one place that builds them;
 this module adds the covariances (Eq. 33), the signal names and the
 detectability test every Kalman-type estimator needs.
 """
@@ -27,7 +27,7 @@ import scipy.linalg
 
 from vbitools.errors import ParameterError
 from vbitools.estimation.covariances import covariance_matrix
-from vbitools.model import augmented_system, warn_if_unobservable
+from vbitools.modelling.contact_point import augmented_system, warn_if_unobservable
 
 __all__ = ["AugmentedModel", "augmented_model", "detectability", "system_matrices"]
 
@@ -241,7 +241,7 @@ def _system_matrices(system):
         dt = system.dt
         if dt is None or (not isinstance(dt, bool) and dt == 0):
             raise ParameterError(f"system must be discrete (dt > 0 s or True), got dt={dt!r} s; "
-                                 "discretise it first (vbitools.model.discretize)")
+                                 "discretise it first (vbitools.modelling.contact_point.discretize)")
         A, B, C, D = (np.array(getattr(system, name), dtype=float) for name in ("A", "B", "C", "D"))
         names = (tuple(system.state_labels), tuple(system.input_labels), tuple(system.output_labels))
         dt = None if isinstance(dt, bool) else float(dt)
@@ -270,7 +270,7 @@ def _is_state_space(system) -> bool:
 def _warn_if_undetectable(system, model: AugmentedModel) -> None:
     detectable, stabilisable = detectability(model)
     if _is_state_space(system):
-        # vbitools.model's observability check of the augmented pair (UnobservableWarning)
+        # vbitools.modelling.contact_point's observability check of the augmented pair (UnobservableWarning)
         warn_if_unobservable(system)
     elif not detectable:
         warnings.warn("the augmented pair (A^a, G^a) is not detectable: some input or marginally "

@@ -53,7 +53,7 @@ __all__ = [
 _NUMBER = (int, float)
 _ARRAY = (list, tuple, np.ndarray)
 
-#: The discretisations of ``vbitools.model.discretize`` (``model.discretization``).
+#: The discretisations of ``vbitools.modelling.contact_point.discretize`` (``model.discretization``).
 DISCRETIZATIONS = ("tustin", "foh", "zoh")
 
 #: Scenario defaults of an estimator that declares none (those of its settings it takes): Q_lambda by
@@ -398,7 +398,7 @@ def estimate(system, measurements, *, method: str = "akf", time=None, crossing: 
     ----------
     system : control.StateSpace or tuple of array_like
         Discrete system (A_d, B_d, G_d, J_d), e.g. from
-        ``vbitools.model.discretize``; its inputs are the unknown inputs
+        ``vbitools.modelling.contact_point.discretize``; its inputs are the unknown inputs
         (contact-point accelerations, m/s^2).
     measurements : array_like, shape (n_time, n_outputs)
         Measured outputs in the system's output units (m/s^2, m); NaN marks

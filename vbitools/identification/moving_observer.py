@@ -250,7 +250,7 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     ValueError
         Naming the argument, value and unit.
     """
-    from vbitools.analysis import _time_vector, _uniform_step
+    from vbitools.signals.analysis import _time_vector, _uniform_step
 
     t = _time_vector(time, minimum_length=8)
     h = _uniform_step(t)
@@ -472,7 +472,7 @@ def _whitening_filter(t, a, x_obs, x_load, length, cutoff, decimation, fitted, *
     decimated like the fitted samples.  Yule-Walker AR(order) on their autocovariance plus a white floor
     of ``floor`` times the fitted record's RMS (the model error, which is not in the noise segment).
     """
-    from vbitools.analysis import lowpass
+    from vbitools.signals.analysis import lowpass
 
     h = t[1] - t[0]
     any_load = np.any((x_load >= 0.0) & (x_load <= length), axis=1)
@@ -594,7 +594,7 @@ def estimated_axle_forces(model, result, static_axle_loads) -> np.ndarray:
 
     Parameters
     ----------
-    model : vbitools.model.ContactPointModel
+    model : vbitools.modelling.contact_point.ContactPointModel
         The model the estimator used.
     result : vbitools.estimation.EstimationResult
         The estimate (its ``states``, ``[xi..., xi_rate...]``, the model's
@@ -608,9 +608,9 @@ def estimated_axle_forces(model, result, static_axle_loads) -> np.ndarray:
         Estimated total contact forces, N, compression positive.
     """
     from vbitools.estimation.result import EstimationResult
-    from vbitools.model import ContactPointModel
+    from vbitools.modelling.contact_point import ContactPointModel
 
-    check_argument_type("model", model, ContactPointModel, "a vbitools.model.ContactPointModel")
+    check_argument_type("model", model, ContactPointModel, "a vbitools.modelling.contact_point.ContactPointModel")
     check_argument_type("result", result, EstimationResult, "a vbitools.estimation.EstimationResult")
     modes = model.flexible_mode_count
     states = np.asarray(result.states, dtype=float)
@@ -734,7 +734,7 @@ def check_simply_supported(bridge) -> None:
 
     Parameters
     ----------
-    bridge : vbitools.bridge.BridgeModel
+    bridge : vbitools.physics.bridge.BridgeModel
         The bridge as modelled.
 
     Raises
@@ -769,7 +769,7 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     ``axle_forces``.
 
     The residual :math:`\Delta\ddot u(t) = \ddot u_{rear}(t) - \ddot
-    u_{front}(t - \tau)` (:func:`vbitools.analysis.residual_response`)
+    u_{front}(t - \tau)` (:func:`vbitools.signals.analysis.residual_response`)
     cancels the road; what is left is the bridge seen by two observers at
     the same place :math:`\tau = s/v` apart.  It is fitted by
     :func:`fit_moving_observer_modes` over the rear wheel's crossing with the
@@ -781,13 +781,13 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
 
     Parameters
     ----------
-    outcome : vbitools.workflow.EstimationOutcome, optional
+    outcome : vbitools.pipeline.estimate.EstimationOutcome, optional
         An estimation run; supplies everything below not given.
     time : array_like, shape (n_time,), optional
         Sample times, s.
     estimate : array_like, shape (n_time, n_axles), optional
         Estimated contact-point accelerations, m/s^2, front axle first.
-    simulation : vbitools.simulation.SimulationResult, optional
+    simulation : vbitools.simulation.coupled.SimulationResult, optional
         The run (axle positions, speed, static axle loads, FE frequencies).
     axle_forces : array_like, shape (n_time, n_axles), optional
         Total contact forces of the axles, N, compression positive.
@@ -814,13 +814,13 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     ValueError
         A single-axle vehicle (no residual), missing parts, bad values.
     """
-    from vbitools.analysis import _time_vector, amplitude_spectrum, residual_response
-    from vbitools.simulation import SimulationResult
-    from vbitools.workflow import EstimationOutcome
+    from vbitools.signals.analysis import _time_vector, amplitude_spectrum, residual_response
+    from vbitools.simulation.coupled import SimulationResult
+    from vbitools.pipeline.estimate import EstimationOutcome
 
     if outcome is not None:
         check_argument_type("outcome", outcome, EstimationOutcome,
-                            "a vbitools.workflow.EstimationOutcome (or give time, estimate, simulation, bridge_length)")
+                            "a vbitools.pipeline.estimate.EstimationOutcome (or give time, estimate, simulation, bridge_length)")
         if bridge_length is not None:
             scenario_length = float(outcome.scenario["bridge"]["length"])
             given = check_positive("bridge_length", bridge_length, "m")
@@ -838,7 +838,7 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     if simulation is None or time is None or estimate is None or bridge_length is None:
         raise ParameterError("identify_bridge_frequencies needs an outcome, or time, estimate, simulation and "
                              "bridge_length")
-    check_argument_type("simulation", simulation, SimulationResult, "a vbitools.simulation.SimulationResult")
+    check_argument_type("simulation", simulation, SimulationResult, "a vbitools.simulation.coupled.SimulationResult")
     t = _time_vector(time, minimum_length=8)
     values = np.asarray(estimate, dtype=float)
     if values.ndim != 2 or values.shape[0] != t.size:
@@ -1041,20 +1041,20 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
     Pass k (k = 0, 1, ...) is the scenario with ``road.seed`` (a random
     road only) and ``sensors.seed`` increased by k, and with speed
     ``speeds[k % len(speeds)]`` if ``speeds`` is given; each is simulated,
-    measured, estimated (:func:`vbitools.workflow.run_estimation`) and
+    measured, estimated (:func:`vbitools.pipeline.estimate.run_estimation`) and
     identified (:func:`identify_bridge_frequencies`); the passes are
     combined by :func:`combine_identifications`.
 
     Parameters
     ----------
-    scenario : vbitools.scenario.Scenario or str
+    scenario : vbitools.pipeline.scenario.Scenario or str
         Scenario object, built-in name or TOML path.
     passes : int
         Number of passes (>= 1).
     method : str, optional
         Registered estimator name; default the scenario's ``estimator.method``
         (another method runs with its own defaults,
-        :meth:`vbitools.scenario.Scenario.for_estimator`).
+        :meth:`vbitools.pipeline.scenario.Scenario.for_estimator`).
     speeds : sequence of float, optional
         Vehicle speeds of the passes, m/s, used in turn (default the scenario's).
     modes : int
@@ -1068,8 +1068,8 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
     CombinedIdentification
     """
     from vbitools.progress import report
-    from vbitools.scenario import Scenario, load_scenario
-    from vbitools.workflow import run_estimation
+    from vbitools.pipeline.scenario import Scenario, load_scenario
+    from vbitools.pipeline.estimate import run_estimation
 
     if isinstance(passes, bool) or not isinstance(passes, (int, np.integer)) or passes < 1:
         raise ParameterError(f"passes must be a positive integer, got {passes!r}")

@@ -160,7 +160,7 @@ def modified_vehicle(vehicle, *, contact_mass: float = 1e-3) -> ModifiedVehicle:
     Parameters
     ----------
     vehicle : VehicleModel
-        The vehicle (:mod:`vbitools.vehicles`), with at least one DOF.
+        The vehicle (:mod:`vbitools.physics.vehicles`), with at least one DOF.
     contact_mass : float
         Mass of each contact DOF, kg (> 0).
 
@@ -174,9 +174,9 @@ def modified_vehicle(vehicle, *, contact_mass: float = 1e-3) -> ModifiedVehicle:
         For a vehicle without DOFs (``moving-force``) or a non-positive
         contact mass.
     """
-    from vbitools.vehicles import VehicleModel
+    from vbitools.physics.vehicles import VehicleModel
 
-    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.vehicles.VehicleModel (e.g. vehicle_from_preset)")
+    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.physics.vehicles.VehicleModel (e.g. vehicle_from_preset)")
     contact_mass = check_positive("contact_mass", contact_mass, "kg")
     n = int(vehicle.n_dofs)
     if n < 1:
@@ -494,7 +494,7 @@ def contact_point_model(vehicle, *, accelerations: Sequence[str], elongations: S
     Parameters
     ----------
     vehicle : VehicleModel
-        The vehicle (:mod:`vbitools.vehicles`), with at least one DOF.
+        The vehicle (:mod:`vbitools.physics.vehicles`), with at least one DOF.
     accelerations : sequence of str
         Vehicle DOF names whose absolute acceleration is measured (Eq. 20),
         e.g. ``["body", "pitch"]``; ``"body_acceleration"`` is accepted too.
@@ -522,9 +522,9 @@ def contact_point_model(vehicle, *, accelerations: Sequence[str], elongations: S
     "A generalized contact point response estimation via on-board
     sensing", §3.1-3.2, Eqs. 9-27.
     """
-    from vbitools.vehicles import VehicleModel
+    from vbitools.physics.vehicles import VehicleModel
 
-    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.vehicles.VehicleModel (e.g. vehicle_from_preset)")
+    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.physics.vehicles.VehicleModel (e.g. vehicle_from_preset)")
     modified = modified_vehicle(vehicle, contact_mass=contact_mass)
     accelerations = _select_channels("accelerations", accelerations, tuple(vehicle.dof_names), "_acceleration")
     elongations = _select_channels("elongations", elongations, tuple(vehicle.suspension_names), "_elongation")

@@ -1,9 +1,9 @@
 """Symbolic (SymPy) derivation of the contact-point state-space model.
 
-The numeric route (:mod:`vbitools.model`) works from the eigenvectors of the
+The numeric route (:mod:`vbitools.modelling.contact_point`) works from the eigenvectors of the
 modified vehicle.  This module derives the same model (Eqs. 9-27 of the
 contact-point estimation paper) from symbols, for the vehicle presets of
-:mod:`vbitools.vehicles`, and turns the result into numbers by substitution
+:mod:`vbitools.physics.vehicles`, and turns the result into numbers by substitution
 or :func:`sympy.lambdify`.
 
 Two routes give the matrices :math:`\\mathbf A_c, \\mathbf B_c, \\mathbf G,
@@ -94,14 +94,14 @@ CONTACT_MASS = sp.Symbol("epsilon", positive=True)
 
 @dataclass(frozen=True, eq=False)
 class SymbolicVehicle:
-    """Symbolic matrices of a vehicle preset (the same conventions as :mod:`vbitools.vehicles`).
+    """Symbolic matrices of a vehicle preset (the same conventions as :mod:`vbitools.physics.vehicles`).
 
     Attributes
     ----------
     name : str
         Preset name.
     dof_names, suspension_names : tuple of str
-        As in the numeric :class:`~vbitools.vehicles.VehicleModel`.
+        As in the numeric :class:`~vbitools.physics.vehicles.VehicleModel`.
     parameters : tuple of sympy.Symbol
         The physical symbols, in a fixed order.
     descriptions : dict of str to str
@@ -356,8 +356,8 @@ def symbolic_vehicle(vehicle) -> SymbolicVehicle:
     ----------
     vehicle : str or VehicleDescription
         A preset name (:data:`SYMBOLIC_PRESETS`) or a generic
-        :class:`~vbitools.vehicles.VehicleDescription` (for example from
-        :meth:`vbitools.scenario.Scenario.vehicle_description`).  The paper
+        :class:`~vbitools.physics.vehicles.VehicleDescription` (for example from
+        :meth:`vbitools.pipeline.scenario.Scenario.vehicle_description`).  The paper
         presets keep the paper's symbols (``m_c``, ``k_1``, ...); generic
         vehicles and the other presets get one symbol per physical parameter
         named after its component: ``m_<body>``, ``I_<body>``, ``m_<axle>``,
@@ -372,7 +372,7 @@ def symbolic_vehicle(vehicle) -> SymbolicVehicle:
     SymbolicVehicle
         With ``descriptions`` of every symbol (meaning and unit).
     """
-    from vbitools.vehicles import PRESET_DESCRIPTIONS, VehicleDescription
+    from vbitools.physics.vehicles import PRESET_DESCRIPTIONS, VehicleDescription
 
     if isinstance(vehicle, VehicleDescription):
         return _generic_vehicle(vehicle)
@@ -394,7 +394,7 @@ def parameter_values(preset_name, vehicle_or_params=None) -> dict[sp.Symbol, flo
     vehicle_or_params : VehicleModel, VehicleDescription or mapping, optional
         Paper presets: a numeric vehicle built from the preset, or its
         keyword parameters (a scenario's ``[vehicle]`` section; units as in
-        :mod:`vbitools.vehicles`).  Generic vehicles: a description with the
+        :mod:`vbitools.physics.vehicles`).  Generic vehicles: a description with the
         same components, a ``model = "generic"`` ``[vehicle]`` section, or
         (for a preset built from a description) its keyword parameters.
         Default: the preset's defaults or the description's own numbers.
@@ -403,7 +403,7 @@ def parameter_values(preset_name, vehicle_or_params=None) -> dict[sp.Symbol, flo
     -------
     dict of sympy.Symbol to float
     """
-    from vbitools.vehicles import PRESET_DESCRIPTIONS, VehicleDescription, VehicleModel, vehicle_from_preset
+    from vbitools.physics.vehicles import PRESET_DESCRIPTIONS, VehicleDescription, VehicleModel, vehicle_from_preset
 
     sv = symbolic_vehicle(preset_name)
     if sv.description is not None:
@@ -449,7 +449,7 @@ def _generic_parameter_values(sv, key, source, preset_descriptions, description_
         params = dict(source)
         model = params.pop("model", None)
         if model == "generic":
-            from vbitools.vehicle_description import vehicle_description_from_mapping
+            from vbitools.physics.vehicles.description import vehicle_description_from_mapping
 
             numbers = _description_values(vehicle_description_from_mapping(source))[0]
         elif isinstance(key, str) and key in preset_descriptions and model in (None, key):
@@ -777,10 +777,10 @@ class SymbolicContactPointModel:
         Returns
         -------
         control.StateSpace
-            The same signal names as :func:`vbitools.model.contact_point_model`.
+            The same signal names as :func:`vbitools.modelling.contact_point.contact_point_model`.
         """
         from vbitools._validation import check_positive
-        from vbitools.model import _state_space
+        from vbitools.modelling.contact_point import _state_space
 
         values = dict(parameter_values(self.preset if self.key is None else self.key, vehicle_params))
         if self.contact_mass_symbol is not None:
@@ -885,7 +885,7 @@ def _route_note(route: str, flexible: int) -> str:
 @lru_cache(maxsize=64)
 def _derive_cached(preset_name: str, accelerations: tuple, elongations: tuple, keep_contact_mass: bool,
                    route: str) -> SymbolicContactPointModel:
-    from vbitools.model import input_names, state_names
+    from vbitools.modelling.contact_point import input_names, state_names
 
     sv = symbolic_vehicle(preset_name)
     n, p = sv.n_dofs, sv.n_axles
@@ -1060,7 +1060,7 @@ def derive_contact_point_model(preset_name, *, accelerations: Sequence[str] | No
         no channels, or the modal route where no closed form is available.
     """
     from vbitools._validation import check_choice
-    from vbitools.model import _select_channels
+    from vbitools.modelling.contact_point import _select_channels
 
     sv = symbolic_vehicle(preset_name)
     check_choice("route", route, ("auto", "modal", "basis"))

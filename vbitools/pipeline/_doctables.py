@@ -19,7 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from vbitools.estimation.registry import estimators_table, settings_table
-from vbitools.scenario import scenario_table
+from vbitools.pipeline.scenario import scenario_table
 
 __all__ = ["BLOCKS", "render", "marked_pages", "main"]
 

@@ -36,7 +36,7 @@ class ComparisonRow:
         Estimation time, s.
     error : str
         One-line error if the estimator failed on this record ("" otherwise).
-    outcome : vbitools.workflow.EstimationOutcome or None
+    outcome : vbitools.pipeline.estimate.EstimationOutcome or None
         The full outcome (None if it failed).
     """
 
@@ -64,7 +64,7 @@ class EstimatorComparison:
 
     Attributes
     ----------
-    problem : vbitools.workflow.EstimationProblem
+    problem : vbitools.pipeline.estimate.EstimationProblem
         The common record and model.
     rows : tuple of ComparisonRow
         One per estimator, in the order asked for.
@@ -141,7 +141,7 @@ def compare_estimators(scenario, estimators=None, *, simulation=None, progress=N
 
     Parameters
     ----------
-    scenario : vbitools.scenario.Scenario or str
+    scenario : vbitools.pipeline.scenario.Scenario or str
         Scenario object, built-in name or TOML path.
     estimators : sequence of str, optional
         Registered names; default all (:func:`vbitools.estimation.estimator_names`).
@@ -157,7 +157,7 @@ def compare_estimators(scenario, estimators=None, *, simulation=None, progress=N
         numerical error) is a row with its one-line error; the others run.
     """
     from vbitools.estimation import estimator_names, get_estimator
-    from vbitools.workflow import prepare_estimation, solve_estimation
+    from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
 
     names = list(estimator_names() if estimators is None else estimators)
     if not names:

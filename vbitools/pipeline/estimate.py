@@ -52,13 +52,13 @@ class EstimationOutcome:
 
     Attributes
     ----------
-    scenario : vbitools.scenario.Scenario
+    scenario : vbitools.pipeline.scenario.Scenario
         The scenario that was run.
-    simulation : vbitools.simulation.SimulationResult
+    simulation : vbitools.simulation.coupled.SimulationResult
         The "actual" responses.
-    measurements : vbitools.sensors.Measurements
+    measurements : vbitools.sensing.sensors.Measurements
         The measured channels.
-    model : vbitools.model.ContactPointModel
+    model : vbitools.modelling.contact_point.ContactPointModel
         The contact-point model (continuous).
     system : control.StateSpace
         The discretised model the estimator used.
@@ -125,7 +125,7 @@ def measurement_covariance(measurements, variance="noise", *, floor: float = NOI
 
     Parameters
     ----------
-    measurements : vbitools.sensors.Measurements
+    measurements : vbitools.sensing.sensors.Measurements
         Measured channels with their ``noise_std``.
     variance : "noise" or float
         ``"noise"``: diag(max(σ_j², (floor·RMS_j)²)); a number q > 0: q·I.
@@ -153,13 +153,13 @@ class EstimationProblem:
 
     Attributes
     ----------
-    scenario : vbitools.scenario.Scenario
+    scenario : vbitools.pipeline.scenario.Scenario
         The scenario.
-    simulation : vbitools.simulation.SimulationResult
+    simulation : vbitools.simulation.coupled.SimulationResult
         The "actual" responses.
-    measurements : vbitools.sensors.Measurements
+    measurements : vbitools.sensing.sensors.Measurements
         The measured channels.
-    model : vbitools.model.ContactPointModel
+    model : vbitools.modelling.contact_point.ContactPointModel
         The contact-point model (continuous).
     system : control.StateSpace
         The discretised model.
@@ -170,8 +170,8 @@ class EstimationProblem:
     discretization : str
         How ``system`` was discretised (``model.discretization``); an
         estimator that needs another gets its own in :func:`solve_estimation`.
-    observability : vbitools.model.ObservabilityReport, optional
-        The check of :func:`vbitools.preflight.check_observable` (None: not
+    observability : vbitools.modelling.contact_point.ObservabilityReport, optional
+        The check of :func:`vbitools.pipeline.preflight.check_observable` (None: not
         yet made; :func:`solve_estimation` then makes it).
     """
 
@@ -191,7 +191,7 @@ def prepare_estimation(scenario, *, simulation=None, progress=None, method: str 
 
     Parameters
     ----------
-    scenario : vbitools.scenario.Scenario or str
+    scenario : vbitools.pipeline.scenario.Scenario or str
         Scenario object, built-in name or TOML path.
     simulation : SimulationResult, str or Path, optional
         A finished simulation (or a ``vbitools simulate`` file) to use
@@ -201,7 +201,7 @@ def prepare_estimation(scenario, *, simulation=None, progress=None, method: str 
     method : str, optional
         The estimator that will run (default the scenario's
         ``estimator.method``), whose settings are checked before the
-        simulation (:func:`vbitools.preflight.check_settings_finish`).
+        simulation (:func:`vbitools.pipeline.preflight.check_settings_finish`).
 
     Returns
     -------
@@ -211,15 +211,15 @@ def prepare_estimation(scenario, *, simulation=None, progress=None, method: str 
     ------
     vbitools.errors.ObservabilityError
         Before the simulation, when the scenario's sensors cannot determine
-        the contact-point accelerations (:func:`vbitools.preflight.check_observable`).
+        the contact-point accelerations (:func:`vbitools.pipeline.preflight.check_observable`).
     vbitools.errors.ParameterError
         Before the simulation, for settings that cannot finish (the limit named).
     """
     from vbitools.estimation import Crossing
-    from vbitools.model import contact_point_model, discretize
-    from vbitools.scenario import Scenario, load_scenario
-    from vbitools.sensors import SensorSpec, measure
-    from vbitools.simulation import SimulationResult, simulate
+    from vbitools.modelling.contact_point import contact_point_model, discretize
+    from vbitools.pipeline.scenario import Scenario, load_scenario
+    from vbitools.sensing.sensors import SensorSpec, measure
+    from vbitools.simulation.coupled import SimulationResult, simulate
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -269,8 +269,8 @@ def prepare_estimation(scenario, *, simulation=None, progress=None, method: str 
 
 
 def _check_settings_finish(scenario, method: str | None, settings=None) -> None:
-    """:func:`vbitools.preflight.check_settings_finish` for the estimator settings of a scenario."""
-    from vbitools.preflight import check_settings_finish
+    """:func:`vbitools.pipeline.preflight.check_settings_finish` for the estimator settings of a scenario."""
+    from vbitools.pipeline.preflight import check_settings_finish
 
     method = scenario["estimator"]["method"] if method is None else method
     check_settings_finish(method, estimator_settings(scenario, method) if settings is None else settings)
@@ -289,8 +289,8 @@ def _check_finite(result, method: str, time) -> None:
 
 
 def _check_observable(scenario, vehicle, spec, system, method: str | None = None):
-    """:func:`vbitools.preflight.check_observable` for the sensors of a scenario."""
-    from vbitools.preflight import check_observable
+    """:func:`vbitools.pipeline.preflight.check_observable` for the sensors of a scenario."""
+    from vbitools.pipeline.preflight import check_observable
 
     return check_observable(system, vehicle=vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
                             contact_mass=scenario["model"]["contact_mass"],
@@ -303,11 +303,11 @@ def estimator_settings(scenario, method: str) -> dict:
     The scenario's own method gets its ``[estimator]`` section; another
     method (``--estimator``, ``vbitools compare``, a study's estimators)
     gets its own documented defaults with the scenario's ``--set
-    estimator.KEY`` overrides on top (:meth:`vbitools.scenario.Scenario.for_estimator`).
+    estimator.KEY`` overrides on top (:meth:`vbitools.pipeline.scenario.Scenario.for_estimator`).
 
     Parameters
     ----------
-    scenario : vbitools.scenario.Scenario
+    scenario : vbitools.pipeline.scenario.Scenario
         The scenario.
     method : str
         Registered estimator name.
@@ -337,7 +337,7 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
     EstimationOutcome
         See :func:`run_estimation` for the metrics.
     """
-    from vbitools.analysis import correlation, relative_rms_error
+    from vbitools.signals.analysis import correlation, relative_rms_error
     from vbitools.estimation import estimate
 
     simulation, measurements = problem.simulation, problem.measurements
@@ -347,13 +347,13 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
     discretization = scenario["model"]["discretization"]
     checked = problem.observability is not None
     if discretization != (problem.discretization or problem.scenario["model"]["discretization"]):
-        from vbitools.model import discretize
+        from vbitools.modelling.contact_point import discretize
 
         system = discretize(problem.model.continuous, float(simulation.time[1] - simulation.time[0]),
                             method=discretization)
         checked = False
     if not checked:      # a problem built by hand, or another discretisation: checked before any tuning
-        from vbitools.sensors import SensorSpec
+        from vbitools.sensing.sensors import SensorSpec
 
         _check_observable(scenario, scenario.vehicle_model(), SensorSpec.from_section(scenario["sensors"]),
                           system, method)
@@ -418,13 +418,13 @@ def run_estimation(scenario, *, method: str | None = None, simulation=None, prog
 
     Parameters
     ----------
-    scenario : vbitools.scenario.Scenario or str
+    scenario : vbitools.pipeline.scenario.Scenario or str
         Scenario object, built-in name or TOML path.
     method : str, optional
         Registered estimator name (``vbitools.estimation.estimator_names()``);
         overrides ``[estimator].method``: another method than the scenario's
         runs with its own documented defaults and discretisation
-        (:meth:`vbitools.scenario.Scenario.for_estimator`).
+        (:meth:`vbitools.pipeline.scenario.Scenario.for_estimator`).
     simulation : SimulationResult, str or Path, optional
         A finished simulation (or a ``vbitools simulate`` file) to use
         instead of simulating; its vehicle must match the scenario's.
@@ -464,13 +464,13 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
 
     Parameters
     ----------
-    scenario : vbitools.scenario.Scenario or str
+    scenario : vbitools.pipeline.scenario.Scenario or str
         Scenario object, built-in name or TOML path.
-    recording : vbitools.measured.Recording, str or Path
-        A recording, or a CSV/NPZ/MAT file (:func:`vbitools.measured.read_recording`).
+    recording : vbitools.sensing.recordings.Recording, str or Path
+        A recording, or a CSV/NPZ/MAT file (:func:`vbitools.sensing.recordings.read_recording`).
     method : str, optional
         Overrides ``[estimator].method`` (with that method's own defaults,
-        :meth:`vbitools.scenario.Scenario.for_estimator`).
+        :meth:`vbitools.pipeline.scenario.Scenario.for_estimator`).
 
     Returns
     -------
@@ -481,7 +481,7 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     vbitools.errors.ObservabilityError
         Before any tuning or estimation, when the scenario's sensors cannot
         determine the contact-point accelerations
-        (:func:`vbitools.preflight.check_observable`).
+        (:func:`vbitools.pipeline.preflight.check_observable`).
 
     Warns
     -----
@@ -493,10 +493,10 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     import warnings
 
     from vbitools.estimation import estimate
-    from vbitools.measured import ImplausibleRecordingWarning, Recording, read_recording
-    from vbitools.model import contact_point_model, discretize
-    from vbitools.scenario import Scenario, load_scenario
-    from vbitools.sensors import Measurements, SensorSpec
+    from vbitools.sensing.recordings import ImplausibleRecordingWarning, Recording, read_recording
+    from vbitools.modelling.contact_point import contact_point_model, discretize
+    from vbitools.pipeline.scenario import Scenario, load_scenario
+    from vbitools.sensing.sensors import Measurements, SensorSpec
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -524,7 +524,7 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     system = discretize(model.continuous, recording.time_step, method=scenario["model"]["discretization"])
     _check_observable(scenario, vehicle, spec, system, method)      # before any tuning or estimation
     timings["model"] = _time.perf_counter() - start
-    from vbitools.measured import check_plausibility     # gravity, mm for m, g for m/s^2: the likely unit mistake
+    from vbitools.sensing.recordings import check_plausibility     # gravity, mm for m, g for m/s^2: the likely unit mistake
 
     plausibility = check_plausibility(values, spec.names, time_step=recording.time_step, vehicle=vehicle,
                                       accelerations=spec.accelerations, elongations=spec.elongations,
@@ -586,13 +586,13 @@ class RecordingOutcome:
 
     Attributes
     ----------
-    scenario : vbitools.scenario.Scenario
+    scenario : vbitools.pipeline.scenario.Scenario
         The scenario (vehicle, sensors, model, estimator).
-    recording : vbitools.measured.Recording
+    recording : vbitools.sensing.recordings.Recording
         The recording read.
-    measurements : vbitools.sensors.Measurements
+    measurements : vbitools.sensing.sensors.Measurements
         The channels the estimator used, in the scenario's order.
-    model : vbitools.model.ContactPointModel
+    model : vbitools.modelling.contact_point.ContactPointModel
         The contact-point model (continuous).
     system : control.StateSpace
         The model discretised at the recording's interval.
@@ -732,9 +732,9 @@ def check_simulation_matches(simulation, scenario, *, source: str = "simulation"
 
     Parameters
     ----------
-    simulation : vbitools.simulation.SimulationResult
+    simulation : vbitools.simulation.coupled.SimulationResult
         The loaded simulation (NaN allowed in the measured channels only).
-    scenario : vbitools.scenario.Scenario
+    scenario : vbitools.pipeline.scenario.Scenario
         The scenario it is used with.
     source : str
         What the simulation is, for messages (e.g. ``"--simulation 'run.npz'"``).
@@ -870,11 +870,11 @@ def residual_comparison(simulation, estimate, *, bridge_length: float, cutoff: f
     Returns
     -------
     dict
-        :func:`vbitools.analysis.residual_metrics` output for the window in
+        :func:`vbitools.signals.analysis.residual_metrics` output for the window in
         which the front axle has not yet left the bridge and the rear axle is
         already on it, plus ``axle_spacing`` (m) and ``time_shift`` (s).
     """
-    from vbitools.analysis import residual_metrics, residual_response
+    from vbitools.signals.analysis import residual_metrics, residual_response
 
     spacing = float(simulation.axle_offsets[rear] - simulation.axle_offsets[front])
     speed = float(simulation.speed)
@@ -914,7 +914,7 @@ def _load_simulation(path, source: str):
     """Load a ``vbitools simulate`` file; NaN only in the measured channels, nothing infinite."""
     from vbitools._io import load_arrays
     from vbitools.errors import DataFileError
-    from vbitools.simulation import SimulationResult
+    from vbitools.simulation.coupled import SimulationResult
 
     arrays = load_arrays(path, name="--simulation")
     try:
@@ -933,7 +933,7 @@ def _load_simulation(path, source: str):
             what = "infinite" if name in _MAY_MISS else "not finite"
             raise DataFileError(f"{source}: array {name!r} is {what} at index {index} ({value[index]!r}); "
                                 f"NaN may mark a missing sample only in {' and '.join(_MAY_MISS)}")
-    from vbitools.measured import sampling_interval
+    from vbitools.sensing.recordings import sampling_interval
 
     sampling_interval(simulation.time, name=f"{source}: array 'time'")
     return simulation

@@ -5,8 +5,8 @@ the measured channels through the vehicle model; when the augmented system
 of Eqs. 31-32 (vehicle states and random-walk contact accelerations) is not
 observable, some combination of the inputs leaves no trace in the outputs
 and no estimator or tuning can recover it.  The workflow
-(:func:`vbitools.workflow.prepare_estimation`,
-:func:`vbitools.workflow.estimate_recording`) therefore calls
+(:func:`vbitools.pipeline.estimate.prepare_estimation`,
+:func:`vbitools.pipeline.estimate.estimate_recording`) therefore calls
 :func:`check_observable` before the simulation, the tuning and the
 estimation: an unobservable sensor set fails in about a second, naming the
 invisible combinations of the inputs and the sensors that would make the
@@ -91,8 +91,8 @@ class UnobservableDirection:
 def _unobservable_basis(F: np.ndarray, G: np.ndarray, rtol: float) -> np.ndarray:
     """Orthonormal basis (columns) of the unobservable subspace of (F, G), by the staircase form.
 
-    The same steps and rank decisions as ``vbitools.model._staircase_rank``
-    (so its dimension is ``n - rank`` of :func:`vbitools.model.observability`),
+    The same steps and rank decisions as ``vbitools.modelling.contact_point._staircase_rank``
+    (so its dimension is ``n - rank`` of :func:`vbitools.modelling.contact_point.observability`),
     with the orthogonal transformations accumulated.
     """
     n = F.shape[0]
@@ -119,7 +119,7 @@ def unobservable_directions(sys_d, *, rtol: float | None = None) -> list[Unobser
     """The directions of the augmented state ``[x; u_cp]`` (Eqs. 31-32) that the outputs cannot see.
 
     The unobservable subspace of the balanced pair used by
-    :func:`vbitools.model.observability` (same rank decisions), mapped back
+    :func:`vbitools.modelling.contact_point.observability` (same rank decisions), mapped back
     to the model's coordinates; its projection on the contact accelerations
     is reduced to an orthogonal basis of input combinations (largest
     coefficient 1), the rest named by the vehicle states taking part.
@@ -127,16 +127,16 @@ def unobservable_directions(sys_d, *, rtol: float | None = None) -> list[Unobser
     Parameters
     ----------
     sys_d : control.StateSpace
-        Discrete system with named states and inputs (:func:`vbitools.model.discretize`).
+        Discrete system with named states and inputs (:func:`vbitools.modelling.contact_point.discretize`).
     rtol : float, optional
-        Relative rank tolerance, - (default :data:`vbitools.model.OBSERVABILITY_RTOL`).
+        Relative rank tolerance, - (default :data:`vbitools.modelling.contact_point.OBSERVABILITY_RTOL`).
 
     Returns
     -------
     list of UnobservableDirection
         Empty when the system is observable.
     """
-    from vbitools.model import OBSERVABILITY_RTOL, _balanced_pair, augmented_system
+    from vbitools.modelling.contact_point import OBSERVABILITY_RTOL, _balanced_pair, augmented_system
 
     rtol = OBSERVABILITY_RTOL if rtol is None else rtol
     A_a, G_a = augmented_system(sys_d)
@@ -224,7 +224,7 @@ def observing_sensor_sets(vehicle, dt: float, *, accelerations: Sequence[str], e
         of each smallest set, in the vehicle's order; empty when no set of
         one or two added sensors is enough.
     """
-    from vbitools.model import contact_point_model, discretize, observability
+    from vbitools.modelling.contact_point import contact_point_model, discretize, observability
 
     every = contact_point_model(vehicle, accelerations=tuple(vehicle.dof_names),
                                 elongations=tuple(vehicle.suspension_names), contact_mass=contact_mass)
@@ -278,7 +278,7 @@ def check_observable(system, *, vehicle=None, accelerations: Sequence[str] = (),
 
     Returns
     -------
-    vbitools.model.ObservabilityReport
+    vbitools.modelling.contact_point.ObservabilityReport
         The report of an observable system.
 
     Raises
@@ -287,7 +287,7 @@ def check_observable(system, *, vehicle=None, accelerations: Sequence[str] = (),
         Naming the rank, the input combinations that leave no trace in the
         outputs and the sensors that would make them visible.
     """
-    from vbitools.model import observability
+    from vbitools.modelling.contact_point import observability
 
     report = observability(system)
     if report.observable:

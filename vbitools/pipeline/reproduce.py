@@ -6,7 +6,7 @@ estimator settings and writes into one folder:
 ``fig4_sprung_mass.png``
     §4.1: sprung mass, body accelerometer; actual vs estimated contact-point
     acceleration, (a) time history, (b) Fourier spectrum.  The first
-    :data:`vbitools.workflow.ERROR_START` s (the filter's start-up, not
+    :data:`vbitools.pipeline.estimate.ERROR_START` s (the filter's start-up, not
     scored) are shaded and do not set the y-range; the spectrum is of the
     scored part.
 ``fig5_two_axle.png``
@@ -23,7 +23,7 @@ estimator settings and writes into one folder:
     axle loads that the road roughness drives; it is absent on a smooth
     road and moves with ``road.seed``, and it is no bridge mode.
 ``metrics.json``
-    per-case metrics of :func:`vbitools.workflow.run_estimation` plus the
+    per-case metrics of :func:`vbitools.pipeline.estimate.run_estimation` plus the
     peak frequencies of the estimated residual's spectrum
     (``identified_frequencies``, with ``frequency_errors`` against the
     bridge's) and, by the same peak picking, of the "actual" residual
@@ -32,7 +32,7 @@ estimator settings and writes into one folder:
     moving-observer identification of the bridge frequencies with their
     uncertainties, from the smoother (``aks``) on the same measurements
     (``identification``, see
-    :func:`vbitools.identification.identify_bridge_frequencies`).
+    :func:`vbitools.identification.moving_observer.identify_bridge_frequencies`).
 ``identification_spectrum.png``
     the estimated residual's spectrum with the finite-element and the
     identified frequencies marked.
@@ -77,11 +77,11 @@ def reproduce(out: str | os.PathLike = "vbitools-reproduce", *, overrides=()) ->
         A plain-text summary table.
     """
     from vbitools._io import save_json
-    from vbitools.analysis import identify_frequencies, lowpass, match_frequencies, residual_response
-    from vbitools.identification import identify_bridge_frequencies
+    from vbitools.signals.analysis import identify_frequencies, lowpass, match_frequencies, residual_response
+    from vbitools.identification.moving_observer import identify_bridge_frequencies
     from vbitools.plotting import plot_identification, plot_time_and_spectrum, plot_wheels, save_figure
-    from vbitools.scenario import load_scenario
-    from vbitools.workflow import ERROR_START, run_estimation
+    from vbitools.pipeline.scenario import load_scenario
+    from vbitools.pipeline.estimate import ERROR_START, run_estimation
 
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
@@ -135,7 +135,7 @@ def reproduce(out: str | os.PathLike = "vbitools-reproduce", *, overrides=()) ->
         annotations=[(f, f"{f:.2f} Hz: not a bridge mode; the bridge's forced\nresponse to the road-driven "
                          f"axle loads") for f in forced])
     save_figure(figure, folder / "fig6_residual.png")
-    # Beyond peak picking: the moving-observer modal fit (vbitools.identification), the bridge
+    # Beyond peak picking: the moving-observer modal fit (vbitools.identification.moving_observer), the bridge
     # frequencies themselves with uncertainties.
     # Identification is offline: from the smoother on the same simulation and measurements (the
     # filter's lag shows in the residual, docs/analysis.md).

@@ -17,10 +17,10 @@ the schema below: an unknown section or key is an error that names it.
     damping_ratio = 0.02       # Rayleigh on the first two modes
     elements = 30
     [vehicle]
-    model = "two-axle"         # a preset of vbitools.vehicles.PRESETS, or "generic"
-    body_mass = 4480.0         # ... preset parameters, see vbitools.vehicles; for "generic" the
+    model = "two-axle"         # a preset of vbitools.physics.vehicles.PRESETS, or "generic"
+    body_mass = 4480.0         # ... preset parameters, see vbitools.physics.vehicles; for "generic" the
                                # [[vehicle.bodies]], axles, suspensions, tyres, hinges tables of
-                               # vbitools.vehicle_description
+                               # vbitools.physics.vehicles.description
     [road]
     profile = "iso8608"        # smooth | sine | iso8608 | measured
     class = "A"
@@ -68,7 +68,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from vbitools.errors import ScenarioError  # re-exported: vbitools.scenario.ScenarioError
+from vbitools.errors import ScenarioError  # re-exported: vbitools.pipeline.scenario.ScenarioError
 
 __all__ = [
     "Scenario",
@@ -315,8 +315,8 @@ class Scenario:
 
     # --- builders -------------------------------------------------------------
     def bridge_model(self):
-        """The :class:`vbitools.bridge.BridgeModel` of the ``[bridge]`` section."""
-        from vbitools.bridge import BridgeModel, Damage, Support
+        """The :class:`vbitools.physics.bridge.BridgeModel` of the ``[bridge]`` section."""
+        from vbitools.physics.bridge import BridgeModel, Damage, Support
 
         spec = dict(self.sections["bridge"])
         supports = spec.pop("supports", None)
@@ -346,8 +346,8 @@ class Scenario:
         return _build("bridge", BridgeModel, spec)
 
     def vehicle_model(self):
-        """The :class:`vbitools.vehicles.VehicleModel` of the ``[vehicle]`` section."""
-        from vbitools.vehicles import PRESETS, vehicle_from_preset
+        """The :class:`vbitools.physics.vehicles.VehicleModel` of the ``[vehicle]`` section."""
+        from vbitools.physics.vehicles import PRESETS, vehicle_from_preset
 
         spec = dict(self.sections["vehicle"])
         model = spec.pop("model", None)
@@ -362,15 +362,15 @@ class Scenario:
             raise ScenarioError(f"vehicle: {error}") from None
 
     def vehicle_description(self):
-        """The :class:`vbitools.vehicles.VehicleDescription` of the ``[vehicle]`` section.
+        """The :class:`vbitools.physics.vehicles.VehicleDescription` of the ``[vehicle]`` section.
 
-        For ``model = "generic"`` (see :mod:`vbitools.vehicle_description`
+        For ``model = "generic"`` (see :mod:`vbitools.physics.vehicles.description`
         for the keys; a mistake is a :class:`ScenarioError` naming the table
         index and key) and for the presets built from a description
-        (:data:`vbitools.vehicles.PRESET_DESCRIPTIONS`).
+        (:data:`vbitools.physics.vehicles.PRESET_DESCRIPTIONS`).
         """
-        from vbitools.vehicle_description import vehicle_description_from_mapping
-        from vbitools.vehicles import PRESET_DESCRIPTIONS
+        from vbitools.physics.vehicles.description import vehicle_description_from_mapping
+        from vbitools.physics.vehicles import PRESET_DESCRIPTIONS
 
         spec = self.sections["vehicle"]
         model = spec.get("model")
@@ -391,8 +391,8 @@ class Scenario:
             raise ScenarioError(str(error)) from None
 
     def road_profile(self):
-        """The :class:`vbitools.road.RoadProfile` of the ``[road]`` section."""
-        from vbitools.road import road_from_spec
+        """The :class:`vbitools.physics.road.RoadProfile` of the ``[road]`` section."""
+        from vbitools.physics.road import road_from_spec
 
         try:
             return road_from_spec(self.sections["road"])
@@ -406,8 +406,8 @@ class Scenario:
             raise ScenarioError(f"road.file {file!r}: {str(error).splitlines()[0]}") from None
 
     def run_settings(self):
-        """The :class:`vbitools.simulation.RunSettings` of the ``[run]`` section."""
-        from vbitools.simulation import RunSettings
+        """The :class:`vbitools.simulation.coupled.RunSettings` of the ``[run]`` section."""
+        from vbitools.simulation.coupled import RunSettings
 
         return _build("run", RunSettings, dict(self.sections["run"]))
 
@@ -753,7 +753,7 @@ def _check_numbers_inside(section: str, values: dict) -> None:
     (``"4480"`` -> 4480.0, ``true`` -> 1.0).
     """
     if section == "vehicle" and values.get("model") == "generic":
-        return  # the generic description checks every table key itself (vbitools.vehicle_description)
+        return  # the generic description checks every table key itself (vbitools.physics.vehicles.description)
     for key, value in values.items():
         name = f"{section}.{key}"
         if section == "vehicle" and key != "model":
@@ -791,8 +791,8 @@ def scenario_table() -> str:
 
     The type and unit of a key come from the loader's schema, its default from
     the loader's defaults or the field of the dataclass the section builds
-    (``[bridge]``: :class:`~vbitools.bridge.BridgeModel`, ``[run]``:
-    :class:`~vbitools.simulation.RunSettings`; "required" for a field
+    (``[bridge]``: :class:`~vbitools.physics.bridge.BridgeModel`, ``[run]``:
+    :class:`~vbitools.simulation.coupled.RunSettings`; "required" for a field
     without one), otherwise from ``_KEY_NOTES``, which holds the meaning.
     The presets of ``vehicle.model`` and the estimators of
     ``estimator.method`` are those registered.
@@ -809,10 +809,10 @@ def scenario_table() -> str:
     """
     import dataclasses
 
-    from vbitools.bridge import BridgeModel
+    from vbitools.physics.bridge import BridgeModel
     from vbitools.estimation.registry import estimator_names
-    from vbitools.simulation import RunSettings
-    from vbitools.vehicles import PRESETS
+    from vbitools.simulation.coupled import RunSettings
+    from vbitools.physics.vehicles import PRESETS
 
     fields = {section: {item.name: item for item in dataclasses.fields(cls) if item.init}
               for section, cls in (("bridge", BridgeModel), ("run", RunSettings))}

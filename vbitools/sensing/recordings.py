@@ -1,7 +1,7 @@
 """Recorded vehicle data: reading CSV, NPZ and MAT recordings of the on-board sensors.
 
 A recording holds a ``time`` column (s) and one column per channel, named
-as the outputs of the contact-point model (:mod:`vbitools.model`):
+as the outputs of the contact-point model (:mod:`vbitools.modelling.contact_point`):
 
 ===============================  ======  ==============================================
 channel                          unit    what
@@ -494,7 +494,7 @@ def check_plausibility(values, names, *, time_step: float, vehicle, acceleration
         Channel names (``<dof>_acceleration``, ``<suspension>_elongation``).
     time_step : float
         Sampling interval, s.
-    vehicle : vbitools.vehicles.VehicleModel
+    vehicle : vbitools.physics.vehicles.VehicleModel
         The vehicle the recording is of.
     accelerations, elongations : sequence of str
         The DOF and suspension names measured.

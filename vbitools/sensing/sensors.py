@@ -3,7 +3,7 @@
 A :class:`SensorSpec` mirrors the scenario's ``[sensors]`` section: which
 vehicle DOF accelerations and which suspension elongations are measured,
 and how much white noise is added.  :func:`measure` picks those channels from
-a :class:`~vbitools.simulation.SimulationResult` and adds seeded Gaussian
+a :class:`~vbitools.simulation.coupled.SimulationResult` and adds seeded Gaussian
 noise of two kinds: a fraction ``noise`` of each channel's RMS, and the
 sensor's own noise floor in SI units, given as a noise density (what sensor
 data sheets state: (m/s²)/√Hz for an accelerometer, m/√Hz for an elongation
@@ -22,7 +22,7 @@ The same :math:`\\sigma_j` is the measurement noise the estimators are told
 (``estimator.measurement_variance = "noise"``).
 
 Channel names follow the contact-point model's output names
-(:mod:`vbitools.model`): ``<dof>_acceleration`` and ``suspension<j>_elongation``.
+(:mod:`vbitools.modelling.contact_point`): ``<dof>_acceleration`` and ``suspension<j>_elongation``.
 """
 
 from __future__ import annotations
@@ -184,7 +184,7 @@ def measure(simulation, spec: SensorSpec) -> Measurements:
 
     Parameters
     ----------
-    simulation : vbitools.simulation.SimulationResult
+    simulation : vbitools.simulation.coupled.SimulationResult
         The "actual" responses.
     spec : SensorSpec
         Channels and noise level.

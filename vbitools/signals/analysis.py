@@ -18,7 +18,7 @@ Contents
   :func:`match_frequencies`;
 * :func:`residual_metrics`, a JSON-friendly summary of an estimated versus an
   "actual" residual;
-* the moving-observer identification of :mod:`vbitools.identification`,
+* the moving-observer identification of :mod:`vbitools.identification.moving_observer`,
   importable from here: :func:`identify_bridge_frequencies` (one pass),
   :func:`combine_identifications` (several passes),
   :func:`fit_moving_observer_modes` (the fit itself) and
@@ -77,26 +77,8 @@ __all__ = [
     "identify_frequencies",
     "match_frequencies",
     "residual_metrics",
-    # Moving-observer identification (defined in vbitools.identification, importable from here):
-    "identify_bridge_frequencies",
-    "combine_identifications",
-    "fit_moving_observer_modes",
-    "estimated_axle_forces",
-    "BridgeIdentification",
-    "CombinedIdentification",
-    "ModalFit",
 ]
 
-_IDENTIFICATION_NAMES = frozenset(__all__[-7:])
-
-
-def __getattr__(name: str):
-    # Loaded on first use (PEP 562): vbitools.identification imports this module.
-    if name in _IDENTIFICATION_NAMES:
-        from vbitools import identification
-
-        return getattr(identification, name)
-    raise AttributeError(f"module 'vbitools.analysis' has no attribute {name!r}")
 
 #: Interpolation used by :func:`delay_signal` / :func:`residual_response`
 #: for a delay that is not a whole number of samples.

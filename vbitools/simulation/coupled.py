@@ -160,9 +160,9 @@ def end_time(bridge, vehicle, run: RunSettings) -> float:
 
     Parameters
     ----------
-    bridge : vbitools.bridge.BridgeModel
+    bridge : vbitools.physics.bridge.BridgeModel
         The bridge (its ``length``, m).
-    vehicle : vbitools.vehicles.VehicleModel
+    vehicle : vbitools.physics.vehicles.VehicleModel
         The vehicle (its ``axle_offsets``, m).
     run : RunSettings
         Speed (m/s), entry and tail times (s).
@@ -172,12 +172,12 @@ def end_time(bridge, vehicle, run: RunSettings) -> float:
     float
         s.  The samples are ``k * time_step`` for ``k = 0 .. round(t_end / time_step)``.
     """
-    from vbitools.bridge import BridgeModel
-    from vbitools.vehicles import VehicleModel
+    from vbitools.physics.bridge import BridgeModel
+    from vbitools.physics.vehicles import VehicleModel
 
-    check_argument_type("bridge", bridge, BridgeModel, "a vbitools.bridge.BridgeModel")
-    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.vehicles.VehicleModel")
-    check_argument_type("run", run, RunSettings, "a vbitools.simulation.RunSettings")
+    check_argument_type("bridge", bridge, BridgeModel, "a vbitools.physics.bridge.BridgeModel")
+    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.physics.vehicles.VehicleModel")
+    check_argument_type("run", run, RunSettings, "a vbitools.simulation.coupled.RunSettings")
     wheelbase = float(np.max(vehicle.axle_offsets))
     return run.entry_time + (bridge.length + wheelbase) / run.speed + run.tail_time
 
@@ -400,11 +400,11 @@ def simulate(bridge, vehicle, road, run: RunSettings, *,
 
     Parameters
     ----------
-    bridge : vbitools.bridge.BridgeModel
+    bridge : vbitools.physics.bridge.BridgeModel
         The FE bridge (m_b, c_b, k_b of Eq. 2, modes, shape functions).
-    vehicle : vbitools.vehicles.VehicleModel
+    vehicle : vbitools.physics.vehicles.VehicleModel
         The vehicle (m_v, c_v, k_v, W_v of Eq. 1; tyres of Eq. 5).
-    road : vbitools.road.RoadProfile
+    road : vbitools.physics.road.RoadProfile
         Road profile r(x), m, with exact r'(x) and r''(x); it covers both
         the approach and the bridge deck.
     run : RunSettings
@@ -447,14 +447,14 @@ def simulate(bridge, vehicle, road, run: RunSettings, *,
     .. [2] Y. B. Yang, J. D. Yau and Y. S. Wu, *Vehicle–Bridge Interaction
        Dynamics*, World Scientific, 2004, ch. 2–3.
     """
-    from vbitools.bridge import BridgeModel
-    from vbitools.road import RoadProfile
-    from vbitools.vehicles import VehicleModel
+    from vbitools.physics.bridge import BridgeModel
+    from vbitools.physics.road import RoadProfile
+    from vbitools.physics.vehicles import VehicleModel
 
-    check_argument_type("bridge", bridge, BridgeModel, "a vbitools.bridge.BridgeModel")
-    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.vehicles.VehicleModel")
-    check_argument_type("road", road, RoadProfile, "a vbitools.road.RoadProfile")
-    check_argument_type("run", run, RunSettings, "a vbitools.simulation.RunSettings")
+    check_argument_type("bridge", bridge, BridgeModel, "a vbitools.physics.bridge.BridgeModel")
+    check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.physics.vehicles.VehicleModel")
+    check_argument_type("road", road, RoadProfile, "a vbitools.physics.road.RoadProfile")
+    check_argument_type("run", run, RunSettings, "a vbitools.simulation.coupled.RunSettings")
     check_choice("method", method, SIMULATION_METHODS)
     beta = check_nonnegative("newmark_beta", newmark_beta, "")
     gamma = check_positive("newmark_gamma", newmark_gamma, "")
@@ -524,7 +524,7 @@ def _warn_if_unresolved(bridge, road, run) -> None:
     first mode, and a mid-span that is a support (its deflection is zero)."""
     from dataclasses import replace
 
-    from vbitools.road import highest_wavenumber
+    from vbitools.physics.road import highest_wavenumber
 
     highest = highest_wavenumber(road)
     nyquist = 0.5 / run.time_step
@@ -572,7 +572,7 @@ def modal_truncation_error(bridge, modes: int, positions) -> np.ndarray:
 
     Parameters
     ----------
-    bridge : vbitools.bridge.BridgeModel
+    bridge : vbitools.physics.bridge.BridgeModel
         The bridge.
     modes : int
         Number of retained modes m, 1 <= m <= n_dofs.

@@ -9,7 +9,7 @@ draws, or both, over any ``SECTION.KEY`` of the scenario.
     scenario = "paper-two-axle"   # built-in name or TOML path (relative to this file)
     seed = 0                      # random draws come from this seed
     estimators = ["akf", "aks"]   # optional; default: the scenario's [estimator].method; each with
-                                  # its own defaults (vbitools.scenario.Scenario.for_estimator)
+                                  # its own defaults (vbitools.pipeline.scenario.Scenario.for_estimator)
 
     [set]                         # fixed overrides of the base scenario (like --set)
     "run.entry_time" = 2.0
@@ -50,8 +50,8 @@ Random draws
 
 Each run
     loads its scenario, simulates and measures the crossing and builds the
-    model (:func:`vbitools.workflow.prepare_estimation`), runs the run's
-    estimator (:func:`vbitools.workflow.solve_estimation`) and identifies
+    model (:func:`vbitools.pipeline.estimate.prepare_estimation`), runs the run's
+    estimator (:func:`vbitools.pipeline.estimate.solve_estimation`) and identifies
     the bridge frequencies from the estimate (:func:`_identify`). Runs that
     differ only in the estimator are one task and share the simulation. Any
     error of a run is caught and recorded: a failed run is a row with its
@@ -67,7 +67,7 @@ named exactly as the key (``run.speed``, ...), ``estimator``, then
     the worst wheel's relative RMS error of the contact-point acceleration
     estimate, :math:`\max_i \lVert \hat{\ddot u}_i - \ddot u_i\rVert /
     \lVert \ddot u_i\rVert` after the filter start-up
-    (:data:`vbitools.workflow.ERROR_START`), -;
+    (:data:`vbitools.pipeline.estimate.ERROR_START`), -;
 ``rel_rms_error_contact<i>``, ``correlation_contact<i>``
     per wheel, front (0) first, as the model's inputs
     ``contact<i>_acceleration`` (results of older versions, with columns
@@ -209,11 +209,11 @@ class StudyRun:
     estimator : str
         Estimator name.
     method : str or None
-        Estimator given to :func:`vbitools.workflow.run_estimation` (None:
+        Estimator given to :func:`vbitools.pipeline.estimate.run_estimation` (None:
         the scenario's ``[estimator].method``).
     scenario : dict
         The run's complete scenario (a mapping for
-        :func:`vbitools.scenario.load_scenario`).
+        :func:`vbitools.pipeline.scenario.load_scenario`).
     run_id : str
         16 hex digits of the SHA-256 of the scenario and estimator: equal
         ids mean equal runs.
@@ -337,7 +337,7 @@ class Study:
     @cached_property
     def base(self) -> dict:
         """The base scenario with the ``[set]`` overrides, as a mapping (loaded once)."""
-        from vbitools.scenario import load_scenario
+        from vbitools.pipeline.scenario import load_scenario
 
         try:
             return load_scenario(self.scenario, _overrides(self.fixed), compared=self.estimators).to_dict()
@@ -359,7 +359,7 @@ class Study:
     @cached_property
     def runs(self) -> tuple[StudyRun, ...]:
         """Every run of the study, in run order (derived once, before any execution)."""
-        from vbitools.scenario import load_scenario
+        from vbitools.pipeline.scenario import load_scenario
 
         draws = self.draws()
         _ = self.base   # the base scenario and [set] are checked once, with their own message
@@ -594,7 +594,7 @@ def load_study(path: str | os.PathLike, *, estimators: Sequence[str] | None = No
             raise StudyError(f"{key} must be {_TOP_LEVEL[key].__name__}, got {value!r}")
     if "scenario" not in data:
         raise StudyError(f"{file}: the study names no base scenario (scenario = \"paper-two-axle\" or a path)")
-    from vbitools.scenario import BUILTIN_SCENARIOS
+    from vbitools.pipeline.scenario import BUILTIN_SCENARIOS
 
     scenario = data["scenario"]
     if scenario not in BUILTIN_SCENARIOS and not Path(scenario).is_absolute():
@@ -817,10 +817,10 @@ def _execute_runs(task: dict) -> list[dict]:
     import control  # noqa: F401
     import scipy.signal  # noqa: F401
 
-    import vbitools.analysis  # noqa: F401
+    import vbitools.signals.analysis  # noqa: F401
     import vbitools.estimation  # noqa: F401
-    from vbitools.scenario import load_scenario
-    from vbitools.workflow import prepare_estimation
+    from vbitools.pipeline.scenario import load_scenario
+    from vbitools.pipeline.estimate import prepare_estimation
 
     started, started_cpu = _time.perf_counter(), _time.thread_time()
     problem, shared = _recorded(lambda: prepare_estimation(load_scenario(task["scenario"])))
@@ -849,8 +849,8 @@ def _execute_runs(task: dict) -> list[dict]:
 def _solve(problem, method, task: dict, scenario: dict | None = None) -> tuple[dict, dict | None]:
     import dataclasses
 
-    from vbitools.scenario import load_scenario
-    from vbitools.workflow import solve_estimation
+    from vbitools.pipeline.scenario import load_scenario
+    from vbitools.pipeline.estimate import solve_estimation
 
     if scenario is not None and scenario != task["scenario"]:   # the run's own [estimator] and discretisation
         problem = dataclasses.replace(problem, scenario=load_scenario(scenario))
@@ -891,10 +891,10 @@ def _identify(outcome) -> np.ndarray:
     r"""Identified frequency of each of the first :data:`IDENTIFIED_MODES` bridge modes, Hz (NaN: none).
 
     The one place a study identifies frequencies; entry n - 1 is mode n.
-    For two or more axles: :func:`vbitools.analysis.identify_bridge_frequencies`
+    For two or more axles: :func:`vbitools.identification.moving_observer.identify_bridge_frequencies`
     (damped modal responses seen through the mode shapes, fitted to the
     estimated residual; ``docs/analysis.md``). For one axle, which has no
-    residual: peak picking (:func:`vbitools.analysis.identify_frequencies`, up to
+    residual: peak picking (:func:`vbitools.signals.analysis.identify_frequencies`, up to
     twice as many peaks as modes in 1-45 Hz) in the spectrum of the estimated
     residual response (rear minus front wheel, low-passed at 45 Hz) over the
     crossing, as ``vbitools reproduce`` does; for a one-axle vehicle in that
@@ -903,7 +903,7 @@ def _identify(outcome) -> np.ndarray:
     :math:`(1 \pm` :data:`IDENTIFICATION_BAND` :math:`) f_n`.
     """
     if np.asarray(outcome.result.input_estimate).shape[1] >= 2:
-        from vbitools.analysis import identify_bridge_frequencies
+        from vbitools.identification.moving_observer import identify_bridge_frequencies
 
         identified = identify_bridge_frequencies(outcome, modes=IDENTIFIED_MODES).identified_hz
         return np.asarray(identified, dtype=float)
@@ -912,8 +912,8 @@ def _identify(outcome) -> np.ndarray:
 
 def _peak_frequencies(outcome) -> np.ndarray:
     """Peak picking of the identified frequencies (one-axle vehicles, which have no residual)."""
-    from vbitools.analysis import identify_frequencies, lowpass, residual_response
-    from vbitools.reproduce import RESIDUAL_CUTOFF
+    from vbitools.signals.analysis import identify_frequencies, lowpass, residual_response
+    from vbitools.pipeline.reproduce import RESIDUAL_CUTOFF
 
     simulation = outcome.simulation
     estimate = np.asarray(outcome.result.input_estimate)
@@ -1386,7 +1386,7 @@ def _json_default(value):
 
 def _axle_count(runs: Sequence[StudyRun]) -> int:
     """The most axles of any run's vehicle (columns per wheel); a vehicle that does not build counts 1."""
-    from vbitools.scenario import load_scenario
+    from vbitools.pipeline.scenario import load_scenario
 
     seen: dict[str, int] = {}
     for run in runs:

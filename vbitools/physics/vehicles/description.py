@@ -1,9 +1,9 @@
 """A generic vehicle read from a scenario's ``[vehicle]`` table (``model = "generic"``).
 
-The arrays of tables mirror the components of :mod:`vbitools.vehicles`
-(:class:`~vbitools.vehicles.Body`, :class:`~vbitools.vehicles.Axle`,
-:class:`~vbitools.vehicles.Suspension`, :class:`~vbitools.vehicles.Tyre`,
-:class:`~vbitools.vehicles.Hinge`):
+The arrays of tables mirror the components of :mod:`vbitools.physics.vehicles`
+(:class:`~vbitools.physics.vehicles.Body`, :class:`~vbitools.physics.vehicles.Axle`,
+:class:`~vbitools.physics.vehicles.Suspension`, :class:`~vbitools.physics.vehicles.Tyre`,
+:class:`~vbitools.physics.vehicles.Hinge`):
 
 .. code-block:: toml
 
@@ -48,7 +48,7 @@ import scipy.linalg
 
 from vbitools._validation import check_plausible
 from vbitools.errors import ScenarioError
-from vbitools.vehicles import PLAUSIBLE_RANGES, Axle, Body, Hinge, Suspension, Tyre, VehicleDescription
+from vbitools.physics.vehicles import PLAUSIBLE_RANGES, Axle, Body, Hinge, Suspension, Tyre, VehicleDescription
 
 __all__ = [
     "GENERIC_VEHICLE_KEYS",

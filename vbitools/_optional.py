@@ -1,0 +1,35 @@
+"""The heavy dependencies that vbitools imports only where they are used.
+
+``import vbitools`` and the commands that do not need them stay fast: CasADi
+(the moving-horizon estimator's solvers), Dask (the distributed executor, an
+optional extra), SymPy (the symbolic derivation) and Matplotlib (figures) are
+imported inside the functions that use them, through :func:`require`.  Every
+other import sits at its module's top (a test checks both).
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+
+from vbitools.errors import ParameterError
+
+#: Top-level package names imported where used, with what needs them and how to get them.
+HEAVY = {
+    "casadi": "the moving-horizon estimator's CasADi solvers (installed with vbitools)",
+    "dask": "the Dask executor: pip install 'vbitools[dask]'",
+    "distributed": "the Dask executor: pip install 'vbitools[dask]'",
+    "sympy": "the symbolic derivation (installed with vbitools)",
+    "matplotlib": "figures (installed with vbitools)",
+}
+
+
+def require(module: str) -> ModuleType:
+    """Import ``module`` (a heavy dependency or one of its submodules), or say how to install it."""
+    top = module.split(".")[0]
+    if top not in HEAVY:
+        raise RuntimeError(f"{module} is not one of the heavy optional dependencies {sorted(HEAVY)}")
+    try:
+        return importlib.import_module(module)
+    except ImportError as error:
+        raise ParameterError(f"{module} is not installed; it is needed for {HEAVY[top]} ({error})") from None

@@ -1,0 +1,1 @@
+"""The vehicle model with the contact-point acceleration as input: its state space, discretisation, observability and symbolic derivation."""

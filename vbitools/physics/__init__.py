@@ -1,0 +1,1 @@
+"""The physics of a crossing: the finite-element bridge, the road profile and the lumped vehicles."""

@@ -1,0 +1,1 @@
+"""Signal analysis: error metrics, the residual contact response, spectra, filters and sampling."""
