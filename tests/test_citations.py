@@ -30,5 +30,5 @@ def test_the_title_is_cited_in_the_package():
     title = "A generalized contact point response estimation"
     cited = [path.name for path in (_ROOT / "vbitools").rglob("*.py")
              if title in " ".join(path.read_text(encoding="utf-8").split())]
-    # model, symbolic, simulation, vehicles, analysis and plotting cite it in their References
-    assert {"model.py", "symbolic.py", "simulation.py", "analysis.py", "plotting.py"} <= set(cited)
+    # the contact-point model, symbolic, the coupled simulation, vehicles, analysis and plotting cite it
+    assert {"contact_point.py", "symbolic.py", "coupled.py", "analysis.py", "plotting.py"} <= set(cited)

@@ -254,12 +254,12 @@ def test_metrics_json_is_strict(short_simulation, tmp_path, capsys):
 
 # --- bugs, warnings, process behaviour -----------------------------------------------------
 def test_an_internal_error_shows_a_traceback_and_exits_1(monkeypatch, capsys, tmp_path):
-    import vbitools.pipeline.estimate
+    import vbitools.cli.estimate
 
     def broken(*args, **kwargs):
         return np.linalg.inv(np.zeros((2, 2)))    # LinAlgError is a ValueError, but raised inside NumPy: a bug
 
-    monkeypatch.setattr(vbitools.pipeline.estimate, "run_estimation", broken)
+    monkeypatch.setattr(vbitools.cli.estimate, "run_estimation", broken)
     status = main(["estimate", "paper-two-axle", "--out", str(tmp_path / "e.npz")])
     err = capsys.readouterr().err
     assert status == 1 and "Traceback" in err and "LinAlgError" in err and "internal error" in err

@@ -106,7 +106,7 @@ def _exception_classes():
 
 def test_every_value_error_subclass_of_the_package_is_in_the_family():
     classes = _exception_classes()
-    assert {"vbitools.studies.study.StudyError", "vbitools.cli.UsageError"} <= set(classes)
+    assert {"vbitools.studies.study.StudyError", "vbitools.cli.common.UsageError"} <= set(classes)
     outside = [name for name, cls in classes.items() if issubclass(cls, ValueError)
                and not issubclass(cls, VbitoolsError)]
     assert not outside, outside

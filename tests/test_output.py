@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from vbitools.physics import vehicles
-from vbitools.cli import EXIT_NOT_OBSERVABLE, _name_list, build_parser, main
+from vbitools.cli import EXIT_NOT_OBSERVABLE, build_parser, main
+from vbitools.cli.common import name_list
 from vbitools.plotting import (plot_estimator_comparison, plot_identification, plot_time_and_spectrum,
                                plot_wheels, wheel_names)
 
@@ -182,7 +183,7 @@ def test_estimator_lists_read_alike_in_compare_and_study(given):
     parser = build_parser()
     compare = parser.parse_args(["compare", "paper-two-axle", "--estimators", *given])
     study = parser.parse_args(["study", "s.toml", "--out", "d", "--estimators", *given])
-    assert _name_list(compare.estimators) == _name_list(study.estimators) == ["akf", "aks"]
+    assert name_list(compare.estimators) == name_list(study.estimators) == ["akf", "aks"]
 
 
 # --- road.file reads what `vbitools road` writes -----------------------------------------------------------

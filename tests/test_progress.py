@@ -59,15 +59,15 @@ class _Clock:
 
 @pytest.fixture
 def clock(monkeypatch):
-    import vbitools.cli
+    import vbitools.cli.progress_bar
 
     fake = _Clock()
-    monkeypatch.setattr(vbitools.cli._time, "perf_counter", fake)
+    monkeypatch.setattr(vbitools.cli.progress_bar._time, "perf_counter", fake)
     return fake
 
 
 def test_a_terminal_line_is_redrawn_in_place_with_the_time_left(clock):
-    from vbitools.cli import ProgressBar
+    from vbitools.cli.progress_bar import ProgressBar
 
     stream = _Terminal()
     with ProgressBar("estimate s", stage="simulation", delay=0.0, redraw=0.0, stream=stream) as bar:
@@ -87,7 +87,7 @@ def test_a_terminal_line_is_redrawn_in_place_with_the_time_left(clock):
 
 
 def test_a_log_gets_whole_lines_only_and_at_most_one_per_interval(clock):
-    from vbitools.cli import ProgressBar
+    from vbitools.cli.progress_bar import ProgressBar
 
     stream = io.StringIO()                          # not a terminal
     with ProgressBar("identify s", stage="passes", delay=0.0, interval=10.0, stream=stream) as bar:
@@ -101,7 +101,7 @@ def test_a_log_gets_whole_lines_only_and_at_most_one_per_interval(clock):
 
 
 def test_nothing_is_shown_for_a_short_run(clock):
-    from vbitools.cli import ProgressBar
+    from vbitools.cli.progress_bar import ProgressBar
 
     stream = _Terminal()
     with ProgressBar("simulate s", stage="simulation", delay=2.0, stream=stream) as bar:
@@ -112,11 +112,12 @@ def test_nothing_is_shown_for_a_short_run(clock):
 
 def test_a_warning_ends_the_progress_line_first(clock, capsys):
     # On a terminal the progress line has no newline while it is drawn; the warning must not share it.
-    from vbitools.cli import ProgressBar, _show_warning
+    from vbitools.cli.main import show_warning
+    from vbitools.cli.progress_bar import ProgressBar
 
     stream = _Terminal()
     with warnings.catch_warnings():
-        warnings.showwarning = lambda message, category, filename, lineno, file=None, line=None: _show_warning(
+        warnings.showwarning = lambda message, category, filename, lineno, file=None, line=None: show_warning(
             message, category, filename, lineno, file=stream)
         with ProgressBar("estimate s", stage="simulation", delay=0.0, redraw=0.0, stream=stream) as bar:
             clock.now += 1.0
@@ -131,6 +132,7 @@ def test_a_warning_ends_the_progress_line_first(clock, capsys):
 
 def test_numpy_floating_point_warnings_are_not_shown_but_other_warnings_are(monkeypatch, capsys):
     import vbitools.cli
+    import vbitools.cli.road
 
     def handler(args):
         np.array([1.0]) / np.array([0.0])            # "divide by zero encountered in divide"
@@ -138,7 +140,7 @@ def test_numpy_floating_point_warnings_are_not_shown_but_other_warnings_are(monk
         warnings.warn("a warning of vbitools")
         return 0
 
-    monkeypatch.setattr(vbitools.cli, "_cmd_road", handler)
+    monkeypatch.setattr(vbitools.cli.road, "run", handler)
     assert vbitools.cli.main(["road", "--out", "unused.npz"]) == 0
     err = capsys.readouterr().err
     assert err == "vbitools: warning: a warning of vbitools\n"

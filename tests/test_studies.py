@@ -323,11 +323,11 @@ def test_cli_usage_errors_are_one_line(tmp_path, monkeypatch, capsys, argv, mess
 def test_progress_bar_shows_runs_and_eta():
     import io
 
-    from vbitools.cli import _StudyProgressBar
+    from vbitools.cli.progress_bar import StudyProgressBar
     from vbitools.studies.study import StudyProgress
 
     stream = io.StringIO()  # not a terminal: one line per report, at most every `interval` s
-    with _StudyProgressBar("study s", stream=stream, interval=0.0) as bar:
+    with StudyProgressBar("study s", stream=stream, interval=0.0) as bar:
         # 10 runs, 4 done before this invocation, 2 more in 3 s: 1.5 s per run, 4 left -> 6 s.
         bar(StudyProgress(done=6, total=10, failed=1, resumed=4, elapsed=3.0))
         bar(StudyProgress(done=10, total=10, failed=1, resumed=4, elapsed=9.0))

@@ -1,0 +1,75 @@
+"""``vbitools identify``: the bridge frequencies of a scenario's passes or of recordings."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from vbitools._io import save_json
+from vbitools.cli.common import UsageError, estimator_help, load_scenario_args, scenario_arguments
+from vbitools.cli.progress_bar import ProgressBar
+from vbitools.estimation.registry import estimator_names
+from vbitools.identification.moving_observer import identify_scenario
+from vbitools.plotting import plot_identification
+
+
+def add_parser(commands) -> None:
+    """Add ``vbitools identify`` to the sub-command parsers ``commands``."""
+    identify = commands.add_parser("identify", help="identify the bridge frequencies from the estimated "
+                                   "residual contact-point response", **estimator_help())
+    scenario_arguments(identify)
+    identify.add_argument("--passes", type=int, default=1,
+                          help="number of passes (road and sensor seeds increase by one per pass; default 1)")
+    identify.add_argument("--estimator", choices=estimator_names(), default=None,
+                          help="run this estimator (listed below) with its own defaults (not the scenario's "
+                               "[estimator] settings of another method); --set estimator.KEY applies to it")
+    identify.add_argument("--speeds", type=float, nargs="+", default=None, metavar="V",
+                          help="vehicle speeds of the passes, m/s, used in turn (default the scenario's)")
+    identify.add_argument("--modes", type=int, default=3, help="number of bridge modes (default 3)")
+    identify.add_argument("--out", default=None, metavar="DIR",
+                          help="folder for identification.json and identification_spectrum.png "
+                          "(default vbitools-identify without --json; nothing is written with --json alone)")
+    identify.add_argument("--json", action="store_true", help="print the result as JSON only")
+    identify.set_defaults(handler=run)
+
+
+def run(args) -> int:
+    if args.passes < 1:
+        raise UsageError(f"--passes must be a positive integer, got {args.passes}")
+    if args.modes < 1:
+        raise UsageError(f"--modes must be a positive integer, got {args.modes}")
+    folder = Path(args.out if args.out is not None else ("vbitools-identify" if not args.json else ""))
+    if str(folder) not in ("", ".") and folder.exists() and not folder.is_dir():
+        raise UsageError(f"--out {str(folder)!r} exists and is not a folder")
+    scenario = load_scenario_args(args, estimator=args.estimator)
+    with ProgressBar(f"identify {scenario.name}", stage="passes") as bar:
+        combined = identify_scenario(scenario, passes=args.passes, method=args.estimator, speeds=args.speeds,
+                                     modes=args.modes, progress=bar)
+    method = args.estimator or scenario["estimator"]["method"]
+    document = {"scenario": scenario.name, "estimator": method, "passes_run": args.passes, **combined.to_dict()}
+    write = args.out is not None or not args.json
+    if write:
+
+        folder.mkdir(parents=True, exist_ok=True)
+        save_json(folder / "identification.json", document)
+        plot_identification(combined, title=f"{scenario.name}: residual spectra ({args.passes} pass(es), {method})",
+                            path=folder / "identification_spectrum.png")
+    if args.json:
+        print(json.dumps(document))
+        return 0
+    print(f"{scenario.name}: {args.passes} pass(es), estimator {method}")
+    print(f"{'mode':>4} {'FE (Hz)':>9} {'identified (Hz)':>16} {'± (Hz)':>8} {'spread (Hz)':>12} "
+          f"{'error':>8} {'raw peak (Hz)':>14}")
+    for index, reference in enumerate(combined.bridge_frequencies_hz):
+        value, std, spread = (combined.identified_hz[index], combined.uncertainty_hz[index],
+                              combined.spread_hz[index])
+        raw = np.nanmean([p.raw_peaks_hz[index] for p in combined.passes]) \
+            if any(np.isfinite(p.raw_peaks_hz[index]) for p in combined.passes) else float("nan")
+        shown = f"{value:16.3f}" if np.isfinite(value) else f"{'not found':>16}"
+        error = f"{100 * (value - reference) / reference:7.2f}%" if np.isfinite(value) else f"{'':>8}"
+        spread_text = f"{spread:12.3f}" if np.isfinite(spread) else f"{'':>12}"
+        std_text = f"{std:8.3f}" if np.isfinite(std) else f"{'':>8}"
+        print(f"{index + 1:>4} {reference:9.3f} {shown} {std_text} {spread_text} {error} {raw:14.3f}")
+    print(f"identification.json and identification_spectrum.png in {folder}/")
