@@ -16,7 +16,7 @@ import pytest
 
 import vbitools
 import vbitools.errors
-import vbitools.physics.road
+import vbitools.cli.road
 from vbitools.cli import EXIT_INTERNAL_ERROR, EXIT_USER_ERROR, UsageError, main
 from vbitools.errors import ParameterError, VbitoolsError
 from vbitools.physics.road import road_from_spec
@@ -138,7 +138,7 @@ def test_a_family_member_raised_deep_inside_is_one_line_and_status_2(cls, tmp_pa
     def deep(profile, dx):
         raise cls("road.dx: the message names the field, 0.5 m\nand a second line that is not shown")
 
-    monkeypatch.setattr(vbitools.physics.road, "warn_if_undersampled", deep)   # called by `vbitools road`
+    monkeypatch.setattr(vbitools.cli.road, "warn_if_undersampled", deep)   # called by `vbitools road`
     status, err = _run_road(tmp_path, capsys)
     assert status == EXIT_USER_ERROR
     assert err == "vbitools road: error: road.dx: the message names the field, 0.5 m\n"
@@ -164,7 +164,7 @@ def test_a_plain_value_error_is_a_bug_traceback_and_status_1(raiser, tmp_path, c
         # A C function that raises ValueError: the innermost Python frame of the traceback is vbitools' own
         # (the command's), the case a rule by the raising frame would take for a user mistake.
         deep = "{1:q}".format          # float.__format__ with the unknown code 'q' raises ValueError
-    monkeypatch.setattr(vbitools.physics.road, "warn_if_undersampled", deep)
+    monkeypatch.setattr(vbitools.cli.road, "warn_if_undersampled", deep)
     status, err = _run_road(tmp_path, capsys)
     assert status == EXIT_INTERNAL_ERROR
     assert "Traceback (most recent call last)" in err and "ValueError" in err
@@ -177,7 +177,7 @@ def test_other_exceptions_are_bugs(exception, tmp_path, capsys, monkeypatch):
     def deep(profile, dx):
         raise exception
 
-    monkeypatch.setattr(vbitools.physics.road, "warn_if_undersampled", deep)
+    monkeypatch.setattr(vbitools.cli.road, "warn_if_undersampled", deep)
     status, err = _run_road(tmp_path, capsys)
     assert status == EXIT_INTERNAL_ERROR and "Traceback" in err
 
@@ -186,7 +186,7 @@ def test_a_file_error_is_a_user_mistake(tmp_path, capsys, monkeypatch):
     def deep(profile, dx):
         raise FileNotFoundError(2, "No such file or directory", str(tmp_path / "road.csv"))
 
-    monkeypatch.setattr(vbitools.physics.road, "warn_if_undersampled", deep)
+    monkeypatch.setattr(vbitools.cli.road, "warn_if_undersampled", deep)
     status, err = _run_road(tmp_path, capsys)
     assert status == EXIT_USER_ERROR
     assert err == f"vbitools road: error: No such file or directory: {str(tmp_path / 'road.csv')!r}\n"

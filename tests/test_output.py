@@ -128,6 +128,7 @@ def test_comparison_bars_leave_out_a_quantity_no_estimator_has():
 
 
 def test_compare_lists_every_estimators_error_when_all_fail(monkeypatch, capsys):
+    import vbitools.cli.compare
     import vbitools.pipeline.compare as comparison
 
     problem = SimpleNamespace(scenario=SimpleNamespace(name="paper-sprung-mass"),
@@ -135,7 +136,7 @@ def test_compare_lists_every_estimators_error_when_all_fail(monkeypatch, capsys)
     rows = tuple(comparison.ComparisonRow(name=name, relative_rms_error=[], residual_error=float("nan"),
                                           run_time=float("nan"), error=error)
                  for name, error in (("akf", "input_variance is required"), ("mhe", "solver diverged")))
-    monkeypatch.setattr(comparison, "compare_estimators",
+    monkeypatch.setattr(vbitools.cli.compare, "compare_estimators",
                         lambda *args, **kwargs: comparison.EstimatorComparison(problem=problem, rows=rows))
     assert main(["compare", "paper-sprung-mass", "--estimators", "akf", "mhe", "--json"]) == 2
     error = capsys.readouterr().err.strip().splitlines()

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import vbitools._io
+import vbitools.cli.compare
 import vbitools._validation
 from vbitools._io import remove_stale_temporaries, save_arrays
 from vbitools.cli import main
@@ -294,7 +295,7 @@ def test_compare_names_the_error_of_every_failed_estimator(capsys, monkeypatch):
     def failing(scenario, names=None, *, progress=None):   # the comparison's result when every estimator fails
         return EstimatorComparison(problem=None, rows=tuple(rows))
 
-    monkeypatch.setattr(vbitools.pipeline.compare, "compare_estimators", failing)
+    monkeypatch.setattr(vbitools.cli.compare, "compare_estimators", failing)   # where the command calls it
     monkeypatch.setattr(EstimatorComparison, "to_dict", lambda self: {"estimators": []})
     line = user_error(capsys, ["compare", "paper-two-axle", "--json"], "every estimator failed",
                        "akf: input_variance is required", "mhe: the window problem is infeasible")
