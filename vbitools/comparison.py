@@ -1,5 +1,0 @@
-"""Former path of :mod:`vbitools.pipeline.compare` (kept for one release; importing it warns)."""
-
-from vbitools._moved import alias_module
-
-alias_module(__name__)
