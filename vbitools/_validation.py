@@ -36,6 +36,7 @@ __all__ = [
     "check_in_range",
     "check_choice",
     "as_float_array",
+    "read_only",
     "check_plausible",
     "check_samples",
     "check_sample_times",
@@ -300,6 +301,30 @@ def as_float_array(name: str, value, unit: str = "", *, length: int | None = Non
         raise ParameterError(f"{name} must be positive, got {_shown(value)} {unit}".rstrip())
     if nonnegative and np.any(array < 0):
         raise ParameterError(f"{name} must be non-negative, got {_shown(value)} {unit}".rstrip())
+    return read_only(array, copy=False)
+
+
+def read_only(value, *, dtype=float, copy: bool = True) -> np.ndarray:
+    """``value`` as a read-only NumPy array (the arrays a frozen dataclass hands out).
+
+    Parameters
+    ----------
+    value : array_like
+        The values.
+    dtype : data-type or None
+        The array's type (default float; None keeps the array's own, e.g.
+        the integers of an index array).
+    copy : bool
+        Copy ``value`` (default), so that the caller's array stays writable;
+        False marks ``value`` itself read-only when it is already an array
+        of ``dtype``.
+
+    Returns
+    -------
+    ndarray
+        An array whose ``flags.writeable`` is False.
+    """
+    array = np.array(value, dtype=dtype) if copy else np.asarray(value, dtype=dtype)
     array.setflags(write=False)
     return array
 

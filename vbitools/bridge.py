@@ -35,7 +35,8 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 
-from vbitools._validation import available_memory, check_choice, check_finite, check_nonnegative, check_positive
+from vbitools._validation import (available_memory, check_choice, check_finite, check_nonnegative, check_positive,
+                                  read_only)
 from vbitools.errors import ParameterError, ResourceLimitError
 
 __all__ = ["Support", "SUPPORT_KINDS", "Damage", "BridgeModel", "DENSE_WORKSPACE", "available_memory",
@@ -323,7 +324,7 @@ class BridgeModel:
         for zone in self.damage:
             inside = np.clip(np.minimum(left + h, zone.end) - np.maximum(left, zone.start), 0.0, h)
             factors *= 1.0 - zone.stiffness_loss * inside / h
-        return _read_only(self.flexural_rigidity * factors)
+        return read_only(self.flexural_rigidity * factors, dtype=None, copy=False)
 
     @property
     def memory_estimate(self) -> int:
@@ -349,7 +350,7 @@ class BridgeModel:
     @cached_property
     def node_positions(self) -> np.ndarray:
         """Node positions from the left end, m, shape ``(elements + 1,)``."""
-        return _read_only(np.linspace(0.0, self.length, self.elements + 1))
+        return read_only(np.linspace(0.0, self.length, self.elements + 1), dtype=None, copy=False)
 
     @cached_property
     def element_length(self) -> float:
@@ -432,7 +433,7 @@ class BridgeModel:
                 constrained[2 * node] = True
             if support.kind == "fixed":
                 constrained[2 * node + 1] = True
-        return _read_only(np.flatnonzero(~constrained))
+        return read_only(np.flatnonzero(~constrained), dtype=None, copy=False)
 
     @cached_property
     def n_dofs(self) -> int:
@@ -455,7 +456,7 @@ class BridgeModel:
     @cached_property
     def _element_free_dofs(self) -> np.ndarray:
         """Free DOF indices of each element, -1 where constrained, shape ``(elements, 4)``."""
-        return _read_only(self._full_to_free[self._element_full_dofs])
+        return read_only(self._full_to_free[self._element_full_dofs], dtype=None, copy=False)
 
     # -------------------------------------------------------------- matrices
     @cached_property
@@ -468,7 +469,7 @@ class BridgeModel:
             [-12.0, -6.0 * h, 12.0, -6.0 * h],
             [6.0 * h, 2.0 * h * h, -6.0 * h, 4.0 * h * h],
         ]) * (self.flexural_rigidity / h**3)
-        return _read_only(matrix)
+        return read_only(matrix, dtype=None, copy=False)
 
     @cached_property
     def element_mass_matrix(self) -> np.ndarray:
@@ -480,7 +481,7 @@ class BridgeModel:
             [54.0, 13.0 * h, 156.0, -22.0 * h],
             [-13.0 * h, -3.0 * h * h, -22.0 * h, 4.0 * h * h],
         ]) * (self.mass_per_length * h / 420.0)
-        return _read_only(matrix)
+        return read_only(matrix, dtype=None, copy=False)
 
     def _assemble(self, element_matrix: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
         """Assemble element matrices (``element_matrix`` times ``scale[e]`` for element e) into the full matrix."""
@@ -496,7 +497,7 @@ class BridgeModel:
     def mass_matrix(self) -> np.ndarray:
         """Mass matrix :math:`m_b` of Eq. (2) over the free DOFs, shape ``(n_dofs, n_dofs)``."""
         full = self._assemble(self.element_mass_matrix)
-        return _read_only(full[np.ix_(self.free_dofs, self.free_dofs)])
+        return read_only(full[np.ix_(self.free_dofs, self.free_dofs)], dtype=None, copy=False)
 
     @cached_property
     def stiffness_matrix(self) -> np.ndarray:
@@ -507,7 +508,7 @@ class BridgeModel:
         for node, support in self._support_nodes:
             if support.kind == "spring":
                 full[2 * node, 2 * node] += support.stiffness
-        return _read_only(full[np.ix_(self.free_dofs, self.free_dofs)])
+        return read_only(full[np.ix_(self.free_dofs, self.free_dofs)], dtype=None, copy=False)
 
     @cached_property
     def rayleigh_coefficients(self) -> tuple[float, float]:
@@ -533,7 +534,7 @@ class BridgeModel:
     def damping_matrix(self) -> np.ndarray:
         """Rayleigh damping matrix :math:`c_b = \\alpha m_b + \\beta k_b` of Eq. (2), N s/m etc."""
         alpha, beta = self.rayleigh_coefficients
-        return _read_only(alpha * self.mass_matrix + beta * self.stiffness_matrix)
+        return read_only(alpha * self.mass_matrix + beta * self.stiffness_matrix, dtype=None, copy=False)
 
     # ----------------------------------------------------------------- modes
     @cached_property
@@ -548,7 +549,7 @@ class BridgeModel:
         signs = np.sign(source[first, np.arange(shapes.shape[1])])
         signs[signs == 0.0] = 1.0
         shapes = shapes * signs
-        return _read_only(omega), _read_only(shapes)
+        return read_only(omega, dtype=None, copy=False), read_only(shapes, dtype=None, copy=False)
 
     def modes(self, count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         r"""Natural angular frequencies and mass-normalised mode shapes, ascending.
@@ -622,7 +623,7 @@ class BridgeModel:
         first = value @ lower.T / h
         second = first @ lower.T / h
         coefficients = np.concatenate([value, first, second], axis=0).T
-        return _read_only(np.ascontiguousarray(coefficients))
+        return read_only(np.ascontiguousarray(coefficients), dtype=None, copy=False)
 
     def shape_function_rows(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         r"""Hermite shape functions at points ``x`` in sparse (per-element) form.
@@ -818,11 +819,6 @@ class BridgeModel:
         if not np.all(np.isfinite(points)):
             raise ParameterError(f"x must be finite, got {points!r} m")
         return points
-
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    array.setflags(write=False)
-    return array
 
 
 def _flexibility_eigen(K: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -57,7 +57,7 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 
-from vbitools._validation import check_argument_type, check_choice, check_positive
+from vbitools._validation import check_argument_type, check_choice, check_positive, read_only
 from vbitools.errors import ParameterError
 
 __all__ = [
@@ -107,12 +107,6 @@ class UnobservableWarning(UserWarning):
 # ---------------------------------------------------------------------------
 # The modified vehicle and its modes
 # ---------------------------------------------------------------------------
-
-
-def _readonly(array) -> np.ndarray:
-    array = np.array(array, dtype=float)
-    array.setflags(write=False)
-    return array
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,7 +188,7 @@ def modified_vehicle(vehicle, *, contact_mass: float = 1e-3) -> ModifiedVehicle:
                   [-c_t @ W_v.T, c_t]])
     W = np.vstack([np.zeros((n, p)), np.eye(p)])
     names = tuple(vehicle.dof_names) + tuple(f"contact{i}" for i in range(p))
-    return ModifiedVehicle(names, _readonly(M), _readonly(K), _readonly(C), _readonly(W), contact_mass)
+    return ModifiedVehicle(names, read_only(M), read_only(K), read_only(C), read_only(W), contact_mass)
 
 
 def rigid_mode_basis(stiffness_matrix, *, rtol: float = RIGID_MODE_RTOL) -> np.ndarray:
@@ -598,12 +592,12 @@ def contact_point_model(vehicle, *, accelerations: Sequence[str], elongations: S
         accelerations=accelerations, elongations=elongations, contact_mass=modified.contact_mass,
         rigid_mode_count=m0, M=M, K=K, C=C, W=W,
         pivot_coordinates=tuple(modified.coordinate_names[i] for i in pivots),
-        rigid_modes=_readonly(N), left_inverse=_readonly(L), modal_transform=_readonly(modal_transform),
-        Phi=_readonly(Phi), Phi_rigid=_readonly(Phi_rigid), Phi_flex=_readonly(Phi_flex),
-        flexible_angular_frequencies=_readonly(omega),
-        Lambda_flex=_readonly(Lambda_flex), Z_flex=_readonly(Z_flex), W_Phi_Phi_W=_readonly(W_Phi_Phi_W),
-        I_flex=_readonly(I_flex), I_mod=_readonly(I_mod), A_c=_readonly(A_c), B_c=_readonly(B_c),
-        H=_readonly(H), S=_readonly(S), Psi=_readonly(Psi), G=_readonly(G), J=_readonly(J),
+        rigid_modes=read_only(N), left_inverse=read_only(L), modal_transform=read_only(modal_transform),
+        Phi=read_only(Phi), Phi_rigid=read_only(Phi_rigid), Phi_flex=read_only(Phi_flex),
+        flexible_angular_frequencies=read_only(omega),
+        Lambda_flex=read_only(Lambda_flex), Z_flex=read_only(Z_flex), W_Phi_Phi_W=read_only(W_Phi_Phi_W),
+        I_flex=read_only(I_flex), I_mod=read_only(I_mod), A_c=read_only(A_c), B_c=read_only(B_c),
+        H=read_only(H), S=read_only(S), Psi=read_only(Psi), G=read_only(G), J=read_only(J),
         input_names=inputs, output_names=outputs, state_names=states, continuous=continuous)
 
 
@@ -920,7 +914,7 @@ def observability(sys_d, *, rtol: float = OBSERVABILITY_RTOL) -> ObservabilityRe
             verdict += (f"; PBH rank at z = 1 is {pbh_rank} of {size}: some constant contact acceleration "
                         f"gives no steady output (too few or ill-placed sensors for {n_inputs} input(s))")
     return ObservabilityReport(observable=observable, rank=rank, n_states=size, pbh_rank_at_1=pbh_rank,
-                               condition_number=condition, singular_values=_readonly(singular_values),
+                               condition_number=condition, singular_values=read_only(singular_values),
                                rtol=rtol, verdict=verdict)
 
 

@@ -60,7 +60,8 @@ from functools import cached_property
 import numpy as np
 import scipy.linalg
 
-from vbitools._validation import as_float_array, check_finite, check_nonnegative, check_plausible, check_positive
+from vbitools._validation import (as_float_array, check_finite, check_nonnegative, check_plausible, check_positive,
+                                  read_only)
 from vbitools.errors import ParameterError
 
 __all__ = [
@@ -316,12 +317,6 @@ class Hinge:
 # ---------------------------------------------------------------------------
 
 
-def _readonly(array: np.ndarray) -> np.ndarray:
-    array = np.array(array, dtype=float)
-    array.setflags(write=False)
-    return array
-
-
 def _matrix(name: str, value, shape: tuple[int, int], unit: str) -> np.ndarray:
     try:
         array = np.array(value, dtype=float)
@@ -470,7 +465,7 @@ class VehicleModel:
         object.__setattr__(self, "axle_offsets", offsets)
 
         if self.axle_forces is None:
-            axle_forces = _readonly(np.zeros(n_axles))
+            axle_forces = read_only(np.zeros(n_axles))
         else:
             axle_forces = as_float_array("axle_forces", self.axle_forces, "N", length=n_axles)
         object.__setattr__(self, "axle_forces", axle_forces)
@@ -499,7 +494,7 @@ class VehicleModel:
         Psi = _matrix("elongation_matrix", self.elongation_matrix, (len(suspension_names), n + n_axles), "-")
         object.__setattr__(self, "elongation_matrix", Psi)
         if n == 0:
-            translation = _readonly(np.zeros(0)) if np.size(self.translation_vector) == 0 else None
+            translation = read_only(np.zeros(0)) if np.size(self.translation_vector) == 0 else None
             if translation is None:
                 raise ParameterError(f"translation_vector must have length 0, got {self.translation_vector!r}")
         else:
@@ -558,13 +553,13 @@ class VehicleModel:
     def coupled_stiffness(self) -> np.ndarray:
         """Stiffness of the vehicle on rigid ground, N/m: :math:`k_v + W_v \\mathrm{diag}(k_\\lambda) W_v^T`."""
         W_v = self.contact_matrix
-        return _readonly(self.stiffness_matrix + (W_v * self.tyre_stiffness) @ W_v.T)
+        return read_only(self.stiffness_matrix + (W_v * self.tyre_stiffness) @ W_v.T)
 
     @cached_property
     def coupled_damping(self) -> np.ndarray:
         """Damping of the vehicle on rigid ground, N s/m: :math:`c_v + W_v \\mathrm{diag}(c_\\lambda) W_v^T`."""
         W_v = self.contact_matrix
-        return _readonly(self.damping_matrix + (W_v * self.tyre_damping) @ W_v.T)
+        return read_only(self.damping_matrix + (W_v * self.tyre_damping) @ W_v.T)
 
     # -- statics -----------------------------------------------------------
 
@@ -582,7 +577,7 @@ class VehicleModel:
     @cached_property
     def gravity_force(self) -> np.ndarray:
         """Gravity load on the vehicle DOFs, N (upward positive): :math:`-g\\, m_v t`."""
-        return _readonly(-self.gravity * (self.mass_matrix @ self.translation_vector))
+        return read_only(-self.gravity * (self.mass_matrix @ self.translation_vector))
 
     @cached_property
     def static_axle_loads(self) -> np.ndarray:
@@ -600,7 +595,7 @@ class VehicleModel:
         if self.n_dofs > 0:
             deflection = scipy.linalg.solve(self.coupled_stiffness, self.gravity_force, assume_a="pos")
             loads = loads - self.tyre_stiffness * (self.contact_matrix.T @ deflection)
-        return _readonly(loads)
+        return read_only(loads)
 
     def static_displacement(self, road_elevations) -> np.ndarray:
         """Equilibrium DOF displacement with the contact points at given elevations.

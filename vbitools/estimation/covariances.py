@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from vbitools._validation import read_only
 from vbitools.errors import ParameterError
 
 __all__ = [
@@ -88,9 +89,7 @@ def covariance_matrix(value, size: int, *, name: str, unit: str = "", positive_d
         if eigenvalues[0] < -1e-12 * scale:
             raise ParameterError(f"{name} must be positive semi-definite, got smallest eigenvalue "
                                  f"{eigenvalues[0]!r} {unit}".rstrip())
-    matrix = np.array(matrix)
-    matrix.setflags(write=False)
-    return matrix
+    return read_only(matrix)
 
 
 def measurement_covariance_from_std(std, *, n_outputs: int | None = None) -> np.ndarray:
@@ -164,9 +163,3 @@ def _scaled_change(P_new, P_old) -> float:
 def _is_psd(P) -> bool:
     eigenvalues = np.linalg.eigvalsh(P)
     return bool(eigenvalues[0] >= -1e-10 * max(abs(eigenvalues[-1]), np.finfo(float).tiny))
-
-
-def _frozen(array) -> np.ndarray:
-    array = np.array(array, dtype=float)
-    array.setflags(write=False)
-    return array

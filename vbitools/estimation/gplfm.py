@@ -109,10 +109,11 @@ import scipy
 import scipy.linalg
 import scipy.optimize
 
+from vbitools._validation import read_only
 from vbitools.errors import EstimationError, ParameterError
 from vbitools.estimation._family import COMMON_SETTINGS, family_problem, family_result
 from vbitools.estimation.augmented import AugmentedModel
-from vbitools.estimation.covariances import _covariance_step, _frozen, covariance_matrix
+from vbitools.estimation.covariances import _covariance_step, covariance_matrix
 from vbitools.estimation.kalman import kalman_filter, steady_state_filter
 from vbitools.estimation.registry import Setting, register_estimator
 from vbitools.estimation.result import EstimationResult
@@ -433,8 +434,8 @@ def _search_steady_state(model: AugmentedModel) -> SteadyState:
             raise EstimationError("gplfm: the filter Riccati equation has no stabilising solution for these "
                                   "hyperparameters (the augmented pair is probably not detectable)")
     K, P_filtered, _, S, _, _ = _covariance_step(P, A, G, R, Q)
-    return SteadyState(predicted_covariance=_frozen(P), filtered_covariance=_frozen(P_filtered), gain=_frozen(K),
-                       innovation_covariance=_frozen(S), solver=solver, iterations=int(steps))
+    return SteadyState(predicted_covariance=read_only(P), filtered_covariance=read_only(P_filtered), gain=read_only(K),
+                       innovation_covariance=read_only(S), solver=solver, iterations=int(steps))
 
 
 def _steady_log_likelihood(model: AugmentedModel, y: np.ndarray, steady: SteadyState) -> float:

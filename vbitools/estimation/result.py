@@ -13,16 +13,16 @@ from typing import Any
 
 import numpy as np
 
+from vbitools._validation import read_only
 from vbitools.errors import ParameterError
 
 __all__ = ["EstimationResult", "sample_times"]
 
 
 def _readonly(name: str, value, ndim: int) -> np.ndarray:
-    array = np.array(value, dtype=float)
+    array = read_only(value)
     if array.ndim != ndim:
         raise ParameterError(f"{name} must have {ndim} dimension(s), got shape {array.shape}")
-    array.setflags(write=False)
     return array
 
 

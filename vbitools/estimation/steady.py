@@ -21,13 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from vbitools._validation import read_only
 from vbitools.errors import EstimationError
 from vbitools.estimation.augmented import AugmentedModel
 from vbitools.estimation.covariances import (
     FLOOR_STEPS as _FLOOR_STEPS,
     FLOOR_TOLERANCE as _FLOOR_TOLERANCE,
     _covariance_step,
-    _frozen,
     _is_psd,
     _scaled_change,
 )
@@ -125,8 +125,8 @@ def steady_state(model: AugmentedModel, *, tolerance: float = 1e-13,
                                   "pair (A^a, G^a) is probably not detectable (an input or a marginally "
                                   "stable state is not seen by the measured outputs)")
     K, P_filtered, _, S, _, _ = _covariance_step(P, A, G, R, Q)
-    return SteadyState(predicted_covariance=_frozen(P), filtered_covariance=_frozen(P_filtered),
-                       gain=_frozen(K), innovation_covariance=_frozen(S), solver=solver,
+    return SteadyState(predicted_covariance=read_only(P), filtered_covariance=read_only(P_filtered),
+                       gain=read_only(K), innovation_covariance=read_only(S), solver=solver,
                        iterations=iterations)
 
 
