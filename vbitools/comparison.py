@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vbitools._io import json_safe
 from vbitools.errors import ParameterError
 
 __all__ = ["EstimatorComparison", "ComparisonRow", "compare_estimators"]
@@ -49,10 +50,8 @@ class ComparisonRow:
 
     def to_dict(self) -> dict:
         """JSON-friendly fields (no NaN: missing values are None)."""
-        def clean(value):
-            return None if value is None or not np.isfinite(value) else float(value)
-        entry = {"name": self.name, "relative_rms_error": [clean(v) for v in self.relative_rms_error],
-                 "residual_error": clean(self.residual_error), "run_time": clean(self.run_time)}
+        entry = json_safe({"name": self.name, "relative_rms_error": [float(v) for v in self.relative_rms_error],
+                           "residual_error": float(self.residual_error), "run_time": float(self.run_time)})
         if self.error:
             entry["error"] = self.error
         return entry

@@ -57,6 +57,7 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
+from vbitools._io import json_safe
 from vbitools._validation import check_argument_type, check_positive
 from vbitools.errors import MismatchError, ParameterError
 
@@ -634,15 +635,6 @@ def estimated_axle_forces(model, result, static_axle_loads) -> np.ndarray:
 # ---------------------------------------------------------------------------
 
 
-def _json_float(value):
-    value = float(value)
-    return value if math.isfinite(value) else None
-
-
-def _json_list(values):
-    return [_json_float(v) for v in np.ravel(values)]
-
-
 @dataclass(frozen=True)
 class BridgeIdentification:
     """Bridge frequencies identified from one pass (:func:`identify_bridge_frequencies`).
@@ -705,21 +697,21 @@ class BridgeIdentification:
 
     def to_dict(self) -> dict:
         """JSON-friendly dict (lists of floats; ``None`` for ``nan``)."""
-        return {
-            "identified_hz": _json_list(self.identified_hz),
-            "uncertainty_hz": _json_list(self.uncertainty_hz),
-            "damping_ratio": _json_list(self.damping_ratio),
-            "bridge_frequencies_hz": _json_list(self.bridge_frequencies_hz),
-            "relative_errors": _json_list(self.relative_errors),
-            "raw_peaks_hz": _json_list(self.raw_peaks_hz),
+        return json_safe({
+            "identified_hz": np.ravel(self.identified_hz).astype(float),
+            "uncertainty_hz": np.ravel(self.uncertainty_hz).astype(float),
+            "damping_ratio": np.ravel(self.damping_ratio).astype(float),
+            "bridge_frequencies_hz": np.ravel(self.bridge_frequencies_hz).astype(float),
+            "relative_errors": np.ravel(self.relative_errors).astype(float),
+            "raw_peaks_hz": np.ravel(self.raw_peaks_hz).astype(float),
             "mode_numbers": [int(n) for n in self.mode_numbers],
-            "relative_residual": _json_float(self.relative_residual),
-            "significance": _json_list(self.fit.significance),
-            "detection_threshold": _json_list(self.fit.detection_threshold),
-            "speed": _json_float(self.speed),
-            "cutoff_hz": _json_float(self.fit.cutoff),
-            "window_s": [_json_float(self.fit.window[0]), _json_float(self.fit.window[1])],
-        }
+            "relative_residual": float(self.relative_residual),
+            "significance": np.ravel(self.fit.significance).astype(float),
+            "detection_threshold": np.ravel(self.fit.detection_threshold).astype(float),
+            "speed": float(self.speed),
+            "cutoff_hz": float(self.fit.cutoff),
+            "window_s": [float(self.fit.window[0]), float(self.fit.window[1])],
+        })
 
 
 def check_simply_supported(bridge) -> None:
@@ -965,17 +957,17 @@ class CombinedIdentification:
 
     def to_dict(self) -> dict:
         """JSON-friendly dict with the combined values and every pass."""
-        return {
-            "identified_hz": _json_list(self.identified_hz),
-            "uncertainty_hz": _json_list(self.uncertainty_hz),
-            "spread_hz": _json_list(self.spread_hz),
+        return json_safe({
+            "identified_hz": np.ravel(self.identified_hz).astype(float),
+            "uncertainty_hz": np.ravel(self.uncertainty_hz).astype(float),
+            "spread_hz": np.ravel(self.spread_hz).astype(float),
             "passes_used": [int(n) for n in self.passes_used],
-            "bridge_frequencies_hz": _json_list(self.bridge_frequencies_hz),
-            "relative_errors": _json_list(self.relative_errors),
-            "raw_peaks_hz": [_json_list(p.raw_peaks_hz) for p in self.passes],
-            "speeds": [_json_float(p.speed) for p in self.passes],
+            "bridge_frequencies_hz": np.ravel(self.bridge_frequencies_hz).astype(float),
+            "relative_errors": np.ravel(self.relative_errors).astype(float),
+            "raw_peaks_hz": [np.ravel(p.raw_peaks_hz).astype(float) for p in self.passes],
+            "speeds": [float(p.speed) for p in self.passes],
             "passes": [p.to_dict() for p in self.passes],
-        }
+        })
 
 
 def combine_identifications(identifications: Sequence[BridgeIdentification]) -> CombinedIdentification:

@@ -1373,15 +1373,9 @@ def _toml_value(value) -> str:
 
 
 def _canonical(document) -> str:
-    return json.dumps(document, sort_keys=True, separators=(",", ":"), default=_json_default)
+    from vbitools._io import json_safe
 
-
-def _json_default(value):
-    if isinstance(value, (np.integer, np.floating)):
-        return value.item()
-    if isinstance(value, tuple):
-        return list(value)
-    raise TypeError(f"cannot hash {type(value).__name__}")
+    return json.dumps(json_safe(document), sort_keys=True, separators=(",", ":"))
 
 
 def _axle_count(runs: Sequence[StudyRun]) -> int:
