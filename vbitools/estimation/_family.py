@@ -8,15 +8,12 @@ into checked arrays, and the estimates into an :class:`EstimationResult`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from vbitools.errors import ParameterError
-from vbitools.estimation.augmented import system_matrices
-from vbitools.estimation.covariances import covariance_matrix, measurement_covariance_from_std
+from vbitools.estimation.covariances import covariance_matrix
+from vbitools.estimation.problem import StateSpaceProblem, state_space_problem
 from vbitools.estimation.registry import KALMAN_SETTINGS
-from vbitools.estimation.kalman import _measurements
 from vbitools.estimation.result import EstimationResult, sample_times
 
 __all__ = ["COMMON_SETTINGS", "FamilyProblem", "family_problem", "split_prior", "family_result",
@@ -32,98 +29,14 @@ GAIN_TOLERANCE = 1e-13
 MAX_TRANSIENT_STEPS = 20_000
 
 
-@dataclass(frozen=True)
-class FamilyProblem:
-    """A discrete system, its measurements and noise covariances, checked.
-
-    Attributes
-    ----------
-    A, B, C, D : ndarray
-        :math:`\\mathbf A_d, \\mathbf B_d, \\mathbf G_d, \\mathbf J_d` (Eqs. 28-29).
-    dt : float or None
-        Sampling time, s.
-    names : tuple
-        ``(state names, input names, output names)``.
-    y : ndarray, shape (n_time, n_outputs)
-        Measurements, output units (NaN = missing).
-    R : ndarray, shape (n_outputs, n_outputs)
-        :math:`\\mathbf Q_y`, (output unit)^2.
-    Q_x : ndarray, shape (n_states, n_states)
-        :math:`\\mathbf Q_x`, (state unit)^2.
-    cross_covariance : ndarray, shape (n_states, n_outputs), optional
-        :math:`\\mathbf S = E[\\mathbf w_k\\mathbf v_k^T]`, the covariance of the
-        process and measurement noises of the same sample, (state unit)(output
-        unit); None: uncorrelated (the joint input-state filter's one-sample-delay
-        form builds a problem with it, :mod:`vbitools.estimation.jis`).
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    dt: float | None
-    names: tuple
-    y: np.ndarray
-    R: np.ndarray
-    Q_x: np.ndarray
-    cross_covariance: np.ndarray | None = None
-
-    @property
-    def n_states(self) -> int:
-        """Number of vehicle states."""
-        return int(self.A.shape[0])
-
-    @property
-    def n_inputs(self) -> int:
-        """Number of unknown inputs."""
-        return int(self.B.shape[1])
-
-    @property
-    def n_outputs(self) -> int:
-        """Number of measured channels."""
-        return int(self.C.shape[0])
+#: The checked problem of one record, :class:`vbitools.estimation.problem.StateSpaceProblem`
+#: (this name is kept for one release).
+FamilyProblem = StateSpaceProblem
+#: :func:`vbitools.estimation.problem.state_space_problem` (this name is kept for one release).
+family_problem = state_space_problem
 
 
-def family_problem(system, measurements, *, state_variance=0.0, measurement_variance=None,
-                   measurement_std=None, method: str) -> FamilyProblem:
-    """Check the system, the measurements and the covariances of one record.
-
-    Parameters
-    ----------
-    system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d).
-    measurements : array_like, shape (n_time, n_outputs)
-        Measurements, output units; NaN marks a missing sample.
-    state_variance : float or array_like
-        :math:`\\mathbf Q_x`, (state unit)^2.
-    measurement_variance : float or array_like, optional
-        :math:`\\mathbf Q_y`, (output unit)^2.
-    measurement_std : float or array_like, optional
-        Sensor noise std per channel, output units (give this or
-        ``measurement_variance``).
-    method : str
-        Estimator name, for messages.
-
-    Returns
-    -------
-    FamilyProblem
-    """
-    A, B, C, D, dt, names = system_matrices(system)
-    if (measurement_variance is None) == (measurement_std is None):
-        raise ParameterError(f"{method}: give exactly one of measurement_variance ((output unit)^2) and "
-                             f"measurement_std (output unit); got {measurement_variance!r} and {measurement_std!r}")
-    n_outputs = C.shape[0]
-    if measurement_std is not None:
-        R = measurement_covariance_from_std(measurement_std, n_outputs=n_outputs)
-    else:
-        R = covariance_matrix(measurement_variance, n_outputs, name="measurement_variance",
-                              unit="(output unit)^2", positive_definite=True)
-    Q_x = covariance_matrix(state_variance, A.shape[0], name="state_variance", unit="(state unit)^2")
-    y = _measurements(measurements, n_outputs)
-    return FamilyProblem(A=A, B=B, C=C, D=D, dt=dt, names=names, y=y, R=np.array(R), Q_x=np.array(Q_x))
-
-
-def split_prior(problem: FamilyProblem, x0, P0) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
+def split_prior(problem: StateSpaceProblem, x0, P0) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
                                                           np.ndarray | None]:
     """Split ``x0``/``P0`` into their vehicle-state and input parts.
 
@@ -133,7 +46,7 @@ def split_prior(problem: FamilyProblem, x0, P0) -> tuple[np.ndarray, np.ndarray,
 
     Parameters
     ----------
-    problem : FamilyProblem
+    problem : StateSpaceProblem
         The checked problem.
     x0 : array_like or None
         Prior mean at sample 0 (default 0).
@@ -162,13 +75,13 @@ def split_prior(problem: FamilyProblem, x0, P0) -> tuple[np.ndarray, np.ndarray,
     return x0[:n], x0[n:], np.array(P[:n, :n]), (np.array(P[n:, n:]) if size == n + m else None)
 
 
-def family_result(problem: FamilyProblem, *, method: str, time, input_estimate, input_std, states, state_std,
+def family_result(problem: StateSpaceProblem, *, method: str, time, input_estimate, input_std, states, state_std,
                   innovations, log_likelihood: float, input_variance, details: dict) -> EstimationResult:
     """Wrap the estimates of one record into an :class:`EstimationResult`.
 
     Parameters
     ----------
-    problem : FamilyProblem
+    problem : StateSpaceProblem
         The checked problem.
     method : str
         Registry name.

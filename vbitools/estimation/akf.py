@@ -23,14 +23,14 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
 
 import numpy as np
 
 from vbitools.errors import ParameterError
-from vbitools.estimation.augmented import AugmentedModel, augmented_model, system_matrices
-from vbitools.estimation.covariances import measurement_covariance_from_std
-from vbitools.estimation.kalman import ForwardPass, _measurements, kalman_filter, steady_state_filter
+from vbitools.estimation.augmented import AugmentedModel, augmented_model
+from vbitools.estimation.kalman import ForwardPass, kalman_filter, steady_state_filter
+from vbitools.estimation.problem import StateSpaceProblem, state_space_problem
 from vbitools.estimation.registry import KALMAN_SETTINGS, register_estimator
 from vbitools.estimation.result import EstimationResult, sample_times
 from vbitools.estimation.smoother import rts_smoother
@@ -40,36 +40,14 @@ from vbitools.estimation.tuning import tune_input_variance
 __all__ = ["KalmanSetup", "kalman_setup", "result_from_estimates"]
 
 
-@dataclass(frozen=True)
-class KalmanSetup:
-    """The augmented estimation problem of one record (Eqs. 30-33) and its prior.
-
-    Attributes
-    ----------
-    model : AugmentedModel
-        Augmented system and covariances.
-    measurements : ndarray, shape (n_time, n_outputs)
-        Checked measurements (NaN = missing).
-    x0 : ndarray or None
-        Prior mean of the augmented state at sample 0 (None: zero).
-    P0 : ndarray or None
-        Prior covariance at sample 0 (the steady-state prior where none was given).
-    steady : SteadyState or None
-        Steady-state solution (None if it does not exist and P0 was given).
-    details : dict
-        Records for the result (the auto-tuning search).
-    """
-
-    model: AugmentedModel
-    measurements: np.ndarray
-    x0: np.ndarray | None
-    P0: np.ndarray | None
-    steady: SteadyState | None
-    details: dict = field(default_factory=dict)
+#: The augmented estimation problem of one record (Eqs. 30-33) and its prior: a
+#: :class:`vbitools.estimation.problem.StateSpaceProblem` with its ``model``,
+#: ``x0``, ``P0`` and ``steady`` set (this name is kept for one release).
+KalmanSetup = StateSpaceProblem
 
 
 def kalman_setup(system, measurements, *, input_variance, state_variance=0.0, measurement_variance=None,
-                 measurement_std=None, x0=None, P0=None, need_steady: bool = False) -> KalmanSetup:
+                 measurement_std=None, x0=None, P0=None, need_steady: bool = False) -> StateSpaceProblem:
     """Build the augmented model and prior of a record from the Kalman settings.
 
     Parameters
@@ -97,17 +75,14 @@ def kalman_setup(system, measurements, *, input_variance, state_variance=0.0, me
 
     Returns
     -------
-    KalmanSetup
+    StateSpaceProblem
+        With the augmented ``model``, ``Q_u``, ``x0``, ``P0`` and ``steady`` set.
     """
     if input_variance is None:
         raise ParameterError("input_variance is required: a number, an array ((input unit)^2 per sample) or 'auto'")
-    if (measurement_variance is None) == (measurement_std is None):
-        raise ParameterError("give exactly one of measurement_variance ((output unit)^2) and "
-                             f"measurement_std (output unit); got {measurement_variance!r} and {measurement_std!r}")
-    n_outputs = system_matrices(system)[2].shape[0]
-    if measurement_std is not None:
-        measurement_variance = measurement_covariance_from_std(measurement_std, n_outputs=n_outputs)
-    y = _measurements(measurements, n_outputs)
+    problem = state_space_problem(system, measurements, state_variance=state_variance,
+                                  measurement_variance=measurement_variance, measurement_std=measurement_std)
+    measurement_variance, y = problem.R, problem.y
     details: dict = {}
     if isinstance(input_variance, str):
         if input_variance != "auto":
@@ -133,18 +108,18 @@ def kalman_setup(system, measurements, *, input_variance, state_variance=0.0, me
             steady = steady_state(model)
         except ValueError:
             steady = None
-    return KalmanSetup(model=model, measurements=y, x0=None if x0 is None else np.asarray(x0, dtype=float),
-                       P0=np.asarray(P0, dtype=float), steady=steady, details=details)
+    return dataclasses.replace(problem, Q_u=model.input_variance, model=model, steady=steady, details=details,
+                               x0=None if x0 is None else np.asarray(x0, dtype=float), P0=np.asarray(P0, dtype=float))
 
 
-def result_from_estimates(setup: KalmanSetup, estimates: np.ndarray, std: np.ndarray, *, method: str, time,
+def result_from_estimates(setup: StateSpaceProblem, estimates: np.ndarray, std: np.ndarray, *, method: str, time,
                           innovations: np.ndarray, log_likelihood: float, details: dict | None = None
                           ) -> EstimationResult:
-    """Wrap augmented-state estimates of a :class:`KalmanSetup` into an :class:`EstimationResult`.
+    """Wrap augmented-state estimates of a :class:`~vbitools.estimation.problem.StateSpaceProblem` into an :class:`EstimationResult`.
 
     Parameters
     ----------
-    setup : KalmanSetup
+    setup : StateSpaceProblem
         The problem that was solved.
     estimates, std : ndarray, shape (n_time, n_augmented)
         Augmented state estimates and their posterior std (NaN where none).
@@ -171,7 +146,7 @@ def result_from_estimates(setup: KalmanSetup, estimates: np.ndarray, std: np.nda
         measurement_variance=model.R, details={**setup.details, **(details or {})})
 
 
-def _forward_result(setup: KalmanSetup, forward: ForwardPass, estimates, std, *, method, time, details=None):
+def _forward_result(setup: StateSpaceProblem, forward: ForwardPass, estimates, std, *, method, time, details=None):
     return result_from_estimates(setup, estimates, std, method=method, time=time,
                                  innovations=forward.innovations, log_likelihood=forward.log_likelihood,
                                  details={"converged_at": forward.converged_at, **(details or {})})

@@ -22,6 +22,7 @@ from vbitools.errors import ParameterError
 __all__ = [
     "covariance_matrix",
     "measurement_covariance_from_std",
+    "measurement_noise_covariance",
     "FLOOR_TOLERANCE",
     "FLOOR_STEPS",
 ]
@@ -119,6 +120,44 @@ def measurement_covariance_from_std(std, *, n_outputs: int | None = None) -> np.
     if not np.all(np.isfinite(array)) or np.any(array <= 0):
         raise ParameterError(f"std must be finite and positive, got {std!r} (output units)")
     return covariance_matrix(array**2, array.shape[0], name="std**2", positive_definite=True)
+
+
+def measurement_noise_covariance(n_outputs: int, *, measurement_variance=None, measurement_std=None,
+                                 method: str | None = None) -> np.ndarray:
+    """The measurement-noise covariance :math:`\\mathbf R` from exactly one of its two settings.
+
+    Parameters
+    ----------
+    n_outputs : int
+        Number of measured channels.
+    measurement_variance : float or array_like, optional
+        :math:`\\mathbf R` itself, (output unit)^2: a scalar, the diagonal or
+        a positive definite matrix (:func:`covariance_matrix`).
+    measurement_std : float or array_like, optional
+        Sensor noise std per channel, output units, giving :math:`\\mathbf R =
+        \\operatorname{diag}(\\sigma_i^2)` (:func:`measurement_covariance_from_std`).
+    method : str, optional
+        Estimator name, put before the message of a missing or doubled setting.
+
+    Returns
+    -------
+    ndarray, shape (n_outputs, n_outputs)
+        Read-only :math:`\\mathbf R`, (output unit)^2.
+
+    Raises
+    ------
+    vbitools.errors.ParameterError
+        When neither or both settings are given, or the one given is not a
+        valid covariance.
+    """
+    if (measurement_variance is None) == (measurement_std is None):
+        prefix = f"{method}: " if method else ""
+        raise ParameterError(f"{prefix}give exactly one of measurement_variance ((output unit)^2) and "
+                             f"measurement_std (output unit); got {measurement_variance!r} and {measurement_std!r}")
+    if measurement_std is not None:
+        return measurement_covariance_from_std(measurement_std, n_outputs=n_outputs)
+    return covariance_matrix(measurement_variance, n_outputs, name="measurement_variance", unit="(output unit)^2",
+                             positive_definite=True)
 
 
 # --------------------------------------------------------------------------- internals

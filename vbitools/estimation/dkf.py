@@ -80,7 +80,6 @@ from vbitools.errors import DivergenceError, ParameterError
 from vbitools.estimation._family import (
     GAIN_TOLERANCE,
     MAX_TRANSIENT_STEPS,
-    family_problem,
     family_result,
     gain_change,
     split_prior,
@@ -94,6 +93,7 @@ from vbitools.estimation.covariances import (
     covariance_matrix,
 )
 from vbitools.estimation.kalman import _pattern_runs
+from vbitools.estimation.problem import NOISE_SETTINGS, state_space_problem
 from vbitools.estimation.recursion import linear_recursion
 from vbitools.estimation.registry import KALMAN_SETTINGS, Setting, register_estimator
 from vbitools.estimation.result import EstimationResult
@@ -160,8 +160,7 @@ def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **sett
     ----------
     .. [1] S. Eftekhar Azam, E. Chatzi and C. Papadimitriou, MSSP 60-61 (2015) 866-886.
     """
-    problem = family_problem(system, measurements, method="dkf",
-                             **{k: settings[k] for k in ("state_variance", "measurement_variance", "measurement_std")})
+    problem = state_space_problem(system, measurements, method="dkf", **{k: settings[k] for k in NOISE_SETTINGS})
     input_variance = settings["input_variance"]
     details: dict = {}
     if input_variance is None:

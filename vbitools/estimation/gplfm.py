@@ -111,10 +111,11 @@ import scipy.optimize
 
 from vbitools._validation import read_only
 from vbitools.errors import EstimationError, ParameterError
-from vbitools.estimation._family import COMMON_SETTINGS, family_problem, family_result
+from vbitools.estimation._family import COMMON_SETTINGS, family_result
 from vbitools.estimation.augmented import AugmentedModel
 from vbitools.estimation.covariances import _covariance_step, covariance_matrix
 from vbitools.estimation.kalman import kalman_filter, steady_state_filter
+from vbitools.estimation.problem import NOISE_SETTINGS, state_space_problem
 from vbitools.estimation.registry import Setting, register_estimator
 from vbitools.estimation.result import EstimationResult
 from vbitools.estimation.smoother import rts_smoother
@@ -228,7 +229,7 @@ def latent_force_model(problem, *, kernel: str, length_scale: float, force_varia
 
     Parameters
     ----------
-    problem : vbitools.estimation._family.FamilyProblem
+    problem : vbitools.estimation.problem.StateSpaceProblem
         Checked system and covariances (needs the sampling time).
     kernel : {"matern32", "matern52"}
         Matérn kernel.
@@ -321,7 +322,7 @@ def fit_hyperparameters(problem, *, kernel: str, length_scale="auto", force_vari
 
     Parameters
     ----------
-    problem : vbitools.estimation._family.FamilyProblem
+    problem : vbitools.estimation.problem.StateSpaceProblem
         Checked system, measurements and covariances.
     kernel : {"matern32", "matern52"}
         Matérn kernel.
@@ -582,8 +583,7 @@ def _check_hyperparameter(name: str, value, unit: str):
 
 
 def _run(system, measurements, *, method: str, smooth: bool, time, settings) -> EstimationResult:
-    problem = family_problem(system, measurements, method=method,
-                             **{k: settings[k] for k in ("state_variance", "measurement_variance", "measurement_std")})
+    problem = state_space_problem(system, measurements, method=method, **{k: settings[k] for k in NOISE_SETTINGS})
     kernel = settings["kernel"]
     if kernel not in KERNELS:
         raise ParameterError(f"kernel must be one of {', '.join(map(repr, KERNELS))}, got {kernel!r}")

@@ -163,14 +163,13 @@ from vbitools.estimation._family import (
     COMMON_SETTINGS,
     GAIN_TOLERANCE,
     MAX_TRANSIENT_STEPS,
-    FamilyProblem,
-    family_problem,
     family_result,
     gain_change,
     split_prior,
 )
 from vbitools.estimation.covariances import FLOOR_STEPS, FLOOR_TOLERANCE, _covariance_step, _scaled_change
 from vbitools.estimation.kalman import _pattern_runs, update
+from vbitools.estimation.problem import NOISE_SETTINGS, StateSpaceProblem, state_space_problem
 from vbitools.estimation.recursion import linear_recursion
 from vbitools.estimation.registry import register_estimator
 from vbitools.estimation.result import EstimationResult
@@ -243,12 +242,12 @@ class JointInputStateModel:
     noise_gain: np.ndarray
 
 
-def joint_input_state_model(problem: FamilyProblem, channels=None) -> JointInputStateModel:
+def joint_input_state_model(problem: StateSpaceProblem, channels=None) -> JointInputStateModel:
     """Build the reduced model of the joint input-state filter.
 
     Parameters
     ----------
-    problem : FamilyProblem
+    problem : StateSpaceProblem
         Checked system and covariances.
     channels : array_like of int, optional
         The measured channels to use (default all): a sample with missing
@@ -313,12 +312,12 @@ def _feedthrough_scale(singular: np.ndarray, G_white: np.ndarray, B: np.ndarray)
                np.finfo(float).tiny)
 
 
-def feedthrough_form(problem: FamilyProblem) -> str:
+def feedthrough_form(problem: StateSpaceProblem) -> str:
     """Which form of the joint input-state filter the system takes.
 
     Parameters
     ----------
-    problem : FamilyProblem
+    problem : StateSpaceProblem
         Checked system and covariances.
 
     Returns
@@ -350,7 +349,7 @@ def feedthrough_form(problem: FamilyProblem) -> str:
         "implemented; use an estimator with an input model (akf, dkf, gplfm)")
 
 
-def delayed_problem(problem: FamilyProblem) -> FamilyProblem:
+def delayed_problem(problem: StateSpaceProblem) -> StateSpaceProblem:
     """The one-sample-delay form as a direct-feedthrough problem.
 
     With :math:`\\mathbf J_d = \\mathbf 0` the next measurement is
@@ -362,18 +361,18 @@ def delayed_problem(problem: FamilyProblem) -> FamilyProblem:
 
     Parameters
     ----------
-    problem : FamilyProblem
+    problem : StateSpaceProblem
         Checked system with :math:`\\mathbf J_d = \\mathbf 0`, at least two samples.
 
     Returns
     -------
-    FamilyProblem
+    StateSpaceProblem
         Measurements ``y[1:]``; its filter at index k is the estimate from
         :math:`\\mathbf y_0 \\ldots \\mathbf y_{k+1}`.
     """
     A, B, C, Q_x = problem.A, problem.B, problem.C, problem.Q_x
     R = C @ Q_x @ C.T + problem.R
-    return FamilyProblem(A=A, B=B, C=C @ A, D=C @ B, dt=problem.dt, names=problem.names, y=problem.y[1:],
+    return StateSpaceProblem(A=A, B=B, C=C @ A, D=C @ B, dt=problem.dt, names=problem.names, y=problem.y[1:],
                          R=0.5 * (R + R.T), Q_x=Q_x, cross_covariance=Q_x @ C.T)
 
 
@@ -394,7 +393,7 @@ class _Forward:
     held_samples: int
 
 
-def _forward(problem: FamilyProblem, x0: np.ndarray, P0: np.ndarray, *, tolerance: float = 1e-15) -> _Forward:
+def _forward(problem: StateSpaceProblem, x0: np.ndarray, P0: np.ndarray, *, tolerance: float = 1e-15) -> _Forward:
     y = problem.y
     N, n, m = y.shape[0], problem.n_states, problem.n_inputs
     present = np.isfinite(y)
@@ -539,7 +538,7 @@ class _Solution:
     details: dict
 
 
-def _prior(problem: FamilyProblem, x0, P0) -> tuple[np.ndarray, np.ndarray]:
+def _prior(problem: StateSpaceProblem, x0, P0) -> tuple[np.ndarray, np.ndarray]:
     x0_state, _, P0_state, _ = split_prior(problem, x0, P0)
     if P0_state is None:
         # Without a prior: a wide state prior; the record's first samples absorb it.
@@ -547,7 +546,7 @@ def _prior(problem: FamilyProblem, x0, P0) -> tuple[np.ndarray, np.ndarray]:
     return x0_state, P0_state
 
 
-def _first_update(problem: FamilyProblem, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+def _first_update(problem: StateSpaceProblem, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Kalman update of the prior with y_0, which (J_d = 0) no input reaches, and its log-likelihood."""
     x, P, innovation, S = update(x, P, problem.y[0], problem.C, problem.R)
     present = np.isfinite(innovation)
@@ -568,7 +567,7 @@ def _details(forward: _Forward, model: JointInputStateModel, form: str, held: in
             "feedthrough_singular_values": model.feedthrough_singular_values}
 
 
-def _smooth(problem: FamilyProblem, forward: _Forward) -> tuple:
+def _smooth(problem: StateSpaceProblem, forward: _Forward) -> tuple:
     """The backward pass (:func:`_backward`), or a ValueError where it overflowed."""
     with np.errstate(over="ignore", invalid="ignore"):
         smoothed = _backward(problem, forward)
@@ -618,7 +617,7 @@ def _consecutive_correlation(forward: _Forward) -> np.ndarray:
     return rho[np.reshape(inverse, -1)]
 
 
-def _solve(problem: FamilyProblem, x0, P0, *, smooth: bool, stacklevel: int) -> _Solution:
+def _solve(problem: StateSpaceProblem, x0, P0, *, smooth: bool, stacklevel: int) -> _Solution:
     """The filter (or smoother) in the form the system takes (:func:`feedthrough_form`)."""
     form = feedthrough_form(problem)
     x0, P0 = _prior(problem, x0, P0)
@@ -725,13 +724,12 @@ def joint_input_state_filter(system, measurements, *, time=None, crossing=None, 
     .. [1] S. Gillijns and B. De Moor, Automatica 43(5) (2007) 934-937.
     .. [2] S. Gillijns and B. De Moor, Automatica 43(1) (2007) 111-116.
     """
-    problem = family_problem(system, measurements, method="jis",
-                             **{k: settings[k] for k in ("state_variance", "measurement_variance", "measurement_std")})
+    problem = state_space_problem(system, measurements, method="jis", **{k: settings[k] for k in NOISE_SETTINGS})
     solution = _solve(problem, settings["x0"], settings["P0"], smooth=False, stacklevel=5)  # the caller of estimate()
     return _result(problem, "jis", time, solution)
 
 
-def _result(problem: FamilyProblem, method: str, time, solution: _Solution) -> EstimationResult:
+def _result(problem: StateSpaceProblem, method: str, time, solution: _Solution) -> EstimationResult:
     return family_result(problem, method=method, time=time, input_estimate=solution.inputs,
                          input_std=solution.input_std, states=solution.states, state_std=solution.state_std,
                          innovations=solution.innovations, log_likelihood=solution.log_likelihood,
@@ -770,13 +768,12 @@ def joint_input_state_smoother(system, measurements, *, time=None, crossing=None
     .. [1] S. Gillijns and B. De Moor, Automatica 43(5) (2007) 934-937 and 43(1) (2007) 111-116.
     .. [2] H. E. Rauch, F. Tung and C. T. Striebel, AIAA Journal 3(8) (1965) 1445-1450.
     """
-    problem = family_problem(system, measurements, method="jis-smoother",
-                             **{k: settings[k] for k in ("state_variance", "measurement_variance", "measurement_std")})
+    problem = state_space_problem(system, measurements, method="jis-smoother", **{k: settings[k] for k in NOISE_SETTINGS})
     solution = _solve(problem, settings["x0"], settings["P0"], smooth=True, stacklevel=5)  # the caller of estimate()
     return _result(problem, "jis-smoother", time, solution)
 
 
-def _backward(problem: FamilyProblem, forward: _Forward, *, tolerance: float = 1e-14):
+def _backward(problem: StateSpaceProblem, forward: _Forward, *, tolerance: float = 1e-14):
     """RTS pass on the reduced model, with the smoothed input (module notes)."""
     x_f, x_p, idx = forward.filtered, forward.predicted, forward.index
     N, n = x_f.shape

@@ -88,6 +88,7 @@ from vbitools.estimation.covariances import (
     _scaled_change,
     covariance_matrix,
 )
+from vbitools.estimation.problem import check_measurements
 from vbitools.estimation.recursion import linear_recursion
 from vbitools.estimation.steady import SteadyState, _stationary_prior, steady_state
 
@@ -278,7 +279,7 @@ def kalman_filter(model: AugmentedModel, measurements, *, x0=None, P0=None, fast
     -------
     ForwardPass
     """
-    y = _measurements(measurements, model.n_outputs)
+    y = check_measurements(measurements, model.n_outputs)
     x0, P0 = _prior(model, x0, P0)
     if fast:
         return _forward_transients(model, y, x0, P0, tolerance=tolerance)
@@ -311,7 +312,7 @@ def steady_state_filter(model: AugmentedModel, measurements, *, x0=None,
     -------
     ForwardPass
     """
-    y = _measurements(measurements, model.n_outputs)
+    y = check_measurements(measurements, model.n_outputs)
     steady = steady_state(model) if steady is None else steady
     x0, _ = _prior(model, x0, steady.predicted_covariance)
     return _forward(model, y, x0, steady.predicted_covariance, tolerance=0.0, converge=True,
@@ -686,17 +687,6 @@ def _pattern_runs(present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
     change = np.flatnonzero(np.any(present[1:] != present[:-1], axis=1)) + 1
     return np.concatenate([[0], change]), np.concatenate([change, [N]])
-
-
-def _measurements(measurements, n_outputs: int) -> np.ndarray:
-    y = np.array(measurements, dtype=float)
-    if y.ndim == 1 and n_outputs == 1:
-        y = y[:, None]
-    if y.ndim != 2 or y.shape[1] != n_outputs:
-        raise ParameterError(f"measurements must have shape (n_time, {n_outputs}), got {y.shape}")
-    if np.any(np.isinf(y)):
-        raise ParameterError("measurements must be finite or NaN (missing), got an infinite value")
-    return y
 
 
 def _prior(model: AugmentedModel, x0, P0) -> tuple[np.ndarray, np.ndarray]:

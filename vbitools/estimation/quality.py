@@ -339,14 +339,14 @@ def innovation_model(result, system, measurements):
     if result.method not in CHECKED_METHODS:
         return None
     if result.method.startswith("gplfm"):
-        from vbitools.estimation._family import family_problem
+        from vbitools.estimation.problem import state_space_problem
         from vbitools.estimation.gplfm import latent_force_model
 
         details = result.details if isinstance(result.details, dict) else {}
         if not all(key in details for key in ("kernel", "length_scale", "force_variance")):
             return None
-        problem = family_problem(system, measurements, state_variance=result.state_variance,
-                                 measurement_variance=result.measurement_variance, method=result.method)
+        problem = state_space_problem(system, measurements, state_variance=result.state_variance,
+                                      measurement_variance=result.measurement_variance, method=result.method)
         return latent_force_model(problem, kernel=details["kernel"], length_scale=float(details["length_scale"]),
                                   force_variance=float(details["force_variance"]))
     return augmented_model(system, input_variance=result.input_variance, state_variance=result.state_variance,

@@ -81,7 +81,7 @@ import scipy.optimize
 
 from vbitools.errors import ParameterError
 from vbitools.estimation.augmented import system_matrices
-from vbitools.estimation.covariances import covariance_matrix, measurement_covariance_from_std
+from vbitools.estimation.covariances import covariance_matrix, measurement_noise_covariance
 from vbitools.estimation.registry import Setting, register_estimator
 from vbitools.estimation.result import EstimationResult
 
@@ -193,14 +193,8 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
         if time is None or time.size < 2:
             raise ParameterError("estimator 'residual' needs the sampling time: a discrete system or time")
         dt = float(time[1] - time[0])
-    if (measurement_variance is None) == (measurement_std is None):
-        raise ParameterError("give exactly one of measurement_variance ((output unit)^2) and measurement_std "
-                             f"(output unit); got {measurement_variance!r} and {measurement_std!r}")
-    if measurement_std is not None:
-        Q_y = measurement_covariance_from_std(measurement_std, n_outputs=n_outputs)
-    else:
-        Q_y = covariance_matrix(measurement_variance, n_outputs, name="measurement_variance",
-                                unit="(output unit)^2", positive_definite=True)
+    R = measurement_noise_covariance(n_outputs, measurement_variance=measurement_variance,
+                                     measurement_std=measurement_std)
     Q_x = covariance_matrix(state_variance, n_states, name="state_variance", unit="(state unit)^2")
     bandwidth = float(residual_bandwidth)
     if not math.isfinite(bandwidth) or bandwidth <= 0:
@@ -223,7 +217,7 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
     # seen through C (zI - A)^-1 (the Kalman estimators' Q_x; it keeps the transmission zero of the
     # Tustin model at z = -1 from amplifying model error).  Whitened with S_V = Lc Lc^H, L = Lc^-1:
     # every bin is then a stable stacked least-squares problem.
-    S_V = Q_y + CR @ Q_x @ np.conj(np.swapaxes(CR, 1, 2))
+    S_V = R + CR @ Q_x @ np.conj(np.swapaxes(CR, 1, 2))
     Lc = np.linalg.cholesky(S_V)
     logdet_S = 2.0 * np.sum(np.log(np.real(np.diagonal(Lc, axis1=1, axis2=2))), axis=1)
     eye_y = np.eye(n_outputs)
@@ -376,7 +370,7 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
         input_names=input_names, state_names=state_names, output_names=output_names, method="residual",
         state_variance=Q_x, input_variance=np.diag(
             [q_r] + [sigma2] * (n_inputs - 1)),
-        measurement_variance=Q_y, run_time=_time.perf_counter() - started, details=details)
+        measurement_variance=R, run_time=_time.perf_counter() - started, details=details)
 
 
 def _resolvent(A: np.ndarray, C: np.ndarray, z: np.ndarray):
