@@ -866,13 +866,13 @@ def _duration(seconds: float) -> str:
 
 
 def _scenario_state_space(scenario):
-    from vbitools.model import contact_point_model, discretize
+    from vbitools.model import discrete_model
 
     sensors, model = scenario["sensors"], scenario["model"]
-    vehicle = scenario.vehicle_model()
-    built = contact_point_model(vehicle, accelerations=sensors.get("accelerations", ()),
-                                elongations=sensors.get("elongations", ()), contact_mass=model["contact_mass"])
-    discrete = discretize(built.continuous, scenario["run"]["time_step"], method=model["discretization"])
+    built, discrete = discrete_model(scenario.vehicle_model(), scenario["run"]["time_step"],
+                                     accelerations=sensors.get("accelerations", ()),
+                                     elongations=sensors.get("elongations", ()), contact_mass=model["contact_mass"],
+                                     discretization=model["discretization"])
     return built.continuous, discrete
 
 

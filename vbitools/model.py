@@ -75,6 +75,7 @@ __all__ = [
     "rigid_mode_basis",
     "contact_point_model",
     "discretize",
+    "discrete_model",
     "augmented_system",
     "observability",
     "observability_report",
@@ -669,6 +670,44 @@ def discretize(model_or_sys, dt: float, *, method: Literal["tustin", "zoh", "foh
 # ---------------------------------------------------------------------------
 # Observability of the augmented system
 # ---------------------------------------------------------------------------
+
+
+def discrete_model(vehicle, time_step: float, *, accelerations: Sequence[str] = (), elongations: Sequence[str] = (),
+                   contact_mass: float = 1e-3, discretization: str = "tustin", model=None):
+    """The contact-point model of a vehicle's sensors and its discretisation: the system an estimator uses.
+
+    The estimation pipeline, its recording form, the preflight checks and
+    the estimator comparison build the discrete model of a scenario here
+    (its ``[sensors]``, ``model.contact_mass`` and ``model.discretization``).
+
+    Parameters
+    ----------
+    vehicle : Vehicle or None
+        The vehicle (:meth:`vbitools.scenario.Scenario.vehicle_model`); None
+        with ``model``.
+    time_step : float
+        Sampling interval, s.
+    accelerations, elongations : sequence of str
+        Measured channels (:func:`contact_point_model`).
+    contact_mass : float
+        Contact mass, kg (:func:`contact_point_model`).
+    discretization : {"tustin", "zoh", "foh"}
+        Discretisation method (:func:`discretize`).
+    model : ContactPointModel, optional
+        A model already built: only discretised (``vehicle``, the sensors
+        and ``contact_mass`` are not used).
+
+    Returns
+    -------
+    model : ContactPointModel
+        The continuous model.
+    system : control.StateSpace
+        Its discretisation at ``time_step``, with the signal names.
+    """
+    if model is None:
+        model = contact_point_model(vehicle, accelerations=accelerations, elongations=elongations,
+                                    contact_mass=contact_mass)
+    return model, discretize(model.continuous, time_step, method=discretization)
 
 
 def _check_discrete(sys_d, field_name: str = "sys_d") -> None:

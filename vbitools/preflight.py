@@ -224,11 +224,11 @@ def observing_sensor_sets(vehicle, dt: float, *, accelerations: Sequence[str], e
         of each smallest set, in the vehicle's order; empty when no set of
         one or two added sensors is enough.
     """
-    from vbitools.model import contact_point_model, discretize, observability
+    from vbitools.model import discrete_model, observability
 
-    every = contact_point_model(vehicle, accelerations=tuple(vehicle.dof_names),
-                                elongations=tuple(vehicle.suspension_names), contact_mass=contact_mass)
-    system = discretize(every.continuous, dt, method=method)
+    _, system = discrete_model(vehicle, dt, accelerations=tuple(vehicle.dof_names),
+                               elongations=tuple(vehicle.suspension_names), contact_mass=contact_mass,
+                               discretization=method)
     names = list(system.output_labels)
     measured = {f"{name}_acceleration" if not name.endswith("_acceleration") else name for name in accelerations}
     measured |= {f"{name}_elongation" if not name.endswith("_elongation") else name for name in elongations}

@@ -216,7 +216,7 @@ def prepare_estimation(scenario, *, simulation=None, progress=None, method: str 
         Before the simulation, for settings that cannot finish (the limit named).
     """
     from vbitools.estimation import Crossing
-    from vbitools.model import contact_point_model, discretize
+    from vbitools.model import discrete_model
     from vbitools.scenario import Scenario, load_scenario
     from vbitools.sensors import SensorSpec, measure
     from vbitools.simulation import SimulationResult, simulate
@@ -228,12 +228,11 @@ def prepare_estimation(scenario, *, simulation=None, progress=None, method: str 
     spec = SensorSpec.from_section(scenario["sensors"])
 
     start = _time.perf_counter()
-    model = contact_point_model(vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
-                                contact_mass=scenario["model"]["contact_mass"])
-    report = None
+    sensors = {"accelerations": spec.accelerations, "elongations": spec.elongations,
+               "contact_mass": scenario["model"]["contact_mass"], "discretization": scenario["model"]["discretization"]}
+    model = report = None
     if simulation is None:          # the sensors are checked before the simulation, at its sampling interval
-        system = discretize(model.continuous, float(scenario["run"]["time_step"]),
-                            method=scenario["model"]["discretization"])
+        model, system = discrete_model(vehicle, float(scenario["run"]["time_step"]), **sensors)
         report = _check_observable(scenario, vehicle, spec, system)
     timings["model"] = _time.perf_counter() - start
     _check_settings_finish(scenario, method)
@@ -257,7 +256,7 @@ def prepare_estimation(scenario, *, simulation=None, progress=None, method: str 
     start = _time.perf_counter()
     dt = float(simulation.time[1] - simulation.time[0])
     if report is None or not np.isclose(dt, float(system.dt), rtol=1e-9, atol=0.0):
-        system = discretize(model.continuous, dt, method=scenario["model"]["discretization"])
+        model, system = discrete_model(vehicle, dt, model=model, **sensors)
         report = _check_observable(scenario, vehicle, spec, system)
     timings["model"] += _time.perf_counter() - start
     if tuple(system.output_labels) != measurements.names:
@@ -347,10 +346,10 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
     discretization = scenario["model"]["discretization"]
     checked = problem.observability is not None
     if discretization != (problem.discretization or problem.scenario["model"]["discretization"]):
-        from vbitools.model import discretize
+        from vbitools.model import discrete_model
 
-        system = discretize(problem.model.continuous, float(simulation.time[1] - simulation.time[0]),
-                            method=discretization)
+        _, system = discrete_model(None, float(simulation.time[1] - simulation.time[0]), model=problem.model,
+                                   discretization=discretization)
         checked = False
     if not checked:      # a problem built by hand, or another discretisation: checked before any tuning
         from vbitools.sensors import SensorSpec
@@ -494,7 +493,7 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
 
     from vbitools.estimation import estimate
     from vbitools.measured import ImplausibleRecordingWarning, Recording, read_recording
-    from vbitools.model import contact_point_model, discretize
+    from vbitools.model import discrete_model
     from vbitools.scenario import Scenario, load_scenario
     from vbitools.sensors import Measurements, SensorSpec
 
@@ -519,9 +518,9 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
 
     start = _time.perf_counter()
     vehicle = scenario.vehicle_model()
-    model = contact_point_model(vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
-                                contact_mass=scenario["model"]["contact_mass"])
-    system = discretize(model.continuous, recording.time_step, method=scenario["model"]["discretization"])
+    model, system = discrete_model(vehicle, recording.time_step, accelerations=spec.accelerations,
+                                   elongations=spec.elongations, contact_mass=scenario["model"]["contact_mass"],
+                                   discretization=scenario["model"]["discretization"])
     _check_observable(scenario, vehicle, spec, system, method)      # before any tuning or estimation
     timings["model"] = _time.perf_counter() - start
     from vbitools.measured import check_plausibility     # gravity, mm for m, g for m/s^2: the likely unit mistake
