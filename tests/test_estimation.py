@@ -477,8 +477,13 @@ def test_result_type_and_aliases(two_axle_system):
     assert result.input_estimate.shape == result.input_std.shape == (300, 2)
     assert result.states.shape == (300, 8) and result.innovations.shape == (300, 6)
     np.testing.assert_allclose(result.time, np.arange(300) * DT)
-    np.testing.assert_allclose(result.Q_lambda, np.diag([1.0, 2.0]))
-    np.testing.assert_allclose(result.Q_y, 1e-6 * np.eye(6))
+    np.testing.assert_allclose(result.Q_u, np.diag([1.0, 2.0]))
+    np.testing.assert_allclose(result.R, 1e-6 * np.eye(6))
+    # the paper's names of the last two are kept for one release, with a warning
+    with pytest.warns(DeprecationWarning, match="Q_u"):
+        assert result.Q_lambda is result.input_variance
+    with pytest.warns(DeprecationWarning, match="use R"):
+        assert result.Q_y is result.measurement_variance
     assert result.Q_x.shape == (8, 8) and result.method == "aks" and result.run_time > 0
     assert not result.input_estimate.flags.writeable
 

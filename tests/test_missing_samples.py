@@ -123,7 +123,7 @@ def check_against_textbook(model, y, *, x0=None, P0=None, tolerance=1e-15, std_r
     P0 = steady_state(model).predicted_covariance if P0 is None else P0
     fast = kalman_filter(model, y, x0=x0, P0=P0, tolerance=tolerance)
     filtered, predicted, P_filtered, P_next, log_likelihood = textbook_filter(
-        model.A, model.G, model.Q, model.R, y, x0, P0)
+        model.A, model.C, model.Q, model.R, y, x0, P0)
     assert_states_close(fast.filtered_states, filtered)
     assert_states_close(fast.predicted_states, predicted)
     np.testing.assert_allclose(fast.filtered_std, np.sqrt(np.diagonal(P_filtered, axis1=1, axis2=2)),
@@ -132,7 +132,7 @@ def check_against_textbook(model, y, *, x0=None, P0=None, tolerance=1e-15, std_r
     present = np.isfinite(y)
     assert np.array_equal(np.isfinite(fast.innovations), present)
     # Relative to the measured signal (the innovations themselves are at the noise level).
-    reference_innovations = y - predicted[:-1] @ model.G.T
+    reference_innovations = y - predicted[:-1] @ model.C.T
     error = np.nanmax(np.abs(fast.innovations - reference_innovations), axis=0)
     np.testing.assert_array_less(error, 1e-7 * np.nanmax(np.abs(y), axis=0))
     # A relative 1e-9 of a likelihood of ~1e4-1e5 nats: far below any change of

@@ -37,6 +37,7 @@ __all__ = [
     "check_choice",
     "as_float_array",
     "read_only",
+    "renamed_argument",
     "check_plausible",
     "check_samples",
     "check_sample_times",
@@ -327,6 +328,43 @@ def read_only(value, *, dtype=float, copy: bool = True) -> np.ndarray:
     array = np.array(value, dtype=dtype) if copy else np.asarray(value, dtype=dtype)
     array.setflags(write=False)
     return array
+
+
+def renamed_argument(function: str, old: str, old_value, new: str, new_value, *, stacklevel: int = 3):
+    """The value of a keyword argument that was renamed, accepting the old name for one release.
+
+    Parameters
+    ----------
+    function : str
+        The function's name, for the messages.
+    old, new : str
+        The old and the new name of the argument.
+    old_value, new_value : object
+        What the caller passed under each name (None: not given).
+    stacklevel : int
+        Where the ``DeprecationWarning`` points (3: the caller of the
+        function that calls this one).
+
+    Returns
+    -------
+    object
+        ``new_value``, or ``old_value`` (with a ``DeprecationWarning``) when
+        only the old name was given.
+
+    Raises
+    ------
+    vbitools.errors.ParameterError
+        When both names are given.
+    """
+    if old_value is None:
+        return new_value
+    if new_value is not None:
+        raise ParameterError(f"{function}: give {new} only ({old} is its old name)")
+    import warnings
+
+    warnings.warn(f"{function}: the argument {old} is now called {new}; {old} is accepted for one release",
+                  DeprecationWarning, stacklevel=stacklevel)
+    return old_value
 
 
 def available_memory() -> int | None:

@@ -10,7 +10,7 @@ The modules, one concern each: :mod:`~vbitools.estimation.covariances`
 (checked covariance matrices, the Joseph step), :mod:`~.augmented` (the
 augmented model of Eqs. 31-33), :mod:`~.kalman` (the filter),
 :mod:`~.steady` (the Riccati equation), :mod:`~.smoother`, :mod:`~.tuning`
-(maximum-likelihood Q_lambda), :mod:`~.diagnostics` (warnings),
+(maximum-likelihood Q_u), :mod:`~.diagnostics` (warnings),
 :mod:`~.recursion`, :mod:`~.registry`, and the modules that register the
 estimators (every public module of the package is imported, so each is found
 without a list). The building blocks are public for step-by-step use.

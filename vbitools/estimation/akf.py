@@ -53,19 +53,19 @@ def kalman_setup(system, measurements, *, input_variance, state_variance=0.0, me
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d).
+        Discrete system (A, B, C, D).
     measurements : array_like, shape (n_time, n_outputs)
         Measurements, output units; NaN marks missing samples.
     input_variance : float, array_like or "auto"
-        :math:`\\mathbf Q_\\lambda`, (input unit)^2 per sample; ``"auto"``
+        :math:`\\mathbf Q_u`, (input unit)^2 per sample; ``"auto"``
         maximises the innovation likelihood (:func:`tune_input_variance`).
     state_variance : float or array_like
         :math:`\\mathbf Q_x`, (state unit)^2.
     measurement_variance : float or array_like, optional
-        :math:`\\mathbf Q_y`, (output unit)^2.
+        :math:`\\mathbf R`, (output unit)^2.
     measurement_std : float or array_like, optional
         Sensor noise std per channel (output units), giving
-        :math:`\\mathbf Q_y = \\operatorname{diag}(\\sigma^2)`; give exactly one
+        :math:`\\mathbf R = \\operatorname{diag}(\\sigma^2)`; give exactly one
         of the two.
     x0, P0 : array_like, optional
         Prior mean and covariance of the augmented state at sample 0.
@@ -160,7 +160,7 @@ def augmented_kalman_filter(system, measurements, *, time=None, crossing=None, *
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d).
+        Discrete system (A, B, C, D).
     measurements : array_like, shape (n_time, n_outputs)
         Measurements; NaN marks missing samples.
     time : array_like, optional
@@ -184,7 +184,7 @@ def steady_augmented_kalman_filter(system, measurements, *, time=None, crossing=
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d).
+        Discrete system (A, B, C, D).
     measurements : array_like, shape (n_time, n_outputs)
         Measurements; NaN marks missing samples.
     time : array_like, optional
@@ -208,7 +208,7 @@ def augmented_kalman_smoother(system, measurements, *, time=None, crossing=None,
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d).
+        Discrete system (A, B, C, D).
     measurements : array_like, shape (n_time, n_outputs)
         Measurements; NaN marks missing samples.
     time : array_like, optional

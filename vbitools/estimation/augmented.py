@@ -5,13 +5,13 @@ the discrete system
 
 .. math::
 
-    \\mathbf x_{k+1} = \\mathbf A_d \\mathbf x_k + \\mathbf B_d \\mathbf u_k + \\mathbf w_k,
+    \\mathbf x_{k+1} = \\mathbf A \\mathbf x_k + \\mathbf B \\mathbf u_k + \\mathbf w_k,
     \\qquad
-    \\mathbf y_k = \\mathbf G_d \\mathbf x_k + \\mathbf J_d \\mathbf u_k + \\mathbf v_k
+    \\mathbf y_k = \\mathbf C \\mathbf x_k + \\mathbf D \\mathbf u_k + \\mathbf v_k
 
 is modelled as a random walk, :math:`\\mathbf u_{k+1} = \\mathbf u_k +
 \\boldsymbol\\eta_k` (Eq. 30), and appended to the state. The matrices
-:math:`\\mathbf A^a, \\mathbf G^a` (Eq. 32) come from
+:math:`\\mathbf A^a, \\mathbf C^a` (Eq. 32) come from
 :func:`vbitools.model.augmented_system`, the one place that builds them;
 this module adds the covariances (Eq. 33), the signal names and the
 detectability test every Kalman-type estimator needs.
@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from vbitools._validation import read_only, renamed_argument
 from vbitools.errors import ParameterError
 from vbitools.estimation.covariances import covariance_matrix
 from vbitools.model import augmented_system, warn_if_unobservable
@@ -40,12 +41,14 @@ class AugmentedModel:
     ----------
     A : ndarray, shape (n, n)
         Augmented state matrix :math:`\\mathbf A^a` (Eq. 32), n = n_states + n_inputs.
-    G : ndarray, shape (n_outputs, n)
-        Augmented observation matrix :math:`\\mathbf G^a` (Eq. 32).
+    C : ndarray, shape (n_outputs, n)
+        Augmented observation matrix :math:`\\mathbf C^a = [\\mathbf C\\;\\; \\mathbf D]`
+        (the paper's :math:`\\mathbf G^a`, Eq. 32).
     Q : ndarray, shape (n, n)
-        Augmented process-noise covariance :math:`\\mathbf Q_a` (Eq. 33).
+        Augmented process-noise covariance :math:`\\mathbf Q_a =
+        \\operatorname{blockdiag}(\\mathbf Q_x, \\mathbf Q_u)` (Eq. 33).
     R : ndarray, shape (n_outputs, n_outputs)
-        Measurement-noise covariance :math:`\\mathbf Q_y`, positive definite.
+        Measurement-noise covariance :math:`\\mathbf R`, positive definite.
     n_states : int
         Number of states of the non-augmented system; the last
         ``n - n_states`` augmented states are the inputs.
@@ -53,10 +56,13 @@ class AugmentedModel:
         Signal names.
     dt : float or None
         Sampling time, s (None if unknown).
+    G : ndarray, optional
+        The old name of ``C``, accepted for one release
+        (``DeprecationWarning``); the attribute ``G`` reads :attr:`C`.
     """
 
     A: np.ndarray
-    G: np.ndarray
+    C: np.ndarray
     Q: np.ndarray
     R: np.ndarray
     n_states: int
@@ -65,32 +71,49 @@ class AugmentedModel:
     output_names: tuple[str, ...]
     dt: float | None = None
 
+    def __init__(self, A, C=None, Q=None, R=None, n_states=None, state_names=(), input_names=(), output_names=(),
+                 dt=None, *, G=None) -> None:
+        # ``G``, the old name of ``C``, is accepted for one release.
+        C = renamed_argument("AugmentedModel", "G", G, "C", C)
+        for name, value in (("C", C), ("Q", Q), ("R", R), ("n_states", n_states)):
+            if value is None:
+                raise ParameterError(f"AugmentedModel: {name} is required")
+        for name, value in (("A", A), ("C", C), ("Q", Q), ("R", R), ("n_states", n_states),
+                            ("state_names", state_names), ("input_names", input_names),
+                            ("output_names", output_names), ("dt", dt)):
+            object.__setattr__(self, name, value)
+        self.__post_init__()
+
     def __post_init__(self) -> None:
         A = np.array(self.A, dtype=float)
         n = A.shape[0] if A.ndim == 2 else -1
         if A.ndim != 2 or A.shape != (n, n):
             raise ParameterError(f"A must be a square matrix, got shape {A.shape}")
-        G = np.array(self.G, dtype=float)
-        if G.ndim != 2 or G.shape[1] != n:
-            raise ParameterError(f"G must have shape (n_outputs, {n}), got {G.shape}")
-        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(G))):
-            raise ParameterError("A and G must be finite")
+        C = np.array(self.C, dtype=float)
+        if C.ndim != 2 or C.shape[1] != n:
+            raise ParameterError(f"C must have shape (n_outputs, {n}), got {C.shape}")
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(C))):
+            raise ParameterError("A and C must be finite")
         if not 0 <= int(self.n_states) < n:
             raise ParameterError(f"n_states must lie in [0, {n - 1}], got {self.n_states!r}")
         Q = covariance_matrix(self.Q, n, name="Q")
-        R = covariance_matrix(self.R, G.shape[0], name="R", positive_definite=True)
-        for name, value in (("A", A), ("G", G)):
-            value.setflags(write=False)
-            object.__setattr__(self, name, value)
+        R = covariance_matrix(self.R, C.shape[0], name="R", positive_definite=True)
+        object.__setattr__(self, "A", read_only(A, copy=False))
+        object.__setattr__(self, "C", read_only(C, copy=False))
         object.__setattr__(self, "Q", Q)
         object.__setattr__(self, "R", R)
         object.__setattr__(self, "n_states", int(self.n_states))
         for name, count in (("state_names", self.n_states), ("input_names", n - self.n_states),
-                            ("output_names", G.shape[0])):
+                            ("output_names", C.shape[0])):
             names = tuple(str(item) for item in getattr(self, name))
             if len(names) != count:
                 raise ParameterError(f"{name} must have {count} entries, got {len(names)}: {names!r}")
             object.__setattr__(self, name, names)
+
+    @property
+    def G(self) -> np.ndarray:
+        """Another name of :attr:`C` (the paper's :math:`\\mathbf G^a`), kept for one release."""
+        return self.C
 
     @property
     def n_augmented(self) -> int:
@@ -105,7 +128,7 @@ class AugmentedModel:
     @property
     def n_outputs(self) -> int:
         """Number of measured channels."""
-        return int(self.G.shape[0])
+        return int(self.C.shape[0])
 
     @property
     def state_variance(self) -> np.ndarray:
@@ -114,7 +137,7 @@ class AugmentedModel:
 
     @property
     def input_variance(self) -> np.ndarray:
-        """:math:`\\mathbf Q_\\lambda`, the input block of :math:`\\mathbf Q_a`."""
+        """:math:`\\mathbf Q_u`, the input block of :math:`\\mathbf Q_a`."""
         return self.Q[self.n_states:, self.n_states:]
 
 
@@ -125,21 +148,21 @@ def augmented_model(system, *, input_variance, state_variance=0.0, measurement_v
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d) of Eqs. (28)-(29), as a
+        Discrete system (A, B, C, D) of Eqs. (28)-(29), as a
         ``control.StateSpace`` with a sampling time, or as a tuple of the four
         matrices. Its inputs are the unknown inputs (contact-point
         accelerations, m/s^2).
     input_variance : float or array_like
-        :math:`\\mathbf Q_\\lambda` (Eq. 30): random-walk increment covariance
+        :math:`\\mathbf Q_u` (Eq. 30): random-walk increment covariance
         of the inputs, (input unit)^2 per sample. Scalar, diagonal or matrix.
     state_variance : float or array_like
         :math:`\\mathbf Q_x` (Eq. 28), in (state unit)^2. Scalar, diagonal or
         matrix. Default 0.
     measurement_variance : float or array_like
-        :math:`\\mathbf Q_y` (Eq. 29), (output unit)^2; must be positive
+        :math:`\\mathbf R` (Eq. 29), (output unit)^2; must be positive
         definite.
     check : bool
-        Warn when the augmented pair (A^a, G^a) is not detectable (the inputs
+        Warn when the augmented pair (A^a, C^a) is not detectable (the inputs
         then cannot be recovered from the outputs; the steady-state filter
         does not exist).
 
@@ -149,13 +172,13 @@ def augmented_model(system, *, input_variance, state_variance=0.0, measurement_v
     """
     A, B, C, D, dt, names = _system_matrices(system)
     n_states, n_inputs = B.shape
-    A_a, G_a = augmented_system((A, B, C, D))  # Eq. (32)
+    A_a, C_a = augmented_system((A, B, C, D))  # Eq. (32)
     Q_x = covariance_matrix(state_variance, n_states, name="state_variance", unit="(state unit)^2")
-    Q_lambda = covariance_matrix(input_variance, n_inputs, name="input_variance", unit="(input unit)^2")
-    Q_y = covariance_matrix(measurement_variance, C.shape[0], name="measurement_variance",
+    Q_u = covariance_matrix(input_variance, n_inputs, name="input_variance", unit="(input unit)^2")
+    R = covariance_matrix(measurement_variance, C.shape[0], name="measurement_variance",
                             unit="(output unit)^2", positive_definite=True)
-    Q_a = scipy.linalg.block_diag(Q_x, Q_lambda)  # Eq. (33)
-    model = AugmentedModel(A=A_a, G=G_a, Q=Q_a, R=Q_y, n_states=n_states, state_names=names[0],
+    Q_a = scipy.linalg.block_diag(Q_x, Q_u)  # Eq. (33)
+    model = AugmentedModel(A=A_a, C=C_a, Q=Q_a, R=R, n_states=n_states, state_names=names[0],
                            input_names=names[1], output_names=names[2], dt=dt)
     if check:
         _warn_if_undetectable(system, model)
@@ -177,12 +200,12 @@ def detectability(model: AugmentedModel, *, radius_tolerance: float = 1e-9) -> t
     -------
     detectable : bool
         Every eigenvalue :math:`\\mu` of A^a with :math:`|\\mu| \\ge 1` has
-        :math:`\\operatorname{rank}[\\mu\\mathbf I - \\mathbf A^a;\\, \\mathbf G^a] = n`.
+        :math:`\\operatorname{rank}[\\mu\\mathbf I - \\mathbf A^a;\\, \\mathbf C^a] = n`.
     stabilisable : bool
         Every such eigenvalue has :math:`\\operatorname{rank}[\\mu\\mathbf I -
         \\mathbf A^a,\\; \\mathbf Q_a^{1/2}] = n` (noise reaches the mode).
     """
-    A, G, Q = model.A, model.G, model.Q
+    A, C, Q = model.A, model.C, model.Q
     n = A.shape[0]
     w, V = np.linalg.eigh(Q)
     Q_half = V * np.sqrt(np.maximum(w, 0.0))
@@ -194,7 +217,7 @@ def detectability(model: AugmentedModel, *, radius_tolerance: float = 1e-9) -> t
         # Rank tests on row- (column-) normalised matrices, so that the
         # measurement units (m/s^2 vs m) do not set the threshold. Repeated
         # eigenvalues of A are only known to round-off, hence 1e-9.
-        detectable &= _full_rank(_normalise_rows(np.vstack([shifted, G])), n)
+        detectable &= _full_rank(_normalise_rows(np.vstack([shifted, C])), n)
         stabilisable &= _full_rank(_normalise_rows(np.hstack([shifted, Q_half]).T), n)
     return detectable, stabilisable
 
@@ -205,13 +228,13 @@ def system_matrices(system):
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d), as a ``control.StateSpace``
+        Discrete system (A, B, C, D), as a ``control.StateSpace``
         with a sampling time or as a tuple of the four matrices.
 
     Returns
     -------
     A, B, C, D : ndarray
-        :math:`\\mathbf A_d, \\mathbf B_d, \\mathbf G_d, \\mathbf J_d`.
+        :math:`\\mathbf A, \\mathbf B, \\mathbf C, \\mathbf D`.
     dt : float or None
         Sampling time, s (None when unknown).
     names : tuple
@@ -249,7 +272,7 @@ def _system_matrices(system):
         try:
             A, B, C, D = (np.atleast_2d(np.array(matrix, dtype=float)) for matrix in system)
         except (TypeError, ValueError):
-            raise ParameterError("system must be a discrete control.StateSpace or a tuple (A_d, B_d, G_d, J_d) "
+            raise ParameterError("system must be a discrete control.StateSpace or a tuple (A, B, C, D) "
                                  f"of arrays, got {type(system).__name__}") from None
         dt = None
         names = (tuple(f"x[{i}]" for i in range(A.shape[0])), tuple(f"u[{i}]" for i in range(B.shape[1])),
@@ -257,7 +280,7 @@ def _system_matrices(system):
     n = A.shape[0]
     if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n or D.shape != (C.shape[0], B.shape[1]):
         raise ParameterError(f"system matrices have inconsistent shapes: A {A.shape}, B {B.shape}, "
-                             f"G {C.shape}, J {D.shape}")
+                             f"C {C.shape}, D {D.shape}")
     if B.shape[1] == 0:
         raise ParameterError("system must have at least one (unknown) input, got 0")
     return A, B, C, D, dt, names
@@ -273,7 +296,7 @@ def _warn_if_undetectable(system, model: AugmentedModel) -> None:
         # vbitools.model's observability check of the augmented pair (UnobservableWarning)
         warn_if_unobservable(system)
     elif not detectable:
-        warnings.warn("the augmented pair (A^a, G^a) is not detectable: some input or marginally "
+        warnings.warn("the augmented pair (A^a, C^a) is not detectable: some input or marginally "
                       "stable state cannot be recovered from the measured outputs; the estimate "
                       "will drift and no steady-state filter exists", UserWarning, stacklevel=3)
     if detectable and not stabilisable:

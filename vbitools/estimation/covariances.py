@@ -1,8 +1,8 @@
 """Covariance matrices of the estimators and the Joseph-form covariance step.
 
 The three covariances of the paper are :math:`\\mathbf Q_x` (process noise on
-the vehicle states, Eq. 28), :math:`\\mathbf Q_\\lambda` (random-walk
-increment of the unknown input, Eq. 30) and :math:`\\mathbf Q_y` (measurement
+the vehicle states, Eq. 28), :math:`\\mathbf Q_u` (random-walk
+increment of the unknown input, Eq. 30) and :math:`\\mathbf R` (measurement
 noise, Eq. 29). Each is given as a scalar (that times the identity), a 1-D
 array (the diagonal) or a full symmetric positive semi-definite matrix, and
 checked by :func:`covariance_matrix`.
@@ -94,7 +94,7 @@ def covariance_matrix(value, size: int, *, name: str, unit: str = "", positive_d
 
 
 def measurement_covariance_from_std(std, *, n_outputs: int | None = None) -> np.ndarray:
-    """Diagonal measurement-noise covariance :math:`\\mathbf Q_y` from sensor noise.
+    """Diagonal measurement-noise covariance :math:`\\mathbf R` from sensor noise.
 
     Parameters
     ----------
@@ -108,7 +108,7 @@ def measurement_covariance_from_std(std, *, n_outputs: int | None = None) -> np.
     Returns
     -------
     ndarray, shape (n_outputs, n_outputs)
-        :math:`\\mathbf Q_y = \\operatorname{diag}(\\sigma_i^2)`.
+        :math:`\\mathbf R = \\operatorname{diag}(\\sigma_i^2)`.
     """
     array = np.atleast_1d(np.array(std, dtype=float))
     if array.ndim != 1:
@@ -162,11 +162,11 @@ def measurement_noise_covariance(n_outputs: int, *, measurement_variance=None, m
 
 # --------------------------------------------------------------------------- internals
 
-def _covariance_update(P, G, R):
+def _covariance_update(P, C, R):
     """Joseph-form measurement update; returns K, P_filt, P (unused), S, S_inv, log det S."""
     n = P.shape[0]
-    PGt = P @ G.T
-    S = G @ PGt + R
+    PCt = P @ C.T
+    S = C @ PCt + R
     S = 0.5 * (S + S.T)
     if S.shape[0]:
         L = np.linalg.cholesky(S)  # raises LinAlgError if S is not positive definite
@@ -178,17 +178,17 @@ def _covariance_update(P, G, R):
     else:
         log_det = 0.0
         S_inv = S
-    K = PGt @ S_inv
-    I_KG = np.eye(n) - K @ G
+    K = PCt @ S_inv
+    I_KC = np.eye(n) - K @ C
     # Joseph form (Simon 2006, Eq. 5.19): stays symmetric positive definite
-    # under round-off, unlike P - K G P.
-    P_filt = I_KG @ P @ I_KG.T + K @ R @ K.T
+    # under round-off, unlike P - K C P.
+    P_filt = I_KC @ P @ I_KC.T + K @ R @ K.T
     return K, 0.5 * (P_filt + P_filt.T), None, S, S_inv, log_det
 
 
-def _covariance_step(P, A, G, R, Q):
+def _covariance_step(P, A, C, R, Q):
     """One covariance step: K, P_{k|k}, P_{k+1|k}, S, S^-1, log det S."""
-    K, P_filt, _, S, S_inv, log_det = _covariance_update(P, G, R)
+    K, P_filt, _, S, S_inv, log_det = _covariance_update(P, C, R)
     P_next = A @ P_filt @ A.T + Q
     return K, P_filt, 0.5 * (P_next + P_next.T), S, S_inv, log_det
 

@@ -33,10 +33,10 @@ class RingingWarning(UserWarning):
 
 
 def filter_poles(model: AugmentedModel, steady: SteadyState) -> np.ndarray:
-    """Poles of the steady-state filter: eigenvalues of :math:`(\\mathbf I - \\mathbf K_\\infty\\mathbf G^a)\\mathbf A^a`.
+    """Poles of the steady-state filter: eigenvalues of :math:`(\\mathbf I - \\mathbf K_\\infty\\mathbf C^a)\\mathbf A^a`.
 
     The filtered estimate obeys :math:`\\hat{\\mathbf x}_{k|k} = (\\mathbf I -
-    \\mathbf K\\mathbf G^a)\\mathbf A^a\\hat{\\mathbf x}_{k-1|k-1} + \\mathbf
+    \\mathbf K\\mathbf C^a)\\mathbf A^a\\hat{\\mathbf x}_{k-1|k-1} + \\mathbf
     K\\mathbf y_k`; a pole of modulus r decays by 1/e in :math:`-1/\\ln r`
     samples and oscillates at :math:`\\arg(z)/(2\\pi\\,\\Delta t)` Hz.
 
@@ -52,7 +52,7 @@ def filter_poles(model: AugmentedModel, steady: SteadyState) -> np.ndarray:
     ndarray, shape (n_augmented,), complex
     """
     n = model.n_augmented
-    return np.linalg.eigvals((np.eye(n) - steady.gain @ model.G) @ model.A)
+    return np.linalg.eigvals((np.eye(n) - steady.gain @ model.C) @ model.A)
 
 
 def warn_if_ringing(model: AugmentedModel, steady: SteadyState, *, radius: float = RINGING_RADIUS,
@@ -62,7 +62,7 @@ def warn_if_ringing(model: AugmentedModel, steady: SteadyState, *, radius: float
     Tustin discretisation maps the continuous model's zeros at infinity to
     z = -1 (an accelerometer on the sprung mass, relative degree 1, gives
     one): an input oscillating at f_s/2 then leaves no trace in the
-    outputs. The larger Q_lambda is relative to Q_y, the closer the filter
+    outputs. The larger Q_u is relative to R, the closer the filter
     moves a pole to that zero, and the input estimate then carries a slowly
     decaying oscillation at f_s/2 that the data cannot correct. A :class:`RingingWarning` is issued for any pole with modulus
     at least ``radius`` and argument within 10 % of pi.

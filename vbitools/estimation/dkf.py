@@ -6,22 +6,22 @@ as a random walk :math:`\\mathbf u_k = \\mathbf u_{k-1} + \\boldsymbol\\eta_k`,
 predicted state as known; then one for the state, that treats the new input
 estimate as known. In the notation of Eqs. (28)-(29)
 (:math:`\\mathbf x_{k+1} = \\mathbf A\\mathbf x_k + \\mathbf B\\mathbf u_k`,
-:math:`\\mathbf y_k = \\mathbf G\\mathbf x_k + \\mathbf J\\mathbf u_k`):
+:math:`\\mathbf y_k = \\mathbf C\\mathbf x_k + \\mathbf D\\mathbf u_k`):
 
 .. math::
 
     \\text{input:}\\quad
     \\mathbf P^{u-}_k = \\mathbf P^u_{k-1} + \\mathbf Q_u,\\quad
-    \\mathbf K^u_k = \\mathbf P^{u-}_k\\mathbf J^T(\\mathbf J\\mathbf P^{u-}_k\\mathbf J^T + \\mathbf Q_y)^{-1},
+    \\mathbf K^u_k = \\mathbf P^{u-}_k\\mathbf D^T(\\mathbf D\\mathbf P^{u-}_k\\mathbf D^T + \\mathbf R)^{-1},
 
     \\hat{\\mathbf u}_k = \\hat{\\mathbf u}_{k-1}
-      + \\mathbf K^u_k(\\mathbf y_k - \\mathbf G\\hat{\\mathbf x}_{k|k-1} - \\mathbf J\\hat{\\mathbf u}_{k-1}),\\quad
-    \\mathbf P^u_k = (\\mathbf I - \\mathbf K^u_k\\mathbf J)\\mathbf P^{u-}_k;
+      + \\mathbf K^u_k(\\mathbf y_k - \\mathbf C\\hat{\\mathbf x}_{k|k-1} - \\mathbf D\\hat{\\mathbf u}_{k-1}),\\quad
+    \\mathbf P^u_k = (\\mathbf I - \\mathbf K^u_k\\mathbf D)\\mathbf P^{u-}_k;
 
     \\text{state:}\\quad
-    \\mathbf K^x_k = \\mathbf P^x_{k|k-1}\\mathbf G^T(\\mathbf G\\mathbf P^x_{k|k-1}\\mathbf G^T + \\mathbf Q_y)^{-1},\\quad
+    \\mathbf K^x_k = \\mathbf P^x_{k|k-1}\\mathbf C^T(\\mathbf C\\mathbf P^x_{k|k-1}\\mathbf C^T + \\mathbf R)^{-1},\\quad
     \\hat{\\mathbf x}_{k|k} = \\hat{\\mathbf x}_{k|k-1}
-      + \\mathbf K^x_k(\\mathbf y_k - \\mathbf G\\hat{\\mathbf x}_{k|k-1} - \\mathbf J\\hat{\\mathbf u}_k),
+      + \\mathbf K^x_k(\\mathbf y_k - \\mathbf C\\hat{\\mathbf x}_{k|k-1} - \\mathbf D\\hat{\\mathbf u}_k),
 
     \\hat{\\mathbf x}_{k+1|k} = \\mathbf A\\hat{\\mathbf x}_{k|k} + \\mathbf B\\hat{\\mathbf u}_k,\\quad
     \\mathbf P^x_{k+1|k} = \\mathbf A\\mathbf P^x_{k|k}\\mathbf A^T + \\mathbf Q_x
@@ -37,7 +37,7 @@ Regularisation of input drift
 :math:`\\mathbf Q_u` (``input_variance``) is the regulariser: the input
 filter's own covariance ignores the state's uncertainty, and a large
 :math:`\\mathbf Q_u` makes the input step an instantaneous inversion of
-:math:`\\mathbf J` (drift of the input and the displacements, and, on
+:math:`\\mathbf D` (drift of the input and the displacements, and, on
 Tustin models, f_s/2 ringing); a small one damps the input's low-frequency
 drift at the price of lag. Eftekhar Azam et al. choose it from an L-curve
 of the input's roughness against the data misfit; here ``input_variance =
@@ -47,8 +47,8 @@ model. That value suits the AKF, not this filter: on the noise-free paper
 two-axle run it gives 245 % where :math:`\\mathbf Q_u = 1` (m/s^2)^2 gives
 1.26 % (Tustin), which is why a scenario run starts from 1.
 
-The input step sees the input only through the feedthrough :math:`\\mathbf J`:
-a zero-order-hold model (:math:`\\mathbf J = \\mathbf 0` when no channel has a
+The input step sees the input only through the feedthrough :math:`\\mathbf D`:
+a zero-order-hold model (:math:`\\mathbf D = \\mathbf 0` when no channel has a
 direct feedthrough) gives it no gain and the estimate stays at zero (100 %
 error), and on the first-order-hold model of the paper two-axle truck the
 pair is stable only for :math:`\\mathbf Q_u \\lesssim 0.2` (1.37 % at 0.1,
@@ -108,7 +108,7 @@ DEFAULT_STATE_VARIANCE = 4e-11
 
 #: Q_u of a scenario run, (m/s^2)^2 per sample: 1.26 % per wheel on the noise-free paper two-axle run
 #: (Tustin). The AKF's likelihood choice ("auto") is far too large for the dual filter there (245 %):
-#: the input filter ignores the state's uncertainty, so Q_u regularises its inversion of J_d.
+#: the input filter ignores the state's uncertainty, so Q_u regularises its inversion of D.
 SCENARIO_INPUT_VARIANCE = 1.0
 
 #: The dual filter's settings: the Kalman ones, but a positive default Q_x (module notes).
@@ -131,7 +131,7 @@ def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **sett
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d).
+        Discrete system (A, B, C, D).
     measurements : array_like, shape (n_time, n_outputs)
         Measurements, output units; NaN marks a missing sample of a channel,
         which both filters then leave out.
@@ -153,7 +153,7 @@ def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **sett
     EstimationResult
         ``input_std`` and ``state_std`` are the two filters' own posterior
         std (each ignores the other's uncertainty); ``innovations`` are
-        :math:`\\mathbf y_k - \\mathbf G\\hat{\\mathbf x}_{k|k-1} - \\mathbf J\\hat{\\mathbf u}_{k-1}`;
+        :math:`\\mathbf y_k - \\mathbf C\\hat{\\mathbf x}_{k|k-1} - \\mathbf D\\hat{\\mathbf u}_{k-1}`;
         ``log_likelihood`` is NaN (the dual filter defines none).
 
     References
@@ -178,7 +178,7 @@ def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **sett
         input_variance = search.best
     Q_u = covariance_matrix(input_variance, problem.n_inputs, name="input_variance",
                             unit="(input unit)^2 per sample")
-    A, B, G, J, R, Q_x = problem.A, problem.B, problem.C, problem.D, problem.R, problem.Q_x
+    A, B, C, D, R, Q_x = problem.A, problem.B, problem.C, problem.D, problem.R, problem.Q_x
     if not np.any(Q_x):
         warnings.warn("dkf: state_variance = 0 gives the state filter no gain: the state runs open loop on "
                       "the input estimates and drifts; give a small positive state_variance (default "
@@ -186,9 +186,9 @@ def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **sett
     n, m = problem.n_states, problem.n_inputs
     x_prior, u_prior, Px, Pu = split_prior(problem, settings["x0"], settings["P0"])
     if Px is None:
-        Px = _stationary(A, G, Q_x, R, name="state")
+        Px = _stationary(A, C, Q_x, R, name="state")
     if Pu is None:
-        Pu = _stationary(np.eye(m), J, Q_u, R, name="input", posterior=True)
+        Pu = _stationary(np.eye(m), D, Q_u, R, name="input", posterior=True)
     y = problem.y
     N = y.shape[0]
     present = np.isfinite(y)
@@ -205,9 +205,9 @@ def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **sett
     converged_at = np.full(len(starts), -1, dtype=np.intp)
     Ku = Kx = None
     for run, (start, end) in enumerate(zip(starts, ends)):
-        # A channel missing at a sample is left out of both updates (its rows of G, J, Q_y).
+        # A channel missing at a sample is left out of both updates (its rows of C, D, R).
         channels = np.flatnonzero(present[start])
-        G_s, J_s, R_s = G[channels], J[channels], R[np.ix_(channels, channels)]
+        C_s, D_s, R_s = C[channels], D[channels], R[np.ix_(channels, channels)]
         y_run = y[start:end][:, channels]
         Ku_old = Kx_old = None
         steady_steps = 0
@@ -215,11 +215,11 @@ def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **sett
         k = start
         while k < end:
             Pu_prior = Pu_post + Q_u
-            Ku, Pu_new, *_ = _covariance_update(Pu_prior, J_s, R_s)
-            Kx, Px_post, *_ = _covariance_update(Px_pred, G_s, R_s)
+            Ku, Pu_new, *_ = _covariance_update(Pu_prior, D_s, R_s)
+            Kx, Px_post, *_ = _covariance_update(Px_pred, C_s, R_s)
             y_k = y_run[k - start]
-            u_filt[k] = u_last + Ku @ (y_k - G_s @ x_pred[k] - J_s @ u_last)
-            x_filt[k] = x_pred[k] + Kx @ (y_k - G_s @ x_pred[k] - J_s @ u_filt[k])
+            u_filt[k] = u_last + Ku @ (y_k - C_s @ x_pred[k] - D_s @ u_last)
+            x_filt[k] = x_pred[k] + Kx @ (y_k - C_s @ x_pred[k] - D_s @ u_filt[k])
             x_pred[k + 1] = A @ x_filt[k] + B @ u_filt[k]
             u_last = u_filt[k]
             Px_next = A @ Px_post @ A.T + Q_x
@@ -240,13 +240,13 @@ def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **sett
             converged = change <= 1e-15 or (change <= FLOOR_TOLERANCE and since >= FLOOR_STEPS)
             if k < end and (converged or steady_steps >= FLOOR_STEPS or k - start >= MAX_TRANSIENT_STEPS):
                 converged_at[run] = k
-                _constant_gain_run(A, B, G_s, J_s, Ku, Kx, y_run[k - start:], x_pred, u_filt, x_filt, k)
+                _constant_gain_run(A, B, C_s, D_s, Ku, Kx, y_run[k - start:], x_pred, u_filt, x_filt, k)
                 index[k:end] = len(state_var) - 1
                 u_last = u_filt[end - 1]
                 break
     innovations = np.empty_like(y)
-    innovations[0] = y[0] - G @ x_pred[0] - J @ u_prior
-    innovations[1:] = y[1:] - x_pred[1:N] @ G.T - u_filt[:-1] @ J.T
+    innovations[0] = y[0] - C @ x_pred[0] - D @ u_prior
+    innovations[1:] = y[1:] - x_pred[1:N] @ C.T - u_filt[:-1] @ D.T
     stack = (lambda rows, width: np.sqrt(np.maximum(np.array(rows), 0.0)) if rows else np.zeros((0, width)))
     details.update({"converged_at": converged_at, "input_gain": Ku, "state_gain": Kx})
     return family_result(problem, method="dkf", time=time, input_estimate=u_filt,
@@ -254,14 +254,14 @@ def dual_kalman_filter(system, measurements, *, time=None, crossing=None, **sett
                          innovations=innovations, log_likelihood=np.nan, input_variance=Q_u, details=details)
 
 
-def _constant_gain_run(A, B, G, J, Ku, Kx, y, x_pred, u_filt, x_filt, start) -> None:
+def _constant_gain_run(A, B, C, D, Ku, Kx, y, x_pred, u_filt, x_filt, start) -> None:
     """Samples start..start+len(y)-1 with constant gains: one LTI recursion in s_k = [x_{k|k-1}; u_{k-1}]."""
     n, m = B.shape
     # u_k = E_u s_k + f_u y_k ; x_{k|k} = E_x s_k + f_x y_k ; s_{k+1} = [A E_x + B E_u; E_u] s_k + [...] y_k
-    E_u = np.hstack([-Ku @ G, np.eye(m) - Ku @ J])
+    E_u = np.hstack([-Ku @ C, np.eye(m) - Ku @ D])
     f_u = Ku
-    E_x = np.hstack([np.eye(n) - Kx @ G, np.zeros((n, m))]) - Kx @ J @ E_u
-    f_x = Kx - Kx @ J @ f_u
+    E_x = np.hstack([np.eye(n) - Kx @ C, np.zeros((n, m))]) - Kx @ D @ E_u
+    f_x = Kx - Kx @ D @ f_u
     transition = np.vstack([A @ E_x + B @ E_u, E_u])
     drive = np.vstack([A @ f_x + B @ f_u, f_u])
     s0 = np.concatenate([x_pred[start], u_filt[start - 1]])
@@ -281,17 +281,17 @@ def _constant_gain_run(A, B, G, J, Ku, Kx, y, x_pred, u_filt, x_filt, start) -> 
     x_filt[start:stop] = s[:-1] @ E_x.T + y @ f_x.T
 
 
-def _stationary(A, G, Q, R, *, name: str, posterior: bool = False) -> np.ndarray:
+def _stationary(A, C, Q, R, *, name: str, posterior: bool = False) -> np.ndarray:
     """Stationary prior (or posterior) covariance of a filter; the identity if the DARE has no solution."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            P = scipy.linalg.solve_discrete_are(A.T, G.T, Q, R)
+            P = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)
         P = 0.5 * (P + P.T)
         if not np.all(np.isfinite(P)):
             raise np.linalg.LinAlgError(name)
     except (np.linalg.LinAlgError, ValueError):
         return np.eye(A.shape[0])
     if posterior:
-        _, P, *_ = _covariance_update(P, G, R)
+        _, P, *_ = _covariance_update(P, C, R)
     return P

@@ -32,8 +32,8 @@ latent states of every input are appended to the vehicle model
 
 .. math::
 
-    \\mathbf A^a = \\begin{bmatrix}\\mathbf A_d & \\mathbf B_d\\mathbf H\\\\ \\mathbf 0 & \\boldsymbol\\Phi\\end{bmatrix},\\quad
-    \\mathbf G^a = [\\mathbf G_d\\;\\; \\mathbf J_d\\mathbf H],\\quad
+    \\mathbf A^a = \\begin{bmatrix}\\mathbf A & \\mathbf B\\mathbf H\\\\ \\mathbf 0 & \\boldsymbol\\Phi\\end{bmatrix},\\quad
+    \\mathbf C^a = [\\mathbf C\\;\\; \\mathbf D\\mathbf H],\\quad
     \\mathbf Q_a = \\begin{bmatrix}\\mathbf Q_x & \\mathbf 0\\\\ \\mathbf 0 & \\mathbf Q_z\\end{bmatrix},
 
 (:math:`\\mathbf H = \\mathbf I\\otimes\\mathbf h`,
@@ -252,12 +252,12 @@ def latent_force_model(problem, *, kernel: str, length_scale: float, force_varia
     m, n = problem.n_inputs, problem.n_states
     H = np.kron(np.eye(m), np.eye(1, d))
     A = np.block([[problem.A, problem.B @ H], [np.zeros((m * d, n)), np.kron(np.eye(m), Phi_1)]])
-    G = np.hstack([problem.C, problem.D @ H])
+    C = np.hstack([problem.C, problem.D @ H])
     Q = scipy.linalg.block_diag(problem.Q_x, np.kron(np.eye(m), Q_1))
     state_names, input_names, output_names = problem.names
     suffixes = ("", "_rate", "_rate2")[:d]
     latent = tuple(f"{name}{suffix}" for name in input_names for suffix in suffixes)
-    return AugmentedModel(A=A, G=G, Q=Q, R=problem.R, n_states=n, state_names=state_names, input_names=latent,
+    return AugmentedModel(A=A, C=C, Q=Q, R=problem.R, n_states=n, state_names=state_names, input_names=latent,
                           output_names=output_names, dt=problem.dt)
 
 
@@ -421,20 +421,20 @@ def _search_steady_state(model: AugmentedModel) -> SteadyState:
         Neither converges (the pair is probably not detectable), so that a
         candidate costs at most 2^14 doubled steps and one DARE solution.
     """
-    A, G, Q, R = model.A, model.G, model.Q, model.R
+    A, C, Q, R = model.A, model.C, model.Q, model.R
     try:
-        P, steps, change = _riccati_doubling(A, G, Q, R, tolerance=SEARCH_RICCATI_TOLERANCE,
+        P, steps, change = _riccati_doubling(A, C, Q, R, tolerance=SEARCH_RICCATI_TOLERANCE,
                                              max_iterations=_SEARCH_DOUBLED_STEPS, polish_steps=_SEARCH_POLISH_STEPS)
     except np.linalg.LinAlgError:
         P, steps, change = None, 0, np.inf
     solver = "doubling"
     if P is None or not np.all(np.isfinite(P)) or not change <= _SEARCH_ACCEPTED_CHANGE:
         solver, steps = "dare", 0
-        P = dare_solution(A, G, Q, R)
+        P = dare_solution(A, C, Q, R)
         if P is None:
             raise EstimationError("gplfm: the filter Riccati equation has no stabilising solution for these "
                                   "hyperparameters (the augmented pair is probably not detectable)")
-    K, P_filtered, _, S, _, _ = _covariance_step(P, A, G, R, Q)
+    K, P_filtered, _, S, _, _ = _covariance_step(P, A, C, R, Q)
     return SteadyState(predicted_covariance=read_only(P), filtered_covariance=read_only(P_filtered), gain=read_only(K),
                        innovation_covariance=read_only(S), solver=solver, iterations=int(steps))
 
@@ -443,7 +443,7 @@ def _steady_log_likelihood(model: AugmentedModel, y: np.ndarray, steady: SteadyS
     """Innovation log-likelihood of the steady-state filter from x0 = 0 (as :func:`steady_state_filter`).
 
     With every channel present: the predicted states
-    :math:`\\hat{\\mathbf x}_{k+1|k} = \\mathbf A(\\mathbf I - \\mathbf K\\mathbf G)\\hat{\\mathbf x}_{k|k-1}
+    :math:`\\hat{\\mathbf x}_{k+1|k} = \\mathbf A(\\mathbf I - \\mathbf K\\mathbf C)\\hat{\\mathbf x}_{k|k-1}
     + \\mathbf A\\mathbf K\\mathbf y_k` by a blocked recursion (``_predicted_states``),
     the innovations whitened by the Cholesky factor of :math:`\\mathbf S`;
     no filtered states are formed. With missing samples,
@@ -451,14 +451,14 @@ def _steady_log_likelihood(model: AugmentedModel, y: np.ndarray, steady: SteadyS
     """
     if not np.all(np.isfinite(y)):
         return steady_state_filter(model, y, steady=steady).log_likelihood
-    A, G = model.A, model.G
+    A, C = model.A, model.C
     K, S = steady.gain, steady.innovation_covariance
     L = np.linalg.cholesky(0.5 * (S + S.T))   # LinAlgError if S is not positive definite
     AK = A @ K
     # The products over the record by einsum, not BLAS: a multi-threaded BLAS gains nothing on
     # matrices this narrow and, on a busy machine, its spinning threads slow every later call.
-    predicted = _predicted_states(A - AK @ G, np.einsum("kj,ij->ki", y, AK))
-    innovations = y - np.einsum("kj,ij->ki", predicted, G)
+    predicted = _predicted_states(A - AK @ C, np.einsum("kj,ij->ki", y, AK))
+    innovations = y - np.einsum("kj,ij->ki", predicted, C)
     whitened = np.einsum("kj,ij->ki", innovations, np.linalg.inv(L))
     log_det = 2.0 * float(np.sum(np.log(np.diagonal(L))))
     return -0.5 * (y.shape[0] * (y.shape[1] * _LOG_2PI + log_det) + float(np.einsum("ki,ki->", whitened, whitened)))
@@ -664,7 +664,7 @@ def latent_force_filter(system, measurements, *, time=None, crossing=None, **set
     Parameters
     ----------
     system : control.StateSpace
-        Discrete system (A_d, B_d, G_d, J_d) with its sampling time.
+        Discrete system (A, B, C, D) with its sampling time.
     measurements : array_like, shape (n_time, n_outputs)
         Measurements, output units; NaN marks missing samples.
     time : array_like, optional
@@ -699,7 +699,7 @@ def latent_force_smoother(system, measurements, *, time=None, crossing=None, **s
     Parameters
     ----------
     system : control.StateSpace
-        Discrete system (A_d, B_d, G_d, J_d) with its sampling time.
+        Discrete system (A, B, C, D) with its sampling time.
     measurements : array_like, shape (n_time, n_outputs)
         Measurements, output units; NaN marks missing samples.
     time : array_like, optional

@@ -4,27 +4,27 @@ No model of the input: at every sample the input is the minimum-variance
 unbiased (generalised least-squares) estimate from the measurement, given the
 predicted state. The system takes one of two forms (:func:`feedthrough_form`):
 with a feedthrough of full column rank the input of sample k is estimated from
-y_k ("direct", Automatica 43(5)); without one (J_d = 0, a zero-order-hold
+y_k ("direct", Automatica 43(5)); without one (D = 0, a zero-order-hold
 model) from y_(k+1) ("delayed", Automatica 43(1)). For the direct form,
 
 .. math::
 
     \\mathbf x_{k+1} = \\mathbf A\\mathbf x_k + \\mathbf B\\mathbf u_k + \\mathbf w_k,\\qquad
-    \\mathbf y_k = \\mathbf G\\mathbf x_k + \\mathbf J\\mathbf u_k + \\mathbf v_k
+    \\mathbf y_k = \\mathbf C\\mathbf x_k + \\mathbf D\\mathbf u_k + \\mathbf v_k
 
-with :math:`\\operatorname{rank}\\mathbf J = n_u` the recursion of Gillijns
+with :math:`\\operatorname{rank}\\mathbf D = n_u` the recursion of Gillijns
 & De Moor is
 
 .. math::
 
-    \\tilde{\\mathbf R}_k = \\mathbf G\\mathbf P_{k|k-1}\\mathbf G^T + \\mathbf R,\\quad
-    \\mathbf M_k = (\\mathbf J^T\\tilde{\\mathbf R}_k^{-1}\\mathbf J)^{-1}\\mathbf J^T\\tilde{\\mathbf R}_k^{-1},\\quad
-    \\hat{\\mathbf u}_k = \\mathbf M_k(\\mathbf y_k - \\mathbf G\\hat{\\mathbf x}_{k|k-1}),\\quad
-    \\mathbf P^u_k = (\\mathbf J^T\\tilde{\\mathbf R}_k^{-1}\\mathbf J)^{-1},
+    \\tilde{\\mathbf R}_k = \\mathbf C\\mathbf P_{k|k-1}\\mathbf C^T + \\mathbf R,\\quad
+    \\mathbf M_k = (\\mathbf D^T\\tilde{\\mathbf R}_k^{-1}\\mathbf D)^{-1}\\mathbf D^T\\tilde{\\mathbf R}_k^{-1},\\quad
+    \\hat{\\mathbf u}_k = \\mathbf M_k(\\mathbf y_k - \\mathbf C\\hat{\\mathbf x}_{k|k-1}),\\quad
+    \\mathbf P^u_k = (\\mathbf D^T\\tilde{\\mathbf R}_k^{-1}\\mathbf D)^{-1},
 
-    \\mathbf K_k = \\mathbf P_{k|k-1}\\mathbf G^T\\tilde{\\mathbf R}_k^{-1},\\quad
+    \\mathbf K_k = \\mathbf P_{k|k-1}\\mathbf C^T\\tilde{\\mathbf R}_k^{-1},\\quad
     \\hat{\\mathbf x}_{k|k} = \\hat{\\mathbf x}_{k|k-1}
-      + \\mathbf K_k(\\mathbf y_k - \\mathbf G\\hat{\\mathbf x}_{k|k-1} - \\mathbf J\\hat{\\mathbf u}_k),
+      + \\mathbf K_k(\\mathbf y_k - \\mathbf C\\hat{\\mathbf x}_{k|k-1} - \\mathbf D\\hat{\\mathbf u}_k),
 
     \\hat{\\mathbf x}_{k+1|k} = \\mathbf A\\hat{\\mathbf x}_{k|k} + \\mathbf B\\hat{\\mathbf u}_k .
 
@@ -33,18 +33,18 @@ How it is computed here
 The same estimates come from an ordinary Kalman filter on a reduced model
 (tested against the recursion above to round-off). Whiten the outputs with
 :math:`\\mathbf R = \\mathbf L\\mathbf L^T` and split the whitened
-feedthrough :math:`\\mathbf L^{-1}\\mathbf J = \\mathbf U_1\\boldsymbol\\Sigma\\mathbf V^T`
+feedthrough :math:`\\mathbf L^{-1}\\mathbf D = \\mathbf U_1\\boldsymbol\\Sigma\\mathbf V^T`
 (thin SVD; :math:`\\mathbf U_2` spans the rest). With
 :math:`\\mathbf M_0 = \\mathbf V\\boldsymbol\\Sigma^{-1}\\mathbf U_1^T` (the
 left inverse) the input is :math:`\\mathbf u_k = \\mathbf M_0(\\bar{\\mathbf y}_k
-- \\bar{\\mathbf G}\\mathbf x_k - \\bar{\\mathbf v}_k)` (bars: whitened), so
+- \\bar{\\mathbf C}\\mathbf x_k - \\bar{\\mathbf v}_k)` (bars: whitened), so
 
 .. math::
 
-    \\mathbf x_{k+1} = \\underbrace{(\\mathbf A - \\mathbf B\\mathbf M_0\\bar{\\mathbf G})}_{\\mathbf F}\\mathbf x_k
+    \\mathbf x_{k+1} = \\underbrace{(\\mathbf A - \\mathbf B\\mathbf M_0\\bar{\\mathbf C})}_{\\mathbf F}\\mathbf x_k
       + \\mathbf B\\mathbf M_0\\bar{\\mathbf y}_k + \\mathbf w_k - \\mathbf B\\mathbf M_0\\bar{\\mathbf v}_k,
     \\qquad
-    \\mathbf z_k = \\mathbf U_2^T\\bar{\\mathbf y}_k = \\mathbf U_2^T\\bar{\\mathbf G}\\mathbf x_k + \\mathbf U_2^T\\bar{\\mathbf v}_k,
+    \\mathbf z_k = \\mathbf U_2^T\\bar{\\mathbf y}_k = \\mathbf U_2^T\\bar{\\mathbf C}\\mathbf x_k + \\mathbf U_2^T\\bar{\\mathbf v}_k,
 
 whose noises :math:`\\mathbf M_0\\bar{\\mathbf v}_k` and
 :math:`\\mathbf U_2^T\\bar{\\mathbf v}_k` are uncorrelated. The filter on this
@@ -52,8 +52,8 @@ model has a time-invariant gain that converges; from there the state
 recursion is run for the whole record at once
 (:func:`~vbitools.estimation.recursion.linear_recursion`), as in the AKF.
 Then :math:`\\hat{\\mathbf u}_k = \\mathbf M_0(\\bar{\\mathbf y}_k -
-\\bar{\\mathbf G}\\hat{\\mathbf x}_{k|k})`, with covariance
-:math:`\\mathbf M_0\\mathbf M_0^T + \\mathbf M_0\\bar{\\mathbf G}\\mathbf P_{k|k}\\bar{\\mathbf G}^T\\mathbf M_0^T`
+\\bar{\\mathbf C}\\hat{\\mathbf x}_{k|k})`, with covariance
+:math:`\\mathbf M_0\\mathbf M_0^T + \\mathbf M_0\\bar{\\mathbf C}\\mathbf P_{k|k}\\bar{\\mathbf C}^T\\mathbf M_0^T`
 (equal to :math:`\\mathbf P^u_k`).
 
 The smoother (``jis-smoother``) is the Rauch--Tung--Striebel pass on the
@@ -62,25 +62,25 @@ with :math:`\\mathbf r_k = \\hat{\\mathbf x}_{k+1|N} - \\hat{\\mathbf x}_{k+1|k}
 
 .. math::
 
-    \\hat{\\mathbf u}_{k|N} = \\mathbf M_0(\\bar{\\mathbf y}_k - \\bar{\\mathbf G}\\hat{\\mathbf x}_{k|N})
+    \\hat{\\mathbf u}_{k|N} = \\mathbf M_0(\\bar{\\mathbf y}_k - \\bar{\\mathbf C}\\hat{\\mathbf x}_{k|N})
       + \\mathbf M_0\\mathbf M_0^T\\mathbf B^T\\mathbf P_{k+1|k}^{-1}\\mathbf r_k,
 
 because :math:`\\mathbf M_0\\bar{\\mathbf v}_k` reaches later data only
 through :math:`\\mathbf x_{k+1}`.
 
-The delayed form (J_d = 0)
+The delayed form (D = 0)
 --------------------------
-With :math:`\\mathbf J_d = \\mathbf 0` the input first shows in the next
-sample, :math:`\\mathbf y_{k+1} = \\mathbf G\\mathbf A\\mathbf x_k + \\mathbf G\\mathbf B\\mathbf u_k
-+ \\mathbf G\\mathbf w_k + \\mathbf v_{k+1}`, and Gillijns & De Moor's filter for
+With :math:`\\mathbf D = \\mathbf 0` the input first shows in the next
+sample, :math:`\\mathbf y_{k+1} = \\mathbf C\\mathbf A\\mathbf x_k + \\mathbf C\\mathbf B\\mathbf u_k
++ \\mathbf C\\mathbf w_k + \\mathbf v_{k+1}`, and Gillijns & De Moor's filter for
 systems without feedthrough estimates :math:`\\mathbf u_{k}` from it
-(:math:`\\operatorname{rank}\\mathbf G\\mathbf B = n_u`). Here it is the direct
-form on the shifted problem :math:`(\\mathbf A, \\mathbf B, \\mathbf G\\mathbf A,
-\\mathbf G\\mathbf B)` with measurements :math:`\\mathbf y_{1\\ldots N-1}`, measurement
-noise :math:`\\mathbf G\\mathbf Q_x\\mathbf G^T + \\mathbf Q_y` and its correlation
-:math:`\\mathbf S = \\mathbf Q_x\\mathbf G^T` with the process noise, removed by
+(:math:`\\operatorname{rank}\\mathbf C\\mathbf B = n_u`). Here it is the direct
+form on the shifted problem :math:`(\\mathbf A, \\mathbf B, \\mathbf C\\mathbf A,
+\\mathbf C\\mathbf B)` with measurements :math:`\\mathbf y_{1\\ldots N-1}`, measurement
+noise :math:`\\mathbf C\\mathbf Q_x\\mathbf C^T + \\mathbf R` and its correlation
+:math:`\\mathbf S = \\mathbf Q_x\\mathbf C^T` with the process noise, removed by
 rewriting the state equation with :math:`\\mathbf T = \\mathbf S\\tilde{\\mathbf Q}_y^{-1}`
-(:math:`\\mathbf A - \\mathbf T\\mathbf G\\mathbf A`, :math:`\\mathbf B - \\mathbf T\\mathbf G\\mathbf B`,
+(:math:`\\mathbf A - \\mathbf T\\mathbf C\\mathbf A`, :math:`\\mathbf B - \\mathbf T\\mathbf C\\mathbf B`,
 known input :math:`\\mathbf T\\mathbf y_{k+1}`, process noise
 :math:`\\mathbf Q_x - \\mathbf T\\mathbf S^T`); the prior is first updated with
 :math:`\\mathbf y_0`, which no input reaches (tested against the literal
@@ -109,10 +109,10 @@ counts them.
 
 When it fails
 -------------
-* :math:`0 < \\operatorname{rank}\\mathbf J_d < n_u`, or :math:`\\mathbf J_d = \\mathbf 0`
-  and :math:`\\operatorname{rank}\\mathbf G_d\\mathbf B_d < n_u`: not defined
+* :math:`0 < \\operatorname{rank}\\mathbf D < n_u`, or :math:`\\mathbf D = \\mathbf 0`
+  and :math:`\\operatorname{rank}\\mathbf C\\mathbf B < n_u`: not defined
   (``ValueError``).
-* Invariant zeros of :math:`(\\mathbf A_d, \\mathbf B_d, \\mathbf G_d, \\mathbf J_d)`
+* Invariant zeros of :math:`(\\mathbf A, \\mathbf B, \\mathbf C, \\mathbf D)`
   on or outside the unit circle are poles of the filter: the estimate then
   drifts or diverges (:class:`UnstableInversionWarning`; a ``ValueError``
   naming the pole where the estimate overflows). The Tustin model of
@@ -127,8 +127,8 @@ When it fails
   model mismatch excites). So the ZOH model with the acceleration of every
   axle is the stable and accurate choice for the paper's vehicles.
 * Noise: the input is the inverse of a feedthrough of order Δt, so the
-  sensor noise is amplified by about 1/σ_min(L^-1 J_d) (delayed form:
-  1/σ_min of the whitened G_d B_d, also of order Δt).
+  sensor noise is amplified by about 1/σ_min(L^-1 D) (delayed form:
+  1/σ_min of the whitened C B, also of order Δt).
 
 References
 ----------
@@ -180,7 +180,7 @@ __all__ = ["joint_input_state_filter", "joint_input_state_smoother", "JointInput
 
 _LOG_2PI = math.log(2.0 * math.pi)
 #: A singular value of the whitened feedthrough below this times the largest
-#: counts as zero (rank J_d < n_inputs: the estimator is not defined).
+#: counts as zero (rank D < n_inputs: the estimator is not defined).
 FEEDTHROUGH_RANK_RTOL = 1e-10
 #: A filter pole with modulus above 1 - UNIT_CIRCLE_MARGIN counts as on the unit circle.
 UNIT_CIRCLE_MARGIN = 1e-6
@@ -202,13 +202,13 @@ class JointInputStateModel:
     Attributes
     ----------
     F : ndarray, shape (n, n)
-        :math:`\\mathbf A - \\mathbf B\\mathbf M_0\\bar{\\mathbf G}`.
+        :math:`\\mathbf A - \\mathbf B\\mathbf M_0\\bar{\\mathbf C}`.
     input_gain : ndarray, shape (n, p)
         :math:`\\mathbf B\\mathbf M_0`, applied to the whitened measurement
         (with correlated noises, ``cross_covariance`` S, the decorrelated
-        :math:`(\\mathbf B - \\mathbf S\\mathbf Q_y^{-1}\\mathbf J)\\mathbf M_0 + \\mathbf S\\mathbf Q_y^{-1}\\mathbf L`).
+        :math:`(\\mathbf B - \\mathbf S\\mathbf R^{-1}\\mathbf D)\\mathbf M_0 + \\mathbf S\\mathbf R^{-1}\\mathbf L`).
     H : ndarray, shape (p - n_u, n)
-        :math:`\\mathbf U_2^T\\bar{\\mathbf G}`, the input-free measurement.
+        :math:`\\mathbf U_2^T\\bar{\\mathbf C}`, the input-free measurement.
     Q : ndarray, shape (n, n)
         :math:`\\mathbf Q_x + \\mathbf B\\mathbf M_0\\mathbf M_0^T\\mathbf B^T`.
     M0 : ndarray, shape (n_u, p)
@@ -216,13 +216,13 @@ class JointInputStateModel:
     U2 : ndarray, shape (p, p - n_u)
         Basis of the whitened outputs the input does not reach.
     whitening : ndarray, shape (p, p)
-        :math:`\\mathbf L^{-1}`, with :math:`\\mathbf Q_y = \\mathbf L\\mathbf L^T`.
-    G_white : ndarray, shape (p, n)
-        :math:`\\bar{\\mathbf G} = \\mathbf L^{-1}\\mathbf G_d`.
+        :math:`\\mathbf L^{-1}`, with :math:`\\mathbf R = \\mathbf L\\mathbf L^T`.
+    C_white : ndarray, shape (p, n)
+        :math:`\\bar{\\mathbf C} = \\mathbf L^{-1}\\mathbf C`.
     input_noise : ndarray, shape (n_u, n_u)
-        :math:`\\mathbf M_0\\mathbf M_0^T = (\\mathbf J^T\\mathbf Q_y^{-1}\\mathbf J)^{-1}`, (input unit)^2.
+        :math:`\\mathbf M_0\\mathbf M_0^T = (\\mathbf D^T\\mathbf R^{-1}\\mathbf D)^{-1}`, (input unit)^2.
     feedthrough_singular_values : ndarray
-        Singular values of :math:`\\mathbf L^{-1}\\mathbf J_d`.
+        Singular values of :math:`\\mathbf L^{-1}\\mathbf D`.
     noise_gain : ndarray, shape (n, p)
         :math:`\\mathbf B\\mathbf M_0`: how the noise of the input equation
         reaches the next state (equal to ``input_gain`` unless the process
@@ -236,7 +236,7 @@ class JointInputStateModel:
     M0: np.ndarray
     U2: np.ndarray
     whitening: np.ndarray
-    G_white: np.ndarray
+    C_white: np.ndarray
     input_noise: np.ndarray
     feedthrough_singular_values: np.ndarray
     noise_gain: np.ndarray
@@ -260,7 +260,7 @@ def joint_input_state_model(problem: StateSpaceProblem, channels=None) -> JointI
     Raises
     ------
     ValueError
-        If :math:`\\mathbf J_d` does not have full column rank.
+        If :math:`\\mathbf D` does not have full column rank.
     """
     channels = np.arange(problem.n_outputs) if channels is None else np.asarray(channels, dtype=int)
     L = np.linalg.cholesky(problem.R[np.ix_(channels, channels)])
@@ -275,40 +275,40 @@ def joint_input_state_model(problem: StateSpaceProblem, channels=None) -> JointI
         correlation = S @ whitening.T @ whitening               # T = S R^-1
         A, B = A - correlation @ C, B - correlation @ D
         Q_x = Q_x - correlation @ S.T
-    G_white = whitening @ C
-    J_white = whitening @ D
+    C_white = whitening @ C
+    D_white = whitening @ D
     m, p = problem.n_inputs, channels.size
     if p == 0:
         raise EstimationError("jis needs at least one measured channel")
     if p < m:
         raise EstimationError(f"jis needs at least as many measured channels as inputs: {p} channels, {m} inputs")
-    U, singular, Vt = np.linalg.svd(J_white)
-    if singular[-1] <= FEEDTHROUGH_RANK_RTOL * _feedthrough_scale(singular, G_white, B):
+    U, singular, Vt = np.linalg.svd(D_white)
+    if singular[-1] <= FEEDTHROUGH_RANK_RTOL * _feedthrough_scale(singular, C_white, B):
         raise EstimationError(
-            f"jis needs a feedthrough of full column rank ({m}) in one of its two forms (J_d, or G_d B_d "
-            f"where J_d = 0): its whitened singular values are {', '.join(f'{s:.3g}' for s in singular)}; "
+            f"jis needs a feedthrough of full column rank ({m}) in one of its two forms (D, or C B "
+            f"where D = 0): its whitened singular values are {', '.join(f'{s:.3g}' for s in singular)}; "
             "some input reaches no measured channel within one sample (e.g. body accelerations or "
             "elongations only); measure the acceleration of every axle, or use an estimator with an input "
             "model (akf, dkf, gplfm)")
     M0 = Vt.T @ (U[:, :m] / singular).T
     U2 = U[:, m:]
-    F = A - B @ M0 @ G_white
+    F = A - B @ M0 @ C_white
     noise_gain = B @ M0
     input_noise = M0 @ M0.T
     Q = Q_x + noise_gain @ noise_gain.T
-    return JointInputStateModel(F=F, input_gain=noise_gain + correlation @ L, H=U2.T @ G_white, Q=0.5 * (Q + Q.T),
-                                M0=M0, U2=U2, whitening=whitening, G_white=G_white, input_noise=input_noise,
+    return JointInputStateModel(F=F, input_gain=noise_gain + correlation @ L, H=U2.T @ C_white, Q=0.5 * (Q + Q.T),
+                                M0=M0, U2=U2, whitening=whitening, C_white=C_white, input_noise=input_noise,
                                 feedthrough_singular_values=singular, noise_gain=noise_gain)
 
 
-def _feedthrough_scale(singular: np.ndarray, G_white: np.ndarray, B: np.ndarray) -> float:
-    """Reference for the rank of a whitened feedthrough: its largest singular value or |G||B|.
+def _feedthrough_scale(singular: np.ndarray, C_white: np.ndarray, B: np.ndarray) -> float:
+    """Reference for the rank of a whitened feedthrough: its largest singular value or |C||B|.
 
     The second is the size of a feedthrough that one sample of the state
-    equation produces (G_d B_d, or J_d of a Tustin or FOH model), so a
+    equation produces (C B, or D of a Tustin or FOH model), so a
     feedthrough of round-off size against it counts as zero.
     """
-    return max(float(singular.max(initial=0.0)), float(np.linalg.norm(G_white, 2) * np.linalg.norm(B, 2)),
+    return max(float(singular.max(initial=0.0)), float(np.linalg.norm(C_white, 2) * np.linalg.norm(B, 2)),
                np.finfo(float).tiny)
 
 
@@ -323,17 +323,17 @@ def feedthrough_form(problem: StateSpaceProblem) -> str:
     Returns
     -------
     str
-        ``"direct"`` where the whitened :math:`\\mathbf J_d` has full column
+        ``"direct"`` where the whitened :math:`\\mathbf D` has full column
         rank (Gillijns & De Moor 2007, Automatica 43(5)); ``"delayed"`` where
-        :math:`\\mathbf J_d = \\mathbf 0` (rank 0, e.g. a zero-order-hold
+        :math:`\\mathbf D = \\mathbf 0` (rank 0, e.g. a zero-order-hold
         model): then :math:`\\mathbf u_{k}` is estimated from
-        :math:`\\mathbf y_{k+1}` through :math:`\\mathbf G_d\\mathbf B_d`
+        :math:`\\mathbf y_{k+1}` through :math:`\\mathbf C\\mathbf B`
         (Gillijns & De Moor 2007, Automatica 43(1)).
 
     Raises
     ------
     ValueError
-        If :math:`0 < \\operatorname{rank}\\mathbf J_d < n_u` (neither form applies).
+        If :math:`0 < \\operatorname{rank}\\mathbf D < n_u` (neither form applies).
     """
     whitening = np.linalg.inv(np.linalg.cholesky(problem.R))
     direct = np.linalg.svd(whitening @ problem.D, compute_uv=False)
@@ -344,7 +344,7 @@ def feedthrough_form(problem: StateSpaceProblem) -> str:
     if rank == 0:
         return "delayed"
     raise EstimationError(
-        f"jis needs a feedthrough J_d of full column rank ({problem.n_inputs}) or J_d = 0; its whitened singular "
+        f"jis needs a feedthrough D of full column rank ({problem.n_inputs}) or D = 0; its whitened singular "
         f"values are {', '.join(f'{s:.3g}' for s in direct)} (rank {rank}): the general-rank extension is not "
         "implemented; use an estimator with an input model (akf, dkf, gplfm)")
 
@@ -352,17 +352,17 @@ def feedthrough_form(problem: StateSpaceProblem) -> str:
 def delayed_problem(problem: StateSpaceProblem) -> StateSpaceProblem:
     """The one-sample-delay form as a direct-feedthrough problem.
 
-    With :math:`\\mathbf J_d = \\mathbf 0` the next measurement is
-    :math:`\\tilde{\\mathbf y}_k = \\mathbf y_{k+1} = \\mathbf G\\mathbf A\\mathbf x_k
-    + \\mathbf G\\mathbf B\\mathbf u_k + \\mathbf G\\mathbf w_k + \\mathbf v_{k+1}`:
-    a system :math:`(\\mathbf A, \\mathbf B, \\mathbf G\\mathbf A, \\mathbf G\\mathbf B)`
-    with measurement noise covariance :math:`\\mathbf G\\mathbf Q_x\\mathbf G^T + \\mathbf Q_y`
-    correlated with the process noise by :math:`\\mathbf S = \\mathbf Q_x\\mathbf G^T`.
+    With :math:`\\mathbf D = \\mathbf 0` the next measurement is
+    :math:`\\tilde{\\mathbf y}_k = \\mathbf y_{k+1} = \\mathbf C\\mathbf A\\mathbf x_k
+    + \\mathbf C\\mathbf B\\mathbf u_k + \\mathbf C\\mathbf w_k + \\mathbf v_{k+1}`:
+    a system :math:`(\\mathbf A, \\mathbf B, \\mathbf C\\mathbf A, \\mathbf C\\mathbf B)`
+    with measurement noise covariance :math:`\\mathbf C\\mathbf Q_x\\mathbf C^T + \\mathbf R`
+    correlated with the process noise by :math:`\\mathbf S = \\mathbf Q_x\\mathbf C^T`.
 
     Parameters
     ----------
     problem : StateSpaceProblem
-        Checked system with :math:`\\mathbf J_d = \\mathbf 0`, at least two samples.
+        Checked system with :math:`\\mathbf D = \\mathbf 0`, at least two samples.
 
     Returns
     -------
@@ -445,7 +445,7 @@ def _forward(problem: StateSpaceProblem, x0: np.ndarray, P0: np.ndarray, *, tole
         y_white = y[start:end][:, channels] @ model.whitening.T
         z = y_white @ model.U2
         forcing_input = y_white @ model.input_gain.T
-        MG = model.M0 @ model.G_white
+        MG = model.M0 @ model.C_white
         R_z = np.eye(q)
         K_old = None
         smallest, since_smallest, gain_steady = np.inf, 0, 0
@@ -497,7 +497,7 @@ def _forward(problem: StateSpaceProblem, x0: np.ndarray, P0: np.ndarray, *, tole
                 log_likelihood -= 0.5 * ((end - k) * (q * _LOG_2PI + log_det) + quadratic)
                 break
         covariance_converged &= bool(converged)
-        inputs[start:end] = (y_white - x_filt[start:end] @ model.G_white.T) @ model.M0.T
+        inputs[start:end] = (y_white - x_filt[start:end] @ model.C_white.T) @ model.M0.T
         u_last = inputs[end - 1]
         Pu_last = model.input_noise + MG @ filtered_list[index[end - 1]] @ MG.T
         gains[key] = K_old if K_old is not None else np.zeros((n, q))
@@ -518,7 +518,7 @@ def _check_stability(forward: _Forward, form: str, *, stacklevel: int) -> None:
     outside = poles[np.abs(poles) >= 1.0 - UNIT_CIRCLE_MARGIN]
     if outside.size:
         pole = outside[np.argmax(np.abs(outside))]
-        system = "(A_d, B_d, G_d, J_d)" if form == "direct" else "(A_d, B_d, G_d A_d, G_d B_d) (one sample of delay)"
+        system = "(A, B, C, D)" if form == "direct" else "(A_d, B_d, C A_d, C B) (one sample of delay)"
         warnings.warn(
             f"jis: the filter has {outside.size} pole(s) on or outside the unit circle (largest "
             f"z = {pole.real:.5g}{pole.imag:+.3g}j): the system {system} has invariant zeros there, "
@@ -547,7 +547,7 @@ def _prior(problem: StateSpaceProblem, x0, P0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _first_update(problem: StateSpaceProblem, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Kalman update of the prior with y_0, which (J_d = 0) no input reaches, and its log-likelihood."""
+    """Kalman update of the prior with y_0, which (D = 0) no input reaches, and its log-likelihood."""
     x, P, innovation, S = update(x, P, problem.y[0], problem.C, problem.R)
     present = np.isfinite(innovation)
     if not present.any():
@@ -586,14 +586,14 @@ def _consecutive_correlation(forward: _Forward) -> np.ndarray:
     """Correlation of the filter's errors of consecutive inputs, shape (n_time - 1, n_inputs).
 
     With :math:`\\boldsymbol\\epsilon_k = \\hat{\\mathbf x}_{k|k} - \\mathbf x_k` on the
-    reduced model the input error is :math:`-\\mathbf M_0\\bar{\\mathbf G}\\boldsymbol\\epsilon_k
+    reduced model the input error is :math:`-\\mathbf M_0\\bar{\\mathbf C}\\boldsymbol\\epsilon_k
     + \\mathbf M_0\\bar{\\mathbf v}_k`, and
 
     .. math::
 
         \\operatorname{cov}(\\tilde{\\mathbf u}_{k+1}, \\tilde{\\mathbf u}_k)
-        = (\\mathbf M_0\\bar{\\mathbf G})_{k+1}(\\mathbf I - \\mathbf K_{k+1}\\mathbf H)
-          (\\mathbf F\\mathbf P_{k|k}\\bar{\\mathbf G}^T\\mathbf M_0^T - \\mathbf B\\mathbf M_0\\mathbf M_0^T)_k .
+        = (\\mathbf M_0\\bar{\\mathbf C})_{k+1}(\\mathbf I - \\mathbf K_{k+1}\\mathbf H)
+          (\\mathbf F\\mathbf P_{k|k}\\bar{\\mathbf C}^T\\mathbf M_0^T - \\mathbf B\\mathbf M_0\\mathbf M_0^T)_k .
 
     Samples with a held input get 0.
     """
@@ -610,8 +610,8 @@ def _consecutive_correlation(forward: _Forward) -> np.ndarray:
         P_pred = forward.P_next[now]
         H = next_model.H
         K = np.linalg.solve(H @ P_pred @ H.T + np.eye(H.shape[0]), H @ P_pred).T
-        cross = (next_model.M0 @ next_model.G_white @ (np.eye(P_pred.shape[0]) - K @ H)
-                 @ (model.F @ forward.P_filtered[now] @ (model.M0 @ model.G_white).T - model.noise_gain @ model.M0.T))
+        cross = (next_model.M0 @ next_model.C_white @ (np.eye(P_pred.shape[0]) - K @ H)
+                 @ (model.F @ forward.P_filtered[now] @ (model.M0 @ model.C_white).T - model.noise_gain @ model.M0.T))
         scale = forward.input_std[now] * forward.input_std[following]
         rho[j] = np.clip(np.diagonal(cross) / np.maximum(scale, np.finfo(float).tiny), -1.0, 1.0)
     return rho[np.reshape(inverse, -1)]
@@ -636,11 +636,11 @@ def _solve(problem: StateSpaceProblem, x0, P0, *, smooth: bool, stacklevel: int)
                          innovations=innovations, log_likelihood=forward.log_likelihood,
                          details=_details(forward, model, form, forward.held_samples))
 
-    # J_d = 0: u_k from y_{k+1} (Gillijns & De Moor 2007, Automatica 43(1)), as the direct form on the
+    # D = 0: u_k from y_{k+1} (Gillijns & De Moor 2007, Automatica 43(1)), as the direct form on the
     # shifted problem; its filter at index k holds x_{k|k} in `predicted[k]` and u_k in `inputs[k]`.
     N = problem.y.shape[0]
     if N < 2:
-        raise EstimationError(f"jis: without feedthrough (J_d = 0) the input u_k is estimated from y_(k+1), so at "
+        raise EstimationError(f"jis: without feedthrough (D = 0) the input u_k is estimated from y_(k+1), so at "
                               f"least 2 samples are needed, got {N}")
     x00, P00, log_likelihood = _first_update(problem, x0, P0)
     shifted = delayed_problem(problem)
@@ -680,7 +680,7 @@ def _solve(problem: StateSpaceProblem, x0, P0, *, smooth: bool, stacklevel: int)
 
 
 @register_estimator("jis", summary="joint input-state filter (Gillijns & De Moor 2007), no input model; direct "
-                    "or, where J_d = 0 (zoh), one-sample-delay form", settings=COMMON_SETTINGS,
+                    "or, where D = 0 (zoh), one-sample-delay form", settings=COMMON_SETTINGS,
                     discretizations=("zoh",), order=30)
 def joint_input_state_filter(system, measurements, *, time=None, crossing=None, **settings) -> EstimationResult:
     """Joint input-state filter of Gillijns & De Moor (2007): :math:`\\hat{\\mathbf u}_{k}`, :math:`\\hat{\\mathbf x}_{k|k}`.
@@ -690,8 +690,8 @@ def joint_input_state_filter(system, measurements, *, time=None, crossing=None, 
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d); J_d of full column rank (direct
-        form), or J_d = 0 with G_d B_d of full column rank (delayed form).
+        Discrete system (A, B, C, D); D of full column rank (direct
+        form), or D = 0 with C B of full column rank (delayed form).
     measurements : array_like, shape (n_time, n_outputs)
         Measurements, output units; NaN marks a missing sample of a channel
         (the sample then uses the reduced model of the channels present; where
@@ -702,7 +702,7 @@ def joint_input_state_filter(system, measurements, *, time=None, crossing=None, 
         Not used.
     **settings
         ``state_variance`` (Q_x), ``measurement_variance`` or
-        ``measurement_std`` (Q_y), ``x0`` (length n_states or n_states +
+        ``measurement_std`` (R), ``x0`` (length n_states or n_states +
         n_inputs; the input part is not used: there is no input prior),
         ``P0`` (default the identity on the states).
 
@@ -712,8 +712,8 @@ def joint_input_state_filter(system, measurements, *, time=None, crossing=None, 
         ``log_likelihood`` is that of the input-free part of the data
         (:math:`\\mathbf z_k`), comparable between runs of this estimator on
         the same channels; ``innovations`` are
-        :math:`\\mathbf y_k - \\mathbf G\\hat{\\mathbf x}_{k|k-1} - \\mathbf J\\hat{\\mathbf u}_k`
-        (delayed form: :math:`\\mathbf y_k - \\mathbf G(\\mathbf A\\hat{\\mathbf x}_{k-1|k-1}
+        :math:`\\mathbf y_k - \\mathbf C\\hat{\\mathbf x}_{k|k-1} - \\mathbf D\\hat{\\mathbf u}_k`
+        (delayed form: :math:`\\mathbf y_k - \\mathbf C(\\mathbf A\\hat{\\mathbf x}_{k-1|k-1}
         + \\mathbf B\\hat{\\mathbf u}_{k-1})`); ``input_variance`` is NaN (no input
         model). ``details["form"]`` is ``"direct"`` or ``"delayed"``; the
         delayed form reports the input at the sample instants and keeps the
@@ -745,8 +745,8 @@ def joint_input_state_smoother(system, measurements, *, time=None, crossing=None
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d); J_d of full column rank (direct
-        form), or J_d = 0 with G_d B_d of full column rank (delayed form).
+        Discrete system (A, B, C, D); D of full column rank (direct
+        form), or D = 0 with C B of full column rank (delayed form).
     measurements : array_like, shape (n_time, n_outputs)
         Measurements, output units; NaN marks a missing sample of a channel
         (the sample then uses the reduced model of the channels present; where
@@ -794,9 +794,9 @@ def _backward(problem: StateSpaceProblem, forward: _Forward, *, tolerance: float
             if model is None:   # input held: x_{k+1} = A x_k + B u_held
                 cache[i] = (np.linalg.solve(P_n, problem.A @ P_f).T, np.zeros((m, n)))
             else:
-                C = np.linalg.solve(P_n, model.F @ P_f).T                          # P_f F^T P_n^-1
+                J = np.linalg.solve(P_n, model.F @ P_f).T                          # P_f F^T P_n^-1
                 Gamma = np.linalg.solve(P_n, model.noise_gain @ model.M0.T).T      # M0 M0^T B^T P_n^-1
-                cache[i] = (C, Gamma - model.M0 @ model.G_white @ C)               # input gain on r_k
+                cache[i] = (J, Gamma - model.M0 @ model.C_white @ J)               # input gain on r_k
         return cache[i]
 
     states[N - 1] = x_f[N - 1]
@@ -809,21 +809,21 @@ def _backward(problem: StateSpaceProblem, forward: _Forward, *, tolerance: float
     ends = np.concatenate([change, [N - 1]]) if N > 1 else np.zeros(0, dtype=int)
     for start, end in zip(starts[::-1], ends[::-1]):
         i = int(idx[start])
-        C, Gu = gains(i)
+        J, Gu = gains(i)
         P_f, P_n = forward.P_filtered[i], forward.P_next[i]
         if end - start >= _VECTORISE_MIN_RUN:
-            forcing = x_f[start:end][::-1] - x_p[start + 1:end + 1][::-1] @ C.T
-            states[start:end] = linear_recursion(C, forcing, states[end])[1:][::-1]
+            forcing = x_f[start:end][::-1] - x_p[start + 1:end + 1][::-1] @ J.T
+            states[start:end] = linear_recursion(J, forcing, states[end])[1:][::-1]
         else:
             for k in range(end - 1, start - 1, -1):
-                states[k] = x_f[k] + C @ (states[k + 1] - x_p[k + 1])
+                states[k] = x_f[k] + J @ (states[k + 1] - x_p[k + 1])
         r = states[start + 1:end + 1] - x_p[start + 1:end + 1]
         inputs[start:end] += r @ Gu.T
         k = end - 1
         smallest, since, steps = np.inf, 0, 0
         while k >= start:
             difference = P_s - P_n
-            P_new = P_f + C @ difference @ C.T
+            P_new = P_f + J @ difference @ J.T
             P_new = 0.5 * (P_new + P_new.T)
             u_var = filter_input_std[i] ** 2 + np.einsum("ij,jk,ik->i", Gu, difference, Gu)
             change = _scaled_change(P_new, P_s)

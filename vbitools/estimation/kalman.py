@@ -5,20 +5,20 @@ The unknown input :math:`\\mathbf u_k` (the contact-point accelerations
 
 .. math::
 
-    \\mathbf x_{k+1} = \\mathbf A_d \\mathbf x_k + \\mathbf B_d \\mathbf u_k + \\mathbf w_k,
+    \\mathbf x_{k+1} = \\mathbf A \\mathbf x_k + \\mathbf B \\mathbf u_k + \\mathbf w_k,
     \\qquad
-    \\mathbf y_k = \\mathbf G_d \\mathbf x_k + \\mathbf J_d \\mathbf u_k + \\mathbf v_k
+    \\mathbf y_k = \\mathbf C \\mathbf x_k + \\mathbf D \\mathbf u_k + \\mathbf v_k
 
 is modelled as a random walk, :math:`\\mathbf u_{k+1} = \\mathbf u_k +
 \\boldsymbol\\eta_k` (Eq. 30), and appended to the state (Eqs. 31-33):
 
 .. math::
 
-    \\mathbf A^a = \\begin{bmatrix} \\mathbf A_d & \\mathbf B_d \\\\ \\mathbf 0 & \\mathbf I \\end{bmatrix},
+    \\mathbf A^a = \\begin{bmatrix} \\mathbf A & \\mathbf B \\\\ \\mathbf 0 & \\mathbf I \\end{bmatrix},
     \\quad
-    \\mathbf G^a = [\\mathbf G_d \\;\\; \\mathbf J_d],
+    \\mathbf C^a = [\\mathbf C \\;\\; \\mathbf D],
     \\quad
-    \\mathbf Q_a = \\begin{bmatrix} \\mathbf Q_x & \\mathbf 0 \\\\ \\mathbf 0 & \\mathbf Q_\\lambda \\end{bmatrix}.
+    \\mathbf Q_a = \\begin{bmatrix} \\mathbf Q_x & \\mathbf 0 \\\\ \\mathbf 0 & \\mathbf Q_u \\end{bmatrix}.
 
 A standard Kalman filter on the augmented system (Eqs. 34-35) estimates the
 state and the input together.
@@ -29,7 +29,7 @@ Conventions
 the FIRST sample, before its measurement is used: the filter starts with the
 measurement update of sample 0. Missing measurements are NaN; a NaN channel
 at a sample is left out of that sample's update (only the finite rows of
-:math:`\\mathbf G^a` and of :math:`\\mathbf Q_y` are used).
+:math:`\\mathbf C^a` and of :math:`\\mathbf R` are used).
 
 The fast path
 -------------
@@ -40,7 +40,7 @@ stops changing (relative change per step below ``tolerance``, 1e-15, or at
 its round-off floor); from there on the gain
 is constant to that tolerance, so the state recursion is the linear
 time-invariant filter
-:math:`\\hat{\\mathbf x}_{k+1|k} = \\mathbf A^a(\\mathbf I - \\mathbf K\\mathbf G^a)
+:math:`\\hat{\\mathbf x}_{k+1|k} = \\mathbf A^a(\\mathbf I - \\mathbf K\\mathbf C^a)
 \\hat{\\mathbf x}_{k|k-1} + \\mathbf A^a\\mathbf K\\mathbf y_k`, which is run
 for the whole run at once by a blocked recursion (:func:`linear_recursion`).
 The result is the time-varying filter up to round-off and the convergence
@@ -78,6 +78,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vbitools._validation import renamed_argument
 from vbitools.errors import ParameterError
 from vbitools.estimation.augmented import AugmentedModel
 from vbitools.estimation.covariances import (
@@ -147,19 +148,19 @@ def predict(x, P, A, Q) -> tuple[np.ndarray, np.ndarray]:
     return A @ np.asarray(x, dtype=float), 0.5 * (P_prior + P_prior.T)
 
 
-def update(x, P, y, G, R) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def update(x, P, y, C=None, R=None, *, G=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Measurement update of the Kalman filter (Eq. 35) in Joseph form.
 
     .. math::
 
-        \\mathbf S = \\mathbf G\\mathbf P\\mathbf G^T + \\mathbf R, \\quad
-        \\mathbf K = \\mathbf P\\mathbf G^T\\mathbf S^{-1}, \\quad
-        \\hat{\\mathbf x}^+ = \\hat{\\mathbf x} + \\mathbf K(\\mathbf y - \\mathbf G\\hat{\\mathbf x}),
+        \\mathbf S = \\mathbf C\\mathbf P\\mathbf C^T + \\mathbf R, \\quad
+        \\mathbf K = \\mathbf P\\mathbf C^T\\mathbf S^{-1}, \\quad
+        \\hat{\\mathbf x}^+ = \\hat{\\mathbf x} + \\mathbf K(\\mathbf y - \\mathbf C\\hat{\\mathbf x}),
 
-        \\mathbf P^+ = (\\mathbf I - \\mathbf K\\mathbf G)\\mathbf P(\\mathbf I - \\mathbf K\\mathbf G)^T
+        \\mathbf P^+ = (\\mathbf I - \\mathbf K\\mathbf C)\\mathbf P(\\mathbf I - \\mathbf K\\mathbf C)^T
         + \\mathbf K\\mathbf R\\mathbf K^T .
 
-    The Joseph form equals Eq. (35)'s :math:`\\mathbf P - \\mathbf K\\mathbf G\\mathbf P`
+    The Joseph form equals Eq. (35)'s :math:`\\mathbf P - \\mathbf K\\mathbf C\\mathbf P`
     in exact arithmetic, but it is a sum of two positive semi-definite terms,
     so round-off in K cannot make P lose symmetry or positive definiteness
     (the short form subtracts two nearly equal matrices; over 10^6 samples
@@ -173,29 +174,34 @@ def update(x, P, y, G, R) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
         Prior covariance, (state units)^2.
     y : ndarray, shape (m,)
         Measurement, output units; NaN entries are skipped.
-    G : ndarray, shape (m, n)
+    C : ndarray, shape (m, n)
         Observation matrix.
     R : ndarray, shape (m, m)
         Measurement-noise covariance, (output units)^2.
+    G : ndarray, optional
+        The old name of ``C``, accepted for one release (``DeprecationWarning``).
 
     Returns
     -------
     x, P : ndarray
         Posterior mean and covariance.
     innovation : ndarray, shape (m,)
-        :math:`\\mathbf y - \\mathbf G\\hat{\\mathbf x}`; NaN where y is NaN.
+        :math:`\\mathbf y - \\mathbf C\\hat{\\mathbf x}`; NaN where y is NaN.
     S : ndarray, shape (m_finite, m_finite)
         Innovation covariance of the finite channels.
     """
+    C = renamed_argument("update", "G", G, "C", C)
+    if C is None or R is None:
+        raise ParameterError("update: C (observation matrix) and R (measurement-noise covariance) are required")
     x = np.asarray(x, dtype=float)
     P = np.asarray(P, dtype=float)
     y = np.asarray(y, dtype=float)
     present = np.flatnonzero(np.isfinite(y))
-    G_s = np.asarray(G, dtype=float)[present]
+    C_s = np.asarray(C, dtype=float)[present]
     R_s = np.asarray(R, dtype=float)[np.ix_(present, present)]
-    K, P_post, _, S, _, _ = _covariance_update(P, G_s, R_s)
+    K, P_post, _, S, _, _ = _covariance_update(P, C_s, R_s)
     innovation = np.full(y.shape, np.nan)
-    innovation[present] = y[present] - G_s @ x
+    innovation[present] = y[present] - C_s @ x
     return x + K @ innovation[present], P_post, innovation, S
 
 
@@ -215,7 +221,7 @@ class ForwardPass:
     filtered_states : ndarray, shape (n_time, n)
         :math:`\\hat{\\mathbf x}^a_{k|k}`.
     innovations : ndarray, shape (n_time, n_outputs)
-        :math:`\\mathbf y_k - \\mathbf G^a\\hat{\\mathbf x}^a_{k|k-1}`, NaN where missing.
+        :math:`\\mathbf y_k - \\mathbf C^a\\hat{\\mathbf x}^a_{k|k-1}`, NaN where missing.
     covariance_index : ndarray of int, shape (n_time,)
         Index of the covariances used at each sample.
     filtered_covariances : ndarray, shape (n_distinct, n, n)
@@ -323,7 +329,7 @@ def steady_state_filter(model: AugmentedModel, measurements, *, x0=None,
 
 def _forward(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0: np.ndarray, *, tolerance: float,
              converge: bool, steady_prior: np.ndarray | None) -> ForwardPass:
-    A, G, Q, R = model.A, model.G, model.Q, model.R
+    A, C, Q, R = model.A, model.C, model.Q, model.R
     N, m = y.shape
     n = A.shape[0]
     present = np.isfinite(y)
@@ -341,18 +347,18 @@ def _forward(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0: np.ndarra
     converged_at = np.full(len(starts), -1, dtype=np.intp)
     for run, (start, end) in enumerate(zip(starts, ends)):
         channels = np.flatnonzero(present[start])
-        G_s = G[channels]
+        C_s = C[channels]
         R_s = R[np.ix_(channels, channels)]
         y_run = y[start:end][:, channels]
         if steady_prior is not None:
             key = present[start].tobytes()
             if key not in pattern_cache:
-                K, P_filt, P_next, _, S_inv, log_det = _covariance_step(steady_prior, A, G_s, R_s, Q)
+                K, P_filt, P_next, _, S_inv, log_det = _covariance_step(steady_prior, A, C_s, R_s, Q)
                 filtered_list.append(P_filt)
                 next_list.append(P_next)
                 pattern_cache[key] = (K, S_inv, log_det, len(filtered_list) - 1)
             K, S_inv, log_det, index = pattern_cache[key]
-            log_likelihood += _constant_gain_run(A, G_s, K, S_inv, log_det, y_run, x_pred, x_filt,
+            log_likelihood += _constant_gain_run(A, C_s, K, S_inv, log_det, y_run, x_pred, x_filt,
                                                  innovations, start, end, channels)
             covariance_index[start:end] = index
             converged_at[run] = start
@@ -360,11 +366,11 @@ def _forward(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0: np.ndarra
         k = start
         smallest_change, since_smallest = np.inf, 0
         while k < end:
-            K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P, A, G_s, R_s, Q)
+            K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P, A, C_s, R_s, Q)
             filtered_list.append(P_filt)
             next_list.append(P_next)
             index = len(filtered_list) - 1
-            innovation = y_run[k - start] - G_s @ x_pred[k]
+            innovation = y_run[k - start] - C_s @ x_pred[k]
             x_filt[k] = x_pred[k] + K @ innovation
             x_pred[k + 1] = A @ x_filt[k]
             innovations[k, channels] = innovation
@@ -384,7 +390,7 @@ def _forward(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0: np.ndarra
             k += 1
             if converged and k < end:
                 converged_at[run] = k
-                log_likelihood += _constant_gain_run(A, G_s, K, S_inv, log_det, y_run[k - start:], x_pred,
+                log_likelihood += _constant_gain_run(A, C_s, K, S_inv, log_det, y_run[k - start:], x_pred,
                                                      x_filt, innovations, k, end, channels)
                 covariance_index[k:end] = index
                 k = end
@@ -404,32 +410,32 @@ class _PatternTransient:
 
     With :math:`\\bar{\\mathbf P}` the fixed point of the covariance step for
     these channels, :math:`\\bar{\\mathbf K}` its gain,
-    :math:`\\bar{\\mathbf F} = \\mathbf A(\\mathbf I - \\bar{\\mathbf K}\\mathbf G)`,
+    :math:`\\bar{\\mathbf F} = \\mathbf A(\\mathbf I - \\bar{\\mathbf K}\\mathbf C)`,
     the tables hold :math:`\\mathbf V_j = \\bar{\\mathbf F}^j`,
-    :math:`\\mathbf W_j = (\\mathbf I - \\bar{\\mathbf K}\\mathbf G)\\mathbf V_j` and the
-    Gramians :math:`\\mathbf O_j = \\sum_{i<j}\\mathbf V_i^T\\mathbf G^T
-    \\bar{\\mathbf S}^{-1}\\mathbf G\\mathbf V_i`.
+    :math:`\\mathbf W_j = (\\mathbf I - \\bar{\\mathbf K}\\mathbf C)\\mathbf V_j` and the
+    Gramians :math:`\\mathbf O_j = \\sum_{i<j}\\mathbf V_i^T\\mathbf C^T
+    \\bar{\\mathbf S}^{-1}\\mathbf C\\mathbf V_i`.
     """
 
-    def __init__(self, A, G_s, R_s, Q, P_bar, channels):
+    def __init__(self, A, C_s, R_s, Q, P_bar, channels):
         n = A.shape[0]
-        K, P_filt, _, _, S_inv, log_det = _covariance_step(P_bar, A, G_s, R_s, Q)
+        K, P_filt, _, _, S_inv, log_det = _covariance_step(P_bar, A, C_s, R_s, Q)
         self.channels = channels
-        self.G = G_s
+        self.C = C_s
         self.P = P_bar
         self.P_filtered = P_filt
         self.K = K
         self.S_inv = S_inv
         self.log_det = log_det
-        self.I_KG = np.eye(n) - K @ G_s
-        self.F = A @ self.I_KG
+        self.I_KC = np.eye(n) - K @ C_s
+        self.F = A @ self.I_KC
         self.AK = A @ K
-        self.S_inv_G = S_inv @ G_s
-        self.H = G_s.T @ self.S_inv_G
+        self.S_inv_C = S_inv @ C_s
+        self.H = C_s.T @ self.S_inv_C
         scale = np.sqrt(np.maximum(np.diagonal(P_bar), np.finfo(float).tiny))
         self.inverse_scale = 1.0 / np.outer(scale, scale)
         self.powers = np.eye(n)[None]
-        self.filtered_powers = self.I_KG[None]
+        self.filtered_powers = self.I_KC[None]
         self.gramians = np.zeros((1, n, n))
         self.trajectory = None    # (start, stop, x_pred, x_filt, innovations) of the stationary filter
 
@@ -453,7 +459,7 @@ class _PatternTransient:
             term = powers[j].T @ self.H @ powers[j]
             gramians[j + 1] = gramians[j] + 0.5 * (term + term.T)
         self.powers, self.gramians = powers, gramians
-        self.filtered_powers = self.I_KG @ powers
+        self.filtered_powers = self.I_KC @ powers
 
     def trajectory_for(self, y, start: int, end: int, x_start):
         """The stationary filter's trajectory over samples start..end (any initial state)."""
@@ -471,7 +477,7 @@ class _PatternTransient:
             y_seg = y_seg[rows, np.arange(y_seg.shape[1])]
             y_seg[~np.isfinite(y_seg)] = 0.0
         x_pred = linear_recursion(self.F, y_seg @ self.AK.T, x_start)
-        innovation = y_seg - x_pred[:-1] @ self.G.T
+        innovation = y_seg - x_pred[:-1] @ self.C.T
         x_filt = x_pred[:-1] + innovation @ self.K.T
         self.trajectory = (start, stop, x_pred, x_filt, innovation)
         return self.trajectory
@@ -489,7 +495,7 @@ def _transient_run(pattern: _PatternTransient, y, start: int, length: int, x_sta
     .. math::
 
         \\mathbf X_j = (\\mathbf I + \\boldsymbol\\delta_0\\mathbf O_j)^{-1}\\boldsymbol\\delta_0, \\quad
-        \\boldsymbol\\xi_j = \\sum_{i<j}\\mathbf V_i^T\\mathbf G^T\\bar{\\mathbf S}^{-1}\\boldsymbol\\varepsilon_i,
+        \\boldsymbol\\xi_j = \\sum_{i<j}\\mathbf V_i^T\\mathbf C^T\\bar{\\mathbf S}^{-1}\\boldsymbol\\varepsilon_i,
 
         \\mathbf P_{s+j|s+j-1} = \\bar{\\mathbf P} + \\mathbf V_j\\mathbf X_j\\mathbf V_j^T, \\quad
         \\hat{\\mathbf x}_{s+j|s+j-1} = \\bar{\\mathbf x}_j + \\mathbf V_j\\mathbf X_j\\boldsymbol\\xi_j,
@@ -512,8 +518,8 @@ def _transient_run(pattern: _PatternTransient, y, start: int, length: int, x_sta
     O = pattern.gramians[1:J + 1]
     delta0 = P_start - pattern.P
     shift = x_start - xg[o]
-    innovation = eg[o:o + J] - (V[:J] @ shift) @ pattern.G.T
-    h = innovation @ pattern.S_inv_G
+    innovation = eg[o:o + J] - (V[:J] @ shift) @ pattern.C.T
+    h = innovation @ pattern.S_inv_C
     xi = np.zeros((J + 1, n))
     np.cumsum(np.matmul(V[:J].transpose(0, 2, 1), h[:, :, None])[:, :, 0], axis=0, out=xi[1:])
     M = np.eye(n) + delta0 @ O
@@ -556,7 +562,7 @@ def _transient_run(pattern: _PatternTransient, y, start: int, length: int, x_sta
 def _forward_transients(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0: np.ndarray, *,
                         tolerance: float) -> ForwardPass:
     """The fast path of :func:`kalman_filter` (see the module notes)."""
-    A, G, Q, R = model.A, model.G, model.Q, model.R
+    A, C, Q, R = model.A, model.C, model.Q, model.R
     N, m = y.shape
     n = A.shape[0]
     present = np.isfinite(y)
@@ -587,14 +593,14 @@ def _forward_transients(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0
         key = present[start].tobytes()
         if key not in selections:
             channels = np.flatnonzero(present[start])
-            selections[key] = (channels, G[channels], R[np.ix_(channels, channels)])
-        channels, G_s, R_s = selections[key]
+            selections[key] = (channels, C[channels], R[np.ix_(channels, channels)])
+        channels, C_s, R_s = selections[key]
         k = start
         pattern = None
         if run > 0 and end - start >= _TRANSIENT_MIN_RUN:
             if key not in patterns:
-                P_bar = _stationary_prior(A, G_s, Q, R_s, tolerance=tolerance)
-                patterns[key] = None if P_bar is None else _PatternTransient(A, G_s, R_s, Q, P_bar, channels)
+                P_bar = _stationary_prior(A, C_s, Q, R_s, tolerance=tolerance)
+                patterns[key] = None if P_bar is None else _PatternTransient(A, C_s, R_s, Q, P_bar, channels)
             pattern = patterns[key]
         smallest_change, since_smallest = np.inf, 0
         while k < end:
@@ -617,10 +623,10 @@ def _forward_transients(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0
                 if converged >= 0:
                     # The converged sample and the rest of the run: its gain held, as in
                     # the per-sample path.
-                    K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P, A, G_s, R_s, Q)
+                    K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P, A, C_s, R_s, Q)
                     index = add_entries(P_filt[None], P_next[None])
                     converged_at[run] = k + 1
-                    log_likelihood += _constant_gain_run(A, G_s, K, S_inv, log_det, y[k:end][:, channels],
+                    log_likelihood += _constant_gain_run(A, C_s, K, S_inv, log_det, y[k:end][:, channels],
                                                          x_pred, x_filt, innovations, k, end, channels)
                     covariance_index[k:end] = index
                     P = P_next
@@ -628,9 +634,9 @@ def _forward_transients(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0
                 continue
             # Sample by sample: the first run, short runs, a covariance still far from the
             # stationary one (after a long outage), and what the closed form left.
-            K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P, A, G_s, R_s, Q)
+            K, P_filt, P_next, _, S_inv, log_det = _covariance_step(P, A, C_s, R_s, Q)
             index = add_entries(P_filt[None], P_next[None])
-            innovation = y[k, channels] - G_s @ x_pred[k]
+            innovation = y[k, channels] - C_s @ x_pred[k]
             x_filt[k] = x_pred[k] + K @ innovation
             x_pred[k + 1] = A @ x_filt[k]
             log_likelihood -= 0.5 * (channels.size * _LOG_2PI + log_det + innovation @ S_inv @ innovation)
@@ -648,9 +654,9 @@ def _forward_transients(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0
             if converged:
                 converged_at[run] = k
                 if patterns.get(key) is None and channels.size:
-                    patterns[key] = _PatternTransient(A, G_s, R_s, Q, P, channels)
+                    patterns[key] = _PatternTransient(A, C_s, R_s, Q, P, channels)
                 y_run = y[k:end][:, channels]
-                log_likelihood += _constant_gain_run(A, G_s, K, S_inv, log_det, y_run, x_pred, x_filt,
+                log_likelihood += _constant_gain_run(A, C_s, K, S_inv, log_det, y_run, x_pred, x_filt,
                                                      innovations, k, end, channels)
                 covariance_index[k:end] = index
                 k = end
@@ -659,21 +665,21 @@ def _forward_transients(model: AugmentedModel, y: np.ndarray, x0: np.ndarray, P0
         following = np.concatenate(next_chunks)
     else:
         filtered = following = np.zeros((0, n, n))
-    innovations = y - x_pred[:N] @ G.T
+    innovations = y - x_pred[:N] @ C.T
     return ForwardPass(predicted_states=x_pred, filtered_states=x_filt, innovations=innovations,
                        covariance_index=covariance_index, filtered_covariances=filtered,
                        next_predicted_covariances=following, log_likelihood=float(log_likelihood),
                        converged_at=converged_at)
 
 
-def _constant_gain_run(A, G_s, K, S_inv, log_det, y_run, x_pred, x_filt, innovations, start, end,
+def _constant_gain_run(A, C_s, K, S_inv, log_det, y_run, x_pred, x_filt, innovations, start, end,
                        channels) -> float:
     """Constant-gain state recursion for samples start..end-1 (in place); returns log-likelihood."""
-    I_KG = np.eye(A.shape[0]) - K @ G_s
-    F = A @ I_KG                      # x_{k+1|k} = A (I - K G) x_{k|k-1} + A K y_k
+    I_KC = np.eye(A.shape[0]) - K @ C_s
+    F = A @ I_KC                      # x_{k+1|k} = A (I - K C) x_{k|k-1} + A K y_k
     forcing = y_run @ (A @ K).T
     x_pred[start:end + 1] = linear_recursion(F, forcing, x_pred[start])
-    innovation = y_run - x_pred[start:end] @ G_s.T
+    innovation = y_run - x_pred[start:end] @ C_s.T
     x_filt[start:end] = x_pred[start:end] + innovation @ K.T
     innovations[start:end, channels] = innovation
     quadratic = np.einsum("ki,ij,kj->", innovation, S_inv, innovation) if channels.size else 0.0

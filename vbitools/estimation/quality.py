@@ -27,7 +27,7 @@ channel and after a start-up transient:
 :class:`PoorEstimateWarning` that says what to change.  The roughness is
 the trigger for poor settings because the other two alone raise false
 alarms: on the noise-free paper run with the paper's fixed settings (1.2 %
-error) the posterior std is 240 % of the estimate's RMS (Q_lambda = 1e6 is
+error) the posterior std is 240 % of the estimate's RMS (Q_u = 1e6 is
 far above what the data support, so the std is not calibrated) and the
 axle channels' innovations are 50 times the 1e-4 noise floor.
 """
@@ -377,7 +377,7 @@ def noise_consistency(result, system, measurements, *, skip_time: float = 1.0,
 
     Two statistics per measured channel j, over the samples after
     ``skip_time``, with the steady-state innovation covariance
-    :math:`\\mathbf S = \\mathbf G^a\\mathbf P\\mathbf G^{aT} + \\mathbf Q_y`
+    :math:`\\mathbf S = \\mathbf C^a\\mathbf P\\mathbf C^{aT} + \\mathbf R`
     of the filter's declared model (:func:`innovation_model`):
 
     * :math:`\\overline{e_j^2}/S_{jj}`.  If the declared model holds, the
@@ -392,7 +392,7 @@ def noise_consistency(result, system, measurements, *, skip_time: float = 1.0,
       is why only the upper tail is tested, and never below
       :data:`MODEL_ALLOWANCE`.
     * :math:`\\overline{e_j^2}/Q_{y,jj}`.  The innovation
-      :math:`e_k = \\mathbf G^a(\\mathbf x_k - \\hat{\\mathbf x}_{k|k-1}) + \\mathbf v_k`
+      :math:`e_k = \\mathbf C^a(\\mathbf x_k - \\hat{\\mathbf x}_{k|k-1}) + \\mathbf v_k`
       contains the sensor noise of sample k, which the prediction has not
       seen, so its variance is at least the actual noise variance whatever
       the input model: a mean square below :math:`Q_{y,jj}` (beyond chance)

@@ -56,8 +56,8 @@ _ARRAY = (list, tuple, np.ndarray)
 #: The discretisations of ``vbitools.model.discretize`` (``model.discretization``).
 DISCRETIZATIONS = ("tustin", "foh", "zoh")
 
-#: Scenario defaults of an estimator that declares none (those of its settings it takes): Q_lambda by
-#: maximum likelihood, the model trusted (Q_x = 0), Q_y from the sensor noise (docs/estimation.md,
+#: Scenario defaults of an estimator that declares none (those of its settings it takes): Q_u by
+#: maximum likelihood, the model trusted (Q_x = 0), R from the sensor noise (docs/estimation.md,
 #: "Defaults").
 _SCENARIO_DEFAULTS = {"input_variance": "auto", "state_variance": 0.0, "measurement_variance": "noise"}
 
@@ -239,18 +239,18 @@ ESTIMATORS: Mapping[str, Estimator] = MappingProxyType(_REGISTRY)
 KALMAN_SETTINGS: Mapping[str, Setting] = MappingProxyType({
     "input_variance": Setting(
         None, _NUMBER + _ARRAY + (str,), "(m/s^2)^2 per sample",
-        "Q_lambda, the random-walk increment covariance of the inputs (Eq. 30): a number (times I), "
+        "Q_u, the random-walk increment covariance of the inputs (Eq. 30): a number (times I), "
         "a diagonal, a matrix, or 'auto' (maximum innovation likelihood)", choices=("auto",)),
     "state_variance": Setting(
         0.0, _NUMBER + _ARRAY, "(state unit)^2",
         "Q_x, the process-noise covariance of the vehicle states (Eq. 28)"),
     "measurement_variance": Setting(
         None, _NUMBER + _ARRAY + (str,), "(output unit)^2",
-        "Q_y, the measurement-noise covariance (Eq. 29); in a scenario 'noise' sets it from the "
+        "R, the measurement-noise covariance (Eq. 29); in a scenario 'noise' sets it from the "
         "sensor noise", choices=("noise",)),
     "measurement_std": Setting(
         None, _NUMBER + _ARRAY, "output unit",
-        "sensor noise standard deviation per channel, giving Q_y = diag(std^2) (Python API; give "
+        "sensor noise standard deviation per channel, giving R = diag(std^2) (Python API; give "
         "this or measurement_variance)"),
     "x0": Setting(None, _ARRAY, "augmented state units",
                   "prior mean of the augmented state at the first sample (default 0)"),
@@ -387,9 +387,9 @@ def estimate(system, measurements, *, method: str = "akf", time=None, crossing: 
 
     .. math::
 
-        \\mathbf x_{k+1} = \\mathbf A_d\\mathbf x_k + \\mathbf B_d\\mathbf u_k + \\mathbf w_k,
+        \\mathbf x_{k+1} = \\mathbf A\\mathbf x_k + \\mathbf B\\mathbf u_k + \\mathbf w_k,
         \\quad
-        \\mathbf y_k = \\mathbf G_d\\mathbf x_k + \\mathbf J_d\\mathbf u_k + \\mathbf v_k
+        \\mathbf y_k = \\mathbf C\\mathbf x_k + \\mathbf D\\mathbf u_k + \\mathbf v_k
 
     (Eqs. 28-29); each estimator adds its own model of the unknown
     :math:`\\mathbf u_k` (the AKF and MHE: a random walk, Eq. 30).
@@ -397,7 +397,7 @@ def estimate(system, measurements, *, method: str = "akf", time=None, crossing: 
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, G_d, J_d), e.g. from
+        Discrete system (A, B, C, D), e.g. from
         ``vbitools.model.discretize``; its inputs are the unknown inputs
         (contact-point accelerations, m/s^2).
     measurements : array_like, shape (n_time, n_outputs)

@@ -18,7 +18,7 @@ residual :math:`e_i` a stationary band-limited signal of variance
 computed exactly in the frequency domain: for a time-invariant model the
 steady-state smoother is the non-causal Wiener filter (Kailath, Sayed &
 Hassibi 2000, §7-8), and with the discrete vehicle
-:math:`\mathbf H(z) = \mathbf G_d (z\mathbf I - \mathbf A_d)^{-1}\mathbf B_d + \mathbf J_d`
+:math:`\mathbf H(z) = \mathbf C (z\mathbf I - \mathbf A)^{-1}\mathbf B + \mathbf D`
 every DFT bin :math:`z_k = e^{2\pi i k/N}` is a small linear-Gaussian problem
 in :math:`\boldsymbol\theta = [R, E_1, \dots, E_{p-1}]`:
 
@@ -27,15 +27,15 @@ in :math:`\boldsymbol\theta = [R, E_1, \dots, E_{p-1}]`:
     \mathbf Y_k = \mathbf M_k \boldsymbol\theta_k + \mathbf V_k, \quad
     \mathbf M_k = \Bigl[\sum_i \mathbf h_{i,k} z_k^{-\tau_i/\Delta t},\ \mathbf h_{1,k}, \dots,
                    \mathbf h_{p-1,k}\Bigr], \quad
-    \hat{\boldsymbol\theta}_k = (\mathbf M_k^H \mathbf Q_y^{-1} \mathbf M_k + \boldsymbol\Lambda_k^{-1})^{-1}
-                                 \mathbf M_k^H \mathbf Q_y^{-1} \mathbf Y_k,
+    \hat{\boldsymbol\theta}_k = (\mathbf M_k^H \mathbf R^{-1} \mathbf M_k + \boldsymbol\Lambda_k^{-1})^{-1}
+                                 \mathbf M_k^H \mathbf R^{-1} \mathbf Y_k,
 
 :math:`\mathbf h_{i,k}` the column of :math:`\mathbf H(z_k)` of wheel i and
 :math:`\boldsymbol\Lambda_k` the prior spectra.  The delay is exact for any
 (fractional) :math:`\tau_i` -- the frequency-domain form of a delay line in
 the state.  The record is finite and not periodic: the transform of the state
-equation over samples 0..N-1 is exactly :math:`(z\mathbf I - \mathbf A_d)\mathbf X =
-\mathbf B_d \mathbf U + z(\mathbf x_0 - \mathbf x_N)`, so the boundary term
+equation over samples 0..N-1 is exactly :math:`(z\mathbf I - \mathbf A)\mathbf X =
+\mathbf B \mathbf U + z(\mathbf x_0 - \mathbf x_N)`, so the boundary term
 :math:`\mathbf d = \mathbf x_0 - \mathbf x_N` (n real numbers) is estimated
 together with the inputs (generalised least squares after the inputs are
 integrated out); the only remaining idealisation is the periodic (circulant)
@@ -44,7 +44,7 @@ finite record: the first :math:`\tau_i` seconds of wheel i roll over road
 the front wheel saw before the record began, so there the input is a free
 random-walk segment :math:`w_i` (estimated with :math:`\mathbf d`); and the
 Kalman estimators' process noise :math:`\mathbf Q_x` on the vehicle states
-adds :math:`\mathbf C_d(z\mathbf I - \mathbf A_d)^{-1}\mathbf Q_x(\dots)^H`
+adds :math:`\mathbf C(z\mathbf I - \mathbf A)^{-1}\mathbf Q_x(\dots)^H`
 to the output noise of every bin (without it the transmission zero of the
 Tustin model at z = -1 lets model error through at the Nyquist frequency,
 as it does for the AKF).
@@ -105,11 +105,11 @@ RESIDUAL_SETTINGS = {
         "Q_x, the process-noise covariance of the vehicle states (Eq. 28), as for the Kalman estimators"),
     "measurement_variance": Setting(
         None, _NUMBER + _ARRAY + (str,), "(output unit)^2",
-        "Q_y, the measurement-noise covariance (Eq. 29); in a scenario 'noise' sets it from the sensor noise",
+        "R, the measurement-noise covariance (Eq. 29); in a scenario 'noise' sets it from the sensor noise",
         choices=("noise",)),
     "measurement_std": Setting(
         None, _NUMBER + _ARRAY, "output unit",
-        "sensor noise standard deviation per channel, giving Q_y = diag(std^2) (Python API)"),
+        "sensor noise standard deviation per channel, giving R = diag(std^2) (Python API)"),
     "residual_variance": Setting(
         0.01, _NUMBER + (str,), "(m/s^2)^2",
         "sigma_e^2, the prior variance of each residual input e_i; a number or 'auto' (maximum Whittle "
@@ -135,7 +135,7 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete contact-point model (A_d, B_d, G_d, J_d); inputs
+        Discrete contact-point model (A, B, C, D); inputs
         ``contact<i>_acceleration`` (m/s^2), front axle first.
     measurements : array_like, shape (n_time, n_outputs)
         Measured outputs; NaN marks a missing sample of a channel (an unknown
@@ -150,7 +150,7 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
         :math:`\mathbf Q_x`, (state unit)^2: process noise on the vehicle
         states, as in the Kalman estimators.
     measurement_variance : float or array_like, optional
-        :math:`\mathbf Q_y`, (output unit)^2.
+        :math:`\mathbf R`, (output unit)^2.
     measurement_std : float or array_like, optional
         Sensor noise std per channel (give this or ``measurement_variance``).
     residual_variance : float or "auto"

@@ -8,6 +8,7 @@ estimator produced an estimate.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -70,7 +71,7 @@ class EstimationResult:
         Posterior standard deviation of ``states``.
     innovations : ndarray, shape (n_time, n_outputs)
         One-step-ahead prediction errors of the (forward) filter,
-        :math:`\\mathbf y_k - \\mathbf G^a \\hat{\\mathbf x}^a_{k|k-1}`, in the
+        :math:`\\mathbf y_k - \\mathbf C^a \\hat{\\mathbf x}^a_{k|k-1}`, in the
         output units; NaN where the measurement was missing. Estimators
         without a forward filter fill it with the output residual of their
         own estimate.
@@ -86,10 +87,10 @@ class EstimationResult:
     state_variance : ndarray, shape (n_states, n_states)
         Process-noise covariance :math:`\\mathbf Q_x` used (Eq. 28).
     input_variance : ndarray, shape (n_inputs, n_inputs)
-        Random-walk covariance :math:`\\mathbf Q_\\lambda` used (Eq. 30),
+        Random-walk covariance :math:`\\mathbf Q_u` used (Eq. 30),
         (input unit)^2 per sample.
     measurement_variance : ndarray, shape (n_outputs, n_outputs)
-        Measurement-noise covariance :math:`\\mathbf Q_y` used (Eq. 29).
+        Measurement-noise covariance :math:`\\mathbf R` used (Eq. 29).
     run_time : float
         Wall-clock time of the estimation, s.
     details : dict
@@ -98,8 +99,10 @@ class EstimationResult:
 
     Notes
     -----
-    ``Q_x``, ``Q_lambda`` and ``Q_y`` are read-only aliases with the paper's
-    names for the three covariances.
+    ``Q_x``, ``Q_u`` and ``R`` are read-only aliases with the symbols of
+    the three covariances (docs/estimation.md, Notation); ``Q_lambda`` and
+    ``Q_y``, the paper's names of the last two, are kept for one release
+    and warn (``DeprecationWarning``).
     """
 
     time: np.ndarray
@@ -150,13 +153,27 @@ class EstimationResult:
         return self.state_variance
 
     @property
-    def Q_lambda(self) -> np.ndarray:
+    def Q_u(self) -> np.ndarray:
         """Random-walk covariance of the unknown input (Eq. 30)."""
         return self.input_variance
 
     @property
-    def Q_y(self) -> np.ndarray:
+    def R(self) -> np.ndarray:
         """Measurement-noise covariance (Eq. 29)."""
+        return self.measurement_variance
+
+    @property
+    def Q_lambda(self) -> np.ndarray:
+        """Deprecated name of :attr:`Q_u` (kept for one release)."""
+        warnings.warn("EstimationResult.Q_lambda is deprecated; use Q_u (or input_variance)", DeprecationWarning,
+                      stacklevel=2)
+        return self.input_variance
+
+    @property
+    def Q_y(self) -> np.ndarray:
+        """Deprecated name of :attr:`R` (kept for one release)."""
+        warnings.warn("EstimationResult.Q_y is deprecated; use R (or measurement_variance)", DeprecationWarning,
+                      stacklevel=2)
         return self.measurement_variance
 
     @property

@@ -113,10 +113,10 @@ def rts_smoother(model: AugmentedModel, forward: ForwardPass, *, tolerance: floa
     std = np.empty((N, n))
     if N == 0:
         return SmoothedPass(x_smooth, std, np.zeros((n, n)))
-    # C = P_f A^T P_n^{-1}, from the solve P_n C^T = A P_f (P_n, P_f symmetric), for every
+    # J = P_f A^T P_n^{-1}, from the solve P_n J^T = A P_f (P_n, P_f symmetric), for every
     # distinct forward covariance at once. The solve is equilibrated, D^-1 P_n D^-1 with
     # D = diag(P_n)^(1/2): its condition is that of the correlation matrix (~1e7 for the
-    # two-axle model) instead of cond(P_n) (~1e16), which makes C about 50 times more accurate.
+    # two-axle model) instead of cond(P_n) (~1e16), which makes J about 50 times more accurate.
     P_filtered = forward.filtered_covariances
     P_next = forward.next_predicted_covariances
     gains = _smoother_gains(A, P_filtered, P_next)
@@ -144,7 +144,7 @@ def rts_smoother(model: AugmentedModel, forward: ForwardPass, *, tolerance: floa
     # The state recursion runs on the smoothing correction of the prediction,
     # e_k = x_{k|N} - x_{k|k-1} = C_k e_{k+1} + (x_{k|k} - x_{k|k-1}): its forcing is the
     # filter's update. (The textbook form x_{k|N} = C_k x_{k+1|N} + (x_{k|k} - C_k x_{k+1|k})
-    # has a forcing of the order of |C| |x|, 10^3 times the states on the two-axle model,
+    # has a forcing of the order of |J| |x|, 10^3 times the states on the two-axle model,
     # which costs the blocked recursions 10^-8 of accuracy in cancellation.)
     correction = x_filt - x_pred[:N]
     for start, end, constant in segments[::-1]:  # samples start..end-1, backwards
@@ -157,15 +157,15 @@ def rts_smoother(model: AugmentedModel, forward: ForwardPass, *, tolerance: floa
             std[start:end] = segment_std[::-1]
             continue
         i = int(index[start])
-        C = gains[i]
+        J = gains[i]
         P_f = P_filtered[i]
         P_n = P_next[i]
-        backward = linear_recursion(C, correction[start:end][::-1], x_smooth[end] - x_pred[end])
+        backward = linear_recursion(J, correction[start:end][::-1], x_smooth[end] - x_pred[end])
         x_smooth[start:end] = x_pred[start:end] + backward[1:][::-1]
         k = end - 1
         smallest, since_smallest = np.inf, 0
         while k >= start:
-            P_new = P_f + C @ (P_smooth - P_n) @ C.T
+            P_new = P_f + J @ (P_smooth - P_n) @ J.T
             P_new = 0.5 * (P_new + P_new.T)
             change = _scaled_change(P_new, P_smooth)
             if change < smallest:
@@ -184,7 +184,7 @@ def rts_smoother(model: AugmentedModel, forward: ForwardPass, *, tolerance: floa
 
 
 def _smoother_gains(A, P_filtered, P_next) -> np.ndarray:
-    """:math:`\\mathbf C = \\mathbf P_f\\mathbf A^T\\mathbf P_n^{-1}` for stacks of covariances (equilibrated solve)."""
+    """:math:`\\mathbf J = \\mathbf P_f\\mathbf A^T\\mathbf P_n^{-1}` for stacks of covariances (equilibrated solve)."""
     gains = np.empty(P_next.shape)
     for first in range(0, P_next.shape[0], _GAIN_CHUNK):  # chunks: small temporaries
         P_n = P_next[first:first + _GAIN_CHUNK]

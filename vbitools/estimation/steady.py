@@ -73,17 +73,17 @@ def steady_state(model: AugmentedModel, *, tolerance: float = 1e-13,
     """Steady-state prior covariance and gain of the augmented filter.
 
     Solves the filter algebraic Riccati equation (the dual of the control
-    DARE, hence ``solve_discrete_are(A.T, G.T, Q, R)``)
+    DARE, hence ``solve_discrete_are(A.T, C.T, Q, R)``)
 
     .. math::
 
-        \\mathbf P = \\mathbf A\\mathbf P\\mathbf A^T - \\mathbf A\\mathbf P\\mathbf G^T
-        (\\mathbf G\\mathbf P\\mathbf G^T + \\mathbf R)^{-1}\\mathbf G\\mathbf P\\mathbf A^T + \\mathbf Q .
+        \\mathbf P = \\mathbf A\\mathbf P\\mathbf A^T - \\mathbf A\\mathbf P\\mathbf C^T
+        (\\mathbf C\\mathbf P\\mathbf C^T + \\mathbf R)^{-1}\\mathbf C\\mathbf P\\mathbf A^T + \\mathbf Q .
 
-    A stabilising solution exists when (A^a, G^a) is detectable and
+    A stabilising solution exists when (A^a, C^a) is detectable and
     (A^a, Q_a^{1/2}) has no uncontrollable mode on the unit circle. The
     random-walk states put eigenvalues of A^a exactly at 1, so this needs the
-    inputs to be observable through G^a and a non-zero Q_lambda. If the DARE
+    inputs to be observable through C^a and a non-zero Q_u. If the DARE
     solver fails or returns a solution with a large residual, the Riccati
     recursion is iterated from Q_a until the relative change falls below
     ``tolerance``.
@@ -110,21 +110,21 @@ def steady_state(model: AugmentedModel, *, tolerance: float = 1e-13,
         If neither the DARE solver nor the iteration converges (the pair is
         not detectable: some input or state cannot be seen in the outputs).
     """
-    A, G, Q, R = model.A, model.G, model.Q, model.R
+    A, C, Q, R = model.A, model.C, model.Q, model.R
     solver, iterations = "dare", 0
-    P = dare_solution(A, G, Q, R)
+    P = dare_solution(A, C, Q, R)
     if P is None:
         solver = "doubling"
         try:
-            P, iterations, change = _riccati_doubling(A, G, Q, R, tolerance=tolerance,
+            P, iterations, change = _riccati_doubling(A, C, Q, R, tolerance=tolerance,
                                                       max_iterations=max_iterations)
         except np.linalg.LinAlgError:
             P, change = np.full_like(Q, np.nan), np.inf
         if not np.all(np.isfinite(P)) or change > max(1e3 * tolerance, _FLOOR_TOLERANCE):
             raise EstimationError("steady_state: the Riccati recursion does not converge; the augmented "
-                                  "pair (A^a, G^a) is probably not detectable (an input or a marginally "
+                                  "pair (A^a, C^a) is probably not detectable (an input or a marginally "
                                   "stable state is not seen by the measured outputs)")
-    K, P_filtered, _, S, _, _ = _covariance_step(P, A, G, R, Q)
+    K, P_filtered, _, S, _, _ = _covariance_step(P, A, C, R, Q)
     return SteadyState(predicted_covariance=read_only(P), filtered_covariance=read_only(P_filtered),
                        gain=read_only(K), innovation_covariance=read_only(S), solver=solver,
                        iterations=iterations)
@@ -137,10 +137,10 @@ def steady_state(model: AugmentedModel, *, tolerance: float = 1e-13,
 DARE_RESIDUAL_TOLERANCE = 1e-9
 
 
-def dare_solution(A, G, Q, R) -> np.ndarray | None:
+def dare_solution(A, C, Q, R) -> np.ndarray | None:
     """The filter DARE's stabilising solution from SciPy, symmetrised, or None if it cannot be trusted.
 
-    ``scipy.linalg.solve_discrete_are(A.T, G.T, Q, R)`` is accepted when it is
+    ``scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)`` is accepted when it is
     finite, positive semi-definite and its Riccati residual is at most
     :data:`DARE_RESIDUAL_TOLERANCE`; None when the solver fails or the
     answer fails a check (the callers then iterate the recursion instead).
@@ -148,17 +148,17 @@ def dare_solution(A, G, Q, R) -> np.ndarray | None:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            P = scipy.linalg.solve_discrete_are(A.T, G.T, Q, R)
+            P = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)
     except (np.linalg.LinAlgError, ValueError):
         return None
     P = 0.5 * (P + P.T)
-    if not np.all(np.isfinite(P)) or not _riccati_residual(P, A, G, Q, R) <= DARE_RESIDUAL_TOLERANCE \
+    if not np.all(np.isfinite(P)) or not _riccati_residual(P, A, C, Q, R) <= DARE_RESIDUAL_TOLERANCE \
             or not _is_psd(P):
         return None
     return P
 
 
-def _stationary_prior(A, G, Q, R, *, tolerance: float, max_steps: int = 5_000) -> np.ndarray | None:
+def _stationary_prior(A, C, Q, R, *, tolerance: float, max_steps: int = 5_000) -> np.ndarray | None:
     """Fixed point of the Joseph-form covariance step for one set of channels, or None.
 
     The DARE solution (accepted on the same residual and PSD checks as
@@ -169,14 +169,14 @@ def _stationary_prior(A, G, Q, R, *, tolerance: float, max_steps: int = 5_000) -
     or the polishing does not converge within ``max_steps``; the caller then
     steps the covariance sample by sample.
     """
-    if G.shape[0] == 0:
+    if C.shape[0] == 0:
         return None
-    P = dare_solution(A, G, Q, R)
+    P = dare_solution(A, C, Q, R)
     if P is None:
         return None
     smallest, since_smallest = np.inf, 0
     for _ in range(max_steps):
-        _, _, P_next, _, _, _ = _covariance_step(P, A, G, R, Q)
+        _, _, P_next, _, _, _ = _covariance_step(P, A, C, R, Q)
         change = _scaled_change(P_next, P)
         P = P_next
         if change <= tolerance:
@@ -191,12 +191,12 @@ def _stationary_prior(A, G, Q, R, *, tolerance: float, max_steps: int = 5_000) -
 
 
 
-def _riccati_doubling(A, G, Q, R, *, tolerance: float, max_iterations: int, polish_steps: int = _POLISH_STEPS):
+def _riccati_doubling(A, C, Q, R, *, tolerance: float, max_iterations: int, polish_steps: int = _POLISH_STEPS):
     """Filter Riccati recursion to convergence by the structured doubling algorithm.
 
-    For :math:`P_{k+1} = A P_k A^T - A P_k G^T (G P_k G^T + R)^{-1} G P_k A^T + Q`
+    For :math:`P_{k+1} = A P_k A^T - A P_k C^T (C P_k C^T + R)^{-1} C P_k A^T + Q`
     with :math:`P_0 = 0`, start from :math:`\\alpha_0 = A^T`,
-    :math:`\\beta_0 = G^T R^{-1} G`, :math:`H_0 = Q` (the dual of the control
+    :math:`\\beta_0 = C^T R^{-1} C`, :math:`H_0 = Q` (the dual of the control
     form) and iterate
 
     .. math::
@@ -225,7 +225,7 @@ def _riccati_doubling(A, G, Q, R, *, tolerance: float, max_iterations: int, poli
     n = A.shape[0]
     identity = np.eye(n)
     R_inv = np.linalg.inv(R)
-    alpha, beta, H = A.T.copy(), G.T @ R_inv @ G, Q.copy()
+    alpha, beta, H = A.T.copy(), C.T @ R_inv @ C, Q.copy()
     beta = 0.5 * (beta + beta.T)
     steps, change = 1, np.inf
     while steps < max_iterations:
@@ -247,7 +247,7 @@ def _riccati_doubling(A, G, Q, R, *, tolerance: float, max_iterations: int, poli
     # closed-loop mode (a few hundred steps for the paper's models).
     polished, smallest, since_smallest = 0, np.inf, 0
     while polished < polish_steps:
-        _, _, H_next, _, _, _ = _covariance_step(H, A, G, R, Q)
+        _, _, H_next, _, _, _ = _covariance_step(H, A, C, R, Q)
         change = _scaled_change(H_next, H)
         H = H_next
         polished += 1
@@ -263,6 +263,6 @@ def _riccati_doubling(A, G, Q, R, *, tolerance: float, max_iterations: int, poli
     return H, steps, change
 
 
-def _riccati_residual(P, A, G, Q, R) -> float:
-    _, _, P_next, _, _, _ = _covariance_step(P, A, G, R, Q)
+def _riccati_residual(P, A, C, Q, R) -> float:
+    _, _, P_next, _, _, _ = _covariance_step(P, A, C, R, Q)
     return _scaled_change(P_next, P)

@@ -3,16 +3,16 @@
 The three covariances of the paper are
 
 * :math:`\\mathbf Q_x` -- process noise on the vehicle states (Eq. 28),
-* :math:`\\mathbf Q_\\lambda` -- random-walk increment of the unknown input,
+* :math:`\\mathbf Q_u` -- random-walk increment of the unknown input,
   the contact-point acceleration (Eq. 30), (m/s^2)^2 per sample,
-* :math:`\\mathbf Q_y` -- measurement noise (Eq. 29), in the output units
+* :math:`\\mathbf R` -- measurement noise (Eq. 29), in the output units
   squared.
 
 Each is given as a scalar (that times the identity), a 1-D array (the
 diagonal) or a full symmetric positive semi-definite matrix.
-:math:`\\mathbf Q_y` can also be built from the sensor noise standard
+:math:`\\mathbf R` can also be built from the sensor noise standard
 deviations (:func:`vbitools.estimation.covariances.measurement_covariance_from_std`), and
-:math:`\\mathbf Q_\\lambda` can be chosen automatically by maximising the
+:math:`\\mathbf Q_u` can be chosen automatically by maximising the
 innovation log-likelihood (:func:`tune_input_variance`).
 
 References
@@ -52,7 +52,7 @@ DEFAULT_INPUT_VARIANCE_GRID: tuple[float, ...] = tuple(float(v) for v in np.logs
 #: Convergence tolerance of the covariances in the search's filters (the steady-state prior and
 #: the filter's own transient), unit-free as in :func:`vbitools.estimation.steady.steady_state`.
 #: The estimate itself is computed at the filter's default (1e-15); at 1e-10 the search's
-#: log-likelihoods differ from those by less than 1e-9 of their value and the chosen Q_lambda
+#: log-likelihoods differ from those by less than 1e-9 of their value and the chosen Q_u
 #: by less than 1e-8 relative on the paper's two-axle truck (noise-free and 2 % noise), at a
 #: third to a fifth of the time.
 SEARCH_TOLERANCE = 1e-10
@@ -60,7 +60,7 @@ SEARCH_TOLERANCE = 1e-10
 
 @dataclass(frozen=True)
 class InputVarianceSearch:
-    """Record of the automatic :math:`\\mathbf Q_\\lambda` search.
+    """Record of the automatic :math:`\\mathbf Q_u` search.
 
     Parameters
     ----------
@@ -70,7 +70,7 @@ class InputVarianceSearch:
         Innovation log-likelihood at each candidate (-inf where the filter
         failed).
     best : float
-        Chosen scalar input variance :math:`q` (:math:`\\mathbf Q_\\lambda =
+        Chosen scalar input variance :math:`q` (:math:`\\mathbf Q_u =
         q\\mathbf I`), (input unit)^2 per sample.
     best_log_likelihood : float
         Log-likelihood at ``best``.
@@ -120,7 +120,7 @@ _REFINE_EVALUATIONS = 9
 def tune_input_variance(model_builder, measurements, *, x0=None, P0=None,
                         grid: Sequence[float] = DEFAULT_INPUT_VARIANCE_GRID,
                         refine: bool = True, xatol: float = 0.01) -> InputVarianceSearch:
-    """Choose :math:`\\mathbf Q_\\lambda = q\\mathbf I` by maximum innovation likelihood.
+    """Choose :math:`\\mathbf Q_u = q\\mathbf I` by maximum innovation likelihood.
 
     The search has two stages:
 
