@@ -70,7 +70,7 @@ def reference_filter(model, y, x0, P0):
     filtered, predicted, P_filtered, P_next = [], [x], [], []
     for y_k in y:
         rows = np.flatnonzero(np.isfinite(y_k))
-        x, P, _, _ = update(x, P, y_k[rows], model.G[rows], model.R[np.ix_(rows, rows)])
+        x, P, _, _ = update(x, P, y_k[rows], model.C[rows], model.R[np.ix_(rows, rows)])
         filtered.append(x)
         P_filtered.append(P)
         x, P = predict(x, P, model.A, model.Q)
@@ -254,7 +254,7 @@ def test_agrees_with_filterpy(two_axle_system):
     _, y = random_walk_data(two_axle_system, 2000, input_variance=1.0, noise_std=1e-3, seed=7)
     P0 = steady_state(model).predicted_covariance
     kf = KalmanFilter(dim_x=model.n_augmented, dim_z=model.n_outputs)
-    kf.F, kf.H, kf.Q, kf.R = model.A.copy(), model.G.copy(), model.Q.copy(), model.R.copy()
+    kf.F, kf.H, kf.Q, kf.R = model.A.copy(), model.C.copy(), model.Q.copy(), model.R.copy()
     kf.x, kf.P = np.zeros((model.n_augmented, 1)), np.array(P0)
     reference = np.empty((y.shape[0], model.n_augmented))
     log_likelihood = 0.0
@@ -298,7 +298,7 @@ def test_smoother_equals_batch_generalised_least_squares():
         add([(k + 1, np.eye(n)), (k, -model.A)], np.zeros(n), model.Q)
     for k in range(N):
         if np.isfinite(y[k, 0]):
-            add([(k, model.G)], y[k], model.R)
+            add([(k, model.C)], y[k], model.R)
     H = np.vstack(rows)
     W = scipy.linalg.block_diag(*weights)
     information = H.T @ W @ H
@@ -326,7 +326,7 @@ def test_log_likelihood_equals_stacked_multivariate_normal():
     y[7, :] = np.nan
     x0 = np.array([0.1, 0.0, 0.3])
     P0 = np.diag([0.5, 0.4, 1.0])
-    A, G, Q, R = model.A, model.G, model.Q, model.R
+    A, G, Q, R = model.A, model.C, model.Q, model.R
     means, Sigma = [x0], [P0]
     for _ in range(N - 1):
         means.append(A @ means[-1])
@@ -360,9 +360,9 @@ def test_missing_channel_equals_filter_without_that_channel(two_axle_system):
     expected = []
     for k, y_k in enumerate(y):
         if 100 <= k < 200:
-            x, P, _, _ = update(x, P, y_k[keep], model.G[keep], model.R[np.ix_(keep, keep)])
+            x, P, _, _ = update(x, P, y_k[keep], model.C[keep], model.R[np.ix_(keep, keep)])
         else:
-            x, P, _, _ = update(x, P, y_k, model.G, model.R)
+            x, P, _, _ = update(x, P, y_k, model.C, model.R)
         expected.append(x)
         x, P = predict(x, P, model.A, model.Q)
     result = estimate(two_axle_system, y_missing, input_variance=1.0, measurement_variance=1e-6, P0=P0)

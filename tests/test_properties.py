@@ -163,10 +163,10 @@ def _recursion(model, P, steps, check_every):
     from vbitools.estimation.covariances import _covariance_step
 
     x = np.zeros(model.n_augmented)
-    _, P_filt_public, _, _ = update(x, P, np.zeros(model.G.shape[0]), model.G, model.R)
+    _, P_filt_public, _, _ = update(x, P, np.zeros(model.C.shape[0]), model.C, model.R)
     _, P_next_public = predict(x, P_filt_public, model.A, model.Q)
     for step in range(steps):
-        _, P_filt, P_next, _, _, _ = _covariance_step(P, model.A, model.G, model.R, model.Q)
+        _, P_filt, P_next, _, _, _ = _covariance_step(P, model.A, model.C, model.R, model.Q)
         if step == 0:
             np.testing.assert_allclose(P_next, P_next_public, rtol=1e-12, atol=1e-14 * np.abs(P_next).max())
         if step % check_every == 0:
@@ -212,7 +212,7 @@ def test_covariance_recursion_stays_positive_definite_over_20000_steps():
     # It has reached the steady state (the discrete Riccati equation) and stays there.
     from vbitools.estimation.covariances import _covariance_step
 
-    P_next = _covariance_step(P, model.A, model.G, model.R, model.Q)[2]
+    P_next = _covariance_step(P, model.A, model.C, model.R, model.Q)[2]
     np.testing.assert_allclose(P_next, P, atol=1e-9 * np.abs(P).max())
 
 
