@@ -15,7 +15,7 @@ from vbitools.simulation import simulate
 from vbitools.vehicles import two_axle
 from vbitools.workflow import estimate_recording
 
-# The docs' truck.toml (docs/measured-data.md): noise = 0 and a fixed Q_lambda.
+# The docs' truck.toml (docs/measured-data.md): noise = 0 and a fixed Q_u.
 DOCS_TRUCK = {
     "name": "my-truck",
     "vehicle": {"model": "two-axle", "body_mass": 4480.0, "pitch_inertia": 5520.0, "axle_masses": [800.0, 710.0],
@@ -95,7 +95,7 @@ def test_declared_noise_far_from_the_actual_warns_with_the_numbers(factor, fragm
 
 
 def test_docs_recording_example_with_two_percent_noise_warns(crossing):
-    """The docs' truck.toml (noise = 0, Q_lambda = 1e6) on a recording with 2 % noise: thousands of % error."""
+    """The docs' truck.toml (noise = 0, Q_u = 1e6) on a recording with 2 % noise: thousands of % error."""
     run, names, values = crossing
     recording = _recording(run, names, _noisy(values, 0.02))
     with pytest.warns(NoiseMismatchWarning, match=r"declared noise contradicts the data.*sensors.noise"):

@@ -124,7 +124,7 @@ def test_filter_pole_of_scalar_random_walk_is_one_minus_gain():
 def test_ringing_warning_for_a_pole_next_to_minus_one():
     # x_{k+1} = u_k, y_k = x_k + u_k, i.e. y_k = u_k + u_{k-1} (the trapezoidal sum): transfer
     # 1 + 1/z with its zero at z = -1, so u_k = (-1)^k c leaves no trace in y. A large
-    # Q_lambda/Q_y drives a filter pole to -1. Warn when it is within RINGING_RADIUS, not otherwise.
+    # Q_u/R drives a filter pole to -1. Warn when it is within RINGING_RADIUS, not otherwise.
     system = (np.array([[0.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[1.0]]))
     for input_variance, expect in [(1e-4, False), (1e6, True)]:
         model = augmented_model(system, input_variance=input_variance, state_variance=1e-12,
@@ -349,7 +349,7 @@ def test_log_likelihood_equals_stacked_multivariate_normal():
 
 def test_missing_channel_equals_filter_without_that_channel(two_axle_system):
     # Channel 2 missing on samples 100..199: those samples must match a filter that uses
-    # G^a and Q_y without row/column 2 (done by hand with update()).
+    # C^a and R without row/column 2 (done by hand with update()).
     model = augmented_model(two_axle_system, input_variance=1.0, measurement_variance=1e-6)
     _, y = random_walk_data(two_axle_system, 400, input_variance=1.0, noise_std=1e-3, seed=10)
     y_missing = y.copy()

@@ -8,8 +8,8 @@ paper's figures show visually indistinguishable curves; 3 % is the project's
 target). Measured with the settings below: sprung mass 1.7 %, two-axle 1.3 % /
 1.3 % (filter), 1.2 % (smoother).
 
-Covariances: Q_lambda = 100 (m/s^2)^2 per sample, Q_y = 1e-8 (m/s^2)^2 and m^2,
-Q_x = 0. The ratio Q_lambda/Q_y matters more than the values: above ~1e12
+Covariances: Q_u = 100 (m/s^2)^2 per sample, R = 1e-8 (m/s^2)^2 and m^2,
+Q_x = 0. The ratio Q_u/R matters more than the values: above ~1e12
 the filter approaches the inverse of the Tustin model, whose transmission
 zero at z = -1 makes a closed-loop pole approach -1 (undamped Nyquist-rate
 ringing; 50 % error at 1e14 for the sprung mass).
@@ -71,7 +71,7 @@ def test_paper_two_axle_all_accelerations_and_elongations(method):
 
 
 def test_ringing_warning_flags_a_real_nyquist_oscillation():
-    # Q_lambda/Q_y = 1e18 on the sprung mass: the filter puts a pole at about -0.9999, next to
+    # Q_u/R = 1e18 on the sprung mass: the filter puts a pole at about -0.9999, next to
     # the Tustin transmission zero at z = -1. The warning must fire, and the error it warns of
     # must be real: large, and mostly above 0.45 f_s (the f_s/2 oscillation), unlike at the
     # paper settings, where the error is small and the warning silent (test above).

@@ -6,7 +6,7 @@ References for the checks:
   covariance (J^T R~^-1 J)^-1, and unbiasedness.
 - The AKF with an infinitely wide random walk has a flat prior on every new
   input, which is the joint input-state filter (Lourens et al., MSSP 29 (2012),
-  Section 3): the difference must shrink like 1/Q_lambda.
+  Section 3): the difference must shrink like 1/Q_u.
 - Hartikainen & Sarkka (2010): the sampled Matern state-space form reproduces
   the kernel's autocovariance exactly.
 - Eftekhar Azam et al., MSSP 60-61 (2015): the dual filter written out per sample
@@ -225,7 +225,7 @@ def test_akf_tends_to_jis_as_the_input_variance_grows():
         akf = estimate(sys_d, y, method="akf", input_variance=q, measurement_variance=R,
                        P0=np.array([1e-20] * n + [1e8])).input_estimate[200:]
         differences.append(np.sqrt(np.mean((akf - jis) ** 2)) / np.sqrt(np.mean(jis**2)))
-    # Measured 3.6e-2, 3.7e-4, 3.7e-6: the gap closes like 1/Q_lambda.
+    # Measured 3.6e-2, 3.7e-4, 3.7e-6: the gap closes like 1/Q_u.
     assert differences[1] <= 1e-3
     assert differences[2] <= 1e-5
     assert 50 <= differences[1] / differences[2] <= 200
@@ -428,7 +428,7 @@ def test_jis_smoother_refuses_a_backward_pass_that_overflows():
 
 # ------------------------------------------------------------------- paper two-axle accuracy
 
-# Settings of each family member for the noise-free paper-two-axle case (scenario noise floor Q_y):
+# Settings of each family member for the noise-free paper-two-axle case (scenario noise floor R):
 # measured 1.00 / 0.95 % (jis, ZOH: the one-sample-delay form), 1.00 / 0.94 % (jis-smoother, ZOH),
 # 0.84 / 1.15 % (jis-smoother, FOH: the direct form), 1.26 / 1.25 % (dkf), 0.71 / 0.71 % (gplfm),
 # 0.55 / 0.64 % (gplfm-smoother); see docs/estimation.md.
@@ -474,7 +474,7 @@ def test_noise_free_jis_filter_on_the_sprung_mass_within_three_percent():
 
 
 def test_family_with_two_percent_noise_on_paper_two_axle():
-    # Every member runs with its own documented defaults (Scenario.for_estimator: Q_lambda and gplfm's
+    # Every member runs with its own documented defaults (Scenario.for_estimator: Q_u and gplfm's
     # hyperparameters by maximum likelihood, jis on ZOH, dkf with Q_u = 1); all errors are finite and the
     # best is within the noisy-smoother target, 15 %.
     from vbitools.scenario import load_scenario

@@ -20,7 +20,7 @@ from vbitools.errors import ScenarioError
 from vbitools.estimation import estimator_names, get_estimator
 from vbitools.scenario import load_scenario
 
-#: The paper scenario's own [estimator] settings (fixed Q_lambda and Q_x chosen for its AKF).
+#: The paper scenario's own [estimator] settings (fixed Q_u and Q_x chosen for its AKF).
 PAPER_AKF = {"method": "akf", "input_variance": 1e6, "state_variance": 4e-11, "measurement_variance": "noise"}
 
 
@@ -50,7 +50,7 @@ def test_another_method_starts_from_its_own_documented_defaults(name):
     if name == "akf":
         assert scenario["estimator"] == PAPER_AKF   # the file's own method
         return
-    # Exactly NAME's documented defaults: nothing of the file's AKF settings (Q_lambda = 1e6, Q_x = 4e-11).
+    # Exactly NAME's documented defaults: nothing of the file's AKF settings (Q_u = 1e6, Q_x = 4e-11).
     assert scenario["estimator"] == {"method": name, **estimator.scenario_defaults}
     # The file's Tustin model is kept where NAME works with it, else NAME's first choice.
     expected = "tustin" if "tustin" in estimator.discretizations else estimator.discretizations[0]
@@ -177,7 +177,7 @@ def paper_simulation(tmp_path_factory):
 #: Estimators whose defaults tune nothing on this scenario: quick enough for the default run (about 1 s
 #: each; akf is the scenario file's own method and keeps its fixed variances).
 QUICK = ("akf", "jis", "jis-smoother", "dkf")
-#: The others tune Q_lambda or the latent force's hyperparameters by likelihood (several seconds to a
+#: The others tune Q_u or the latent force's hyperparameters by likelihood (several seconds to a
 #: minute each on two cores): run with ``-m slow``.
 TUNED = tuple(name for name in estimator_names() if name not in QUICK)
 

@@ -143,7 +143,7 @@ def _assert_spd(P, label):
     """Symmetric, and positive definite to working precision.
 
     A covariance whose condition number exceeds 1/eps (a direction measured far better than
-    another is uncertain, e.g. Q_x = Q_lambda = 1 with Q_y = 1e-6) cannot have all its eigenvalues
+    another is uncertain, e.g. Q_x = Q_u = 1 with R = 1e-6) cannot have all its eigenvalues
     resolved; its smallest computed eigenvalue is then +-eps ||P||. The test accepts down to
     -n eps lambda_max (n = 12 states) and requires a positive diagonal.
     """
@@ -181,11 +181,11 @@ def _recursion(model, P, steps, check_every):
        prior_ratio=st.integers(-3, 3))
 def test_covariances_stay_symmetric_positive_definite_from_1e_minus_15_to_1e12(
         scale_exponent, state_ratio, measurement_ratio, prior_ratio):
-    # Q_lambda = 10^s anywhere in 1e-15 ... 1e12, with Q_x, Q_y and P0 within 8, 6 and 3 decades of it:
+    # Q_u = 10^s anywhere in 1e-15 ... 1e12, with Q_x, R and P0 within 8, 6 and 3 decades of it:
     # 150 steps of the Joseph-form recursion stay symmetric positive definite, and the covariance
     # scales exactly with 10^s (Eqs. 34-35 are homogeneous of degree one in (P, Q, R); the gain is not
     # changed), to 1e-9 relative.
-    # (Independent extremes, e.g. P0 = 1e12 with Q_y = 1, lose PD in double precision: 1e12/1 exceeds
+    # (Independent extremes, e.g. P0 = 1e12 with R = 1, lose PD in double precision: 1e12/1 exceeds
     # what the covariance form of the update resolves; a square-root filter would be needed.)
     def run(scale):
         model = augmented_model(SYSTEM, input_variance=scale, state_variance=scale * 10.0 ** state_ratio,

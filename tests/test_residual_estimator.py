@@ -62,8 +62,8 @@ def test_residual_error_below_20_hz_is_at_most_half_of_the_per_wheel_smoother_at
     # Issue target.  Observed: per-wheel smoother (automatic tuning) 3.8 (the residual is buried: its
     # error is nearly four times its RMS), residual-aware 0.96.  Both with the scenario's Q_x.
     problem = noisy_problem
-    Q_y = measurement_covariance(problem.measurements, "noise")
-    common = dict(time=problem.simulation.time, measurement_variance=Q_y,
+    R = measurement_covariance(problem.measurements, "noise")
+    common = dict(time=problem.simulation.time, measurement_variance=R,
                   state_variance=problem.scenario["estimator"]["state_variance"])
     per_wheel = estimate(problem.system, problem.measurements.values, method="aks", input_variance="auto",
                          **common)
@@ -89,8 +89,8 @@ def test_missing_samples_are_left_out():
     # A missing sample is an unknown with a flat prior: the estimate with a few NaN samples stays close
     # to the complete-record estimate (within 2 % of the input RMS) and finite everywhere.
     problem = prepare_estimation(load_scenario("paper-two-axle", ["run.time_step=2e-3"]))
-    Q_y = measurement_covariance(problem.measurements, "noise")
-    settings = dict(crossing=problem.crossing, input_variance=1e6, measurement_variance=Q_y, state_variance=4e-11)
+    R = measurement_covariance(problem.measurements, "noise")
+    settings = dict(crossing=problem.crossing, input_variance=1e6, measurement_variance=R, state_variance=4e-11)
     y = problem.measurements.values
     complete = estimate(problem.system, y, method="residual", **settings)
     gappy = y.copy()
