@@ -26,7 +26,6 @@ PACKAGE = Path(vbitools.__file__).resolve().parent
 #: Bare ``raise ValueError/TypeError`` that are not user mistakes: (module path, enclosing function) -> reason.
 INTERNAL_INVARIANTS = {
     ("_io.py", "json_safe"): "the `default` hook of json.dumps, whose protocol is TypeError for an unknown type",
-    ("studies.py", "_json_default"): "the `default` hook of json.dumps (a study's hash), TypeError by protocol",
     ("estimation/registry.py", "estimate"): "an estimator function that returns no EstimationResult: a bug of "
                                             "that estimator's code, not of its user",
 }

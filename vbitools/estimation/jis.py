@@ -518,7 +518,7 @@ def _check_stability(forward: _Forward, form: str, *, stacklevel: int) -> None:
     outside = poles[np.abs(poles) >= 1.0 - UNIT_CIRCLE_MARGIN]
     if outside.size:
         pole = outside[np.argmax(np.abs(outside))]
-        system = "(A, B, C, D)" if form == "direct" else "(A_d, B_d, C A_d, C B) (one sample of delay)"
+        system = "(A, B, C, D)" if form == "direct" else "(A, B, C A, C B) (one sample of delay)"
         warnings.warn(
             f"jis: the filter has {outside.size} pole(s) on or outside the unit circle (largest "
             f"z = {pole.real:.5g}{pole.imag:+.3g}j): the system {system} has invariant zeros there, "
