@@ -58,7 +58,7 @@ def filterpy_filter(model, measurements, x0, P0) -> np.ndarray:
     from filterpy.kalman import KalmanFilter
 
     kf = KalmanFilter(dim_x=model.n_augmented, dim_z=model.n_outputs)
-    kf.F, kf.H, kf.Q, kf.R = model.A.copy(), model.G.copy(), model.Q.copy(), model.R.copy()
+    kf.F, kf.H, kf.Q, kf.R = model.A.copy(), model.C.copy(), model.Q.copy(), model.R.copy()
     kf.x, kf.P = x0.copy().reshape(-1, 1), P0.copy()
     out = np.empty((measurements.shape[0], model.n_augmented))
     for k, y in enumerate(measurements):
