@@ -7,8 +7,9 @@ estimators, each with its one-line summary, are listed below the modules
 (read from the registry when the package is imported).
 
 The modules, one concern each: :mod:`~vbitools.estimation.covariances`
-(checked covariance matrices, the Joseph step), :mod:`~.augmented` (the
-augmented model of Eqs. 31-33), :mod:`~.kalman` (the filter),
+(checked covariance matrices, the Joseph step), :mod:`~.problem` (the
+checked problem of one record, :class:`StateSpaceProblem`), :mod:`~.augmented`
+(the augmented model of Eqs. 31-33), :mod:`~.kalman` (the filter),
 :mod:`~.steady` (the Riccati equation), :mod:`~.smoother`, :mod:`~.tuning`
 (maximum-likelihood Q_u), :mod:`~.diagnostics` (warnings),
 :mod:`~.recursion`, :mod:`~.registry`, and the modules that register the
@@ -32,6 +33,7 @@ from vbitools.estimation.covariances import covariance_matrix, measurement_covar
 from vbitools.estimation.diagnostics import (RINGING_LIMIT, RINGING_RADIUS, RingingWarning, filter_poles,
                                               ringing_energy, warn_if_ringing, warn_if_ringing_estimate)
 from vbitools.estimation.kalman import ForwardPass, kalman_filter, predict, steady_state_filter, update
+from vbitools.estimation.problem import StateSpaceProblem, state_space_problem
 from vbitools.estimation.recursion import linear_recursion
 from vbitools.estimation.registry import (
     ESTIMATORS,
@@ -62,6 +64,8 @@ __all__ = [
     "get_estimator",
     "estimator_names",
     "check_settings",
+    "StateSpaceProblem",
+    "state_space_problem",
     "AugmentedModel",
     "augmented_model",
     "system_matrices",
