@@ -70,7 +70,7 @@ def reference_filter(model, y, x0, P0):
     filtered, predicted, P_filtered, P_next = [], [x], [], []
     for y_k in y:
         rows = np.flatnonzero(np.isfinite(y_k))
-        x, P, _, _ = update(x, P, y_k[rows], model.G[rows], model.R[np.ix_(rows, rows)])
+        x, P, _, _ = update(x, P, y_k[rows], model.C[rows], model.R[np.ix_(rows, rows)])
         filtered.append(x)
         P_filtered.append(P)
         x, P = predict(x, P, model.A, model.Q)
@@ -124,7 +124,7 @@ def test_filter_pole_of_scalar_random_walk_is_one_minus_gain():
 def test_ringing_warning_for_a_pole_next_to_minus_one():
     # x_{k+1} = u_k, y_k = x_k + u_k, i.e. y_k = u_k + u_{k-1} (the trapezoidal sum): transfer
     # 1 + 1/z with its zero at z = -1, so u_k = (-1)^k c leaves no trace in y. A large
-    # Q_lambda/Q_y drives a filter pole to -1. Warn when it is within RINGING_RADIUS, not otherwise.
+    # Q_u/R drives a filter pole to -1. Warn when it is within RINGING_RADIUS, not otherwise.
     system = (np.array([[0.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[1.0]]))
     for input_variance, expect in [(1e-4, False), (1e6, True)]:
         model = augmented_model(system, input_variance=input_variance, state_variance=1e-12,
@@ -254,7 +254,7 @@ def test_agrees_with_filterpy(two_axle_system):
     _, y = random_walk_data(two_axle_system, 2000, input_variance=1.0, noise_std=1e-3, seed=7)
     P0 = steady_state(model).predicted_covariance
     kf = KalmanFilter(dim_x=model.n_augmented, dim_z=model.n_outputs)
-    kf.F, kf.H, kf.Q, kf.R = model.A.copy(), model.G.copy(), model.Q.copy(), model.R.copy()
+    kf.F, kf.H, kf.Q, kf.R = model.A.copy(), model.C.copy(), model.Q.copy(), model.R.copy()
     kf.x, kf.P = np.zeros((model.n_augmented, 1)), np.array(P0)
     reference = np.empty((y.shape[0], model.n_augmented))
     log_likelihood = 0.0
@@ -298,7 +298,7 @@ def test_smoother_equals_batch_generalised_least_squares():
         add([(k + 1, np.eye(n)), (k, -model.A)], np.zeros(n), model.Q)
     for k in range(N):
         if np.isfinite(y[k, 0]):
-            add([(k, model.G)], y[k], model.R)
+            add([(k, model.C)], y[k], model.R)
     H = np.vstack(rows)
     W = scipy.linalg.block_diag(*weights)
     information = H.T @ W @ H
@@ -326,7 +326,7 @@ def test_log_likelihood_equals_stacked_multivariate_normal():
     y[7, :] = np.nan
     x0 = np.array([0.1, 0.0, 0.3])
     P0 = np.diag([0.5, 0.4, 1.0])
-    A, G, Q, R = model.A, model.G, model.Q, model.R
+    A, G, Q, R = model.A, model.C, model.Q, model.R
     means, Sigma = [x0], [P0]
     for _ in range(N - 1):
         means.append(A @ means[-1])
@@ -349,7 +349,7 @@ def test_log_likelihood_equals_stacked_multivariate_normal():
 
 def test_missing_channel_equals_filter_without_that_channel(two_axle_system):
     # Channel 2 missing on samples 100..199: those samples must match a filter that uses
-    # G^a and Q_y without row/column 2 (done by hand with update()).
+    # C^a and R without row/column 2 (done by hand with update()).
     model = augmented_model(two_axle_system, input_variance=1.0, measurement_variance=1e-6)
     _, y = random_walk_data(two_axle_system, 400, input_variance=1.0, noise_std=1e-3, seed=10)
     y_missing = y.copy()
@@ -360,9 +360,9 @@ def test_missing_channel_equals_filter_without_that_channel(two_axle_system):
     expected = []
     for k, y_k in enumerate(y):
         if 100 <= k < 200:
-            x, P, _, _ = update(x, P, y_k[keep], model.G[keep], model.R[np.ix_(keep, keep)])
+            x, P, _, _ = update(x, P, y_k[keep], model.C[keep], model.R[np.ix_(keep, keep)])
         else:
-            x, P, _, _ = update(x, P, y_k, model.G, model.R)
+            x, P, _, _ = update(x, P, y_k, model.C, model.R)
         expected.append(x)
         x, P = predict(x, P, model.A, model.Q)
     result = estimate(two_axle_system, y_missing, input_variance=1.0, measurement_variance=1e-6, P0=P0)
@@ -477,8 +477,13 @@ def test_result_type_and_aliases(two_axle_system):
     assert result.input_estimate.shape == result.input_std.shape == (300, 2)
     assert result.states.shape == (300, 8) and result.innovations.shape == (300, 6)
     np.testing.assert_allclose(result.time, np.arange(300) * DT)
-    np.testing.assert_allclose(result.Q_lambda, np.diag([1.0, 2.0]))
-    np.testing.assert_allclose(result.Q_y, 1e-6 * np.eye(6))
+    np.testing.assert_allclose(result.Q_u, np.diag([1.0, 2.0]))
+    np.testing.assert_allclose(result.R, 1e-6 * np.eye(6))
+    # the paper's names of the last two are kept for one release, with a warning
+    with pytest.warns(DeprecationWarning, match="Q_u"):
+        assert result.Q_lambda is result.input_variance
+    with pytest.warns(DeprecationWarning, match="use R"):
+        assert result.Q_y is result.measurement_variance
     assert result.Q_x.shape == (8, 8) and result.method == "aks" and result.run_time > 0
     assert not result.input_estimate.flags.writeable
 

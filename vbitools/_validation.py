@@ -36,6 +36,8 @@ __all__ = [
     "check_in_range",
     "check_choice",
     "as_float_array",
+    "read_only",
+    "renamed_argument",
     "check_plausible",
     "check_samples",
     "check_sample_times",
@@ -300,8 +302,69 @@ def as_float_array(name: str, value, unit: str = "", *, length: int | None = Non
         raise ParameterError(f"{name} must be positive, got {_shown(value)} {unit}".rstrip())
     if nonnegative and np.any(array < 0):
         raise ParameterError(f"{name} must be non-negative, got {_shown(value)} {unit}".rstrip())
+    return read_only(array, copy=False)
+
+
+def read_only(value, *, dtype=float, copy: bool = True) -> np.ndarray:
+    """``value`` as a read-only NumPy array (the arrays a frozen dataclass hands out).
+
+    Parameters
+    ----------
+    value : array_like
+        The values.
+    dtype : data-type or None
+        The array's type (default float; None keeps the array's own, e.g.
+        the integers of an index array).
+    copy : bool
+        Copy ``value`` (default), so that the caller's array stays writable;
+        False marks ``value`` itself read-only when it is already an array
+        of ``dtype``.
+
+    Returns
+    -------
+    ndarray
+        An array whose ``flags.writeable`` is False.
+    """
+    array = np.array(value, dtype=dtype) if copy else np.asarray(value, dtype=dtype)
     array.setflags(write=False)
     return array
+
+
+def renamed_argument(function: str, old: str, old_value, new: str, new_value, *, stacklevel: int = 3):
+    """The value of a keyword argument that was renamed, accepting the old name for one release.
+
+    Parameters
+    ----------
+    function : str
+        The function's name, for the messages.
+    old, new : str
+        The old and the new name of the argument.
+    old_value, new_value : object
+        What the caller passed under each name (None: not given).
+    stacklevel : int
+        Where the ``DeprecationWarning`` points (3: the caller of the
+        function that calls this one).
+
+    Returns
+    -------
+    object
+        ``new_value``, or ``old_value`` (with a ``DeprecationWarning``) when
+        only the old name was given.
+
+    Raises
+    ------
+    vbitools.errors.ParameterError
+        When both names are given.
+    """
+    if old_value is None:
+        return new_value
+    if new_value is not None:
+        raise ParameterError(f"{function}: give {new} only ({old} is its old name)")
+    import warnings
+
+    warnings.warn(f"{function}: the argument {old} is now called {new}; {old} is accepted for one release",
+                  DeprecationWarning, stacklevel=stacklevel)
+    return old_value
 
 
 def available_memory() -> int | None:
