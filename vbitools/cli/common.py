@@ -15,7 +15,7 @@ import numpy as np
 from vbitools._io import ARRAY_SUFFIXES, check_output_path
 from vbitools.errors import VbitoolsError
 from vbitools.estimation.registry import ESTIMATORS
-from vbitools.modelling.contact_point import contact_point_model, discretize
+from vbitools.modelling.contact_point import discrete_model
 from vbitools.pipeline.scenario import load_scenario
 from vbitools.progress import listening
 
@@ -111,12 +111,11 @@ def progress_listener(bar):
 
 
 def scenario_state_space(scenario):
-
     sensors, model = scenario["sensors"], scenario["model"]
-    vehicle = scenario.vehicle_model()
-    built = contact_point_model(vehicle, accelerations=sensors.get("accelerations", ()),
-                                elongations=sensors.get("elongations", ()), contact_mass=model["contact_mass"])
-    discrete = discretize(built.continuous, scenario["run"]["time_step"], method=model["discretization"])
+    built, discrete = discrete_model(scenario.vehicle_model(), scenario["run"]["time_step"],
+                                     accelerations=sensors.get("accelerations", ()),
+                                     elongations=sensors.get("elongations", ()), contact_mass=model["contact_mass"],
+                                     discretization=model["discretization"])
     return built.continuous, discrete
 
 

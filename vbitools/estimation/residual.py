@@ -18,7 +18,7 @@ residual :math:`e_i` a stationary band-limited signal of variance
 computed exactly in the frequency domain: for a time-invariant model the
 steady-state smoother is the non-causal Wiener filter (Kailath, Sayed &
 Hassibi 2000, §7-8), and with the discrete vehicle
-:math:`\mathbf H(z) = \mathbf G_d (z\mathbf I - \mathbf A_d)^{-1}\mathbf B_d + \mathbf J_d`
+:math:`\mathbf H(z) = \mathbf C (z\mathbf I - \mathbf A)^{-1}\mathbf B + \mathbf D`
 every DFT bin :math:`z_k = e^{2\pi i k/N}` is a small linear-Gaussian problem
 in :math:`\boldsymbol\theta = [R, E_1, \dots, E_{p-1}]`:
 
@@ -27,15 +27,15 @@ in :math:`\boldsymbol\theta = [R, E_1, \dots, E_{p-1}]`:
     \mathbf Y_k = \mathbf M_k \boldsymbol\theta_k + \mathbf V_k, \quad
     \mathbf M_k = \Bigl[\sum_i \mathbf h_{i,k} z_k^{-\tau_i/\Delta t},\ \mathbf h_{1,k}, \dots,
                    \mathbf h_{p-1,k}\Bigr], \quad
-    \hat{\boldsymbol\theta}_k = (\mathbf M_k^H \mathbf Q_y^{-1} \mathbf M_k + \boldsymbol\Lambda_k^{-1})^{-1}
-                                 \mathbf M_k^H \mathbf Q_y^{-1} \mathbf Y_k,
+    \hat{\boldsymbol\theta}_k = (\mathbf M_k^H \mathbf R^{-1} \mathbf M_k + \boldsymbol\Lambda_k^{-1})^{-1}
+                                 \mathbf M_k^H \mathbf R^{-1} \mathbf Y_k,
 
 :math:`\mathbf h_{i,k}` the column of :math:`\mathbf H(z_k)` of wheel i and
 :math:`\boldsymbol\Lambda_k` the prior spectra.  The delay is exact for any
 (fractional) :math:`\tau_i` -- the frequency-domain form of a delay line in
 the state.  The record is finite and not periodic: the transform of the state
-equation over samples 0..N-1 is exactly :math:`(z\mathbf I - \mathbf A_d)\mathbf X =
-\mathbf B_d \mathbf U + z(\mathbf x_0 - \mathbf x_N)`, so the boundary term
+equation over samples 0..N-1 is exactly :math:`(z\mathbf I - \mathbf A)\mathbf X =
+\mathbf B \mathbf U + z(\mathbf x_0 - \mathbf x_N)`, so the boundary term
 :math:`\mathbf d = \mathbf x_0 - \mathbf x_N` (n real numbers) is estimated
 together with the inputs (generalised least squares after the inputs are
 integrated out); the only remaining idealisation is the periodic (circulant)
@@ -44,7 +44,7 @@ finite record: the first :math:`\tau_i` seconds of wheel i roll over road
 the front wheel saw before the record began, so there the input is a free
 random-walk segment :math:`w_i` (estimated with :math:`\mathbf d`); and the
 Kalman estimators' process noise :math:`\mathbf Q_x` on the vehicle states
-adds :math:`\mathbf C_d(z\mathbf I - \mathbf A_d)^{-1}\mathbf Q_x(\dots)^H`
+adds :math:`\mathbf C(z\mathbf I - \mathbf A)^{-1}\mathbf Q_x(\dots)^H`
 to the output noise of every bin (without it the transmission zero of the
 Tustin model at z = -1 lets model error through at the Nyquist frequency,
 as it does for the AKF).
@@ -81,7 +81,7 @@ import scipy.optimize
 
 from vbitools.errors import ParameterError
 from vbitools.estimation.augmented import system_matrices
-from vbitools.estimation.covariances import covariance_matrix, measurement_covariance_from_std
+from vbitools.estimation.covariances import covariance_matrix, measurement_noise_covariance
 from vbitools.estimation.registry import Setting, register_estimator
 from vbitools.estimation.result import EstimationResult
 
@@ -105,11 +105,11 @@ RESIDUAL_SETTINGS = {
         "Q_x, the process-noise covariance of the vehicle states (Eq. 28), as for the Kalman estimators"),
     "measurement_variance": Setting(
         None, _NUMBER + _ARRAY + (str,), "(output unit)^2",
-        "Q_y, the measurement-noise covariance (Eq. 29); in a scenario 'noise' sets it from the sensor noise",
+        "R, the measurement-noise covariance (Eq. 29); in a scenario 'noise' sets it from the sensor noise",
         choices=("noise",)),
     "measurement_std": Setting(
         None, _NUMBER + _ARRAY, "output unit",
-        "sensor noise standard deviation per channel, giving Q_y = diag(std^2) (Python API)"),
+        "sensor noise standard deviation per channel, giving R = diag(std^2) (Python API)"),
     "residual_variance": Setting(
         0.01, _NUMBER + (str,), "(m/s^2)^2",
         "sigma_e^2, the prior variance of each residual input e_i; a number or 'auto' (maximum Whittle "
@@ -135,7 +135,7 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete contact-point model (A_d, B_d, G_d, J_d); inputs
+        Discrete contact-point model (A, B, C, D); inputs
         ``contact<i>_acceleration`` (m/s^2), front axle first.
     measurements : array_like, shape (n_time, n_outputs)
         Measured outputs; NaN marks a missing sample of a channel (an unknown
@@ -150,7 +150,7 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
         :math:`\mathbf Q_x`, (state unit)^2: process noise on the vehicle
         states, as in the Kalman estimators.
     measurement_variance : float or array_like, optional
-        :math:`\mathbf Q_y`, (output unit)^2.
+        :math:`\mathbf R`, (output unit)^2.
     measurement_std : float or array_like, optional
         Sensor noise std per channel (give this or ``measurement_variance``).
     residual_variance : float or "auto"
@@ -193,14 +193,8 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
         if time is None or time.size < 2:
             raise ParameterError("estimator 'residual' needs the sampling time: a discrete system or time")
         dt = float(time[1] - time[0])
-    if (measurement_variance is None) == (measurement_std is None):
-        raise ParameterError("give exactly one of measurement_variance ((output unit)^2) and measurement_std "
-                             f"(output unit); got {measurement_variance!r} and {measurement_std!r}")
-    if measurement_std is not None:
-        Q_y = measurement_covariance_from_std(measurement_std, n_outputs=n_outputs)
-    else:
-        Q_y = covariance_matrix(measurement_variance, n_outputs, name="measurement_variance",
-                                unit="(output unit)^2", positive_definite=True)
+    R = measurement_noise_covariance(n_outputs, measurement_variance=measurement_variance,
+                                     measurement_std=measurement_std)
     Q_x = covariance_matrix(state_variance, n_states, name="state_variance", unit="(state unit)^2")
     bandwidth = float(residual_bandwidth)
     if not math.isfinite(bandwidth) or bandwidth <= 0:
@@ -223,7 +217,7 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
     # seen through C (zI - A)^-1 (the Kalman estimators' Q_x; it keeps the transmission zero of the
     # Tustin model at z = -1 from amplifying model error).  Whitened with S_V = Lc Lc^H, L = Lc^-1:
     # every bin is then a stable stacked least-squares problem.
-    S_V = Q_y + CR @ Q_x @ np.conj(np.swapaxes(CR, 1, 2))
+    S_V = R + CR @ Q_x @ np.conj(np.swapaxes(CR, 1, 2))
     Lc = np.linalg.cholesky(S_V)
     logdet_S = 2.0 * np.sum(np.log(np.real(np.diagonal(Lc, axis1=1, axis2=2))), axis=1)
     eye_y = np.eye(n_outputs)
@@ -376,7 +370,7 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
         input_names=input_names, state_names=state_names, output_names=output_names, method="residual",
         state_variance=Q_x, input_variance=np.diag(
             [q_r] + [sigma2] * (n_inputs - 1)),
-        measurement_variance=Q_y, run_time=_time.perf_counter() - started, details=details)
+        measurement_variance=R, run_time=_time.perf_counter() - started, details=details)
 
 
 def _resolvent(A: np.ndarray, C: np.ndarray, z: np.ndarray):

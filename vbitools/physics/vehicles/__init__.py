@@ -49,9 +49,9 @@ References
    preset).
 """
 
+from vbitools.physics.vehicles.assembly import VehicleDescription, VehicleLayout, assemble_vehicle, vehicle_layout
 from vbitools.physics.vehicles.components import PLAUSIBLE_RANGES, Axle, Body, Hinge, Suspension, Tyre
 from vbitools.physics.vehicles.model import VehicleModel
-from vbitools.physics.vehicles.assembly import VehicleDescription, VehicleLayout, assemble_vehicle, vehicle_layout
 from vbitools.physics.vehicles.presets import (
     GOLDEN_CAR_RATIOS,
     PRESET_DESCRIPTIONS,

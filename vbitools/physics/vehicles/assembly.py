@@ -15,8 +15,8 @@ import numpy as np
 
 from vbitools._validation import check_nonnegative
 from vbitools.errors import ParameterError
-from vbitools.physics.vehicles.components import _check_name, Body, Axle, Suspension, Tyre, Hinge
-from vbitools.physics.vehicles.model import _check_unique, VehicleModel
+from vbitools.physics.vehicles.components import Axle, Body, Hinge, Suspension, Tyre, _check_name
+from vbitools.physics.vehicles.model import VehicleModel, _check_unique
 
 # ---------------------------------------------------------------------------
 # Assembly from components

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-
 from vbitools._validation import check_finite, check_nonnegative, check_plausible, check_positive
 from vbitools.errors import ParameterError
 

@@ -24,9 +24,9 @@ import numpy as np
 
 from vbitools._validation import as_float_array, check_nonnegative, check_positive
 from vbitools.errors import ParameterError
-from vbitools.physics.vehicles.components import _plausible, Body, Axle, Suspension, Tyre, Hinge
+from vbitools.physics.vehicles.assembly import VehicleDescription, assemble_vehicle
+from vbitools.physics.vehicles.components import Axle, Body, Hinge, Suspension, Tyre, _plausible
 from vbitools.physics.vehicles.model import VehicleModel
-from vbitools.physics.vehicles.assembly import assemble_vehicle, VehicleDescription
 
 _MATRIX_RTOL = 1e-9
 
