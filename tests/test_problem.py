@@ -7,8 +7,8 @@ import warnings
 import numpy as np
 import pytest
 
-from vbitools import model as contact_model
-from vbitools import vehicles
+from vbitools.modelling import contact_point as contact_model
+from vbitools.physics import vehicles
 from vbitools._validation import read_only
 from vbitools.errors import ParameterError
 from vbitools.estimation import AugmentedModel, augmented_model, update

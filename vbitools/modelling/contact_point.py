@@ -683,7 +683,7 @@ def discrete_model(vehicle, time_step: float, *, accelerations: Sequence[str] = 
     Parameters
     ----------
     vehicle : Vehicle or None
-        The vehicle (:meth:`vbitools.scenario.Scenario.vehicle_model`); None
+        The vehicle (:meth:`vbitools.pipeline.scenario.Scenario.vehicle_model`); None
         with ``model``.
     time_step : float
         Sampling interval, s.
