@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from vbitools._moved import MOVED_MODULES
-from vbitools._optional import HEAVY
+from vbitools._optional import HEAVY, is_heavy
 
 ROOT = Path(__file__).resolve().parent.parent / "vbitools"
 
@@ -105,7 +105,7 @@ def graph():
     edges = {}
     for name, path in modules.items():
         edges[name] = [(target, line, at_top, raw) for raw, line, at_top in imports(path)
-                       for target in [_internal(raw, modules)] if target or raw.split(".")[0] in HEAVY]
+                       for target in [_internal(raw, modules)] if target or is_heavy(raw)]
     return modules, edges
 
 
@@ -158,9 +158,9 @@ def test_no_import_cycle(graph):
 def test_imports_are_at_module_top_except_the_heavy_optional_ones(graph):
     _, edges = graph
     inside = [f"{name}:{line} imports {raw} inside a function" for name, targets in edges.items()
-              for target, line, at_top, raw in targets if not at_top and raw.split(".")[0] not in HEAVY]
-    assert not inside, ("import at the module top (only casadi, dask, sympy and matplotlib are imported "
-                        "where used):\n" + "\n".join(inside))
+              for target, line, at_top, raw in targets if not at_top and not is_heavy(raw)]
+    assert not inside, ("import at the module top (only the heavy dependencies of vbitools._optional.HEAVY "
+                        "are imported where used):\n" + "\n".join(inside))
 
 
 def test_the_layer_check_finds_an_upward_import(tmp_path):

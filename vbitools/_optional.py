@@ -21,14 +21,21 @@ HEAVY = {
     "distributed": "the Dask executor: pip install 'vbitools[dask]'",
     "sympy": "the symbolic derivation (installed with vbitools)",
     "matplotlib": "figures (installed with vbitools)",
+    # vbitools modules that import one of the above at their top
+    "vbitools.modelling.symbolic": "the symbolic derivation (SymPy)",
 }
+
+
+def is_heavy(module: str) -> bool:
+    """Whether ``module`` is (or is inside) one of :data:`HEAVY`."""
+    return any(module == name or module.startswith(name + ".") for name in HEAVY)
 
 
 def require(module: str) -> ModuleType:
     """Import ``module`` (a heavy dependency or one of its submodules), or say how to install it."""
-    top = module.split(".")[0]
-    if top not in HEAVY:
+    if not is_heavy(module):
         raise RuntimeError(f"{module} is not one of the heavy optional dependencies {sorted(HEAVY)}")
+    top = next(name for name in HEAVY if module == name or module.startswith(name + "."))
     try:
         return importlib.import_module(module)
     except ImportError as error:

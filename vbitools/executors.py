@@ -44,6 +44,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from vbitools import __version__
 from vbitools.errors import MismatchError, ParameterError, VbitoolsError
 
 __all__ = [
@@ -323,7 +324,6 @@ class DaskExecutor(Executor):
 
 def _worker_version() -> str:
     """The vbitools version importable where this runs (called on every Dask worker)."""
-    from vbitools import __version__
 
     return __version__
 

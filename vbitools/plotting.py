@@ -34,10 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vbitools.signals import analysis as _analysis
 from vbitools._io import atomic_path
 from vbitools._validation import check_positive
 from vbitools.errors import ParameterError
+from vbitools.signals import analysis as _analysis
 
 __all__ = [
     "plot_time_and_spectrum",

@@ -8,8 +8,8 @@ import time
 import tomllib
 from pathlib import Path
 
+from vbitools._optional import require
 from vbitools.cli.common import UsageError, print_models, text_width
-from vbitools.modelling import symbolic
 from vbitools.modelling.contact_point import discretize, state_space_to_json
 from vbitools.physics.vehicles.description import vehicle_description_from_mapping
 from vbitools.pipeline.scenario import BUILTIN_SCENARIOS, load_scenario, parse_override
@@ -32,6 +32,7 @@ def add_parser(commands) -> None:
 
 
 def run(args) -> int:
+    symbolic = require("vbitools.modelling.symbolic")
     target = _derive_target(args.model, args.overrides)
     if args.overrides and target["scenario"] is None and target["numbers"] is None and not args.substitute:
         raise UsageError(f"--set {args.overrides[0]} needs --substitute SCENARIO (it overrides that scenario's "
@@ -99,6 +100,7 @@ def _wrap_latex(text: str, width: int) -> str:
 
 def _derive_target(name: str, overrides) -> dict:
     """What `vbitools derive` works on: a preset name, or the [vehicle] and [sensors] of a TOML file."""
+    symbolic = require("vbitools.modelling.symbolic")
     target = {"key": None, "numbers": None, "scenario": None, "accelerations": None, "elongations": None,
               "label": name, "model": None}
     if name in symbolic.SYMBOLIC_PRESETS or name == "moving-force":

@@ -39,6 +39,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vbitools.estimation.augmented import augmented_model
+from vbitools.estimation.gplfm import latent_force_model
+from vbitools.estimation.problem import state_space_problem
+from vbitools.estimation.registry import ESTIMATORS
+from vbitools.estimation.steady import steady_state
+
 __all__ = [
     "ROUGHNESS_LIMIT",
     "POSTERIOR_STD_LIMIT",
@@ -224,7 +230,6 @@ def warn_if_poor_estimate(result, measurements, *, skip_time: float = 1.0, stack
 
 def _takes_input_variance(method: str) -> bool:
     """Whether the registered estimator ``method`` has an ``input_variance`` setting (the advice differs)."""
-    from vbitools.estimation.registry import ESTIMATORS
 
     estimator = ESTIMATORS.get(method)
     return estimator is None or "input_variance" in estimator.settings
@@ -334,13 +339,10 @@ def innovation_model(result, system, measurements):
     AugmentedModel or None
         None for estimators not in :data:`CHECKED_METHODS`.
     """
-    from vbitools.estimation.augmented import augmented_model
 
     if result.method not in CHECKED_METHODS:
         return None
     if result.method.startswith("gplfm"):
-        from vbitools.estimation.problem import state_space_problem
-        from vbitools.estimation.gplfm import latent_force_model
 
         details = result.details if isinstance(result.details, dict) else {}
         if not all(key in details for key in ("kernel", "length_scale", "force_variance")):
@@ -435,7 +437,6 @@ def noise_consistency(result, system, measurements, *, skip_time: float = 1.0,
     """
     import scipy.stats
 
-    from vbitools.estimation.steady import steady_state
 
     model = innovation_model(result, system, measurements)
     if model is None:

@@ -58,7 +58,9 @@ import numpy as np
 import scipy.linalg
 
 from vbitools._validation import check_argument_type, check_choice, check_positive, read_only
-from vbitools.errors import ParameterError
+from vbitools.errors import ParameterError, ResourceLimitError
+from vbitools.physics.vehicles import VehicleModel
+from vbitools.progress import report
 
 __all__ = [
     "RIGID_MODE_RTOL",
@@ -169,7 +171,6 @@ def modified_vehicle(vehicle, *, contact_mass: float = 1e-3) -> ModifiedVehicle:
         For a vehicle without DOFs (``moving-force``) or a non-positive
         contact mass.
     """
-    from vbitools.physics.vehicles import VehicleModel
 
     check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.physics.vehicles.VehicleModel (e.g. vehicle_from_preset)")
     contact_mass = check_positive("contact_mass", contact_mass, "kg")
@@ -517,7 +518,6 @@ def contact_point_model(vehicle, *, accelerations: Sequence[str], elongations: S
     "A generalized contact point response estimation via on-board
     sensing", §3.1-3.2, Eqs. 9-27.
     """
-    from vbitools.physics.vehicles import VehicleModel
 
     check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.physics.vehicles.VehicleModel (e.g. vehicle_from_preset)")
     modified = modified_vehicle(vehicle, contact_mass=contact_mass)
@@ -1110,8 +1110,6 @@ def minimal_observable_sensor_sets(vehicle, dt: float, *, contact_mass: float = 
     vbitools.errors.ResourceLimitError
         More than :data:`SURVEY_MAX_SENSORS` sensors to survey.
     """
-    from vbitools.errors import ResourceLimitError
-    from vbitools.progress import report
 
     rtol = check_positive("rtol", rtol, "")
     dofs = tuple(vehicle.dof_names) if accelerations is None else tuple(accelerations)

@@ -64,7 +64,11 @@ from typing import Literal
 import numpy as np
 import sympy as sp
 
+from vbitools._validation import check_choice, check_positive
 from vbitools.errors import ParameterError
+from vbitools.modelling.contact_point import _select_channels, _state_space, input_names, state_names
+from vbitools.physics.vehicles import PRESET_DESCRIPTIONS, VehicleDescription, VehicleModel, vehicle_from_preset
+from vbitools.physics.vehicles.description import vehicle_description_from_mapping
 
 __all__ = [
     "SYMBOLIC_PRESETS",
@@ -372,7 +376,6 @@ def symbolic_vehicle(vehicle) -> SymbolicVehicle:
     SymbolicVehicle
         With ``descriptions`` of every symbol (meaning and unit).
     """
-    from vbitools.physics.vehicles import PRESET_DESCRIPTIONS, VehicleDescription
 
     if isinstance(vehicle, VehicleDescription):
         return _generic_vehicle(vehicle)
@@ -403,7 +406,6 @@ def parameter_values(preset_name, vehicle_or_params=None) -> dict[sp.Symbol, flo
     -------
     dict of sympy.Symbol to float
     """
-    from vbitools.physics.vehicles import PRESET_DESCRIPTIONS, VehicleDescription, VehicleModel, vehicle_from_preset
 
     sv = symbolic_vehicle(preset_name)
     if sv.description is not None:
@@ -449,7 +451,6 @@ def _generic_parameter_values(sv, key, source, preset_descriptions, description_
         params = dict(source)
         model = params.pop("model", None)
         if model == "generic":
-            from vbitools.physics.vehicles.description import vehicle_description_from_mapping
 
             numbers = _description_values(vehicle_description_from_mapping(source))[0]
         elif isinstance(key, str) and key in preset_descriptions and model in (None, key):
@@ -779,8 +780,6 @@ class SymbolicContactPointModel:
         control.StateSpace
             The same signal names as :func:`vbitools.modelling.contact_point.contact_point_model`.
         """
-        from vbitools._validation import check_positive
-        from vbitools.modelling.contact_point import _state_space
 
         values = dict(parameter_values(self.preset if self.key is None else self.key, vehicle_params))
         if self.contact_mass_symbol is not None:
@@ -885,7 +884,6 @@ def _route_note(route: str, flexible: int) -> str:
 @lru_cache(maxsize=64)
 def _derive_cached(preset_name: str, accelerations: tuple, elongations: tuple, keep_contact_mass: bool,
                    route: str) -> SymbolicContactPointModel:
-    from vbitools.modelling.contact_point import input_names, state_names
 
     sv = symbolic_vehicle(preset_name)
     n, p = sv.n_dofs, sv.n_axles
@@ -1059,8 +1057,6 @@ def derive_contact_point_model(preset_name, *, accelerations: Sequence[str] | No
         For ``moving-force`` (no DOF), an unknown preset, unknown channels,
         no channels, or the modal route where no closed form is available.
     """
-    from vbitools._validation import check_choice
-    from vbitools.modelling.contact_point import _select_channels
 
     sv = symbolic_vehicle(preset_name)
     check_choice("route", route, ("auto", "modal", "basis"))

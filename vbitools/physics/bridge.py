@@ -35,8 +35,14 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 
-from vbitools._validation import (available_memory, check_choice, check_finite, check_nonnegative, check_positive,
-                                  read_only)
+from vbitools._validation import (
+    available_memory,
+    check_choice,
+    check_finite,
+    check_nonnegative,
+    check_positive,
+    read_only,
+)
 from vbitools.errors import ParameterError, ResourceLimitError
 
 __all__ = ["Support", "SUPPORT_KINDS", "Damage", "BridgeModel", "DENSE_WORKSPACE", "available_memory",

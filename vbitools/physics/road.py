@@ -44,12 +44,13 @@ import os
 import re
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from types import MappingProxyType
 
 import numpy as np
 
+from vbitools._io import load_arrays
 from vbitools._validation import (
     as_float_array,
     check_choice,
@@ -438,7 +439,6 @@ class MeasuredRoad(RoadProfile):
         MeasuredRoad
         """
         if os.fspath(path).lower().endswith((".npz", ".mat")):
-            from vbitools._io import load_arrays
 
             arrays = load_arrays(path, name="road file")
             missing = [key for key in ("x", "elevation") if key not in arrays]

@@ -14,8 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vbitools._io import json_safe
+from vbitools._io import atomic_path, json_safe
 from vbitools.errors import ParameterError
+from vbitools.estimation import estimator_names, get_estimator
+from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
+from vbitools.plotting import wheel_names
 
 __all__ = ["EstimatorComparison", "ComparisonRow", "compare_estimators"]
 
@@ -83,7 +86,6 @@ class EstimatorComparison:
 
         The bars of :func:`vbitools.plotting.plot_estimator_comparison`.
         """
-        from vbitools.plotting import wheel_names
 
         names = wheel_names(len(self.problem.model.continuous.input_labels))
         table = {}
@@ -118,7 +120,6 @@ class EstimatorComparison:
 
         Wheel ``i`` is the model's input ``contact<i>_acceleration`` (front = 0).
         """
-        from vbitools._io import atomic_path
 
         wheels = len(self.problem.model.continuous.input_labels)
         header = ["estimator"] + [f"relative_rms_error_contact{i}" for i in range(wheels)] + [
@@ -155,8 +156,6 @@ def compare_estimators(scenario, estimators=None, *, simulation=None, progress=N
         An estimator that fails on this record (a ``ValueError`` or a
         numerical error) is a row with its one-line error; the others run.
     """
-    from vbitools.estimation import estimator_names, get_estimator
-    from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
 
     names = list(estimator_names() if estimators is None else estimators)
     if not names:

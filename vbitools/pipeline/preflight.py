@@ -40,7 +40,16 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from vbitools.errors import ObservabilityError
+from vbitools.errors import ObservabilityError, ParameterError
+from vbitools.estimation.gplfm import DEFAULT_SEARCH_SAMPLES, MAX_SEARCH_SAMPLES
+from vbitools.estimation.mhe import DEFAULT_HORIZON, DEFAULT_SOLVER, check_cost
+from vbitools.modelling.contact_point import (
+    OBSERVABILITY_RTOL,
+    _balanced_pair,
+    augmented_system,
+    discrete_model,
+    observability,
+)
 
 __all__ = ["UnobservableDirection", "unobservable_directions", "observing_sensor_sets", "check_observable",
            "check_settings_finish", "FIX_SEARCH_LIMIT"]
@@ -136,7 +145,6 @@ def unobservable_directions(sys_d, *, rtol: float | None = None) -> list[Unobser
     list of UnobservableDirection
         Empty when the system is observable.
     """
-    from vbitools.modelling.contact_point import OBSERVABILITY_RTOL, _balanced_pair, augmented_system
 
     rtol = OBSERVABILITY_RTOL if rtol is None else rtol
     A_a, G_a = augmented_system(sys_d)
@@ -224,7 +232,6 @@ def observing_sensor_sets(vehicle, dt: float, *, accelerations: Sequence[str], e
         of each smallest set, in the vehicle's order; empty when no set of
         one or two added sensors is enough.
     """
-    from vbitools.modelling.contact_point import discrete_model, observability
 
     _, system = discrete_model(vehicle, dt, accelerations=tuple(vehicle.dof_names),
                                elongations=tuple(vehicle.suspension_names), contact_mass=contact_mass,
@@ -287,7 +294,6 @@ def check_observable(system, *, vehicle=None, accelerations: Sequence[str] = (),
         Naming the rank, the input combinations that leave no trace in the
         outputs and the sensors that would make them visible.
     """
-    from vbitools.modelling.contact_point import observability
 
     report = observability(system)
     if report.observable:
@@ -339,16 +345,13 @@ def check_settings_finish(method: str, settings) -> None:
     vbitools.errors.ParameterError
         Naming the setting, its value and the limit.
     """
-    from vbitools.errors import ParameterError
 
     if method == "mhe":
-        from vbitools.estimation.mhe import DEFAULT_HORIZON, DEFAULT_SOLVER, check_cost
 
         bounded = settings.get("input_bounds") is not None or settings.get("state_bounds") is not None
         check_cost(settings.get("horizon", DEFAULT_HORIZON), settings.get("solver", DEFAULT_SOLVER), bounded=bounded)
     samples = settings.get("search_samples")
     if method.startswith("gplfm") and isinstance(samples, int) and not isinstance(samples, bool):
-        from vbitools.estimation.gplfm import DEFAULT_SEARCH_SAMPLES, MAX_SEARCH_SAMPLES
 
         if samples > MAX_SEARCH_SAMPLES:
             raise ParameterError(f"estimator.search_samples = {samples!r} samples is beyond the limit of "

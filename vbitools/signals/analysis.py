@@ -51,16 +51,9 @@ import math
 from typing import Literal
 
 import numpy as np
-from scipy import fft as _scipy_fft
-from scipy import signal as _signal
-from scipy import special as _special
+from scipy import fft as _scipy_fft, signal as _signal, special as _special
 
-from vbitools._validation import (
-    check_choice,
-    check_finite,
-    check_nonnegative,
-    check_positive,
-)
+from vbitools._validation import check_choice, check_finite, check_nonnegative, check_positive
 from vbitools.errors import ParameterError
 
 __all__ = [

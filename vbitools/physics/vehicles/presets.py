@@ -26,6 +26,7 @@ from vbitools._validation import as_float_array, check_nonnegative, check_positi
 from vbitools.errors import ParameterError
 from vbitools.physics.vehicles.assembly import VehicleDescription, assemble_vehicle
 from vbitools.physics.vehicles.components import Axle, Body, Hinge, Suspension, Tyre, _plausible
+from vbitools.physics.vehicles.description import vehicle_description_from_mapping
 from vbitools.physics.vehicles.model import VehicleModel
 
 _MATRIX_RTOL = 1e-9
@@ -538,7 +539,6 @@ def vehicle_from_preset(name: str, /, **params) -> VehicleModel:
         Unknown preset name or parameter.
     """
     if name == "generic":
-        from vbitools.physics.vehicles.description import vehicle_description_from_mapping
 
         return vehicle_description_from_mapping({"model": "generic", **params}).assemble()
     if name not in PRESETS:
