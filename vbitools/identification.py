@@ -70,6 +70,8 @@ __all__ = [
     "CombinedIdentification",
     "combine_identifications",
     "identify_scenario",
+    "identify_recording",
+    "identify_recordings",
     "SEARCH_BAND",
 ]
 
@@ -757,16 +759,18 @@ def check_simply_supported(bridge) -> None:
                              f"'raw_peaks_hz') for this bridge")
 
 
-def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simulation=None, axle_forces=None,
-                                bridge_length: float | None = None, reference_frequencies=None,
+def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simulation=None, crossing=None,
+                                axle_forces=None, bridge_length: float | None = None, reference_frequencies=None,
                                 modes: int = 3, search_band: float = SEARCH_BAND, cutoff: float | None = None,
                                 front: int = 0, rear: int = -1) -> BridgeIdentification:
     r"""Identify the bridge frequencies of one pass from the estimated residual contact-point response.
 
     Give either an estimation ``outcome`` or the parts: ``time``,
-    ``estimate`` and ``simulation`` (for the axle positions, speed and
-    static loads), ``bridge_length`` and, for the best accuracy,
-    ``axle_forces``.
+    ``estimate``, the ``crossing`` (:class:`vbitools.crossing.Crossing`:
+    the axle positions, speed, static loads, span and reference
+    frequencies) and, for the best accuracy, ``axle_forces``.  A
+    ``simulation`` with ``bridge_length`` stands for the crossing
+    (:meth:`vbitools.crossing.Crossing.from_simulation`).
 
     The residual :math:`\Delta\ddot u(t) = \ddot u_{rear}(t) - \ddot
     u_{front}(t - \tau)` (:func:`vbitools.analysis.residual_response`)
@@ -782,20 +786,24 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     Parameters
     ----------
     outcome : vbitools.workflow.EstimationOutcome, optional
-        An estimation run; supplies everything below not given.
+        An estimation run (of a simulation or of a recording with its
+        crossing); supplies everything below not given.
     time : array_like, shape (n_time,), optional
         Sample times, s.
     estimate : array_like, shape (n_time, n_axles), optional
         Estimated contact-point accelerations, m/s^2, front axle first.
     simulation : vbitools.simulation.SimulationResult, optional
-        The run (axle positions, speed, static axle loads, FE frequencies).
+        A simulated run, for the crossing (axle positions, speed, static
+        axle loads, FE frequencies); give ``bridge_length`` with it.
+    crossing : vbitools.crossing.Crossing, optional
+        The crossing of the record (instead of ``simulation``).
     axle_forces : array_like, shape (n_time, n_axles), optional
         Total contact forces of the axles, N, compression positive.
     bridge_length : float, optional
-        Span L, m.
+        Span L, m (with ``simulation``; a crossing holds its own).
     reference_frequencies : array_like, optional
         Frequencies to start from, Hz (default: the first ``modes``
-        finite-element frequencies of ``simulation``).
+        finite-element frequencies of the crossing's bridge).
     modes : int
         Number of modes to identify (used without ``reference_frequencies``).
     search_band : float
@@ -815,30 +823,49 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
         A single-axle vehicle (no residual), missing parts, bad values.
     """
     from vbitools.analysis import _time_vector, amplitude_spectrum, residual_response
+    from vbitools.crossing import Crossing
     from vbitools.simulation import SimulationResult
     from vbitools.workflow import EstimationOutcome
 
     if outcome is not None:
         check_argument_type("outcome", outcome, EstimationOutcome,
-                            "a vbitools.workflow.EstimationOutcome (or give time, estimate, simulation, bridge_length)")
+                            "a vbitools.workflow.EstimationOutcome (or give time, estimate and crossing)")
+        scenario_length = float(outcome.scenario["bridge"]["length"])
         if bridge_length is not None:
-            scenario_length = float(outcome.scenario["bridge"]["length"])
             given = check_positive("bridge_length", bridge_length, "m")
             if not math.isclose(given, scenario_length, rel_tol=1e-9):
                 raise MismatchError(f"bridge_length = {given!r} m contradicts the outcome's scenario "
                                     f"(bridge.length = {scenario_length!r} m); leave it out")
-        simulation = outcome.simulation if simulation is None else simulation
-        time = simulation.time if time is None else time
+        if simulation is None and crossing is None:
+            crossing = getattr(outcome, "crossing", None)
+            if crossing is None:
+                simulation = outcome.simulation
+        time = outcome.time if time is None else time
         estimate = outcome.result.input_estimate if estimate is None else estimate
         if axle_forces is None:
-            axle_forces = estimated_axle_forces(outcome.model, outcome.result, simulation.static_axle_loads)
+            loads = crossing.static_axle_loads if crossing is not None else simulation.static_axle_loads
+            axle_forces = estimated_axle_forces(outcome.model, outcome.result, loads)
         if bridge_length is None:
-            bridge_length = outcome.scenario["bridge"]["length"]
+            bridge_length = scenario_length
         check_simply_supported(outcome.scenario.bridge_model())
-    if simulation is None or time is None or estimate is None or bridge_length is None:
-        raise ParameterError("identify_bridge_frequencies needs an outcome, or time, estimate, simulation and "
-                             "bridge_length")
-    check_argument_type("simulation", simulation, SimulationResult, "a vbitools.simulation.SimulationResult")
+    if crossing is None:
+        if simulation is None or time is None or estimate is None or bridge_length is None:
+            raise ParameterError("identify_bridge_frequencies needs an outcome, or time, estimate and crossing "
+                                 "(or time, estimate, simulation and bridge_length)")
+        check_argument_type("simulation", simulation, SimulationResult, "a vbitools.simulation.SimulationResult")
+        length = check_positive("bridge_length", bridge_length, "m")
+        _check_span_of_record(length, simulation)
+        crossing = Crossing.from_simulation(simulation, bridge_length=length)
+    else:
+        check_argument_type("crossing", crossing, Crossing, "a vbitools.crossing.Crossing")
+        if time is None or estimate is None:
+            raise ParameterError("identify_bridge_frequencies needs an outcome, or time, estimate and crossing")
+        if bridge_length is not None and not math.isclose(check_positive("bridge_length", bridge_length, "m"),
+                                                          crossing.bridge_length, rel_tol=1e-9):
+            raise MismatchError(f"bridge_length = {bridge_length!r} m contradicts the crossing's bridge "
+                                f"({crossing.bridge_length!r} m); leave it out")
+        if crossing.bridge is not None:
+            check_simply_supported(crossing.bridge)
     t = _time_vector(time, minimum_length=8)
     values = np.asarray(estimate, dtype=float)
     if values.ndim != 2 or values.shape[0] != t.size:
@@ -851,28 +878,25 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
                                                                                      ("rear", rear)))
     if front_index == rear_index:
         raise ParameterError(f"rear ({rear}) and front ({front}) must be different axles")
-    positions = np.asarray(simulation.axle_position, dtype=float)
+    positions = crossing.axle_position
     if positions.shape != values.shape:
-        raise MismatchError(f"simulation.axle_position {positions.shape} does not match estimate {values.shape}")
-    speed = float(simulation.speed)
-    offsets = np.asarray(simulation.axle_offsets, dtype=float)
+        raise MismatchError(f"the crossing's axle_position {positions.shape} does not match estimate {values.shape}")
+    crossing.check_matches(t, source="estimate")
+    speed = crossing.speed
+    offsets = crossing.axle_offsets
     spacing = float(offsets[rear_index] - offsets[front_index])
     if spacing <= 0:
         raise ParameterError(f"the rear axle ({rear_index}) must be behind the front axle ({front_index}); "
                              f"spacing {spacing!r} m")
-    length = check_positive("bridge_length", bridge_length, "m")
-    _check_span_of_record(length, simulation)
+    length = crossing.bridge_length
     if axle_forces is None:
-        forces = np.broadcast_to(np.asarray(simulation.static_axle_loads, dtype=float), values.shape)
+        forces = np.broadcast_to(crossing.static_axle_loads, values.shape)
     else:
         forces = np.asarray(axle_forces, dtype=float)
         if forces.shape != values.shape:
             raise ParameterError(f"axle_forces must have shape {values.shape} (N), got {forces.shape}")
     if reference_frequencies is None:
-        if isinstance(modes, bool) or not isinstance(modes, (int, np.integer)) or modes < 1:
-            raise ParameterError(f"modes must be a positive integer, got {modes!r}")
-        available = np.asarray(simulation.bridge_frequencies, dtype=float)
-        reference = available[:int(modes)]
+        reference = crossing.reference_frequencies(modes)
     else:
         reference = np.asarray(reference_frequencies, dtype=float).reshape(-1)
 
@@ -1100,6 +1124,214 @@ def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, s
             progress((k + 1) / passes)
         else:   # a progress listener (vbitools.progress) hears the passes instead
             report("identification passes", (k + 1) / passes)
+    return combine_identifications(results)
+
+
+def _recording_scenario(scenario, method: str | None):
+    """The scenario of a recording's identification (vehicle and bridge needed), checked before any work."""
+    from vbitools.scenario import Scenario, load_scenario
+
+    base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario,
+                                                                          required_sections=("vehicle", "bridge"))
+    if "length" not in base.sections.get("bridge", {}):
+        from vbitools.errors import ScenarioError
+
+        raise ScenarioError(f"scenario {base.name!r} has no [bridge] (bridge.length, m): identifying the bridge "
+                            f"from a recording needs the bridge the vehicle crossed (its span, supports and "
+                            f"reference frequencies)")
+    if method is not None:
+        base = base.for_estimator(method)
+    n_axles = base.vehicle_model().n_axles
+    if n_axles < 2:
+        raise ParameterError("identifying bridge frequencies needs the residual of two axles; scenario "
+                             f"{base.name!r} has a vehicle with {n_axles} axle(s)")
+    check_simply_supported(base.bridge_model())
+    return base
+
+
+def check_recording(scenario, recording, *, crossing=None):
+    """Read a recording and check it against a scenario before any estimation: channels, sampling, crossing.
+
+    Parameters
+    ----------
+    scenario : vbitools.scenario.Scenario
+        The scenario (vehicle, sensors, bridge; run unless the recording
+        holds the positions).
+    recording : vbitools.measured.Recording, str or Path
+        The recording or its file.
+    crossing : vbitools.crossing.Crossing, optional
+        Its crossing (default :func:`vbitools.crossing.crossing_for_recording`).
+
+    Returns
+    -------
+    tuple
+        ``(recording, crossing)``.
+
+    Raises
+    ------
+    vbitools.errors.DataFileError
+        A channel of the scenario's sensors absent or empty, a bad file.
+    vbitools.errors.MismatchError
+        The record does not cover the crossing, or the crossing is another record's.
+    vbitools.errors.ScenarioError
+        Neither positions nor ``run.speed`` and ``run.entry_time``.
+    """
+    from vbitools.crossing import Crossing, crossing_for_recording
+    from vbitools.measured import Recording, read_recording
+    from vbitools.sensors import SensorSpec
+
+    if not isinstance(recording, Recording):
+        recording = read_recording(recording, name="--data")
+    spec = SensorSpec.from_section(scenario["sensors"])
+    recording.select(spec.names, what="the scenario's sensors.accelerations and sensors.elongations")
+    if crossing is None:
+        crossing = crossing_for_recording(scenario, recording)
+    else:
+        check_argument_type("crossing", crossing, Crossing, "a vbitools.crossing.Crossing")
+        crossing.check_matches(recording.time, source=recording.source)
+    vehicle = scenario.vehicle_model()
+    if crossing.n_axles != vehicle.n_axles:
+        raise MismatchError(f"{recording.source}: the crossing has {crossing.n_axles} axles, the scenario's vehicle "
+                            f"{vehicle.n_axles}")
+    return recording, crossing
+
+
+def identify_recording(scenario, recording, *, crossing=None, method: str | None = None,
+                       modes: int = 3) -> BridgeIdentification:
+    """Identify the bridge frequencies from one recording of the on-board sensors.
+
+    The recording is estimated (:func:`vbitools.workflow.estimate_recording`,
+    the scenario's vehicle, sensors, model and estimator), the axle forces
+    follow from the estimate and the scenario's static axle loads
+    (:func:`estimated_axle_forces`), and the residual is fitted over the
+    crossing (:func:`identify_bridge_frequencies`) from the reference
+    frequencies of the scenario's bridge.
+
+    Parameters
+    ----------
+    scenario : vbitools.scenario.Scenario or str
+        Scenario object, built-in name or TOML path; it needs ``[vehicle]``
+        and ``[bridge]``, and ``run.speed`` and ``run.entry_time`` (s on the
+        recording's clock) unless the recording has a ``front_axle_position``
+        column.
+    recording : vbitools.measured.Recording, str or Path
+        The recording or its CSV/NPZ/MAT file (:func:`vbitools.measured.read_recording`).
+    crossing : vbitools.crossing.Crossing, optional
+        Its crossing (default :func:`vbitools.crossing.crossing_for_recording`).
+    method : str, optional
+        Registered estimator name; default the scenario's ``estimator.method``.
+    modes : int
+        Number of bridge modes to identify.
+
+    Returns
+    -------
+    BridgeIdentification
+        ``nan`` for a mode not found (not detected above the noise, or not
+        sound): a single noisy pass may find none.
+    """
+    base = _recording_scenario(scenario, method)
+    recording, crossing = check_recording(base, recording, crossing=crossing)
+    return _identify_checked(base, recording, crossing, method, modes)
+
+
+def _identify_checked(scenario, recording, crossing, method, modes) -> BridgeIdentification:
+    """Estimate and identify one recording already checked by :func:`check_recording`."""
+    from vbitools.workflow import estimate_recording
+
+    outcome = estimate_recording(scenario, recording, method=method, crossing=crossing)
+    forces = estimated_axle_forces(outcome.model, outcome.result, crossing.static_axle_loads)
+    return identify_bridge_frequencies(time=recording.time, estimate=outcome.result.input_estimate,
+                                       crossing=crossing, axle_forces=forces, modes=modes)
+
+
+def _identify_task(item):
+    """One recording of :func:`identify_recordings` in a worker: ``(scenario dict, recording, crossing,
+    method, modes)`` -> BridgeIdentification, or the user error (type name and message)."""
+    import warnings
+
+    from vbitools.errors import VbitoolsError
+    from vbitools.scenario import load_scenario
+
+    from vbitools.measured import Recording
+
+    data, (time, channels, source), crossing, method, modes = item
+    scenario = load_scenario(data, required_sections=("vehicle", "bridge"))
+    recording = Recording(time=time, channels=channels, source=source)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return _identify_checked(scenario, recording, crossing, method, modes)
+    except VbitoolsError as error:
+        return error
+
+
+def identify_recordings(scenario, recordings, *, method: str | None = None, modes: int = 3, crossings=None,
+                        executor=None) -> CombinedIdentification:
+    """Identify the bridge frequencies from several recordings and combine them into one estimate with a spread.
+
+    Every recording is checked against the scenario first (channels,
+    sampling, crossing: :func:`check_recording`), then each is identified
+    (:func:`identify_recording`) and the passes are combined by
+    :func:`combine_identifications`, exactly as the simulated passes of
+    :func:`identify_scenario`.
+
+    Parameters
+    ----------
+    scenario : vbitools.scenario.Scenario or str
+        Scenario object, built-in name or TOML path (see :func:`identify_recording`).
+    recordings : sequence of Recording, str or Path
+        The recordings (one crossing each).
+    method : str, optional
+        Registered estimator name; default the scenario's ``estimator.method``.
+    modes : int
+        Number of bridge modes to identify.
+    crossings : sequence of Crossing, optional
+        One per recording (default from each recording and the scenario).
+    executor : vbitools.executors.Executor, optional
+        Where the recordings are estimated and fitted (default: this
+        process, one after the other; a
+        :class:`~vbitools.executors.ProcessExecutor` spreads them over
+        worker processes).  Progress is reported to the
+        :mod:`vbitools.progress` listener as ``"identification passes"``.
+
+    Returns
+    -------
+    CombinedIdentification
+    """
+    from vbitools.executors import SerialExecutor, TaskLost
+    from vbitools.progress import report
+
+    base = _recording_scenario(scenario, method)
+    recordings = list(recordings)
+    if not recordings:
+        raise ParameterError("identify_recordings needs at least one recording")
+    if isinstance(modes, bool) or not isinstance(modes, (int, np.integer)) or modes < 1:
+        raise ParameterError(f"modes must be a positive integer, got {modes!r}")
+    if crossings is None:
+        crossings = [None] * len(recordings)
+    else:
+        crossings = list(crossings)
+        if len(crossings) != len(recordings):
+            raise ParameterError(f"crossings must hold one crossing per recording ({len(recordings)}), "
+                                 f"got {len(crossings)}")
+    checked = [check_recording(base, recording, crossing=crossing)
+               for recording, crossing in zip(recordings, crossings)]       # every file before any heavy work
+    results: list = [None] * len(checked)
+    if executor is None or isinstance(executor, SerialExecutor):
+        for index, (recording, crossing) in enumerate(checked):
+            results[index] = _identify_checked(base, recording, crossing, method, modes)
+            report("identification passes", (index + 1) / len(checked))
+    else:
+        items = [(base.to_dict(), (np.asarray(recording.time), dict(recording.channels), recording.source), crossing,
+                  method, modes) for recording, crossing in checked]
+        for done, (index, result) in enumerate(executor.imap_unordered(_identify_task, items), 1):
+            if isinstance(result, TaskLost):
+                raise RuntimeError(f"{checked[index][0].source}: the worker lost the identification "
+                                   f"({result.message})")
+            if isinstance(result, Exception):
+                raise result
+            results[index] = result
+            report("identification passes", done / len(checked))
     return combine_identifications(results)
 
 

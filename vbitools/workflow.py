@@ -1,10 +1,16 @@
-"""The estimation pipeline of a scenario: simulate, measure, model, estimate, score.
+"""The estimation pipeline of a scenario: measure (simulate or read), model, estimate, score.
 
-:func:`run_estimation` chains the public functions of the other modules in
-the order of the paper (§2 simulation → §3.2 model → §3.3 AKF → §4
-comparison with the "actual" response) and returns an
-:class:`EstimationOutcome` holding every intermediate result, the arrays the
-``vbitools estimate`` command writes and a JSON-friendly metrics dict.
+One pipeline runs over a :class:`MeasurementSource`: a simulation or a
+recording gives the measured channels, the crossing
+(:class:`vbitools.crossing.Crossing`, where it is known) and, for a
+simulation only, the "actual" contact-point response.
+:func:`prepare_estimation` builds the source and the discrete model,
+:func:`solve_estimation` runs an estimator on it and scores the estimate
+against the actual response where there is one; both return one outcome
+type, :class:`EstimationOutcome`.  :func:`run_estimation` (a simulation,
+in the order of the paper: §2 simulation → §3.2 model → §3.3 AKF → §4
+comparison with the "actual" response) and :func:`estimate_recording` (a
+recording) are the two entry points.
 
 Measurement covariance
 ----------------------
@@ -27,7 +33,8 @@ import numpy as np
 
 from vbitools.errors import MismatchError, ParameterError
 
-__all__ = ["EstimationProblem", "EstimationOutcome", "RecordingOutcome", "prepare_estimation", "solve_estimation",
+__all__ = ["MeasurementSource", "EstimationProblem", "EstimationOutcome", "RecordingOutcome", "prepare_estimation",
+           "solve_estimation",
            "run_estimation", "estimate_recording", "check_simulation_matches", "estimator_settings",
            "measurement_covariance", "estimate_columns", "save_estimate", "NOISE_FLOOR", "ERROR_START",
            "MATCH_TOLERANCE", "CONTACT_TOLERANCE", "ESTIMATE_SUFFIXES"]
@@ -54,8 +61,8 @@ class EstimationOutcome:
     ----------
     scenario : vbitools.scenario.Scenario
         The scenario that was run.
-    simulation : vbitools.simulation.SimulationResult
-        The "actual" responses.
+    simulation : vbitools.simulation.SimulationResult or None
+        The "actual" responses; None for a recording (nothing to score against).
     measurements : vbitools.sensors.Measurements
         The measured channels.
     model : vbitools.model.ContactPointModel
@@ -65,7 +72,10 @@ class EstimationOutcome:
     result : vbitools.estimation.EstimationResult
         The estimate.
     metrics : dict
-        JSON-friendly metrics (see :func:`run_estimation`).
+        JSON-friendly metrics (see :func:`run_estimation`; for a recording
+        :func:`estimate_recording`: no error metrics).
+    source : MeasurementSource, optional
+        What was estimated from (its recording and crossing).
     """
 
     scenario: object
@@ -75,9 +85,38 @@ class EstimationOutcome:
     system: object
     result: object
     metrics: dict = field(default_factory=dict)
+    source: object = field(default=None, repr=False)
+
+    @property
+    def recording(self):
+        """The recording estimated from (:class:`vbitools.measured.Recording`), or None for a simulation."""
+        return None if self.source is None else self.source.recording
+
+    @property
+    def crossing(self):
+        """The crossing (:class:`vbitools.crossing.Crossing`), or None where it is not known."""
+        return None if self.source is None else self.source.crossing
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times of the estimate, s."""
+        return self.simulation.time if self.simulation is not None else self.measurements.time
+
+    @property
+    def scored(self) -> bool:
+        """True when an "actual" response exists and the metrics hold the errors against it."""
+        return self.simulation is not None
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays of ``vbitools estimate --out`` (SI units, axle 0 = front)."""
+        if not self.scored:
+            return {
+                "time": self.time,
+                "contact_acceleration_estimate": self.result.input_estimate,
+                "contact_acceleration_std": self.result.input_std,
+                "measurements": self.measurements.values,
+                "measurement_names": np.array(self.measurements.names),
+            }
         return {
             "time": self.simulation.time,
             "contact_acceleration": self.simulation.contact_acceleration,
@@ -104,16 +143,24 @@ class EstimationOutcome:
 
     def columns(self) -> dict[str, np.ndarray]:
         """The CSV columns of ``--out FILE.csv``: see :func:`estimate_columns`."""
-        return estimate_columns(self.simulation.time, self.result.input_estimate, self.result.input_std)
+        return estimate_columns(self.time, self.result.input_estimate, self.result.input_std)
 
     def summary_line(self, out: str | os.PathLike = "") -> str:
-        """One line: scenario, method, per-wheel relative RMS error, run time.
+        """One line: scenario, method, per-wheel relative RMS error (a recording: samples, missing share and
+        RMS estimate per wheel), run time.
 
         Parameters
         ----------
         out : str or Path
             Output file named at the end of the line (optional).
         """
+        if not self.scored:
+            missing = 100 * max(self.metrics["missing_fraction"].values())
+            rms = ", ".join(f"{value:.4g}" for value in self.metrics["rms_estimate"])
+            target = f" -> {out}" if out else ""
+            return (f"{self.scenario.name}: {self.result.method} on {self.time.size} recorded samples at "
+                    f"{1e3 * self.recording.time_step:g} ms ({missing:.2g} % missing at most), RMS contact-point "
+                    f"acceleration per wheel {rms} m/s^2, estimation {self.result.run_time:.2f} s{target}")
         errors = ", ".join(f"{100 * e:.2f} %" for e in self.metrics["relative_rms_error"])
         target = f" -> {out}" if out else ""
         return (f"{self.scenario.name}: {self.result.method}, {self.simulation.time.size} samples, "
@@ -148,6 +195,57 @@ def measurement_covariance(measurements, variance="noise", *, floor: float = NOI
 
 
 @dataclass(frozen=True)
+class MeasurementSource:
+    """What an estimation runs on: measured channels, the crossing where known, the actual response where any.
+
+    Attributes
+    ----------
+    measurements : vbitools.sensors.Measurements
+        The measured channels, in the scenario's sensor order.
+    actual : vbitools.simulation.SimulationResult or None
+        The "actual" responses (a simulation); None for a recording.
+    crossing : vbitools.crossing.Crossing or None
+        Where each axle is at every sample; None when the source does not
+        say (a recording without a position column whose scenario has no
+        ``[bridge]``, ``run.speed`` or ``run.entry_time``).
+    recording : vbitools.measured.Recording or None
+        The recording read; None for a simulation.
+    speed : float or None
+        The vehicle speed, m/s, where known (the crossing's, else a
+        recording scenario's ``run.speed``).
+    """
+
+    measurements: object
+    actual: object = None
+    crossing: object = None
+    recording: object = None
+    speed: float | None = None
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times, s."""
+        return self.measurements.time
+
+    def estimator_crossing(self, axle_offsets):
+        """The speed and axle offsets for the estimators (:class:`vbitools.estimation.Crossing`), or None.
+
+        Parameters
+        ----------
+        axle_offsets : array_like
+            The vehicle's axle offsets, m (used when there is no crossing).
+        """
+        from vbitools.estimation import Crossing as EstimatorCrossing
+
+        if self.actual is not None:
+            return EstimatorCrossing(speed=float(self.actual.speed), axle_offsets=np.asarray(self.actual.axle_offsets))
+        if self.crossing is not None:
+            return self.crossing.for_estimator()
+        if self.speed is not None:
+            return EstimatorCrossing(speed=float(self.speed), axle_offsets=np.asarray(axle_offsets, dtype=float))
+        return None
+
+
+@dataclass(frozen=True)
 class EstimationProblem:
     """The measured record of a scenario and the discrete model, ready for any estimator.
 
@@ -155,16 +253,17 @@ class EstimationProblem:
     ----------
     scenario : vbitools.scenario.Scenario
         The scenario.
-    simulation : vbitools.simulation.SimulationResult
-        The "actual" responses.
+    simulation : vbitools.simulation.SimulationResult or None
+        The "actual" responses; None for a recording.
     measurements : vbitools.sensors.Measurements
         The measured channels.
     model : vbitools.model.ContactPointModel
         The contact-point model (continuous).
     system : control.StateSpace
         The discretised model.
-    crossing : vbitools.estimation.Crossing
-        Speed and axle offsets (for estimators that use them).
+    crossing : vbitools.estimation.Crossing or None
+        Speed and axle offsets (for estimators that use them); None for a
+        recording whose speed is not known.
     timings : dict
         Wall-clock time of each stage so far, s.
     discretization : str
@@ -173,6 +272,9 @@ class EstimationProblem:
     observability : vbitools.model.ObservabilityReport, optional
         The check of :func:`vbitools.preflight.check_observable` (None: not
         yet made; :func:`solve_estimation` then makes it).
+    source : MeasurementSource, optional
+        The source (its recording and full crossing); None for a problem
+        built by hand from a simulation.
     """
 
     scenario: object
@@ -184,10 +286,17 @@ class EstimationProblem:
     timings: dict = field(default_factory=dict)
     discretization: str = ""
     observability: object = None
+    source: object = None
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times, s."""
+        return self.simulation.time if self.simulation is not None else self.measurements.time
 
 
-def prepare_estimation(scenario, *, simulation=None, progress=None, method: str | None = None) -> EstimationProblem:
-    """Simulate (or load), measure and build the discrete contact-point model of a scenario.
+def prepare_estimation(scenario, *, simulation=None, recording=None, crossing=None, progress=None,
+                       method: str | None = None) -> EstimationProblem:
+    """Simulate (or load, or read a recording), measure and build the discrete contact-point model of a scenario.
 
     Parameters
     ----------
@@ -196,6 +305,13 @@ def prepare_estimation(scenario, *, simulation=None, progress=None, method: str 
     simulation : SimulationResult, str or Path, optional
         A finished simulation (or a ``vbitools simulate`` file) to use
         instead of simulating; its vehicle must match the scenario's.
+    recording : vbitools.measured.Recording, str or Path, optional
+        A recording of the on-board sensors to estimate from instead of a
+        simulation (see :func:`estimate_recording`).
+    crossing : vbitools.crossing.Crossing, optional
+        The recording's crossing (default
+        :func:`vbitools.crossing.crossing_for_recording` where the
+        recording and scenario give it).
     progress : callable, optional
         ``progress(fraction)`` for the simulation.
     method : str, optional
@@ -222,7 +338,12 @@ def prepare_estimation(scenario, *, simulation=None, progress=None, method: str 
     from vbitools.simulation import SimulationResult, simulate
 
     if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario)
+        scenario = load_scenario(scenario, required_sections=("vehicle",) if recording is not None else
+                                 ("bridge", "vehicle", "road", "run"))
+    if recording is not None:
+        if simulation is not None:
+            raise ParameterError("give a simulation or a recording to estimate from, not both")
+        return _prepare_recording(scenario, recording, crossing=crossing, method=method)
     timings: dict[str, float] = {}
     vehicle = scenario.vehicle_model()
     spec = SensorSpec.from_section(scenario["sensors"])
@@ -263,9 +384,95 @@ def prepare_estimation(scenario, *, simulation=None, progress=None, method: str 
     if tuple(system.output_labels) != measurements.names:
         raise MismatchError(f"model outputs {system.output_labels} do not match measured channels {measurements.names}")
     crossing = Crossing(speed=float(simulation.speed), axle_offsets=np.asarray(simulation.axle_offsets))
+    source = MeasurementSource(measurements=measurements, actual=simulation, crossing=_simulation_crossing(
+        simulation, scenario), speed=float(simulation.speed))
     return EstimationProblem(scenario=scenario, simulation=simulation, measurements=measurements, model=model,
                              system=system, crossing=crossing, timings=timings,
-                             discretization=scenario["model"]["discretization"], observability=report)
+                             discretization=scenario["model"]["discretization"], observability=report,
+                             source=source)
+
+
+def _simulation_crossing(simulation, scenario):
+    """The crossing of a simulation on the scenario's bridge (None when the record does not cover it)."""
+    from vbitools.crossing import Crossing as BridgeCrossing
+    from vbitools.errors import VbitoolsError
+
+    try:
+        return BridgeCrossing.from_simulation(simulation, bridge_length=float(scenario["bridge"]["length"]))
+    except (VbitoolsError, KeyError):
+        return None
+
+
+def _prepare_recording(scenario, recording, *, crossing=None, method: str | None = None) -> EstimationProblem:
+    """The :class:`EstimationProblem` of a recording (see :func:`estimate_recording`)."""
+    import warnings
+
+    from vbitools.crossing import POSITION_COLUMN, Crossing as BridgeCrossing, crossing_for_recording
+    from vbitools.errors import VbitoolsError
+    from vbitools.measured import ImplausibleRecordingWarning, Recording, check_plausibility, read_recording
+    from vbitools.model import contact_point_model, discretize
+    from vbitools.sensors import Measurements, SensorSpec
+
+    if not isinstance(recording, Recording):
+        recording = read_recording(recording, name="--data")
+    method = scenario["estimator"]["method"] if method is None else method
+    scenario = scenario.for_estimator(method)   # its own settings and discretisation
+    timings: dict[str, float] = {}
+    spec = SensorSpec.from_section(scenario["sensors"])
+    values = recording.select(spec.names, what="the scenario's sensors.accelerations and sensors.elongations")
+    unused = [name for name in recording.names if name not in spec.names and name != POSITION_COLUMN]
+    if unused:
+        warnings.warn(f"{recording.source}: column(s) {', '.join(unused)} not used (not in the scenario's "
+                      f"[sensors]: {', '.join(spec.names)})", stacklevel=3)
+    finite = np.isfinite(values)
+    rms = np.sqrt(np.sum(np.where(finite, values, 0.0) ** 2, axis=0) / np.maximum(finite.sum(axis=0), 1))
+    step = float(np.median(np.diff(recording.time))) if recording.time.size > 1 else 1.0
+    measurements = Measurements(time=recording.time, values=values, names=spec.names,
+                                noise_std=spec.noise_std(rms, step))
+
+    start = _time.perf_counter()
+    vehicle = scenario.vehicle_model()
+    model = contact_point_model(vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
+                                contact_mass=scenario["model"]["contact_mass"])
+    system = discretize(model.continuous, recording.time_step, method=scenario["model"]["discretization"])
+    report = _check_observable(scenario, vehicle, spec, system, method)      # before any tuning or estimation
+    timings["model"] = _time.perf_counter() - start
+    # gravity, mm for m, g for m/s^2: the likely unit mistake
+    plausibility = check_plausibility(values, spec.names, time_step=recording.time_step, vehicle=vehicle,
+                                      accelerations=spec.accelerations, elongations=spec.elongations,
+                                      source=recording.source, warn=False)
+    for message in plausibility.messages:
+        warnings.warn(message, ImplausibleRecordingWarning, stacklevel=3)
+    highest = float(np.max(np.abs(np.linalg.eigvals(np.asarray(model.continuous.A))), initial=0.0)) / (2 * np.pi)
+    nyquist = 0.5 / recording.time_step
+    if nyquist < highest:
+        warnings.warn(f"{recording.source}: sampled at {2 * nyquist:.4g} Hz, below twice the vehicle model's highest "
+                      f"natural frequency ({highest:.3g} Hz): the estimate will be poor (is 'time' in seconds?)",
+                      stacklevel=3)
+    # The crossing where the recording and the scenario give it; an estimator that needs only the speed
+    # gets the scenario's run.speed without it. (Identification asks for the crossing itself and says
+    # what is missing: vbitools.identification.identify_recording.)
+    speed = None
+    if crossing is not None:
+        from vbitools._validation import check_argument_type
+
+        check_argument_type("crossing", crossing, BridgeCrossing, "a vbitools.crossing.Crossing or None")
+        crossing.check_matches(recording.time, source=recording.source)
+    else:
+        try:
+            crossing = crossing_for_recording(scenario, recording)
+        except VbitoolsError:
+            crossing = None
+    if crossing is not None:
+        speed = crossing.speed
+    elif isinstance(scenario.sections.get("run", {}).get("speed"), (int, float)):
+        speed = float(scenario.sections["run"]["speed"])
+    source = MeasurementSource(measurements=measurements, actual=None, crossing=crossing, recording=recording,
+                               speed=speed)
+    return EstimationProblem(scenario=scenario, simulation=None, measurements=measurements, model=model,
+                             system=system, crossing=source.estimator_crossing(vehicle.axle_offsets),
+                             timings=timings, discretization=scenario["model"]["discretization"],
+                             observability=report, source=source)
 
 
 def _check_settings_finish(scenario, method: str | None, settings=None) -> None:
@@ -323,24 +530,26 @@ def estimator_settings(scenario, method: str) -> dict:
 
 
 def solve_estimation(problem: EstimationProblem, method: str | None = None) -> EstimationOutcome:
-    """Run one registered estimator on a prepared problem and score it against the "actual" response.
+    """Run one registered estimator on a prepared problem and score it against the "actual" response, if any.
 
     Parameters
     ----------
     problem : EstimationProblem
-        From :func:`prepare_estimation`.
+        From :func:`prepare_estimation` (a simulation or a recording).
     method : str, optional
         Registered estimator name; default the scenario's ``estimator.method``.
 
     Returns
     -------
     EstimationOutcome
-        See :func:`run_estimation` for the metrics.
+        See :func:`run_estimation` for the metrics of a simulation and
+        :func:`estimate_recording` for those of a recording (no errors:
+        nothing to score against).
     """
-    from vbitools.analysis import correlation, relative_rms_error
     from vbitools.estimation import estimate
 
     simulation, measurements = problem.simulation, problem.measurements
+    time = problem.time
     method = problem.scenario["estimator"]["method"] if method is None else method
     scenario = problem.scenario.for_estimator(method)   # its own settings and discretisation
     system = problem.system
@@ -349,8 +558,8 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
     if discretization != (problem.discretization or problem.scenario["model"]["discretization"]):
         from vbitools.model import discretize
 
-        system = discretize(problem.model.continuous, float(simulation.time[1] - simulation.time[0]),
-                            method=discretization)
+        step = float(time[1] - time[0]) if simulation is not None else problem.source.recording.time_step
+        system = discretize(problem.model.continuous, step, method=discretization)
         checked = False
     if not checked:      # a problem built by hand, or another discretisation: checked before any tuning
         from vbitools.sensors import SensorSpec
@@ -361,9 +570,8 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
     _check_settings_finish(scenario, method, settings)
     if "measurement_variance" in settings:
         settings["measurement_variance"] = measurement_covariance(measurements, settings["measurement_variance"])
-    result = estimate(system, measurements.values, method=method, time=simulation.time,
-                      crossing=problem.crossing, **settings)
-    _check_finite(result, method, simulation.time)
+    result = estimate(system, measurements.values, method=method, time=time, crossing=problem.crossing, **settings)
+    _check_finite(result, method, time)
     from vbitools.estimation.quality import warn_if_noise_contradicts, warn_if_poor_estimate
 
     # noise-dominated or undetermined estimate; declared noise that the innovations contradict
@@ -371,6 +579,13 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
     consistency = warn_if_noise_contradicts(result, system, measurements.values, skip_time=ERROR_START,
                                             stacklevel=2)
     timings = {**problem.timings, "estimation": result.run_time}
+    source = problem.source
+    if simulation is None:                  # a recording: nothing to score against
+        metrics = _recording_metrics(scenario, method, source.recording, measurements, problem.model, result,
+                                     timings, quality, consistency)
+        return EstimationOutcome(scenario=scenario, simulation=None, measurements=measurements, model=problem.model,
+                                 system=system, result=result, metrics=metrics, source=source)
+    from vbitools.analysis import correlation, relative_rms_error
 
     actual = simulation.contact_acceleration
     window = simulation.time >= simulation.time[0] + ERROR_START
@@ -400,8 +615,43 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
     if actual.shape[1] >= 2:
         metrics["residual"] = residual_comparison(simulation, result.input_estimate,
                                                   bridge_length=scenario["bridge"]["length"])
+    if source is None:
+        source = MeasurementSource(measurements=measurements, actual=simulation, speed=float(simulation.speed),
+                                   crossing=_simulation_crossing(simulation, scenario))
     return EstimationOutcome(scenario=scenario, simulation=simulation, measurements=measurements,
-                             model=problem.model, system=system, result=result, metrics=metrics)
+                             model=problem.model, system=system, result=result, metrics=metrics, source=source)
+
+
+def _recording_metrics(scenario, method, recording, measurements, model, result, timings, quality,
+                       consistency) -> dict:
+    """The metrics of an estimate from a recording: the run, no errors (see :func:`estimate_recording`)."""
+    from vbitools.sensors import SensorSpec
+
+    spec = SensorSpec.from_section(scenario["sensors"])
+    estimate_values, std = result.input_estimate, result.input_std
+    return {
+        "scenario": scenario.name,
+        "method": method,
+        "discretization": scenario["model"]["discretization"],
+        "data": recording.source,
+        "samples": int(recording.time.size),
+        "time_step": recording.time_step,
+        "start_time": float(recording.time[0]),
+        "wheels": list(model.continuous.input_labels),
+        "measurement_names": list(measurements.names),
+        "missing_fraction": {name: recording.missing_fraction(name) for name in spec.names},
+        "rms_estimate": _floats(np.sqrt(np.mean(estimate_values ** 2, axis=0))),
+        "mean_estimate_std": _floats(np.mean(std, axis=0)),
+        "state_variance": _floats(np.diag(result.state_variance)),
+        "input_variance": _floats(np.diag(result.input_variance)),
+        "measurement_variance": _floats(np.diag(result.measurement_variance)),
+        "noise": float(spec.noise),
+        "log_likelihood": float(result.log_likelihood),
+        "run_time": timings,
+        "estimate_quality": quality.to_dict(),
+        "noise_consistency": None if consistency is None else consistency.to_dict(),
+        **_estimator_record(result),
+    }
 
 
 def _estimator_record(result) -> dict:
@@ -446,13 +696,14 @@ def run_estimation(scenario, *, method: str | None = None, simulation=None, prog
     return solve_estimation(problem, method)
 
 
-def estimate_recording(scenario, recording, *, method: str | None = None) -> RecordingOutcome:
+def estimate_recording(scenario, recording, *, method: str | None = None, crossing=None) -> EstimationOutcome:
     """Estimate the contact-point accelerations from a recording of the on-board sensors.
 
     The scenario supplies the vehicle model (``[vehicle]``), the measured
     channels and their noise level (``[sensors]``), the model settings
-    (``[model]``) and the estimator (``[estimator]``); its bridge, road and
-    run are not used.  The model is discretised at the recording's sampling
+    (``[model]``) and the estimator (``[estimator]``); its road is not used,
+    and its bridge and run only for the crossing (below).  The model is
+    discretised at the recording's sampling
     interval (paper Section 3.2, Eqs. 28-29) and the augmented Kalman filter
     or smoother (Section 3.3) runs over the recorded channels; missing
     samples (NaN) are left out of the measurement update.
@@ -461,6 +712,13 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     fraction of each channel's RMS (nothing is added to recorded data); with
     ``estimator.measurement_variance = "noise"`` it sets
     :math:`\\mathbf Q_y` as in :func:`measurement_covariance`.
+
+    The crossing (:class:`vbitools.crossing.Crossing`) is the one given, or
+    :func:`vbitools.crossing.crossing_for_recording` where the recording (a
+    ``front_axle_position`` column) or the scenario (``[bridge]``,
+    ``run.speed`` and ``run.entry_time``) gives it; estimators that use the
+    speed and the axle offsets (``residual``) get them from it, or from
+    ``run.speed`` alone.
 
     Parameters
     ----------
@@ -471,10 +729,18 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
     method : str, optional
         Overrides ``[estimator].method`` (with that method's own defaults,
         :meth:`vbitools.scenario.Scenario.for_estimator`).
+    crossing : vbitools.crossing.Crossing, optional
+        The recording's crossing (its sample times must be the recording's).
 
     Returns
     -------
-    RecordingOutcome
+    EstimationOutcome
+        ``simulation`` is None and ``recording`` the recording; ``metrics``
+        hold the run (``data``, ``samples``, ``time_step``,
+        ``missing_fraction`` per channel, ``rms_estimate`` and
+        ``mean_estimate_std`` per wheel, the covariances, ``log_likelihood``,
+        ``run_time``) and no errors: a recording has no "actual"
+        contact-point response.
 
     Raises
     ------
@@ -490,168 +756,17 @@ def estimate_recording(scenario, recording, *, method: str | None = None) -> Rec
         or is sampled below twice the highest natural frequency of the
         contact-point model (a ``time`` in ms instead of s shows this way).
     """
-    import warnings
-
-    from vbitools.estimation import estimate
-    from vbitools.measured import ImplausibleRecordingWarning, Recording, read_recording
-    from vbitools.model import contact_point_model, discretize
     from vbitools.scenario import Scenario, load_scenario
-    from vbitools.sensors import Measurements, SensorSpec
 
     if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario)
-    if not isinstance(recording, Recording):
-        recording = read_recording(recording, name="--data")
-    method = scenario["estimator"]["method"] if method is None else method
-    scenario = scenario.for_estimator(method)   # its own settings and discretisation
-    timings: dict[str, float] = {}
-    spec = SensorSpec.from_section(scenario["sensors"])
-    values = recording.select(spec.names, what="the scenario's sensors.accelerations and sensors.elongations")
-    unused = [name for name in recording.names if name not in spec.names]
-    if unused:
-        warnings.warn(f"{recording.source}: column(s) {', '.join(unused)} not used (not in the scenario's "
-                      f"[sensors]: {', '.join(spec.names)})", stacklevel=2)
-    finite = np.isfinite(values)
-    rms = np.sqrt(np.sum(np.where(finite, values, 0.0) ** 2, axis=0) / np.maximum(finite.sum(axis=0), 1))
-    step = float(np.median(np.diff(recording.time))) if recording.time.size > 1 else 1.0
-    measurements = Measurements(time=recording.time, values=values, names=spec.names,
-                                noise_std=spec.noise_std(rms, step))
-
-    start = _time.perf_counter()
-    vehicle = scenario.vehicle_model()
-    model = contact_point_model(vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
-                                contact_mass=scenario["model"]["contact_mass"])
-    system = discretize(model.continuous, recording.time_step, method=scenario["model"]["discretization"])
-    _check_observable(scenario, vehicle, spec, system, method)      # before any tuning or estimation
-    timings["model"] = _time.perf_counter() - start
-    from vbitools.measured import check_plausibility     # gravity, mm for m, g for m/s^2: the likely unit mistake
-
-    plausibility = check_plausibility(values, spec.names, time_step=recording.time_step, vehicle=vehicle,
-                                      accelerations=spec.accelerations, elongations=spec.elongations,
-                                      source=recording.source, warn=False)
-    for message in plausibility.messages:
-        warnings.warn(message, ImplausibleRecordingWarning, stacklevel=2)
-    highest = float(np.max(np.abs(np.linalg.eigvals(np.asarray(model.continuous.A))), initial=0.0)) / (2 * np.pi)
-    nyquist = 0.5 / recording.time_step
-    if nyquist < highest:
-        warnings.warn(f"{recording.source}: sampled at {2 * nyquist:.4g} Hz, below twice the vehicle model's highest "
-                      f"natural frequency ({highest:.3g} Hz): the estimate will be poor (is 'time' in seconds?)",
-                      stacklevel=2)
-    settings = estimator_settings(scenario, method)
-    _check_settings_finish(scenario, method, settings)
-    if "measurement_variance" in settings:
-        settings["measurement_variance"] = measurement_covariance(measurements, settings["measurement_variance"])
-    # A recording carries no speed: estimators that need the crossing say so (crossing=None).
-    result = estimate(system, measurements.values, method=method, time=measurements.time, crossing=None,
-                      **settings)
-    _check_finite(result, method, measurements.time)
-    timings["estimation"] = result.run_time
-    from vbitools.estimation.quality import warn_if_noise_contradicts, warn_if_poor_estimate
-
-    quality = warn_if_poor_estimate(result, measurements.values, skip_time=ERROR_START, stacklevel=2)
-    consistency = warn_if_noise_contradicts(result, system, measurements.values, skip_time=ERROR_START,
-                                            stacklevel=2)
-
-    estimate_values, std = result.input_estimate, result.input_std
-    metrics = {
-        "scenario": scenario.name,
-        "method": method,
-        "discretization": scenario["model"]["discretization"],
-        "data": recording.source,
-        "samples": int(recording.time.size),
-        "time_step": recording.time_step,
-        "start_time": float(recording.time[0]),
-        "wheels": list(model.continuous.input_labels),
-        "measurement_names": list(measurements.names),
-        "missing_fraction": {name: recording.missing_fraction(name) for name in spec.names},
-        "rms_estimate": _floats(np.sqrt(np.mean(estimate_values ** 2, axis=0))),
-        "mean_estimate_std": _floats(np.mean(std, axis=0)),
-        "state_variance": _floats(np.diag(result.state_variance)),
-        "input_variance": _floats(np.diag(result.input_variance)),
-        "measurement_variance": _floats(np.diag(result.measurement_variance)),
-        "noise": float(spec.noise),
-        "log_likelihood": float(result.log_likelihood),
-        "run_time": timings,
-        "estimate_quality": quality.to_dict(),
-        "noise_consistency": None if consistency is None else consistency.to_dict(),
-        **_estimator_record(result),
-    }
-    return RecordingOutcome(scenario=scenario, recording=recording, measurements=measurements, model=model,
-                            system=system, result=result, metrics=metrics)
+        scenario = load_scenario(scenario, required_sections=("vehicle",))
+    problem = prepare_estimation(scenario, recording=recording, crossing=crossing, method=method)
+    return solve_estimation(problem, method)
 
 
-@dataclass(frozen=True)
-class RecordingOutcome:
-    """Everything :func:`estimate_recording` produced.
-
-    Attributes
-    ----------
-    scenario : vbitools.scenario.Scenario
-        The scenario (vehicle, sensors, model, estimator).
-    recording : vbitools.measured.Recording
-        The recording read.
-    measurements : vbitools.sensors.Measurements
-        The channels the estimator used, in the scenario's order.
-    model : vbitools.model.ContactPointModel
-        The contact-point model (continuous).
-    system : control.StateSpace
-        The model discretised at the recording's interval.
-    result : vbitools.estimation.EstimationResult
-        The estimate.
-    metrics : dict
-        JSON-friendly run information (no error metrics: a recording has no
-        "actual" contact-point response).
-    """
-
-    scenario: object
-    recording: object
-    measurements: object
-    model: object
-    system: object
-    result: object
-    metrics: dict = field(default_factory=dict)
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """The arrays of ``--out FILE.npz`` / ``.mat`` (SI units, wheel 0 = front)."""
-        return {
-            "time": self.recording.time,
-            "contact_acceleration_estimate": self.result.input_estimate,
-            "contact_acceleration_std": self.result.input_std,
-            "measurements": self.measurements.values,
-            "measurement_names": np.array(self.measurements.names),
-        }
-
-    def columns(self) -> dict[str, np.ndarray]:
-        """The CSV columns of ``--out FILE.csv``: see :func:`estimate_columns`."""
-        return estimate_columns(self.recording.time, self.result.input_estimate, self.result.input_std)
-
-    def save(self, path: str | os.PathLike, *, metrics_path: str | os.PathLike | None = None) -> Path:
-        """Write the estimate (NPZ, MAT or CSV by suffix) and optionally the metrics JSON, atomically.
-
-        Parameters
-        ----------
-        path : str or Path
-            Output file: ``.npz``, ``.mat`` or ``.csv``.
-        metrics_path : str or Path, optional
-            JSON file for :attr:`metrics`.
-        """
-        return save_estimate(path, arrays=self.arrays(), columns=self.columns(), metrics=self.metrics,
-                             metrics_path=metrics_path)
-
-    def summary_line(self, out: str | os.PathLike = "") -> str:
-        """One line: scenario, method, samples, missing share, RMS estimate per wheel, run time.
-
-        Parameters
-        ----------
-        out : str or Path
-            Output file named at the end of the line (optional).
-        """
-        missing = 100 * max(self.metrics["missing_fraction"].values())
-        rms = ", ".join(f"{value:.4g}" for value in self.metrics["rms_estimate"])
-        target = f" -> {out}" if out else ""
-        return (f"{self.scenario.name}: {self.result.method} on {self.recording.time.size} recorded samples at "
-                f"{1e3 * self.recording.time_step:g} ms ({missing:.2g} % missing at most), RMS contact-point "
-                f"acceleration per wheel {rms} m/s^2, estimation {self.result.run_time:.2f} s{target}")
+#: The outcome of :func:`estimate_recording`: the one outcome type of the pipeline (its ``simulation`` is None,
+#: its ``recording`` the recording; its metrics hold no errors).
+RecordingOutcome = EstimationOutcome
 
 
 def estimate_columns(time, estimate, std) -> dict[str, np.ndarray]:
