@@ -204,8 +204,11 @@ def build_parser() -> argparse.ArgumentParser:
     identify = commands.add_parser("identify", help="identify the bridge frequencies from the estimated "
                                    "residual contact-point response", **estimators)
     _scenario_arguments(identify)
-    identify.add_argument("--passes", type=int, default=1,
+    identify.add_argument("--passes", type=int, default=None,
                           help="number of passes (road and sensor seeds increase by one per pass; default 1)")
+    identify.add_argument("--data", metavar="FILE", nargs="+", default=None,
+                          help="identify from these recordings (.csv, .npz, .mat, as `estimate --data`; one "
+                          "crossing each, combined like --passes) instead of simulating; see docs/measured-data.md")
     identify.add_argument("--estimator", choices=estimator_names(), default=None,
                           help="run this estimator (listed below) with its own defaults (not the scenario's "
                                "[estimator] settings of another method); --set estimator.KEY applies to it")
@@ -651,6 +654,10 @@ def _cmd_identify(args) -> int:
     from vbitools._io import save_json
     from vbitools.identification import identify_scenario
 
+    if args.data is not None:
+        return _cmd_identify_data(args)
+    if args.passes is None:
+        args.passes = 1
     if args.passes < 1:
         raise UsageError(f"--passes must be a positive integer, got {args.passes}")
     if args.modes < 1:
@@ -689,6 +696,78 @@ def _cmd_identify(args) -> int:
         std_text = f"{std:8.3f}" if np.isfinite(std) else f"{'':>8}"
         print(f"{index + 1:>4} {reference:9.3f} {shown} {std_text} {spread_text} {error} {raw:14.3f}")
     print(f"identification.json and identification_spectrum.png in {folder}/")
+#: Recordings from which `vbitools identify --data` spreads the work over local worker processes.
+IDENTIFY_PARALLEL_FROM = 4
+
+
+def _cmd_identify_data(args) -> int:
+    """`vbitools identify SCENARIO --data FILE ...`: the bridge frequencies from recordings, combined."""
+    from pathlib import Path
+
+    from vbitools._io import check_input_file, save_json
+    from vbitools.executors import ProcessExecutor, SerialExecutor, default_workers
+    from vbitools.identification import check_recording, identify_recordings
+    from vbitools.measured import read_recording
+    from vbitools.scenario import load_scenario
+
+    given = [option for option, value in (("--passes", args.passes), ("--speeds", args.speeds)) if value is not None]
+    if given:
+        raise UsageError(f"--data takes the passes from the recordings: give --data or {' and '.join(given)}, "
+                         f"not both")
+    if args.modes < 1:
+        raise UsageError(f"--modes must be a positive integer, got {args.modes}")
+    folder = Path(args.out if args.out is not None else ("vbitools-identify" if not args.json else ""))
+    if str(folder) not in ("", ".") and folder.exists() and not folder.is_dir():
+        raise UsageError(f"--out {str(folder)!r} exists and is not a folder")
+    for path in args.data:
+        check_input_file(path, name="--data")
+    scenario = load_scenario(args.scenario, args.overrides, required_sections=("vehicle", "bridge"),
+                             estimator=args.estimator)
+    # every file read and checked against the scenario (channels, sampling, crossing) before any estimate
+    checked = [check_recording(scenario, read_recording(path, name="--data")) for path in args.data]
+    recordings, crossings = [r for r, _ in checked], [c for _, c in checked]
+    workers = min(default_workers(), len(recordings))
+    parallel = len(recordings) >= IDENTIFY_PARALLEL_FROM and workers > 1
+    with ProgressBar(f"identify {scenario.name}", stage="identification passes"), \
+            (ProcessExecutor(workers=workers) if parallel else SerialExecutor()) as executor:
+        combined = identify_recordings(scenario, recordings, method=args.estimator, modes=args.modes,
+                                       crossings=crossings, executor=executor)
+    method = args.estimator or scenario["estimator"]["method"]
+    count = len(recordings)
+    document = {"scenario": scenario.name, "estimator": method, "passes_run": count,
+                "data": [str(path) for path in args.data], **combined.to_dict()}
+    if args.out is not None or not args.json:
+        from vbitools.plotting import plot_identification
+
+        folder.mkdir(parents=True, exist_ok=True)
+        save_json(folder / "identification.json", document)
+        plot_identification(combined, title=f"{scenario.name}: residual spectra ({count} recording(s), {method})",
+                            path=folder / "identification_spectrum.png")
+    if args.json:
+        print(json.dumps(document))
+        return 0
+    print(f"{scenario.name}: {count} recording(s), estimator {method}")
+    _print_identification(combined)
+    print(f"identification.json and identification_spectrum.png in {folder}/")
+    return 0
+
+
+def _print_identification(combined) -> None:
+    """The table of `vbitools identify`: per mode FE, identified, uncertainty, spread, error, raw peak."""
+    print(f"{'mode':>4} {'FE (Hz)':>9} {'identified (Hz)':>16} {'± (Hz)':>8} {'spread (Hz)':>12} "
+          f"{'error':>8} {'raw peak (Hz)':>14}")
+    for index, reference in enumerate(combined.bridge_frequencies_hz):
+        value, std, spread = (combined.identified_hz[index], combined.uncertainty_hz[index],
+                              combined.spread_hz[index])
+        raw = np.nanmean([p.raw_peaks_hz[index] for p in combined.passes]) \
+            if any(np.isfinite(p.raw_peaks_hz[index]) for p in combined.passes) else float("nan")
+        shown = f"{value:16.3f}" if np.isfinite(value) else f"{'not found':>16}"
+        error = f"{100 * (value - reference) / reference:7.2f}%" if np.isfinite(value) else f"{'':>8}"
+        spread_text = f"{spread:12.3f}" if np.isfinite(spread) else f"{'':>12}"
+        std_text = f"{std:8.3f}" if np.isfinite(std) else f"{'':>8}"
+        print(f"{index + 1:>4} {reference:9.3f} {shown} {std_text} {spread_text} {error} {raw:14.3f}")
+
+
 def _cmd_compare(args) -> int:
     from pathlib import Path
 

@@ -435,6 +435,8 @@ def crossing_for_recording(scenario, recording) -> Crossing:
                                 f"the front axle's position (m from the left support) is needed at every sample")
         try:
             return Crossing.from_positions(recording.time, front, **common)
+        except MismatchError as error:
+            raise MismatchError(f"{recording.source}: {error}") from None
         except ParameterError as error:
             raise DataFileError(f"{recording.source}: {error}") from None
     run = scenario.sections.get("run", {})
@@ -444,4 +446,7 @@ def crossing_for_recording(scenario, recording) -> Crossing:
                             f"support), so the crossing needs the scenario's run.speed (m/s) and run.entry_time "
                             f"(s on the recording's clock, when the front axle reaches the left support); "
                             f"{' and '.join(absent)} {'is' if len(absent) == 1 else 'are'} missing")
-    return Crossing.from_speed(recording.time, run["speed"], run["entry_time"], **common)
+    try:
+        return Crossing.from_speed(recording.time, run["speed"], run["entry_time"], **common)
+    except MismatchError as error:
+        raise MismatchError(f"{recording.source}: {error}") from None

@@ -1193,6 +1193,15 @@ def check_recording(scenario, recording, *, crossing=None):
     if crossing.n_axles != vehicle.n_axles:
         raise MismatchError(f"{recording.source}: the crossing has {crossing.n_axles} axles, the scenario's vehicle "
                             f"{vehicle.n_axles}")
+    # The fit needs the first mode and its moving-observer side band below the Nyquist frequency; the
+    # estimate needs the vehicle's modes below it (a 'time' in ms instead of s shows here too).
+    nyquist = 0.5 / recording.time_step
+    first = float(crossing.reference_frequencies(1)[0]) + crossing.speed / (2 * crossing.bridge_length)
+    if nyquist <= 1.25 * first:
+        raise MismatchError(f"{recording.source}: sampled at {2 * nyquist:.4g} Hz (time step "
+                            f"{recording.time_step:.6g} s), too coarse for the bridge's first mode "
+                            f"({first:.3g} Hz with its moving-observer side band; at least {2.5 * first:.3g} Hz "
+                            f"is needed): is 'time' in seconds?")
     return recording, crossing
 
 

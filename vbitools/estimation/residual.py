@@ -143,7 +143,9 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
     time : array_like, shape (n_time,), optional
         Sample times, s; needed when ``system`` has no sampling time.
     crossing : vbitools.estimation.Crossing
-        Vehicle speed and axle offsets (required: they give the delays).
+        Vehicle speed and axle offsets (required: they give the delays); the
+        pipeline gives it for a simulation and for a recording with its
+        crossing (:func:`vbitools.workflow.estimate_recording`).
     input_variance : float or "auto"
         :math:`q_r`, (m/s^2)^2 per sample.
     state_variance : float or array_like
@@ -169,7 +171,8 @@ def residual_estimator(system, measurements, *, time=None, crossing=None, input_
     """
     started = _time.perf_counter()
     if crossing is None:
-        raise ParameterError("estimator 'residual' needs the crossing (vehicle speed and axle offsets)")
+        raise ParameterError("estimator 'residual' needs the crossing (vehicle speed and axle offsets): for a "
+                             "recording, a front_axle_position column (m) or the scenario's run.speed (m/s)")
     A, B, C, D, dt, names = system_matrices(system)
     n_states, n_inputs, n_outputs = A.shape[0], B.shape[1], C.shape[0]
     offsets = np.asarray(crossing.axle_offsets, dtype=float)
