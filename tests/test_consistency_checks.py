@@ -263,6 +263,43 @@ def test_measured_data_worked_example_gives_what_the_page_says(tmp_path, monkeyp
     assert len(got) == len(stated) == 2
     np.testing.assert_allclose(got, stated, rtol=0.05)
 
+    # The page's identification section continues the example on the same files: the TOML block is added to
+    # truck.toml, the command's table and the Python's line must show the frequencies printed on the page.
+    section = page[page.index("## Identifying the bridge from recordings"):page.index("## Simulation files with gaps")]
+    blocks = re.findall(r"```(\w+)\n(.*?)```", section, re.S)
+    shown = {}
+    for kind, text in blocks:
+        if kind == "toml":
+            with open(tmp_path / "truck.toml", "a", encoding="utf-8") as toml:
+                toml.write(text)
+        elif kind == "console":
+            command, *table = text.splitlines()
+            capsys.readouterr()
+            assert main(shlex.split(command[len("$ vbitools "):])) == 0, command
+            shown["table"] = ("\n".join(table), capsys.readouterr().out)
+        elif kind == "python":
+            capsys.readouterr()
+            exec(compile(text, "measured-data.md", "exec"), {})
+            shown["python"] = capsys.readouterr().out
+        elif kind == "text" and "python" in shown:
+            shown["python"] = (text, shown["python"])
+
+    def numbers(text, pattern):
+        return [float(v) for v in re.findall(pattern, text)]
+
+    # Identified frequencies (column 3 of the table): the fit's optimum moves with BLAS and platform by far
+    # less than 0.5 %; a mode "not found" must stay not found.
+    row = r"(?m)^\s+\d\s+[0-9.]+\s+([0-9.]+|not found)"
+    stated_table, printed_table = shown["table"]
+    assert re.findall(row, stated_table) and [v == "not found" for v in re.findall(row, printed_table)] == \
+        [v == "not found" for v in re.findall(row, stated_table)]
+    found = [float(v) for v in re.findall(row, stated_table) if v != "not found"]
+    np.testing.assert_allclose([float(v) for v in re.findall(row, printed_table) if v != "not found"], found,
+                               rtol=0.005)
+    stated_line, printed_line = shown["python"]
+    np.testing.assert_allclose(numbers(printed_line, r"([0-9.]+) Hz"), numbers(stated_line, r"([0-9.]+) Hz"),
+                               rtol=0.005)
+
 
 # --- simulation files: the file's speed, and an "actual" that does not hold together ------------------
 

@@ -157,13 +157,18 @@ class Crossing:
                                  f"axle), got {loads.tolist()}")
         step = float(np.max(np.diff(positions[:, 0])))         # one sample of travel
         start, end = float(positions[0, 0]), float(positions[-1, -1])
-        if start > step or end < length - step:
+        problems = []
+        if start > step:
+            problems.append(f"at its first sample the front axle is already at {start:.4g} m (it must be at or "
+                            f"before the left support, 0 m)")
+        if end < length - step:
+            problems.append(f"at its last sample the last axle is at {end:.4g} m (it must be at or past the right "
+                            f"support, {length:g} m)")
+        if problems:
             raise MismatchError(
                 f"the record ({float(time[0]):.6g} s to {float(time[-1]):.6g} s) does not cover the crossing of the "
-                f"{length:g} m bridge: at its first sample the front axle is at {start:.4g} m (it must be at or "
-                f"before the left support, 0 m) and at its last sample the last axle is at {end:.4g} m (it must be "
-                f"at or past the right support, {length:g} m); check run.entry_time (s, on the recording's clock) "
-                f"and run.speed, or the front_axle_position column")
+                f"{length:g} m bridge: {' and '.join(problems)}; check run.entry_time (s, on the recording's "
+                f"clock) and run.speed, or the {POSITION_COLUMN} column")
         frequencies = self.bridge_frequencies
         if frequencies is not None:
             frequencies = _vector("crossing bridge_frequencies", frequencies, "Hz")
