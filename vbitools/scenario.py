@@ -208,7 +208,9 @@ _KEY_NOTES: dict[str, tuple[str, str]] = {
     "road.spline_degree": ("5", "degree of the interpolating B-spline"),
     "run.speed": ("", "constant speed"),
     "run.time_step": ("", "sampling step (and integration step when `substeps` = 1)"),
-    "run.entry_time": ("", "time at which the front axle reaches the left support"),
+    "run.entry_time": ("", "time at which the front axle reaches the left support; for a recording without a "
+                           "`front_axle_position` column, that time on the recording's own clock (the crossing of "
+                           "`identify --data`, [measured data](measured-data.md#identifying-the-bridge-from-recordings))"),
     "run.tail_time": ("", "time simulated after the last axle leaves the bridge"),
     "run.substeps": ("", "≥ 1: integrate at `time_step / substeps`, sample at `time_step` (validation "
                          "against a finer world than the estimators' model, docs/simulation.md)"),
