@@ -144,15 +144,36 @@ def test_identify_data_with_and_without_positions_reports_the_json_keys(crossing
     assert document["speeds"] == [pytest.approx(20.0), pytest.approx(20.0)]
 
 
-def test_noise_free_substeps_10_recording_finds_f1_and_f2_with_foh(crossing_run):
-    from vbitools.identification import identify_recording
+class _PicklingExecutor:
+    """An executor that sends every item through pickle, as the worker processes get them, and runs it here."""
 
-    scenario, _, files = crossing_run
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def imap_unordered(self, function, items):
+        import pickle
+
+        for index, item in enumerate(items):
+            yield index, pickle.loads(pickle.dumps(function))(pickle.loads(pickle.dumps(item)))
+
+
+def test_noise_free_substeps_10_recording_finds_f1_and_f2_with_foh(crossing_run):
+    from vbitools.identification import identify_bridge_frequencies, identify_recordings
+    from vbitools.workflow import prepare_estimation, solve_estimation
+
+    _, run, files = crossing_run
     foh = load_scenario("paper-two-axle", [*RUN, 'model.discretization="foh"'])
-    identification = identify_recording(foh, files["clean"])
-    errors = np.abs(identification.relative_errors[:2])
+    combined = identify_recordings(foh, [files["clean"]], executor=_PicklingExecutor())
+    errors = np.abs(combined.relative_errors[:2])
     # The FOH model against a crossing integrated 10 times finer: the first two modes to well inside 1 % / 2 %.
-    assert errors[0] < 0.01 and errors[1] < 0.02, identification.identified_hz
+    assert errors[0] < 0.01 and errors[1] < 0.02, combined.identified_hz
+    # The same samples through the simulation's path (its own crossing and noise level): the same answer, to
+    # the 17 digits of the CSV file carried through the estimate and the fit's optimiser (1e-6 relative).
+    simulated = identify_bridge_frequencies(solve_estimation(prepare_estimation(foh, simulation=run)))
+    np.testing.assert_allclose(combined.identified_hz, simulated.identified_hz, rtol=1e-6)
 
 
 def test_residual_estimator_runs_on_a_recording(crossing_run):
