@@ -12,6 +12,9 @@ channel                          unit    what
 ``suspension<j>_elongation``     m       suspension elongation, positive when extended,
                                          about the static equilibrium
 ``time``                         s       sample times, increasing, uniform
+``front_axle_position``          m       optional: the front axle's distance from the
+                                         bridge's left support at every sample, for the
+                                         crossing (:mod:`vbitools.crossing`)
 ===============================  ======  ==============================================
 
 Vertical quantities are positive upward (the vehicle's DOF convention,
