@@ -202,6 +202,13 @@ def test_residual_estimator_runs_on_a_recording(crossing_run):
     error = np.sqrt(np.mean((outcome.result.input_estimate[after] - run.contact_acceleration[after]) ** 2, axis=0)
                     / np.mean(run.contact_acceleration[after] ** 2, axis=0))
     assert np.all(error < 0.1), error
+    # the outcome of a recording carries its crossing, so it identifies like a simulation's outcome
+    from vbitools.identification import identify_bridge_frequencies
+
+    identification = identify_bridge_frequencies(outcome)
+    np.testing.assert_allclose(identification.bridge_frequencies_hz, run.bridge_frequencies[:3], rtol=1e-9)
+    # the residual estimate of the noise-free recording finds the first mode (within 1 %, as the FOH AKF does)
+    assert abs(identification.relative_errors[0]) < 0.01, identification.identified_hz
 
 
 def test_residual_on_a_recording_without_speed_says_what_it_needs(crossing_run, tmp_path):

@@ -830,6 +830,9 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     if outcome is not None:
         check_argument_type("outcome", outcome, EstimationOutcome,
                             "a vbitools.workflow.EstimationOutcome (or give time, estimate and crossing)")
+        if "length" not in outcome.scenario.sections.get("bridge", {}):
+            raise ParameterError(f"the outcome's scenario {outcome.scenario.name!r} has no [bridge] (bridge.length, "
+                                 f"m): identification needs the bridge the vehicle crossed")
         scenario_length = float(outcome.scenario["bridge"]["length"])
         if bridge_length is not None:
             given = check_positive("bridge_length", bridge_length, "m")
@@ -837,9 +840,14 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
                 raise MismatchError(f"bridge_length = {given!r} m contradicts the outcome's scenario "
                                     f"(bridge.length = {scenario_length!r} m); leave it out")
         if simulation is None and crossing is None:
-            crossing = getattr(outcome, "crossing", None)
-            if crossing is None:
+            if outcome.simulation is not None:
                 simulation = outcome.simulation
+            else:
+                crossing = outcome.crossing
+                if crossing is None:
+                    raise ParameterError("the outcome's recording has no crossing (no front_axle_position column, "
+                                         "and no run.speed and run.entry_time in its scenario): give crossing= "
+                                         "(vbitools.crossing.Crossing)")
         time = outcome.time if time is None else time
         estimate = outcome.result.input_estimate if estimate is None else estimate
         if axle_forces is None:
