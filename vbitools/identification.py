@@ -1262,24 +1262,25 @@ def _identify_checked(scenario, recording, crossing, method, modes) -> BridgeIde
 
 
 def _identify_task(item):
-    """One recording of :func:`identify_recordings` in a worker: ``(scenario dict, recording, crossing,
-    method, modes)`` -> BridgeIdentification, or the user error (type name and message)."""
+    """One recording of :func:`identify_recordings` in a worker: ``(scenario dict, (time, channels, source),
+    crossing, method, modes)`` -> ``(BridgeIdentification or the user error, [(warning category, message)])``;
+    the caller issues the warnings again."""
     import warnings
 
     from vbitools.errors import VbitoolsError
+    from vbitools.measured import Recording
     from vbitools.scenario import load_scenario
 
-    from vbitools.measured import Recording
-
     data, (time, channels, source), crossing, method, modes = item
-    scenario = load_scenario(data, required_sections=("vehicle", "bridge"))
-    recording = Recording(time=time, channels=channels, source=source)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return _identify_checked(scenario, recording, crossing, method, modes)
-    except VbitoolsError as error:
-        return error
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            scenario = load_scenario(data, required_sections=("vehicle", "bridge"))
+            recording = Recording(time=time, channels=channels, source=source)
+            result = _identify_checked(scenario, recording, crossing, method, modes)
+        except VbitoolsError as error:
+            result = error
+    return result, [(w.category, str(w.message)) for w in caught]
 
 
 def identify_recordings(scenario, recordings, *, method: str | None = None, modes: int = 3, crossings=None,
@@ -1341,10 +1342,15 @@ def identify_recordings(scenario, recordings, *, method: str | None = None, mode
     else:
         items = [(base.to_dict(), (np.asarray(recording.time), dict(recording.channels), recording.source), crossing,
                   method, modes) for recording, crossing in checked]
-        for done, (index, result) in enumerate(executor.imap_unordered(_identify_task, items), 1):
-            if isinstance(result, TaskLost):
+        import warnings
+
+        for done, (index, answer) in enumerate(executor.imap_unordered(_identify_task, items), 1):
+            if isinstance(answer, TaskLost):
                 raise RuntimeError(f"{checked[index][0].source}: the worker lost the identification "
-                                   f"({result.message})")
+                                   f"({answer.message})")
+            result, caught = answer
+            for category, message in caught:
+                warnings.warn(message, category, stacklevel=2)
             if isinstance(result, Exception):
                 raise result
             results[index] = result
