@@ -83,7 +83,8 @@ def test_crossing_validation_names_field_value_and_unit():
     backwards[50] = backwards[48]
     with pytest.raises(ParameterError, match=r"front_axle_position must increase.*sample 51 .* m"):
         Crossing.from_positions(time, backwards, **common)
-    with pytest.raises(MismatchError, match=r"does not cover the crossing of the 30 m bridge.*front axle is already at 2 m"):
+    with pytest.raises(MismatchError, match=r"does not cover the crossing of the 30 m bridge.*front axle is already "
+                                            r"at 2 m"):
         Crossing.from_positions(time, 2.0 + 10.0 * time, **common)
     with pytest.raises(MismatchError, match=r"last axle is at 4\.3 m"):
         Crossing.from_speed(time, 2.0, 0.0, **common)               # 10 m in 5 s: never leaves the bridge
@@ -238,7 +239,8 @@ def test_identify_data_mistakes_are_one_line(crossing_run, tmp_path, capsys):
     # a record that starts after the front axle reached the bridge (the first 1.5 s cut off)
     late = tmp_path / "late.csv"
     late.write_text("\n".join([text[0]] + text[1 + 1500:]) + "\n")
-    user_error(capsys, [*base, "--data", late], "late.csv", "does not cover the crossing", "front axle is already at 10 m")
+    user_error(capsys, [*base, "--data", late], "late.csv", "does not cover the crossing",
+               "front axle is already at 10 m")
     # time in ms instead of s: sampled at 1 Hz, far too coarse for the bridge
     coarse = tmp_path / "ms.csv"
     rows = [line.split(",", 1) for line in text[1:]]

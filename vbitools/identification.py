@@ -1262,21 +1262,19 @@ def _identify_checked(scenario, recording, crossing, method, modes) -> BridgeIde
 
 
 def _identify_task(item):
-    """One recording of :func:`identify_recordings` in a worker: ``(scenario dict, (time, channels, source),
-    crossing, method, modes)`` -> ``(BridgeIdentification or the user error, [(warning category, message)])``;
-    the caller issues the warnings again."""
+    """One recording of :func:`identify_recordings` in a worker: ``(scenario dict, recording, crossing, method,
+    modes)`` -> ``(BridgeIdentification or the user error, [(warning category, message)])``; the caller issues
+    the warnings again."""
     import warnings
 
     from vbitools.errors import VbitoolsError
-    from vbitools.measured import Recording
     from vbitools.scenario import load_scenario
 
-    data, (time, channels, source), crossing, method, modes = item
+    data, recording, crossing, method, modes = item
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             scenario = load_scenario(data, required_sections=("vehicle", "bridge"))
-            recording = Recording(time=time, channels=channels, source=source)
             result = _identify_checked(scenario, recording, crossing, method, modes)
         except VbitoolsError as error:
             result = error
@@ -1340,8 +1338,7 @@ def identify_recordings(scenario, recordings, *, method: str | None = None, mode
             results[index] = _identify_checked(base, recording, crossing, method, modes)
             report("identification passes", (index + 1) / len(checked))
     else:
-        items = [(base.to_dict(), (np.asarray(recording.time), dict(recording.channels), recording.source), crossing,
-                  method, modes) for recording, crossing in checked]
+        items = [(base.to_dict(), recording, crossing, method, modes) for recording, crossing in checked]
         import warnings
 
         for done, (index, answer) in enumerate(executor.imap_unordered(_identify_task, items), 1):

@@ -138,6 +138,10 @@ class Recording:
         object.__setattr__(self, "channels", MappingProxyType(channels))
         object.__setattr__(self, "time_step", step)
 
+    def __reduce__(self):
+        """Pickled as its constructor's arguments (the read-only channel mapping is not picklable itself)."""
+        return (type(self), (np.asarray(self.time), dict(self.channels), self.source))
+
     @property
     def names(self) -> tuple[str, ...]:
         """Channel names in file order."""
