@@ -241,6 +241,9 @@ def test_identify_data_mistakes_are_one_line(crossing_run, tmp_path, capsys):
     late.write_text("\n".join([text[0]] + text[1 + 1500:]) + "\n")
     user_error(capsys, [*base, "--data", late], "late.csv", "does not cover the crossing",
                "front axle is already at 10 m")
+    # sensors that cannot determine the inputs: refused before any of the recordings is estimated
+    user_error(capsys, [*base, "--set", 'sensors.accelerations=["body"]', "--set", "sensors.elongations=[]",
+                        "--data", files["noisy"], files["clean"]], "not observable")
     # time in ms instead of s: sampled at 1 Hz, far too coarse for the bridge
     coarse = tmp_path / "ms.csv"
     rows = [line.split(",", 1) for line in text[1:]]

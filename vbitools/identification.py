@@ -1213,6 +1213,24 @@ def check_recording(scenario, recording, *, crossing=None):
     return recording, crossing
 
 
+def _check_estimable(scenario, method: str | None, time_steps) -> None:
+    """Before any estimate: the sensors determine the inputs at each sampling interval, the settings can finish."""
+    from vbitools.model import contact_point_model, discretize
+    from vbitools.sensors import SensorSpec
+    from vbitools.workflow import _check_observable, _check_settings_finish
+
+    method = scenario["estimator"]["method"] if method is None else method
+    scenario = scenario.for_estimator(method)
+    _check_settings_finish(scenario, method)
+    spec = SensorSpec.from_section(scenario["sensors"])
+    vehicle = scenario.vehicle_model()
+    model = contact_point_model(vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
+                                contact_mass=scenario["model"]["contact_mass"])
+    for step in sorted(time_steps):
+        system = discretize(model.continuous, step, method=scenario["model"]["discretization"])
+        _check_observable(scenario, vehicle, spec, system, method)
+
+
 def identify_recording(scenario, recording, *, crossing=None, method: str | None = None,
                        modes: int = 3) -> BridgeIdentification:
     """Identify the bridge frequencies from one recording of the on-board sensors.
@@ -1332,6 +1350,7 @@ def identify_recordings(scenario, recordings, *, method: str | None = None, mode
                                  f"got {len(crossings)}")
     checked = [check_recording(base, recording, crossing=crossing)
                for recording, crossing in zip(recordings, crossings)]       # every file before any heavy work
+    _check_estimable(base, method, {recording.time_step for recording, _ in checked})
     results: list = [None] * len(checked)
     if executor is None or isinstance(executor, SerialExecutor):
         for index, (recording, crossing) in enumerate(checked):
