@@ -98,6 +98,9 @@ def test_crossing_validation_names_field_value_and_unit():
         Crossing(time=time, axle_position=ok.axle_position + [0.0, 1.0], speed=20.0, **common)
     with pytest.raises(ParameterError, match=r"no bridge model and no bridge_frequencies \(Hz\)"):
         ok.reference_frequencies(2)
+    with pytest.raises(MismatchError, match=r"bridge_length = 30 m contradicts its bridge's length 40 m"):
+        Crossing.from_speed(time, 20.0, 1.0, **common,
+                            bridge=load_scenario("paper-two-axle", ["bridge.length=40.0"]).bridge_model())
 
 
 def test_a_recording_without_positions_needs_run_speed_and_entry_time(crossing_run, tmp_path):

@@ -145,6 +145,9 @@ class Crossing:
                                  f"{bad + 2} ({float(positions[bad + 1, 0])!r} m at {float(time[bad + 1])!r} s) does "
                                  f"not follow sample {bad + 1} ({float(positions[bad, 0])!r} m)")
         length = check_positive("crossing bridge_length", self.bridge_length, "m")
+        if self.bridge is not None and abs(float(self.bridge.length) - length) > 1e-9 * length:
+            raise MismatchError(f"crossing bridge_length = {length:g} m contradicts its bridge's length "
+                                f"{float(self.bridge.length):g} m")
         expected = positions[:, :1] - offsets[None, :]
         worst = float(np.max(np.abs(positions - expected)))
         if worst > OFFSET_TOLERANCE * length + 1e-9:
