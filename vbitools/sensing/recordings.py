@@ -12,6 +12,9 @@ channel                          unit    what
 ``suspension<j>_elongation``     m       suspension elongation, positive when extended,
                                          about the static equilibrium
 ``time``                         s       sample times, increasing, uniform
+``front_axle_position``          m       optional: the front axle's distance from the
+                                         bridge's left support at every sample, for the
+                                         crossing (:mod:`vbitools.sensing.crossing`)
 ===============================  ======  ==============================================
 
 Vertical quantities are positive upward (the vehicle's DOF convention,
@@ -134,6 +137,10 @@ class Recording:
         object.__setattr__(self, "time", time)
         object.__setattr__(self, "channels", MappingProxyType(channels))
         object.__setattr__(self, "time_step", step)
+
+    def __reduce__(self):
+        """Pickled as its constructor's arguments (the read-only channel mapping is not picklable itself)."""
+        return (type(self), (np.asarray(self.time), dict(self.channels), self.source))
 
     @property
     def names(self) -> tuple[str, ...]:
