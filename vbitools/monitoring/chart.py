@@ -1,0 +1,650 @@
+r"""Baseline and control chart of a bridge's identified frequencies over many passes.
+
+A drive-by pass gives the bridge's frequencies with a scatter of a few tenths
+of a per cent to a few per cent (road, noise, speed), and the bridge's own
+frequencies move with its temperature by about as much as a local loss of
+stiffness moves them.  One pass therefore says little; many passes, compared
+with what the healthy bridge did, do.
+
+:func:`learn_baseline` learns from healthy passes, mode by mode,
+
+.. math::
+
+    f_{pj} = a_j + b_j\,(T_p - \bar T) + e_{pj},
+
+the frequency :math:`a_j` at the baseline's mean temperature :math:`\bar T`,
+its temperature slope :math:`b_j` (Hz/°C, by least squares) and the
+covariance :math:`\Sigma` of what this does not explain (identification
+scatter and everything else), robust to modes not found in some passes and
+to a few wrong identifications (:data:`OUTLIER_THRESHOLD`).
+
+:func:`control_chart` compares new passes with it through their residuals
+:math:`r_p = f_p - \hat a - \hat b (T_p - \bar T)`:
+
+``method="t2"``
+    Hotelling's :math:`T^2` of each pass on its own (any change, either
+    sign); the limit is the F-distribution quantile of a *future*
+    observation when the baseline (mean, slope and covariance) is estimated
+    from :math:`n` passes.
+``method="ewma"``
+    An exponentially weighted moving average of each pass's residual
+    projected on the direction of a stiffness loss (all frequencies down,
+    weighted by :math:`\Sigma^{-1}`); one-sided; the limit follows from the
+    EWMA's exact variance with the baseline's estimation error included.
+    It sees small persistent drops that no single pass shows.
+
+Both limits are set for a stated **per-pass false-alarm probability**
+:math:`\alpha` (``false_alarm_rate``): on a healthy bridge each pass is above
+the limit with probability :math:`\alpha`, averaged over the baselines one
+might have learnt (derivations in ``docs/monitoring.md``).  For the
+:math:`T^2` chart, whose passes are independent given the baseline, the
+in-control average run length is about :math:`1/\alpha`; the EWMA's alarms
+come in runs, so its first false alarm comes later than :math:`1/\alpha` on
+average.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+from vbitools.errors import MismatchError, ParameterError
+
+__all__ = [
+    "Baseline",
+    "Chart",
+    "learn_baseline",
+    "control_chart",
+    "t2_limit",
+    "ewma_variance",
+    "METHODS",
+    "OUTLIER_THRESHOLD",
+    "DEFAULT_FALSE_ALARM_RATE",
+    "DEFAULT_SMOOTHING",
+    "DEFAULT_CLIP",
+]
+
+#: Control-chart methods of :func:`control_chart`.
+METHODS = ("ewma", "t2")
+#: A baseline entry whose residual is more than this many robust standard deviations (1.4826 times the
+#: median absolute deviation) from its mode's fit is an outlier and left out: a Gaussian entry is beyond
+#: 4 standard deviations with probability 6e-5, so the rejection hardly biases the covariance, while a wrong
+#: peak (tens of standard deviations away) is always caught.
+OUTLIER_THRESHOLD = 4.0
+#: Default per-pass false-alarm probability of the control limit, -.
+DEFAULT_FALSE_ALARM_RATE = 0.01
+#: Default EWMA smoothing constant lambda, -: an average over about (2 - lambda) / lambda = 19 passes.
+DEFAULT_SMOOTHING = 0.1
+#: The EWMA's per-pass input (a residual in standard deviations) is clipped to +- this value, so that one
+#: wrong identification cannot raise an alarm on its own; a Gaussian pass exceeds it with probability 6e-5.
+DEFAULT_CLIP = 4.0
+
+
+def _frozen(value, dtype=float) -> np.ndarray:
+    array = np.array(value, dtype=dtype)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """What a healthy bridge's passes look like (:func:`learn_baseline`).
+
+    Attributes
+    ----------
+    mean_hz : ndarray, shape (m,)
+        Frequency of each mode at :attr:`reference_temperature`, Hz.
+    slope_hz_per_degc : ndarray, shape (m,)
+        Temperature slope of each mode, Hz/°C (zeros without temperature).
+    covariance_hz2 : ndarray, shape (m, m)
+        Covariance of the residuals (what mean and slope do not explain),
+        Hz^2, positive definite.
+    reference_temperature : float
+        Mean temperature of the baseline's passes, °C (NaN without temperature).
+    temperature_spread : float
+        Sum of squared deviations of the baseline's temperatures from
+        :attr:`reference_temperature`, °C^2 (NaN without temperature).
+    passes_used : ndarray of int, shape (m,)
+        Passes in which each mode was found and kept (not an outlier).
+    pair_counts : ndarray of int, shape (m, m)
+        Passes in which both modes of a pair were kept.
+    outliers : ndarray of bool, shape (n_passes, m)
+        Entries of the baseline's passes left out as outliers.
+    median_std_hz : ndarray, shape (m,)
+        Median of the per-pass identification standard deviations of the
+        kept entries, Hz (NaN without ``std``): compare with
+        ``sqrt(diag(covariance_hz2))``, the scatter actually seen.
+    n_passes : int
+        Passes given to the baseline.
+    """
+
+    mean_hz: np.ndarray
+    slope_hz_per_degc: np.ndarray
+    covariance_hz2: np.ndarray
+    reference_temperature: float
+    temperature_spread: float
+    passes_used: np.ndarray
+    pair_counts: np.ndarray
+    outliers: np.ndarray = field(repr=False)
+    median_std_hz: np.ndarray = field(repr=False)
+    n_passes: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("mean_hz", "slope_hz_per_degc", "covariance_hz2", "median_std_hz"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        for name in ("passes_used", "pair_counts"):
+            object.__setattr__(self, name, _frozen(getattr(self, name), int))
+        object.__setattr__(self, "outliers", _frozen(self.outliers, bool))
+
+    @property
+    def n_modes(self) -> int:
+        """Number of modes, -."""
+        return int(self.mean_hz.size)
+
+    @property
+    def with_temperature(self) -> bool:
+        """Whether the baseline has a temperature model."""
+        return bool(np.isfinite(self.reference_temperature))
+
+    @property
+    def effective_passes(self) -> int:
+        """Fewest passes behind any entry of the covariance (the ``n`` of the limits), -."""
+        return int(self.pair_counts.min())
+
+    @property
+    def degrees_of_freedom(self) -> int:
+        """Degrees of freedom of the covariance: :attr:`effective_passes` less the fitted terms per mode, -."""
+        return self.effective_passes - (2 if self.with_temperature else 1)
+
+    @property
+    def std_hz(self) -> np.ndarray:
+        """Residual standard deviation of each mode, Hz."""
+        return np.sqrt(np.diag(self.covariance_hz2))
+
+    def predicted_hz(self, temperature=None) -> np.ndarray:
+        """Frequencies the baseline expects, Hz, shape (n, m) (temperature in °C, shape (n,); or (1, m))."""
+        if temperature is None or not self.with_temperature:
+            return self.mean_hz[None, :]
+        t = np.asarray(temperature, dtype=float).reshape(-1, 1)
+        return self.mean_hz[None, :] + self.slope_hz_per_degc[None, :] * (t - self.reference_temperature)
+
+
+@dataclass(frozen=True)
+class Chart:
+    """A control chart of passes against a baseline (:func:`control_chart`).
+
+    Attributes
+    ----------
+    method : str
+        ``"t2"`` or ``"ewma"``.
+    statistic : ndarray, shape (n_passes,)
+        Per-pass statistic, - (T²; or the EWMA of the standardised
+        projected residual, positive for lower frequencies). NaN for a pass
+        without any mode found.
+    limit : ndarray, shape (n_passes,)
+        Control limit of each pass, - (same units as ``statistic``).
+    alarms : ndarray of int
+        Indices of the passes whose statistic exceeds its limit.
+    first_detection : int or None
+        Index of the first alarm (None: none).
+    contributions : ndarray, shape (n_passes, n_modes)
+        Part of each pass's statistic due to each mode, -; the rows sum to
+        ``statistic``.
+    residuals_hz : ndarray, shape (n_passes, n_modes)
+        Identified minus predicted frequencies, Hz (NaN where not found).
+    false_alarm_rate : float
+        Per-pass false-alarm probability the limit is set for, -.
+    smoothing : float
+        EWMA smoothing constant lambda, - (NaN for ``"t2"``).
+    """
+
+    method: str
+    statistic: np.ndarray
+    limit: np.ndarray
+    alarms: np.ndarray
+    first_detection: int | None
+    contributions: np.ndarray = field(repr=False)
+    residuals_hz: np.ndarray = field(repr=False)
+    false_alarm_rate: float = DEFAULT_FALSE_ALARM_RATE
+    smoothing: float = float("nan")
+
+    def __post_init__(self) -> None:
+        for name in ("statistic", "limit", "contributions", "residuals_hz"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        object.__setattr__(self, "alarms", _frozen(self.alarms, int))
+
+    @property
+    def alarm(self) -> np.ndarray:
+        """Whether each pass is above its limit, bool, shape (n_passes,)."""
+        return np.nan_to_num(self.statistic, nan=-np.inf) > self.limit
+
+    @property
+    def detected(self) -> bool:
+        """Whether any pass raised an alarm."""
+        return self.first_detection is not None
+
+
+# --- limits (closed forms) -----------------------------------------------------------------------
+def t2_limit(false_alarm_rate: float, modes: int, degrees_of_freedom: int) -> float:
+    r"""Upper control limit of Hotelling's T² for a future pass, -.
+
+    With the residual covariance estimated with :math:`\nu` degrees of
+    freedom and the residual scaled by its own variance (``1 + h``, see
+    :func:`control_chart`), a healthy pass's statistic is distributed as
+    :math:`\frac{\nu q}{\nu - q + 1} F(q, \nu - q + 1)` exactly (Gaussian
+    data). Without temperature :math:`\nu = n - 1` and the limit is the
+    classical :math:`\frac{q (n + 1)(n - 1)}{n (n - q)} F_{1-\alpha}(q, n - q)`
+    once the factor ``1 + 1/n`` is moved to the limit.
+
+    Parameters
+    ----------
+    false_alarm_rate : float
+        Per-pass false-alarm probability alpha, in (0, 1).
+    modes : int
+        Number q of modes in the pass, >= 1.
+    degrees_of_freedom : int
+        Degrees of freedom nu of the covariance, >= q.
+
+    Returns
+    -------
+    float
+    """
+    alpha = _check_rate(false_alarm_rate)
+    q, nu = int(modes), int(degrees_of_freedom)
+    if q < 1 or nu < q:
+        raise ParameterError(f"the T2 limit needs at least one mode and degrees_of_freedom >= modes, got "
+                             f"modes = {q}, degrees_of_freedom = {nu}")
+    return float(nu * q / (nu - q + 1) * stats.f.ppf(1.0 - alpha, q, nu - q + 1))
+
+
+def ewma_variance(smoothing: float, passes: int | None = None) -> float:
+    r"""Variance of an EWMA of unit-variance independent values, -.
+
+    :math:`z_k = \lambda y_k + (1 - \lambda) z_{k-1}`, :math:`z_0 = 0`:
+    :math:`\operatorname{Var} z_k = \frac{\lambda}{2 - \lambda}\,(1 - (1 - \lambda)^{2k})`,
+    tending to :math:`\lambda / (2 - \lambda)`.
+
+    Parameters
+    ----------
+    smoothing : float
+        lambda, in (0, 1].
+    passes : int, optional
+        k, the number of values averaged (default: the asymptotic value).
+
+    Returns
+    -------
+    float
+    """
+    lam = _check_smoothing(smoothing)
+    asymptotic = lam / (2.0 - lam)
+    if passes is None:
+        return asymptotic
+    return asymptotic * (1.0 - (1.0 - lam) ** (2 * int(passes)))
+
+
+# --- the baseline --------------------------------------------------------------------------------
+def learn_baseline(frequencies, std=None, temperature=None, *, passes=None) -> Baseline:
+    r"""Learn a healthy bridge's frequencies, their temperature dependence and scatter.
+
+    Mode by mode, over the passes in which the mode was found (finite
+    frequency, and finite positive ``std`` where given), the line
+    :math:`f = a + b (T - \bar T)` is fitted by least squares (just the mean
+    :math:`a` without temperature), entries more than
+    :data:`OUTLIER_THRESHOLD` robust standard deviations from it are left
+    out and the fit repeated until the kept entries no longer change.  The
+    covariance of the residuals is estimated pairwise: entry (j, k) from the
+    passes in which both modes were kept, divided by the count less the
+    fitted terms (unbiased), then made positive definite.  :math:`\bar T` is
+    the mean temperature of all the baseline's passes.
+
+    Parameters
+    ----------
+    frequencies : array_like, shape (n_passes, n_modes)
+        Identified frequencies, Hz; NaN where a mode was not found.
+    std : array_like, shape (n_passes, n_modes), optional
+        Their standard deviations, Hz (e.g.
+        :attr:`vbitools.identification.BridgeIdentification.uncertainty_hz`);
+        an entry with a NaN or non-positive std counts as not found.
+    temperature : array_like, shape (n_passes,), optional
+        Bridge temperature of each pass, °C; without it no temperature
+        model is learnt.
+    passes : int, slice, bool mask or index array, optional
+        The passes (rows) to learn from: an int takes the first that many
+        (default: all).
+
+    Returns
+    -------
+    Baseline
+
+    Raises
+    ------
+    vbitools.errors.ParameterError
+        Wrong shapes, non-finite temperatures, or too few passes: each mode
+        needs more passes than modes plus fitted terms, and the temperatures
+        must differ for a slope.
+    """
+    f, s, t = _inputs(frequencies, std, temperature, what="learn_baseline")
+    rows = _rows(passes, f.shape[0])
+    f = f[rows]
+    s = s[rows] if s is not None else None
+    t = t[rows] if t is not None else None
+    n, m = f.shape
+    valid = np.isfinite(f)
+    if s is not None:
+        valid &= np.isfinite(s) & (s > 0)
+    terms = 2 if t is not None else 1
+    if t is not None:
+        t_ref = float(np.mean(t))
+        dt = t - t_ref
+        spread = float(np.sum(dt ** 2))
+        if not spread > 0:
+            raise ParameterError(f"learn_baseline: the baseline's temperatures are all {t[0]!r} deg C; a "
+                                 f"temperature model needs passes at different temperatures (or leave "
+                                 f"temperature out)")
+    else:
+        t_ref, spread, dt = float("nan"), float("nan"), np.zeros(n)
+    mean = np.full(m, np.nan)
+    slope = np.zeros(m)
+    kept = np.zeros((n, m), dtype=bool)
+    residual = np.full((n, m), np.nan)
+    minimum = m + terms + 1
+    for j in range(m):
+        ok = valid[:, j]
+        if np.count_nonzero(ok) < minimum:
+            raise ParameterError(f"learn_baseline: mode {j + 1} was found in {np.count_nonzero(ok)} of {n} "
+                                 f"passes; a baseline of {m} mode(s) needs at least {minimum} per mode")
+        keep = ok.copy()
+        for _ in range(20):
+            a, b = _line(dt[keep], f[keep, j], terms)
+            r = f[:, j] - a - b * dt
+            centre = np.median(r[keep])
+            scale = 1.4826 * np.median(np.abs(r[keep] - centre))
+            if not scale > 0:   # more than half the entries equal: keep every entry
+                new = ok.copy()
+            else:
+                new = ok & (np.abs(r - centre) <= OUTLIER_THRESHOLD * scale)
+            if np.count_nonzero(new) < minimum or np.array_equal(new, keep):
+                break
+            keep = new
+        a, b = _line(dt[keep], f[keep, j], terms)
+        mean[j], slope[j] = a, b
+        kept[:, j] = keep
+        residual[keep, j] = f[keep, j] - a - b * dt[keep]
+    pairs = kept.T.astype(int) @ kept.astype(int)
+    if pairs.min() < minimum:
+        j, k = np.unravel_index(int(np.argmin(pairs)), pairs.shape)
+        raise ParameterError(f"learn_baseline: modes {j + 1} and {k + 1} were both found in only {pairs[j, k]} "
+                             f"passes; the covariance needs at least {minimum}")
+    filled = np.where(kept, residual, 0.0)
+    covariance = (filled.T @ filled) / (pairs - terms)
+    covariance = _positive_definite(0.5 * (covariance + covariance.T))
+    median_std = np.full(m, np.nan)
+    if s is not None:
+        median_std = np.array([np.median(s[kept[:, j], j]) for j in range(m)])
+    return Baseline(mean_hz=mean, slope_hz_per_degc=slope, covariance_hz2=covariance, reference_temperature=t_ref,
+                    temperature_spread=spread, passes_used=kept.sum(axis=0), pair_counts=pairs,
+                    outliers=valid & ~kept, median_std_hz=median_std, n_passes=n)
+
+
+def _line(dt: np.ndarray, y: np.ndarray, terms: int) -> tuple[float, float]:
+    """Least-squares intercept and slope of ``y`` on ``dt`` (slope 0 with one term)."""
+    if terms == 1:
+        return float(np.mean(y)), 0.0
+    x = dt - np.mean(dt)
+    sxx = float(np.sum(x ** 2))
+    if not sxx > 0:
+        raise ParameterError("learn_baseline: the passes in which a mode was found all have the same temperature; "
+                             "a temperature model needs passes at different temperatures")
+    b = float(np.sum(x * (y - np.mean(y))) / sxx)
+    return float(np.mean(y) - b * np.mean(dt)), b
+
+
+def _positive_definite(matrix: np.ndarray) -> np.ndarray:
+    """The nearest symmetric matrix with eigenvalues at least 1e-9 of the largest (pairwise estimates may not be)."""
+    values, vectors = np.linalg.eigh(matrix)
+    if not values.max() > 0:
+        raise ParameterError("learn_baseline: the baseline's frequencies do not scatter at all (zero covariance); "
+                             "identified frequencies always vary from pass to pass")
+    floor = 1e-9 * values.max()
+    if values.min() >= floor:
+        return matrix
+    return (vectors * np.maximum(values, floor)) @ vectors.T
+
+
+# --- the chart -----------------------------------------------------------------------------------
+def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *,
+                  false_alarm_rate: float = DEFAULT_FALSE_ALARM_RATE, method: str = "ewma",
+                  smoothing: float = DEFAULT_SMOOTHING, direction=None, clip: float = DEFAULT_CLIP) -> Chart:
+    r"""Chart new passes against a baseline: per-pass statistic, limit and alarms.
+
+    Each pass's residual :math:`r_p = f_p - \hat a - \hat b (T_p - \bar T)`
+    over the modes found in it (set :math:`S`, :math:`q = |S|`) has
+    covariance :math:`(1 + h_p) \Sigma_{SS}` on a healthy bridge: the
+    scatter plus the baseline's estimation error, with the leverage
+    :math:`h_p = 1/n + (T_p - \bar T)^2 / S_{TT}` (:math:`n` =
+    :attr:`Baseline.effective_passes`, :math:`S_{TT}` =
+    :attr:`Baseline.temperature_spread`; :math:`h_p = 1/n` without
+    temperature).
+
+    ``"t2"``: :math:`T^2_p = r_S^\top \hat\Sigma_{SS}^{-1} r_S / (1 + h_p)`,
+    limit :func:`t2_limit` (``false_alarm_rate``, q,
+    :attr:`Baseline.degrees_of_freedom`); contribution of mode j:
+    :math:`r_j (\hat\Sigma_{SS}^{-1} r_S)_j / (1 + h_p)`.
+
+    ``"ewma"``: :math:`y_p = u_p^\top r_p` with
+    :math:`u_p = \hat\Sigma_{SS}^{-1} d_S / \sqrt{d_S^\top \hat\Sigma_{SS}^{-1} d_S}`,
+    :math:`d` the ``direction`` of a stiffness loss (default
+    :math:`-\hat a`: every frequency down in proportion), clipped to
+    ``±clip``; :math:`z_p = \lambda y_p + (1 - \lambda) z_{p-1}`,
+    :math:`z_{-1} = 0`. Its variance on a healthy bridge is, exactly,
+    :math:`V_p = \sum_k w_k^2 + \alpha_p^\top \Sigma \alpha_p / n +
+    \beta_p^\top \Sigma \beta_p / S_{TT}` with :math:`w_k` the EWMA weights
+    (:func:`ewma_variance`) and :math:`\alpha_p, \beta_p` the EWMAs of
+    :math:`u_k` and :math:`(T_k - \bar T) u_k` (the baseline's mean and
+    slope errors, which do not average out); the limit is
+    :math:`t_{1-\alpha}(\nu) \sqrt{V_p}` (Student's t with the covariance's
+    :math:`\nu` degrees of freedom: exact for one mode, close for several).
+    A pass without any mode found leaves :math:`z` as it was.
+
+    Parameters
+    ----------
+    baseline : Baseline
+        From :func:`learn_baseline` on healthy passes (not these).
+    frequencies : array_like, shape (n_passes, n_modes)
+        Identified frequencies of the passes to chart, Hz, in time order;
+        NaN where not found.
+    std : array_like, shape (n_passes, n_modes), optional
+        Their standard deviations, Hz; an entry with a NaN or non-positive
+        std counts as not found.
+    temperature : array_like, shape (n_passes,), optional
+        Bridge temperature of each pass, °C; required when the baseline
+        has a temperature model.
+    false_alarm_rate : float
+        Per-pass false-alarm probability alpha on a healthy bridge, in (0, 0.5).
+    method : str
+        ``"ewma"`` or ``"t2"``.
+    smoothing : float
+        EWMA smoothing constant lambda, in (0, 1] (``"ewma"`` only).
+    direction : array_like, shape (n_modes,), optional
+        Frequency change of a stiffness loss, Hz (any scale; ``"ewma"`` only).
+    clip : float
+        Bound of the EWMA's per-pass input, standard deviations (``"ewma"`` only).
+
+    Returns
+    -------
+    Chart
+
+    Raises
+    ------
+    vbitools.errors.ParameterError
+        Bad values or shapes, an unknown method.
+    vbitools.errors.MismatchError
+        Passes with another number of modes than the baseline, or
+        temperatures missing for a baseline with a temperature model (or
+        given for one without).
+    """
+    if not isinstance(baseline, Baseline):
+        raise ParameterError(f"baseline must be a vbitools.monitoring.chart.Baseline (from learn_baseline), got "
+                             f"{type(baseline).__name__}")
+    if method not in METHODS:
+        raise ParameterError(f"method must be one of {', '.join(repr(m) for m in METHODS)}, got {method!r}")
+    alpha = _check_rate(false_alarm_rate)
+    f, s, t = _inputs(frequencies, std, temperature, what="control_chart")
+    n, m = f.shape
+    if m != baseline.n_modes:
+        raise MismatchError(f"control_chart: the passes have {m} mode(s), the baseline {baseline.n_modes}")
+    if baseline.with_temperature and t is None:
+        raise MismatchError("control_chart: the baseline has a temperature model; give the passes' temperature "
+                            "(deg C)")
+    if not baseline.with_temperature and t is not None:
+        raise MismatchError("control_chart: the baseline was learnt without temperature; leave temperature out "
+                            "or learn the baseline with it")
+    valid = np.isfinite(f)
+    if s is not None:
+        valid &= np.isfinite(s) & (s > 0)
+    residual = np.where(valid, f - baseline.predicted_hz(t), np.nan)
+    n_base = baseline.effective_passes
+    nu = baseline.degrees_of_freedom
+    dt = (t - baseline.reference_temperature) if t is not None else np.zeros(n)
+    inverse_spread = 1.0 / baseline.temperature_spread if t is not None else 0.0
+    leverage = 1.0 / n_base + dt ** 2 * inverse_spread
+    cov = baseline.covariance_hz2
+    statistic = np.full(n, np.nan)
+    limit = np.full(n, np.inf)
+    contributions = np.zeros((n, m))
+    lam = float("nan")
+    if method == "t2":
+        for p in range(n):
+            S = np.flatnonzero(valid[p])
+            if S.size == 0 or S.size > nu:
+                continue
+            r = residual[p, S]
+            weighted = np.linalg.solve(cov[np.ix_(S, S)], r)
+            part = r * weighted / (1.0 + leverage[p])
+            contributions[p, S] = part
+            statistic[p] = float(np.sum(part))
+            limit[p] = t2_limit(alpha, S.size, nu)
+    else:
+        lam = _check_smoothing(smoothing)
+        bound = _check_positive_number("clip", clip, "standard deviations")
+        d = -baseline.mean_hz if direction is None else np.asarray(direction, dtype=float).reshape(-1)
+        if d.size != m or not np.all(np.isfinite(d)) or not np.any(d != 0):
+            raise ParameterError(f"direction must be {m} finite frequency changes (Hz), not all zero, got "
+                                 f"{direction!r}")
+        quantile = float(stats.t.ppf(1.0 - alpha, nu))
+        z, noise = 0.0, 0.0
+        part = np.zeros(m)
+        a_vec, b_vec = np.zeros(m), np.zeros(m)
+        started = False
+        for p in range(n):
+            S = np.flatnonzero(valid[p])
+            if S.size:
+                started = True
+                dS = d[S]
+                weighted = np.linalg.solve(cov[np.ix_(S, S)], dS)
+                norm = math.sqrt(float(dS @ weighted))
+                u = np.zeros(m)
+                if norm > 0:
+                    u[S] = weighted / norm
+                terms = u[S] * residual[p, S]
+                y = float(np.sum(terms))
+                if abs(y) > bound:   # clip the pass's input, each mode's share scaled alike
+                    terms = terms * (bound / abs(y))
+                    y = math.copysign(bound, y)
+                z = lam * y + (1.0 - lam) * z
+                part = (1.0 - lam) * part
+                part[S] += lam * terms
+                noise = lam ** 2 + (1.0 - lam) ** 2 * noise
+                a_vec = lam * u + (1.0 - lam) * a_vec
+                b_vec = lam * dt[p] * u + (1.0 - lam) * b_vec
+            if not started:
+                continue
+            variance = noise + float(a_vec @ cov @ a_vec) / n_base + float(b_vec @ cov @ b_vec) * inverse_spread
+            statistic[p] = z
+            contributions[p] = part
+            limit[p] = quantile * math.sqrt(variance)
+    above = np.nan_to_num(statistic, nan=-np.inf) > limit
+    alarms = np.flatnonzero(above)
+    return Chart(method=method, statistic=statistic, limit=limit, alarms=alarms,
+                 first_detection=int(alarms[0]) if alarms.size else None, contributions=contributions,
+                 residuals_hz=residual, false_alarm_rate=alpha, smoothing=lam)
+
+
+# --- checks --------------------------------------------------------------------------------------
+def _check_rate(value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or not 0.0 < float(value) < 0.5:
+        raise ParameterError(f"false_alarm_rate must be a probability per pass in (0, 0.5), got {value!r}")
+    return float(value)
+
+
+def _check_smoothing(value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or not 0.0 < float(value) <= 1.0:
+        raise ParameterError(f"smoothing (EWMA lambda) must be in (0, 1], got {value!r}")
+    return float(value)
+
+
+def _check_positive_number(name: str, value, unit: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or not float(value) > 0 or not math.isfinite(float(value)):
+        raise ParameterError(f"{name} must be a positive number ({unit}), got {value!r}")
+    return float(value)
+
+
+def _inputs(frequencies, std, temperature, *, what: str):
+    try:
+        f = np.array(frequencies, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{what}: frequencies must be an (n_passes, n_modes) array of Hz, got "
+                             f"{type(frequencies).__name__}") from None
+    if f.ndim == 1:
+        f = f[:, None]
+    if f.ndim != 2 or f.shape[0] < 1 or f.shape[1] < 1:
+        raise ParameterError(f"{what}: frequencies must be an (n_passes, n_modes) array of Hz, got shape {f.shape}")
+    if np.any(np.isinf(f)) or np.any(f[np.isfinite(f)] <= 0):
+        raise ParameterError(f"{what}: frequencies must be positive (Hz) or NaN for a mode not found")
+    s = None
+    if std is not None:
+        try:
+            s = np.array(std, dtype=float).reshape(f.shape) if np.size(std) == f.size else None
+        except (TypeError, ValueError):
+            s = None
+        if s is None:
+            raise ParameterError(f"{what}: std must be an array of Hz of the frequencies' shape {f.shape}, got "
+                                 f"{np.shape(std)}")
+    t = None
+    if temperature is not None:
+        try:
+            t = np.array(temperature, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{what}: temperature must be one value per pass (deg C)") from None
+        if t.size != f.shape[0]:
+            raise ParameterError(f"{what}: temperature has {t.size} values (deg C), the frequencies "
+                                 f"{f.shape[0]} passes")
+        if not np.all(np.isfinite(t)):
+            raise ParameterError(f"{what}: temperature must be finite (deg C) for every pass")
+    return f, s, t
+
+
+def _rows(passes, n: int) -> np.ndarray:
+    if passes is None:
+        return np.arange(n)
+    if isinstance(passes, slice):
+        return np.arange(n)[passes]
+    if isinstance(passes, (int, np.integer)) and not isinstance(passes, bool):
+        if not 1 <= passes <= n:
+            raise ParameterError(f"passes = {passes!r} must be between 1 and the {n} passes given")
+        return np.arange(int(passes))
+    index = np.asarray(passes)
+    if index.dtype == bool:
+        if index.shape != (n,):
+            raise ParameterError(f"passes as a mask must have one entry per pass ({n}), got shape {index.shape}")
+        return np.flatnonzero(index)
+    if not np.issubdtype(index.dtype, np.integer) or index.ndim != 1 or index.size == 0 \
+            or index.min() < -n or index.max() >= n:
+        raise ParameterError(f"passes must be a count, a slice, a mask or pass indices in [0, {n}), got {passes!r}")
+    return index
