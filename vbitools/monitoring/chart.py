@@ -45,6 +45,7 @@ average.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -257,6 +258,11 @@ def t2_limit(false_alarm_rate: float, modes: int, degrees_of_freedom: int) -> fl
     if q < 1 or nu < q:
         raise ParameterError(f"the T2 limit needs at least one mode and degrees_of_freedom >= modes, got "
                              f"modes = {q}, degrees_of_freedom = {nu}")
+    return _t2_quantile(alpha, q, nu)
+
+
+@functools.lru_cache(maxsize=256)
+def _t2_quantile(alpha: float, q: int, nu: int) -> float:
     return float(nu * q / (nu - q + 1) * stats.f.ppf(1.0 - alpha, q, nu - q + 1))
 
 
@@ -516,18 +522,25 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
     limit = np.full(n, np.inf)
     contributions = np.zeros((n, m))
     lam = float("nan")
+    # the passes grouped by the modes found in them: one solve per group
+    patterns, group = np.unique(valid, axis=0, return_inverse=True)
+    group = group.ravel()
+    filled = np.where(valid, residual, 0.0)
     if method == "t2":
-        for p in range(n):
-            S = np.flatnonzero(valid[p])
+        for index, pattern in enumerate(patterns):
+            S = np.flatnonzero(pattern)
+            rows = np.flatnonzero(group == index)
             if S.size == 0 or S.size > nu:
                 continue
-            r = residual[p, S]
-            weighted = np.linalg.solve(cov[np.ix_(S, S)], r)
-            part = r * weighted / (1.0 + leverage[p])
-            contributions[p, S] = part
-            statistic[p] = float(np.sum(part))
-            limit[p] = t2_limit(alpha, S.size, nu)
+            r = filled[np.ix_(rows, S)]
+            weighted = np.linalg.solve(cov[np.ix_(S, S)], r.T).T
+            part = r * weighted / (1.0 + leverage[rows, None])
+            contributions[np.ix_(rows, S)] = part
+            statistic[rows] = part.sum(axis=1)
+            limit[rows] = _t2_quantile(alpha, int(S.size), nu)
     else:
+        from scipy.signal import lfilter
+
         lam = _check_smoothing(smoothing)
         bound = _check_positive_number("clip", clip, "standard deviations")
         d = -baseline.mean_hz if direction is None else np.asarray(direction, dtype=float).reshape(-1)
@@ -535,37 +548,39 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
             raise ParameterError(f"direction must be {m} finite frequency changes (Hz), not all zero, got "
                                  f"{direction!r}")
         quantile = float(stats.t.ppf(1.0 - alpha, nu))
-        z, noise = 0.0, 0.0
-        part = np.zeros(m)
-        a_vec, b_vec = np.zeros(m), np.zeros(m)
-        started = False
-        for p in range(n):
-            S = np.flatnonzero(valid[p])
-            if S.size:
-                started = True
-                dS = d[S]
-                weighted = np.linalg.solve(cov[np.ix_(S, S)], dS)
-                norm = math.sqrt(float(dS @ weighted))
-                u = np.zeros(m)
-                if norm > 0:
-                    u[S] = weighted / norm
-                terms = u[S] * residual[p, S]
-                y = float(np.sum(terms))
-                if abs(y) > bound:   # clip the pass's input, each mode's share scaled alike
-                    terms = terms * (bound / abs(y))
-                    y = math.copysign(bound, y)
-                z = lam * y + (1.0 - lam) * z
-                part = (1.0 - lam) * part
-                part[S] += lam * terms
-                noise = lam ** 2 + (1.0 - lam) ** 2 * noise
-                a_vec = lam * u + (1.0 - lam) * a_vec
-                b_vec = lam * dt[p] * u + (1.0 - lam) * b_vec
-            if not started:
+        u = np.zeros((n, m))        # each pass's unit projection (unit variance on a healthy bridge)
+        for index, pattern in enumerate(patterns):
+            S = np.flatnonzero(pattern)
+            if S.size == 0:
                 continue
-            variance = noise + float(a_vec @ cov @ a_vec) / n_base + float(b_vec @ cov @ b_vec) * inverse_spread
-            statistic[p] = z
-            contributions[p] = part
-            limit[p] = quantile * math.sqrt(variance)
+            weighted = np.linalg.solve(cov[np.ix_(S, S)], d[S])
+            norm = math.sqrt(max(float(d[S] @ weighted), 0.0))
+            if norm > 0:
+                rows = np.flatnonzero(group == index)
+                u[np.ix_(rows, S)] = weighted / norm
+        seen = np.flatnonzero(valid.any(axis=1))     # passes without any mode leave the EWMA as it was
+        if seen.size:
+            terms = u[seen] * filled[seen]
+            y = terms.sum(axis=1)
+            scale = np.minimum(1.0, bound / np.maximum(np.abs(y), 1e-300))   # clip, each mode's share alike
+            terms *= scale[:, None]
+            y = y * scale
+
+            def smooth(values, gain=lam, pole=1.0 - lam):
+                return lfilter([gain], [1.0, -pole], values, axis=0)
+
+            z = smooth(y)
+            part = smooth(terms)
+            noise = smooth(np.ones(seen.size), lam ** 2, (1.0 - lam) ** 2)
+            a_vec = smooth(u[seen])
+            b_vec = smooth(dt[seen, None] * u[seen])
+            variance = (noise + np.einsum("pi,ij,pj->p", a_vec, cov, a_vec) / n_base
+                        + np.einsum("pi,ij,pj->p", b_vec, cov, b_vec) * inverse_spread)
+            latest = np.searchsorted(seen, np.arange(n), side="right") - 1   # last pass seen, -1: none yet
+            on = latest >= 0
+            statistic[on] = z[latest[on]]
+            contributions[on] = part[latest[on]]
+            limit[on] = quantile * np.sqrt(variance[latest[on]])
     above = np.nan_to_num(statistic, nan=-np.inf) > limit
     alarms = np.flatnonzero(above)
     return Chart(method=method, statistic=statistic, limit=limit, alarms=alarms,
