@@ -189,7 +189,7 @@ SUMMARY_BINS = 5
 MAX_RUNS = 10_000
 
 _TOP_LEVEL = {"name": str, "description": str, "scenario": str, "seed": int, "estimators": list}
-_TABLES = ("set", "grid", "random")
+_TABLES = ("set", "grid", "random", "detectability")
 
 
 class StudyError(VbitoolsError):
@@ -258,6 +258,12 @@ class Study:
         Free text.
     source_text : str
         The study file's text (copied into the output folder).
+    detectability : mapping
+        The ``[detectability]`` table: this is a detectability study
+        (:mod:`vbitools.detectability`; its runs identify from the design
+        bridge's frequencies, and a complete study writes
+        ``detectability.csv`` and ``detectability.png``). Empty: an ordinary
+        study.
     """
 
     scenario: str
@@ -270,6 +276,7 @@ class Study:
     name: str = "study"
     description: str = ""
     source_text: str = field(default="", repr=False)
+    detectability: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self):
         if not isinstance(self.scenario, str) or not self.scenario:
@@ -292,6 +299,11 @@ class Study:
         object.__setattr__(self, "random", {str(k): v for k, v in dict(self.random).items()})
         object.__setattr__(self, "fixed", dict(self.fixed))
         object.__setattr__(self, "estimators", tuple(self.estimators))
+        object.__setattr__(self, "detectability", dict(self.detectability))
+        if self.detectability:
+            from vbitools.detectability import DetectabilitySettings
+
+            DetectabilitySettings.from_table(self.detectability)   # checked before any run
         grid_keys = self._grid_keys()
         if len(set(grid_keys)) != len(grid_keys):
             twice = sorted({key for key in grid_keys if grid_keys.count(key) > 1})
@@ -350,6 +362,8 @@ class Study:
         document = {"base": self.base, "set": self.fixed, "grid": {k: list(v) for k, v in self.grid.items()},
                     "random": self.random, "samples": self.samples, "seed": self.seed,
                     "estimators": list(self.estimators)}
+        if self.detectability:   # its runs identify from the design bridge (the analysis settings do not count)
+            document["design_reference"] = True
         return hashlib.sha256(_canonical(document).encode()).hexdigest()
 
     def draws(self) -> dict[str, list]:
@@ -383,11 +397,12 @@ class Study:
                         shown = ", ".join(f"{k}={_toml_value(v)}" for k, v in values.items())
                         raise StudyError(f"run {len(runs)} ({shown}): {error}") from None
                     name = estimator if estimator is not None else str(scenario["estimator"]["method"])
-                    identity = _canonical({"scenario": scenario, "estimator": name})
+                    marks = {"design_reference": True} if self.detectability else {}   # another identification
+                    identity = _canonical({"scenario": scenario, "estimator": name, **marks})
                     repeat = seen.get(identity, 0)
                     seen[identity] = repeat + 1
                     if repeat:
-                        identity = _canonical({"scenario": scenario, "estimator": name, "repeat": repeat})
+                        identity = _canonical({"scenario": scenario, "estimator": name, "repeat": repeat, **marks})
                     runs.append(StudyRun(index=len(runs), values=values, estimator=name, method=estimator,
                                          scenario=scenario,
                                          run_id=hashlib.sha256(identity.encode()).hexdigest()[:16]))
@@ -610,7 +625,8 @@ def load_study(path: str | os.PathLike, *, estimators: Sequence[str] | None = No
                  random=_flatten(random, leaf=_is_distribution), samples=samples, seed=data.get("seed", 0),
                  fixed=_flatten(data.get("set", {}), leaf=lambda v: not isinstance(v, dict)),
                  estimators=tuple(listed), name=data.get("name", file.stem),
-                 description=data.get("description", ""), source_text=text)
+                 description=data.get("description", ""), source_text=text,
+                 detectability=data.get("detectability", {}))
 
 
 def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = None, scheduler=None,
@@ -685,7 +701,8 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
                 groups = _group_by_scenario(todo)
                 tasks = [{"scenario": group[0].scenario, "methods": [run.method for run in group],
                           "scenarios": [run.scenario for run in group],
-                          "keep_arrays": keep_arrays, "n_axles": n_axles} for group in groups]
+                          "keep_arrays": keep_arrays, "n_axles": n_axles,
+                          "design_reference": bool(study.detectability)} for group in groups]
                 run_started = _time.perf_counter()
                 for position, results in executor.imap_unordered(_execute_runs, tasks):
                     group = groups[position]
@@ -713,6 +730,10 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
             table.close()
             if figure and finished and (todo or not (folder / SUMMARY_FIGURE).exists()):
                 _write_figure(folder, study.keys)
+            if complete and study.detectability:
+                from vbitools.detectability import write_detectability
+
+                write_detectability(folder, study, figure=figure)
     finally:
         if table is not None:
             table.close()
@@ -855,7 +876,8 @@ def _solve(problem, method, task: dict, scenario: dict | None = None) -> tuple[d
     if scenario is not None and scenario != task["scenario"]:   # the run's own [estimator] and discretisation
         problem = dataclasses.replace(problem, scenario=load_scenario(scenario))
     outcome = solve_estimation(problem, method)
-    return _run_metrics(outcome, n_axles=task["n_axles"]), (outcome.arrays() if task["keep_arrays"] else None)
+    return (_run_metrics(outcome, n_axles=task["n_axles"], design_reference=task.get("design_reference", False)),
+            outcome.arrays() if task["keep_arrays"] else None)
 
 
 def _recorded(call: Callable[[], Any]) -> tuple[Any, dict]:
@@ -887,7 +909,7 @@ def _group_by_scenario(runs: Sequence[StudyRun]) -> list[list[StudyRun]]:
     return list(groups.values())
 
 
-def _identify(outcome) -> np.ndarray:
+def _identify(outcome, *, design_reference: bool = False) -> np.ndarray:
     r"""Identified frequency of each of the first :data:`IDENTIFIED_MODES` bridge modes, Hz (NaN: none).
 
     The one place a study identifies frequencies; entry n - 1 is mode n.
@@ -901,11 +923,22 @@ def _identify(outcome) -> np.ndarray:
     of the estimated contact-point acceleration. Mode n takes the peak
     nearest to its finite-element frequency :math:`f_n` within
     :math:`(1 \pm` :data:`IDENTIFICATION_BAND` :math:`) f_n`.
+
+    With ``design_reference`` (detectability studies) the fit starts from the
+    frequencies of the *design* bridge -- the scenario's bridge without
+    ``damage`` and at its reference temperature -- as a monitoring system
+    would, not from those of the bridge simulated.
     """
     if np.asarray(outcome.result.input_estimate).shape[1] >= 2:
         from vbitools.analysis import identify_bridge_frequencies
 
-        identified = identify_bridge_frequencies(outcome, modes=IDENTIFIED_MODES).identified_hz
+        reference = None
+        if design_reference:
+            from vbitools.detectability import design_frequencies
+
+            reference = design_frequencies(outcome.scenario, IDENTIFIED_MODES)
+        identified = identify_bridge_frequencies(outcome, modes=IDENTIFIED_MODES,
+                                                 reference_frequencies=reference).identified_hz
         return np.asarray(identified, dtype=float)
     return _peak_frequencies(outcome)
 
@@ -940,7 +973,7 @@ def _peak_frequencies(outcome) -> np.ndarray:
     return identified
 
 
-def _run_metrics(outcome, *, n_axles: int) -> dict:
+def _run_metrics(outcome, *, n_axles: int, design_reference: bool = False) -> dict:
     metrics = outcome.metrics
     errors = list(metrics["relative_rms_error"])
     correlations = list(metrics["correlation"])
@@ -952,7 +985,7 @@ def _run_metrics(outcome, *, n_axles: int) -> dict:
     values["residual_rel_rms_error"] = residual["relative_rms_error"] if residual else math.nan
     values["residual_correlation"] = residual["correlation"] if residual else math.nan
     identified = np.full(IDENTIFIED_MODES, np.nan)
-    found = np.asarray(_identify(outcome), dtype=float).ravel()[:IDENTIFIED_MODES]
+    found = np.asarray(_identify(outcome, design_reference=design_reference), dtype=float).ravel()[:IDENTIFIED_MODES]
     identified[:found.size] = found
     bridge = np.full(IDENTIFIED_MODES, np.nan)
     modes = np.asarray(outcome.simulation.bridge_frequencies, dtype=float).ravel()[:IDENTIFIED_MODES]

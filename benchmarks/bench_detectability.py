@@ -1,0 +1,124 @@
+"""Detectability of a 10 % stiffness loss at mid-span from drive-by passes at changing temperature.
+
+Goal: with the paper's two-axle truck at 20 m/s and 1 % sensor noise, a 10 %
+loss of EI over 10 % of the span at mid-span is detected within 50 passes
+(in at least 95 % of the monitoring series), with a false-alarm rate of at
+most 1 % per pass over 500 healthy passes at 20 +- 10 deg C.
+
+The study (``benchmarks/detectability.toml``, a detectability study of
+:mod:`vbitools.detectability`) simulates, estimates (``residual``) and
+identifies 40 healthy and 40 damaged passes at random temperatures, road and
+sensor seeds; it is resumable, so a rerun into the same ``--out`` only
+recomputes the rates (delete the folder to re-identify, e.g. after the
+identification changed). Run::
+
+    python benchmarks/bench_detectability.py [--out detectability-out] [--workers 2]
+
+Prints:
+
+1. the finite-element frequency shift of the damage (at the reference
+   temperature) and the frequency range the temperature range causes;
+2. the per-pass identification: passes in which each mode was found, the
+   mean and standard deviation of the identified frequency's error against
+   the pass's own finite-element frequency, healthy and damaged, and the
+   CPU time of a run;
+3. the detectability table of the study's chart (``[detectability]``) and of
+   the other chart on the same passes, and whether the goal holds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vbitools.detectability import (
+    DetectabilitySettings,
+    design_frequencies,
+    detectability,
+    format_detectability,
+    pass_rows,
+)
+from vbitools.studies import load_study, read_results, run_study
+
+HERE = Path(__file__).resolve().parent
+GOAL_PASSES = 50
+GOAL_DETECTION = 0.95
+GOAL_FALSE_ALARMS = 0.01
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--study", default=str(HERE / "detectability.toml"))
+    parser.add_argument("--out", default="detectability-out")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+
+    study = load_study(args.study)
+    started = time.perf_counter()
+    report = run_study(study, args.out, workers=args.workers)
+    print(f"{report.summary_line()} ({time.perf_counter() - started:.0f} s; load average "
+          f"{', '.join(f'{x:.1f}' for x in os.getloadavg())})")
+    rows = [row for row in read_results(args.out) if row["status"] == "ok"]
+    data = pass_rows(rows)
+    damage = next(zones for zones in data.damage if zones)
+    modes = 3
+    healthy_fe = design_frequencies(study.base, modes)
+    damaged_fe = design_frequencies(study.base, modes, damage=damage)
+    print("\n1. finite-element frequencies at the reference temperature (Hz)")
+    for j in range(modes):
+        print(f"   f{j + 1}: healthy {healthy_fe[j]:.4f}, damaged {damaged_fe[j]:.4f} "
+              f"({100 * (damaged_fe[j] / healthy_fe[j] - 1):+.2f} %)")
+    temperatures = [row["bridge.temperature"] for row in rows]
+    bridge_f1 = np.array([row["bridge_f1"] for row in rows if not data.damage[rows.index(row)]])
+    print(f"   temperature {min(temperatures):.1f} to {max(temperatures):.1f} deg C moves healthy f1 from "
+          f"{bridge_f1.min():.4f} to {bridge_f1.max():.4f} Hz ({100 * (bridge_f1.max() / bridge_f1.min() - 1):.2f} %)")
+
+    print("\n2. per-pass identification (error against the pass's own FE frequency)")
+    for label in data.conditions:
+        chosen = [row for row, name in zip(rows, data.condition) if name == label]
+        parts = []
+        for j in range(modes):
+            errors = np.array([row[f"frequency_error_f{j + 1}"] for row in chosen], dtype=float)
+            ok = np.isfinite(errors)
+            if ok.sum() >= 2:
+                parts.append(f"f{j + 1} found {ok.sum()}/{errors.size}, mean {100 * errors[ok].mean():+.3f} %, "
+                             f"std {100 * errors[ok].std(ddof=1):.3f} %")
+            else:
+                parts.append(f"f{j + 1} found {ok.sum()}/{errors.size}")
+        cpu = np.median([row["cpu_time"] for row in chosen])
+        print(f"   {label}: " + "; ".join(parts) + f"; median CPU time of a run {cpu:.1f} s")
+
+    settings = DetectabilitySettings.from_table(study.detectability)
+    other = "t2" if settings.method == "ewma" else "ewma"
+    results = {}
+    for method in (settings.method, other):
+        chosen = dataclasses.replace(settings, method=method)
+        started = time.perf_counter()
+        result = detectability(data, chosen)
+        results[method] = result
+        print(f"\n3. {method} ({time.perf_counter() - started:.1f} s to resample)")
+        print("   " + format_detectability(result).replace("\n", "\n   "))
+        print(f"   baseline: {result.baseline.n_passes} passes, residual std "
+              f"{', '.join(f'{100 * s / m:.3f} %' for s, m in zip(result.baseline.std_hz, result.baseline.mean_hz))}"
+              f" of the mean, slope "
+              f"{', '.join(f'{100 * b / m:+.3f} %/degC' for b, m in zip(result.baseline.slope_hz_per_degc, result.baseline.mean_hz))}")
+    result = results[settings.method]
+    damaged = [entry for entry in result.table if entry["condition"] != "healthy" and entry["passes"] == GOAL_PASSES]
+    rate = damaged[0]["detection_rate"] if damaged else math.nan
+    delay = damaged[0]["median_delay"] if damaged else math.nan
+    false_alarms = result.per_pass_false_alarm_rate
+    holds = rate >= GOAL_DETECTION and false_alarms <= GOAL_FALSE_ALARMS
+    print(f"\ngoal ({settings.method}): detected within {GOAL_PASSES} passes in {rate:.3f} of the series "
+          f"(>= {GOAL_DETECTION}), median delay {delay:g} passes; per-pass false-alarm rate "
+          f"{false_alarms:.4f} over {settings.false_alarm_series} x {settings.false_alarm_passes} healthy passes "
+          f"(<= {GOAL_FALSE_ALARMS}): {'holds' if holds else 'does not hold'}")
+
+
+if __name__ == "__main__":
+    main()
