@@ -1,0 +1,128 @@
+"""Detectability studies (vbitools.detectability): rates from resampled series of identified passes.
+
+The resampling is checked against what it must reproduce: for the T² chart,
+whose passes are independent given the baseline, the probability of an
+alarm within N passes drawn from a pool is 1 - (1 - p)^N with p the fraction
+of the pool's passes above the limit, computed here by charting the pool
+directly. The example study file runs end to end on the paper's sprung mass
+(about 0.1 s of CPU a run).
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vbitools.bridge import BridgeModel
+from vbitools.detectability import (
+    DETECTABILITY_FIGURE,
+    DETECTABILITY_TABLE,
+    DetectabilitySettings,
+    design_frequencies,
+    detectability,
+    pass_rows,
+    write_detectability,
+)
+from vbitools.errors import VbitoolsError
+from vbitools.executors import SerialExecutor
+from vbitools.monitoring.chart import control_chart
+from vbitools.scenario import load_scenario
+from vbitools.studies import load_study, read_results, run_study
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "detectability_small.toml"
+F0 = np.array([4.165, 16.66, 37.48])   # Hz
+ZONE = {"position": 15.0, "length": 3.0, "stiffness_loss": 0.1}
+
+
+def _rows(rng, n, *, drop, start=0, damage=()):
+    """Study rows of n passes at 20 +- 10 deg C: f0 sqrt(1 - 0.004 (T - 20)) (1 - drop), 0.4 % scatter."""
+    t = rng.uniform(10, 30, n)
+    f = F0 * np.sqrt(1 - 0.004 * (t - 20))[:, None] * (1 - drop) * (1 + 0.004 * rng.normal(size=(n, 3)))
+    f[rng.random((n, 3)) < 0.1] = np.nan      # a mode not found in a tenth of the passes
+    return [{"run": start + k, "status": "ok", "bridge.damage": [dict(z) for z in damage],
+             "bridge.temperature": float(t[k]), **{f"identified_f{j + 1}": float(f[k, j]) for j in range(3)}}
+            for k in range(n)]
+
+
+@pytest.fixture(scope="module")
+def rows():
+    rng = np.random.default_rng(11)
+    return _rows(rng, 120, drop=0.0) + _rows(rng, 60, drop=0.004, start=120, damage=[ZONE])
+
+
+def test_resampled_t2_detection_rate_is_that_of_independent_draws(rows):
+    settings = DetectabilitySettings(monitoring_passes=(1, 3), method="t2", false_alarm_rate=0.05, series=600,
+                                     false_alarm_series=2, false_alarm_passes=200)
+    result = detectability(rows, settings)
+    data = pass_rows(rows)
+    assert result.baseline.n_passes == 60 and result.modes == (1, 2, 3)
+    damaged = np.flatnonzero(np.array(data.condition) != "healthy")
+    chart = control_chart(result.baseline, data.frequencies[damaged], None, data.temperature[damaged],
+                          method="t2", false_alarm_rate=0.05)
+    p = float(np.mean(chart.alarm))
+    assert 0.1 < p < 0.9          # the drop is neither invisible nor obvious in one pass: a real check
+    for entry in result.table:
+        if entry["condition"] == "healthy":
+            continue
+        expected = 1 - (1 - p) ** entry["passes"]
+        sd = math.sqrt(expected * (1 - expected) / entry["series"])
+        assert abs(entry["detection_rate"] - expected) < 4 * sd, entry   # binomial spread of 600 series
+        assert entry["rate_low"] <= entry["detection_rate"] <= entry["rate_high"]
+        assert entry["shift_f1"] == pytest.approx(-0.004, abs=0.002)     # the mean drop, 60 passes of 0.4 %
+
+
+def test_ewma_detects_the_small_drop_faster_than_t2(rows):
+    # A 0.4 % drop is one standard deviation of a pass: the EWMA averages it out of the scatter.
+    settings = DetectabilitySettings(monitoring_passes=(20,), series=150, false_alarm_series=2,
+                                     false_alarm_passes=200)
+    ewma = detectability(rows, settings)
+    t2 = detectability(rows, DetectabilitySettings(**{**settings.__dict__, "method": "t2"}))
+    rate = {r.settings.method: next(e["detection_rate"] for e in r.table if e["condition"] != "healthy")
+            for r in (ewma, t2)}
+    assert rate["ewma"] > 0.9 and rate["ewma"] > rate["t2"]
+    assert 0.0 <= ewma.per_pass_false_alarm_rate < 0.2
+
+
+def test_design_frequencies_leave_out_damage_and_temperature():
+    scenario = load_scenario("paper-two-axle", ["bridge.temperature=30.0",
+                                                "bridge.damage=[{position = 15.0, length = 3.0, "
+                                                "stiffness_loss = 0.1}]"])
+    design = BridgeModel(length=30.0, mass_per_length=36e3, flexural_rigidity=205e9, elements=30)
+    np.testing.assert_allclose(design_frequencies(scenario, 3), design.natural_frequencies(3), rtol=1e-12)
+    damaged = design_frequencies(scenario, 3, damage=[ZONE])
+    # the stepped-beam values of docs/bridge.md: f1 and f3 about 1 % lower, f2 (node at mid-span) hardly
+    np.testing.assert_allclose(damaged / design.natural_frequencies(3) - 1, [-0.0109, -0.0004, -0.0100],
+                               atol=5e-4)
+
+
+def test_settings_and_rows_are_checked(rows, tmp_path):
+    with pytest.raises(VbitoolsError, match="unknown key"):
+        DetectabilitySettings.from_table({"passes": [5]})
+    with pytest.raises(VbitoolsError, match="monitoring_passes"):
+        DetectabilitySettings(monitoring_passes=(0,))
+    with pytest.raises(VbitoolsError, match="healthy"):
+        detectability([row for row in rows if row["bridge.damage"]])
+    study = tmp_path / "bad.toml"
+    study.write_text(EXAMPLE.read_text().replace("series = 100", "series = -1"))
+    with pytest.raises(VbitoolsError, match="detectability.series"):
+        load_study(study)
+
+
+def test_example_study_writes_the_table_and_figure(tmp_path):
+    study = load_study(EXAMPLE)
+    report = run_study(study, tmp_path / "out", executor=SerialExecutor(), figure=False)
+    assert report.complete and report.failed == 0
+    assert not (tmp_path / "out" / DETECTABILITY_FIGURE).exists()
+    write_detectability(tmp_path / "out", study)          # again, with the figure
+    text = (tmp_path / "out" / DETECTABILITY_TABLE).read_text().splitlines()
+    header = text[0].split(",")
+    assert header[:5] == ["condition", "stiffness_loss", "passes", "series", "detection_rate"]
+    assert len(text) == 1 + 2 * 4          # two conditions x four horizons
+    assert (tmp_path / "out" / DETECTABILITY_FIGURE).stat().st_size > 0
+    data = pass_rows(read_results(tmp_path / "out"))
+    assert data.conditions == ["healthy", "50 % over 10 m at 15 m"]
+    assert data.temperature is not None and np.ptp(data.temperature) > 5
+    # the finite-element shift of the damage is in the table: the 50 % loss lowers every monitored mode
+    shifts = [cell for name, cell in zip(header, text[-1].split(",")) if name.startswith("fe_shift_f")]
+    assert shifts and all(float(value) < -0.01 for value in shifts)
