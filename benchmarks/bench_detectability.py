@@ -22,8 +22,9 @@ Prints:
    mean and standard deviation of the identified frequency's error against
    the pass's own finite-element frequency, healthy and damaged, and the
    CPU time of a run;
-3. the detectability table of the study's chart (``[detectability]``) and of
-   the other chart on the same passes, and whether the goal holds.
+3. the detectability table of the study's chart (``[detectability]``), of
+   the other chart and of the EWMA with its input clipped at 1.5 standard
+   deviations on the same passes, and whether the goal holds.
 """
 
 from __future__ import annotations
@@ -97,12 +98,14 @@ def main() -> None:
     settings = DetectabilitySettings.from_table(study.detectability)
     other = "t2" if settings.method == "ewma" else "ewma"
     results = {}
-    for method in (settings.method, other):
-        chosen = dataclasses.replace(settings, method=method)
+    variants = [(settings.method, {"method": settings.method}), (other, {"method": other}),
+                ("ewma, clip 1.5", {"method": "ewma", "clip": 1.5})]
+    for name, changes in variants:
+        chosen = dataclasses.replace(settings, **changes)
         started = time.perf_counter()
         result = detectability(data, chosen)
-        results[method] = result
-        print(f"\n3. {method} ({time.perf_counter() - started:.1f} s to resample)")
+        results[name] = result
+        print(f"\n3. {name} ({time.perf_counter() - started:.1f} s to resample)")
         print("   " + format_detectability(result).replace("\n", "\n   "))
         print(f"   baseline: {result.baseline.n_passes} passes, residual std "
               f"{', '.join(f'{100 * s / m:.3f} %' for s, m in zip(result.baseline.std_hz, result.baseline.mean_hz))}"

@@ -73,6 +73,7 @@ from scipy import stats
 
 from vbitools.errors import ParameterError, VbitoolsError
 from vbitools.monitoring.chart import (
+    DEFAULT_CLIP,
     DEFAULT_FALSE_ALARM_RATE,
     DEFAULT_SMOOTHING,
     METHODS,
@@ -124,6 +125,8 @@ class DetectabilitySettings:
         Control chart, ``"ewma"`` or ``"t2"``.
     smoothing : float
         EWMA smoothing constant lambda, -.
+    clip : float
+        Bound of the EWMA's per-pass input, standard deviations.
     series : int
         Resampled monitoring series per condition.
     baseline_fraction : float
@@ -141,6 +144,7 @@ class DetectabilitySettings:
     false_alarm_rate: float = DEFAULT_FALSE_ALARM_RATE
     method: str = "ewma"
     smoothing: float = DEFAULT_SMOOTHING
+    clip: float = DEFAULT_CLIP
     series: int = 500
     baseline_fraction: float = 0.5
     false_alarm_series: int = 20
@@ -167,6 +171,9 @@ class DetectabilitySettings:
                 or not 0 < self.smoothing <= 1:
             raise DetectabilityError(f"detectability.smoothing (EWMA lambda) must be in (0, 1], got "
                                      f"{self.smoothing!r}")
+        if isinstance(self.clip, bool) or not isinstance(self.clip, (int, float)) or not 0 < self.clip < math.inf:
+            raise DetectabilityError(f"detectability.clip must be a positive number (standard deviations), got "
+                                     f"{self.clip!r}")
         for name in ("series", "false_alarm_series", "false_alarm_passes"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
@@ -369,7 +376,7 @@ def detectability(rows, settings: DetectabilitySettings | Mapping | None = None,
         return control_chart(baseline, frequencies[indices], None,
                              None if t_all is None else t_all[indices],
                              false_alarm_rate=settings.false_alarm_rate, method=settings.method,
-                             smoothing=settings.smoothing)
+                             smoothing=settings.smoothing, clip=settings.clip)
 
     labels = data.conditions
     pools = {"healthy": held_out}

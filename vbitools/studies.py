@@ -28,6 +28,11 @@ draws, or both, over any ``SECTION.KEY`` of the scenario.
     "sensors.noise" = { uniform = [0.0, 0.05] }
     "vehicle.body_mass" = { normal = [4480.0, 200.0] }
 
+A ``[detectability]`` table makes the study a detectability study
+(:mod:`vbitools.detectability`): its runs identify from the design bridge's
+frequencies and the complete study writes the detection and false-alarm
+rates of a control chart.
+
 Runs
 ----
 The runs are every grid point (first key slowest) times every random sample
