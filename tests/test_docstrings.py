@@ -10,7 +10,8 @@ MODULES = ["vbitools.bridge", "vbitools.road", "vbitools.vehicles", "vbitools.si
            "vbitools.symbolic", "vbitools.sensors", "vbitools.estimation", "vbitools.analysis",
            "vbitools.plotting", "vbitools.scenario", "vbitools.workflow", "vbitools.reproduce",
            "vbitools.measured", "vbitools.errors", "vbitools._io",
-           "vbitools.studies", "vbitools.executors", "vbitools.identification"]
+           "vbitools.studies", "vbitools.executors", "vbitools.identification",
+           "vbitools.monitoring.chart", "vbitools.detectability"]
 
 
 def _documented_names(doc: str) -> set[str]:

@@ -91,6 +91,7 @@ __all__ = [
     "write_detectability",
     "design_frequencies",
     "format_detectability",
+    "plot_detectability",
     "DETECTABILITY_TABLE",
     "DETECTABILITY_FIGURE",
     "DAMAGE_KEY",
@@ -465,7 +466,17 @@ def _table_columns(result: DetectabilityResult) -> list[str]:
 
 
 def format_detectability(result: DetectabilityResult) -> str:
-    """The detectability table as aligned plain text."""
+    """The detectability table as aligned plain text.
+
+    Parameters
+    ----------
+    result : DetectabilityResult
+        From :func:`detectability`.
+
+    Returns
+    -------
+    str
+    """
     lines = [f"{result.settings.method} chart, per-pass false-alarm probability "
              f"{result.settings.false_alarm_rate:g}; baseline of {result.baseline.n_passes} healthy passes, modes "
              f"{', '.join(map(str, result.modes))}; measured per-pass false-alarm rate "
@@ -535,6 +546,7 @@ def plot_detectability(result: DetectabilityResult, *, path: str | os.PathLike |
     Parameters
     ----------
     result : DetectabilityResult
+        From :func:`detectability`.
     path : str or Path, optional
         Where to save the figure (atomic write); not saved if None.
     dpi : int

@@ -166,7 +166,17 @@ class Baseline:
         return np.sqrt(np.diag(self.covariance_hz2))
 
     def predicted_hz(self, temperature=None) -> np.ndarray:
-        """Frequencies the baseline expects, Hz, shape (n, m) (temperature in °C, shape (n,); or (1, m))."""
+        """Frequencies the baseline expects, Hz.
+
+        Parameters
+        ----------
+        temperature : array_like, shape (n,), optional
+            Bridge temperatures, °C (ignored without a temperature model).
+
+        Returns
+        -------
+        ndarray, shape (n, m), or (1, m) without temperatures
+        """
         if temperature is None or not self.with_temperature:
             return self.mean_hz[None, :]
         t = np.asarray(temperature, dtype=float).reshape(-1, 1)
