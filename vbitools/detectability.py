@@ -292,7 +292,9 @@ class DetectabilityResult:
     baseline : Baseline
         Learnt from the first healthy passes.
     modes : tuple of int
-        Mode numbers charted (those found in at least half of the baseline passes).
+        Mode numbers charted: those found in at least half of the baseline
+        passes, less the rarest while the baseline has too few passes for
+        them all.
     per_pass_false_alarm_rate : float
         Fraction of held-out healthy passes above the limit, -.
     settings : DetectabilitySettings
@@ -358,8 +360,11 @@ def detectability(rows, settings: DetectabilitySettings | Mapping | None = None,
     temperature = data.temperature
     if temperature is not None and np.ptp(temperature[base]) == 0:
         temperature = None   # one temperature: no temperature model
-    found = np.isfinite(data.frequencies[base])
-    modes = [j for j in range(data.frequencies.shape[1]) if np.count_nonzero(found[:, j]) >= 0.5 * base.size]
+    found = np.count_nonzero(np.isfinite(data.frequencies[base]), axis=0)
+    modes = [j for j in range(found.size) if found[j] >= 0.5 * base.size]
+    terms = 1 if temperature is None else 2
+    while modes and min(found[modes]) < len(modes) + terms + 1:   # what learn_baseline needs per mode
+        modes.remove(min(modes, key=lambda j: found[j]))
     if not modes:
         raise DetectabilityError(f"no mode was identified in at least half of the {base.size} baseline passes; "
                                  f"nothing to monitor")
