@@ -677,6 +677,9 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
         another process, or is not a folder.
     vbitools.executors.WorkerLostError
         A local worker process died; the finished runs are saved.
+    vbitools.detectability.DetectabilityError
+        A complete detectability study whose passes cannot give rates (too
+        few healthy passes, no mode found often enough); the runs are saved.
     """
     from vbitools._io import save_arrays
     from vbitools.executors import DaskExecutor, ProcessExecutor, TaskLost
