@@ -5,7 +5,7 @@ whose passes are independent given the baseline, the probability of an
 alarm within N passes drawn from a pool is 1 - (1 - p)^N with p the fraction
 of the pool's passes above the limit, computed here by charting the pool
 directly. The example study file runs end to end on the paper's sprung mass
-(about 0.1 s of CPU a run).
+(a fraction of a second of CPU a run).
 """
 
 import math
@@ -22,7 +22,7 @@ from vbitools.detectability import (
     design_frequencies,
     detectability,
     pass_rows,
-    write_detectability,
+    plot_detectability,
 )
 from vbitools.errors import VbitoolsError
 from vbitools.executors import SerialExecutor
@@ -82,6 +82,8 @@ def test_ewma_detects_the_small_drop_faster_than_t2(rows):
             for r in (ewma, t2)}
     assert rate["ewma"] > 0.9 and rate["ewma"] > rate["t2"]
     assert 0.0 <= ewma.per_pass_false_alarm_rate < 0.2
+    figure = plot_detectability(ewma)                       # detection curves and one series per condition
+    assert [len(axis.lines) for axis in figure.axes] == [2 * 3, 2 * 2]   # errorbar line + 2 caps; statistic, limit
 
 
 def test_design_frequencies_leave_out_damage_and_temperature():
@@ -113,13 +115,12 @@ def test_example_study_writes_the_table_and_figure(tmp_path):
     study = load_study(EXAMPLE)
     report = run_study(study, tmp_path / "out", executor=SerialExecutor(), figure=False)
     assert report.complete and report.failed == 0
-    assert not (tmp_path / "out" / DETECTABILITY_FIGURE).exists()
-    write_detectability(tmp_path / "out", study)          # again, with the figure
+    assert not (tmp_path / "out" / DETECTABILITY_FIGURE).exists()   # figure=False (drawn in another test)
     text = (tmp_path / "out" / DETECTABILITY_TABLE).read_text().splitlines()
     header = text[0].split(",")
     assert header[:5] == ["condition", "stiffness_loss", "passes", "series", "detection_rate"]
     assert len(text) == 1 + 2 * 4          # two conditions x four horizons
-    assert (tmp_path / "out" / DETECTABILITY_FIGURE).stat().st_size > 0
+    assert [line.split(",")[8] for line in text[1:]] == ["2"] * 4 + ["6"] * 4   # pools: held-out, damaged
     data = pass_rows(read_results(tmp_path / "out"))
     assert data.conditions == ["healthy", "50 % over 10 m at 15 m"]
     assert data.temperature is not None and np.ptp(data.temperature) > 5
