@@ -24,7 +24,11 @@ Prints:
    CPU time of a run;
 3. the detectability table of the study's chart (``[detectability]``), of
    the other chart and of the EWMA with its input clipped at 1.5 standard
-   deviations on the same passes, and whether the goal holds.
+   deviations on the same passes;
+4. the per-pass false-alarm rate and the detection within 50 passes over 20
+   random splits of the healthy passes into baseline and held-out halves
+   (the limit's false-alarm probability is an average over baselines; one
+   split is one draw of it), and whether the goal holds.
 """
 
 from __future__ import annotations
@@ -51,6 +55,34 @@ HERE = Path(__file__).resolve().parent
 GOAL_PASSES = 50
 GOAL_DETECTION = 0.95
 GOAL_FALSE_ALARMS = 0.01
+
+
+SPLITS = 20
+
+
+def _random_splits(data, settings, splits: int = SPLITS, seed: int = 1):
+    """Per-pass false-alarm rate and detection within GOAL_PASSES for random baseline / held-out splits."""
+    from vbitools.monitoring.chart import control_chart, learn_baseline
+
+    rng = np.random.default_rng(seed)
+    condition = np.array(data.condition)
+    healthy, damaged = np.flatnonzero(condition == "healthy"), np.flatnonzero(condition != "healthy")
+    modes = [j for j in range(data.frequencies.shape[1])
+             if np.isfinite(data.frequencies[healthy, j]).mean() >= 0.9]        # the modes found in most passes
+    f, t = data.frequencies[:, modes], data.temperature
+    options = {"method": settings.method, "false_alarm_rate": settings.false_alarm_rate,
+               "smoothing": settings.smoothing, "clip": settings.clip}
+    rates, detected = [], []
+    for _ in range(splits):
+        order = rng.permutation(healthy)
+        base, held = order[:int(math.ceil(settings.baseline_fraction * healthy.size))], order[
+            int(math.ceil(settings.baseline_fraction * healthy.size)):]
+        baseline = learn_baseline(f[base], None, t[base])
+        series = [rng.choice(held, settings.false_alarm_passes) for _ in range(4)]
+        rates.append(np.mean([control_chart(baseline, f[i], None, t[i], **options).alarm.mean() for i in series]))
+        series = [rng.choice(damaged, GOAL_PASSES) for _ in range(50)]
+        detected.append(np.mean([control_chart(baseline, f[i], None, t[i], **options).detected for i in series]))
+    return np.array(rates), np.array(detected)
 
 
 def main() -> None:
@@ -111,6 +143,13 @@ def main() -> None:
               f"{', '.join(f'{100 * s / m:.3f} %' for s, m in zip(result.baseline.std_hz, result.baseline.mean_hz))}"
               f" of the mean, slope "
               f"{', '.join(f'{100 * b / m:+.3f} %/degC' for b, m in zip(result.baseline.slope_hz_per_degc, result.baseline.mean_hz))}")
+    print(f"\n4. {settings.method} over {SPLITS} random splits of the healthy passes into baseline and held-out "
+          f"halves (the limit's false-alarm probability is an average over baselines)")
+    rates, detected = _random_splits(data, settings)
+    print(f"   per-pass false-alarm rate: median {np.median(rates):.4f}, mean {np.mean(rates):.4f}, quartiles "
+          f"{np.quantile(rates, 0.25):.4f}-{np.quantile(rates, 0.75):.4f}, range {min(rates):.4f}-{max(rates):.4f}")
+    print(f"   detected within {GOAL_PASSES} passes: mean {np.mean(detected):.3f}, worst split {min(detected):.3f}")
+
     result = results[settings.method]
     damaged = [entry for entry in result.table if entry["condition"] != "healthy" and entry["passes"] == GOAL_PASSES]
     rate = damaged[0]["detection_rate"] if damaged else math.nan
