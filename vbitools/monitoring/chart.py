@@ -193,8 +193,9 @@ class Chart:
         ``"t2"`` or ``"ewma"``.
     statistic : ndarray, shape (n_passes,)
         Per-pass statistic, - (T²; or the EWMA of the standardised
-        projected residual, positive for lower frequencies). NaN for a pass
-        without any mode found.
+        projected residual, positive for lower frequencies). T²: NaN for a
+        pass without any mode found; EWMA: such a pass keeps the previous
+        value (NaN before the first pass with a mode).
     limit : ndarray, shape (n_passes,)
         Control limit of each pass, - (same units as ``statistic``).
     alarms : ndarray of int
