@@ -27,9 +27,19 @@ SCATTER = np.array([0.004, 0.006, 0.008])     # relative per-pass scatter of the
 COEFFICIENT = -0.004                           # 1/deg C, modulus temperature coefficient (docs/bridge.md)
 
 
-def _passes(rng, n, *, temperature=None, drop=0.0, correlated=True):
-    """Gaussian identified frequencies of n passes; frequencies follow f0 sqrt(1 + c (T - 20)), -drop relative."""
-    law = np.ones(n) if temperature is None else np.sqrt(1.0 + COEFFICIENT * (np.asarray(temperature) - 20.0))
+def _modulus_law(dt):
+    """Frequency factor of the model's modulus law, sqrt(1 + c dT): -0.2 %/deg C."""
+    return np.sqrt(1.0 + COEFFICIENT * dt)
+
+
+def _linear_law(dt):
+    """A frequency falling by 0.4 % per deg C."""
+    return 1.0 - 0.004 * dt
+
+
+def _passes(rng, n, *, temperature=None, drop=0.0, correlated=True, law=_modulus_law):
+    """Gaussian identified frequencies of n passes; frequencies f0 law(T - 20) (1 - drop)."""
+    law = np.ones(n) if temperature is None else law(np.asarray(temperature) - 20.0)
     noise = rng.normal(size=(n, F0.size))
     if correlated:   # the modes' errors correlated (0.5 between neighbours), as a shared road or speed does
         mix = np.linalg.cholesky(np.array([[1.0, 0.5, 0.25], [0.5, 1.0, 0.5], [0.25, 0.5, 1.0]]))
@@ -138,17 +148,19 @@ def test_step_change_is_detected_after_it_and_not_before():
     np.testing.assert_allclose(chart.contributions.sum(axis=1), chart.statistic, rtol=1e-9, atol=1e-12)
 
 
-def test_temperature_dependence_is_removed():
+@pytest.mark.parametrize("law, slope", [(_modulus_law, COEFFICIENT / 2), (_linear_law, -0.004)],
+                         ids=["modulus-0.4%", "frequency-0.4%"])
+def test_temperature_dependence_is_removed(law, slope):
     rng = np.random.default_rng(6)
     t_base = rng.uniform(10, 30, 200)
-    healthy_base = _passes(rng, 200, temperature=t_base)
+    healthy_base = _passes(rng, 200, temperature=t_base, law=law)
     baseline = learn_baseline(healthy_base, None, t_base)
-    # the learnt slope is the law's, d f / d T = f0 c / 2 at 20 deg C, within its standard error
-    slope = F0 * COEFFICIENT / 2
+    # the learnt slope is the law's at 20 deg C, d f / d T = f0 slope, within its standard error (the square
+    # root's curvature shifts a least-squares slope over +-10 deg C by far less: 1e-3 of it)
     error = baseline.std_hz / math.sqrt(baseline.temperature_spread)
-    assert np.all(np.abs(baseline.slope_hz_per_degc - slope) < 4 * error + 1e-3 * np.abs(slope))
+    assert np.all(np.abs(baseline.slope_hz_per_degc - F0 * slope) < 4 * error + 1e-3 * np.abs(F0 * slope))
     t_new = rng.uniform(10, 30, 300)
-    healthy = _passes(rng, 300, temperature=t_new)
+    healthy = _passes(rng, 300, temperature=t_new, law=law)
     alpha = 0.001
     for method in ("ewma", "t2"):
         chart = control_chart(baseline, healthy, None, t_new, method=method, false_alarm_rate=alpha)
@@ -156,12 +168,12 @@ def test_temperature_dependence_is_removed():
         # binomial 1e-2 tail of independent passes; the EWMA's alarms come in runs, so allow one run)
         assert np.count_nonzero(chart.alarm) <= (3 if method == "t2" else 10), method
     # a 2 % drop at changing temperature is detected at once by both
-    damaged = _passes(rng, 30, temperature=t_new[:30], drop=0.02)
+    damaged = _passes(rng, 30, temperature=t_new[:30], drop=0.02, law=law)
     for method in ("ewma", "t2"):
         chart = control_chart(baseline, damaged, None, t_new[:30], method=method, false_alarm_rate=alpha)
         assert chart.detected and chart.first_detection <= 3, method
         assert np.mean(chart.alarm) > 0.9, method
-    # without the temperature model the baseline's scatter holds the +-2 % of +-10 deg C, along the very
+    # without the temperature model the baseline's scatter holds the +-2 or 4 % of +-10 deg C, along the very
     # direction of a stiffness loss (every frequency down): the same drop passes almost unseen
     blind = control_chart(learn_baseline(healthy_base), damaged, method="t2", false_alarm_rate=alpha)
     assert np.mean(blind.alarm) < 0.2
