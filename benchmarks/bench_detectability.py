@@ -66,7 +66,8 @@ def _random_splits(data, settings, splits: int = SPLITS, seed: int = 1):
 
     rng = np.random.default_rng(seed)
     condition = np.array(data.condition)
-    healthy, damaged = np.flatnonzero(condition == "healthy"), np.flatnonzero(condition != "healthy")
+    healthy = np.flatnonzero(condition == "healthy")
+    damaged = np.flatnonzero(np.isclose(data.stiffness_loss, 0.1))      # the goal's 10 % loss
     modes = [j for j in range(data.frequencies.shape[1])
              if np.isfinite(data.frequencies[healthy, j]).mean() >= 0.9]        # the modes found in most passes
     f, t = data.frequencies[:, modes], data.temperature
@@ -80,7 +81,7 @@ def _random_splits(data, settings, splits: int = SPLITS, seed: int = 1):
         baseline = learn_baseline(f[base], None, t[base])
         series = [rng.choice(held, settings.false_alarm_passes) for _ in range(4)]
         rates.append(np.mean([control_chart(baseline, f[i], None, t[i], **options).alarm.mean() for i in series]))
-        series = [rng.choice(damaged, GOAL_PASSES) for _ in range(50)]
+        series = [rng.choice(damaged, GOAL_PASSES) for _ in range(50)]   # the goal's damage
         detected.append(np.mean([control_chart(baseline, f[i], None, t[i], **options).detected for i in series]))
     return np.array(rates), np.array(detected)
 
@@ -99,14 +100,19 @@ def main() -> None:
           f"{', '.join(f'{x:.1f}' for x in os.getloadavg())})")
     rows = [row for row in read_results(args.out) if row["status"] == "ok"]
     data = pass_rows(rows)
-    damage = next(zones for zones in data.damage if zones)
     modes = 3
     healthy_fe = design_frequencies(study.base, modes)
-    damaged_fe = design_frequencies(study.base, modes, damage=damage)
     print("\n1. finite-element frequencies at the reference temperature (Hz)")
-    for j in range(modes):
-        print(f"   f{j + 1}: healthy {healthy_fe[j]:.4f}, damaged {damaged_fe[j]:.4f} "
-              f"({100 * (damaged_fe[j] / healthy_fe[j] - 1):+.2f} %)")
+    print(f"   healthy: {', '.join(f'f{j + 1} {healthy_fe[j]:.4f}' for j in range(modes))}")
+    shown = set()
+    for label, damage in zip(data.condition, data.damage):
+        if not damage or label in shown:
+            continue
+        shown.add(label)
+        damaged_fe = design_frequencies(study.base, modes, damage=damage)
+        print(f"   {label}: " + ", ".join(f"f{j + 1} {damaged_fe[j]:.4f} "
+                                          f"({100 * (damaged_fe[j] / healthy_fe[j] - 1):+.2f} %)"
+                                          for j in range(modes)))
     temperatures = [row["bridge.temperature"] for row in rows]
     bridge_f1 = np.array([row["bridge_f1"] for row in rows if not data.damage[rows.index(row)]])
     print(f"   temperature {min(temperatures):.1f} to {max(temperatures):.1f} deg C moves healthy f1 from "
@@ -151,7 +157,9 @@ def main() -> None:
     print(f"   detected within {GOAL_PASSES} passes: mean {np.mean(detected):.3f}, worst split {min(detected):.3f}")
 
     result = results[settings.method]
-    damaged = [entry for entry in result.table if entry["condition"] != "healthy" and entry["passes"] == GOAL_PASSES]
+    goal = next(label for label, zones in zip(data.condition, data.damage)
+                if zones and math.isclose(max(z["stiffness_loss"] for z in zones), 0.1))
+    damaged = [entry for entry in result.table if entry["condition"] == goal and entry["passes"] == GOAL_PASSES]
     rate = damaged[0]["detection_rate"] if damaged else math.nan
     delay = damaged[0]["median_delay"] if damaged else math.nan
     false_alarms = result.per_pass_false_alarm_rate

@@ -127,3 +127,40 @@ def test_example_study_writes_the_table_and_figure(tmp_path):
     # the finite-element shift of the damage is in the table: the 50 % loss lowers every monitored mode
     shifts = [cell for name, cell in zip(header, text[-1].split(",")) if name.startswith("fe_shift_f")]
     assert shifts and all(float(value) < -0.01 for value in shifts)
+
+
+def test_detectability_runs_identify_from_the_design_bridge(monkeypatch):
+    # _identify passes the design bridge's frequencies (no damage, reference temperature) as the start of
+    # the fit, instead of those of the bridge simulated, when the study is a detectability study.
+    import types
+
+    import vbitools.analysis
+    from vbitools.studies import _identify
+
+    seen = []
+
+    def fake(outcome, **options):
+        seen.append(options.get("reference_frequencies"))
+        return types.SimpleNamespace(identified_hz=np.zeros(3))
+
+    monkeypatch.setattr(vbitools.analysis, "identify_bridge_frequencies", fake)
+    scenario = load_scenario("paper-two-axle", ["bridge.temperature=30.0", "bridge.damage=[{position = 15.0, "
+                                                "length = 3.0, stiffness_loss = 0.1}]"]).to_dict()
+    outcome = types.SimpleNamespace(result=types.SimpleNamespace(input_estimate=np.zeros((10, 2))),
+                                    scenario=scenario)
+    _identify(outcome)
+    _identify(outcome, design_reference=True)
+    design = BridgeModel(length=30.0, mass_per_length=36e3, flexural_rigidity=205e9, elements=30)
+    assert seen[0] is None
+    np.testing.assert_allclose(seen[1], design.natural_frequencies(3), rtol=1e-12)
+
+
+def test_a_detectability_study_has_its_own_run_ids(tmp_path):
+    # Its runs identify differently, so a folder of the same study without [detectability] is not resumed.
+    plain = tmp_path / "plain.toml"
+    text = EXAMPLE.read_text()
+    plain.write_text(text[:text.index("[detectability]")])
+    with_table, without = load_study(EXAMPLE), load_study(plain)
+    assert len(with_table.runs) == len(without.runs) == 12
+    assert not {run.run_id for run in with_table.runs} & {run.run_id for run in without.runs}
+    assert with_table.hash != without.hash
