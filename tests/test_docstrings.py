@@ -10,7 +10,8 @@ MODULES = ["vbitools.physics.bridge", "vbitools.physics.road", "vbitools.physics
            "vbitools.modelling.symbolic", "vbitools.sensing.sensors", "vbitools.estimation", "vbitools.signals.analysis",
            "vbitools.plotting", "vbitools.pipeline.scenario", "vbitools.pipeline.estimate", "vbitools.pipeline.reproduce",
            "vbitools.sensing.recordings", "vbitools.errors", "vbitools._io",
-           "vbitools.studies.study", "vbitools.executors", "vbitools.identification.moving_observer"]
+           "vbitools.studies.study", "vbitools.executors", "vbitools.identification.moving_observer",
+           "vbitools.monitoring.chart", "vbitools.studies.detectability"]
 
 
 def _documented_names(doc: str) -> set[str]:
