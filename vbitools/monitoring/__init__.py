@@ -1,0 +1,1 @@
+"""Monitoring a bridge over many passes: baselines, control charts and alarms (``docs/monitoring.md``)."""
