@@ -21,8 +21,9 @@ outputs as they were.
     (frequency at the reference temperature), ``fn_baseline_std_hz`` (the
     pass-to-pass scatter the baseline saw), ``fn_slope_hz_per_degc``,
     ``fn_current_hz`` and ``fn_current_std_hz`` (mean and its standard error
-    of the last :data:`CURRENT_PASSES` passes' frequencies brought to the
-    reference temperature with the baseline's slope), ``statistic``,
+    of the last :data:`CURRENT_PASSES` passes after the baseline, their
+    frequencies brought to the reference temperature with the baseline's
+    slope; empty before any such pass), ``statistic``,
     ``limit`` (of the last pass), ``first_alarm`` (time), ``note``.
 ``alarms.csv``
     one row per alarm, an alarm being a run of consecutive passes above the
@@ -65,7 +66,7 @@ PASSES_FILE = "passes.csv"
 BRIDGES_FILE = "bridges.csv"
 ALARMS_FILE = "alarms.csv"
 FIGURES_FOLDER = "figures"
-#: Number of latest passes whose temperature-corrected mean is a bridge's current estimate.
+#: Number of latest passes (after the baseline) whose temperature-corrected mean is a bridge's current estimate.
 CURRENT_PASSES = 10
 #: States of a bridge in ``bridges.csv``.
 STATES = ("healthy", "alarm", "insufficient baseline")
@@ -357,9 +358,8 @@ def plot_bridge(chart: BridgeChart):
         predicted = np.broadcast_to(predicted, (len(times), len(chart.modes)))
     for axis, j in zip(axes, modes):
         f, s = chart.frequencies[:, j], chart.std[:, j]
-        axis.fill_between(times, f - 2 * s, f + 2 * s, color="C0", alpha=0.25, linewidth=0,
-                          label="identified ± 2 std")
-        axis.plot(times, f, ".", color="C0", markersize=4, label="identified")
+        axis.errorbar(times, f, yerr=2 * s, fmt=".", color="C0", markersize=4, elinewidth=0.8, capsize=0,
+                      label="identified ± 2 std")
         if predicted is not None and j in chart.modes:
             column = chart.modes.index(j)
             band = 3.0 * chart.baseline.std_hz[column]
@@ -399,9 +399,9 @@ def _frequency(row: dict, j: int, what: str) -> float:
 
 
 def _current(chart: BridgeChart) -> list[tuple[float, float]]:
-    """Mean and standard error of the last passes' frequencies, at the reference temperature, per mode."""
+    """Mean and standard error of the last charted passes' frequencies, at the reference temperature, per mode."""
     out = []
-    last = np.arange(len(chart.times))[-CURRENT_PASSES:]
+    last = np.flatnonzero(~chart.in_baseline)[-CURRENT_PASSES:]
     for j in range(chart.frequencies.shape[1]):
         f = chart.frequencies[last, j].copy()
         if chart.uses_temperature and j in chart.modes:

@@ -288,7 +288,7 @@ def run_monitor(manifest: str | os.PathLike | Manifest, out: str | os.PathLike, 
         folder.mkdir(parents=True, exist_ok=True)
         with _folder_lock(folder):
             finished = cache.load()
-            resumed = len({key for key in keys if key in finished})
+            resumed = sum(key in finished for key in keys)
             todo: dict[str, ManifestRow] = {}
             for row, key in zip(manifest.rows, keys):
                 if key not in finished:
