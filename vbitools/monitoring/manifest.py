@@ -40,7 +40,9 @@ processed, and raises a :class:`ManifestError` naming the manifest's line
 column (an NPZ file's ``time`` array only) and refuses a scenario that does
 not match it: a channel of the scenario's ``[sensors]`` missing from the
 recording, a recording that does not last until the last axle has left the
-bridge (``run.entry_time`` + (length + wheelbase) / speed), or one sampled
+bridge (``run.entry_time`` + (length + wheelbase) / speed; a recording with
+a ``front_axle_position`` column is checked against its positions when it is
+identified), or one sampled
 too slowly for the identification's low-pass filter (a sampling rate below
 :data:`MIN_RATE_FACTOR` times the highest bridge frequency identified).
 """
@@ -281,6 +283,7 @@ def check_recordings(manifest: Manifest, *, skip: Iterable[int] = ()) -> None:
     ManifestError
         Naming the line, the file and what does not match.
     """
+    from vbitools.crossing import POSITION_COLUMN
     from vbitools.scenario import load_scenario
     from vbitools.sensors import SensorSpec
 
@@ -315,6 +318,8 @@ def check_recordings(manifest: Manifest, *, skip: Iterable[int] = ()) -> None:
             raise ManifestError(f"{where}: recording {row.file!r} does not match scenario {row.scenario!r}: sampled "
                                 f"at {rate:.4g} Hz, below {MIN_RATE_FACTOR:g} x {highest:.4g} Hz (the highest of "
                                 f"the {MODES} bridge frequencies identified)")
+        if POSITION_COLUMN in channels:   # the recording gives the positions: its crossing is checked with them
+            continue
         v = speed if math.isnan(row.speed) else row.speed
         leaves = entry + (length + wheelbase) / v
         if time[-1] < leaves - step:

@@ -133,18 +133,13 @@ class MonitorReport:
 def identify_pass(scenario, recording, *, speed: float | None = None):
     """Identify the bridge frequencies, with their standard deviations, from one recorded pass.
 
-    The one place the monitoring service identifies a recording. The
-    contact-point accelerations are estimated from the recording
-    (:func:`vbitools.workflow.estimate_recording`); the crossing is the
-    scenario's: the front axle reaches the left support at
-    ``run.entry_time`` (s, on the recording's clock) and the vehicle moves
-    at ``speed`` (default ``run.speed``), so the axles are at
-    :math:`x_i(t) = v\\,(t - t_e) - s_i` (:math:`s_i` the axle offsets); the
-    residual of the first and last axle is fitted
-    (:func:`vbitools.identification.identify_bridge_frequencies`) with the
-    axle forces estimated from the on-board sensors, around the first
-    :data:`~vbitools.monitoring.manifest.MODES` frequencies of the scenario's
-    bridge model.
+    The one place the monitoring service identifies a recording:
+    :func:`vbitools.identification.identify_recording` with the scenario's
+    vehicle, sensors, estimator and bridge model (the first
+    :data:`~vbitools.monitoring.manifest.MODES` frequencies searched around
+    its reference frequencies), and the crossing of
+    :func:`vbitools.crossing.crossing_for_recording` (the recording's
+    ``front_axle_position`` column, or ``run.entry_time`` with the speed).
 
     Parameters
     ----------
@@ -154,37 +149,18 @@ def identify_pass(scenario, recording, *, speed: float | None = None):
     recording : vbitools.measured.Recording
         The recorded channels.
     speed : float, optional
-        Vehicle speed, m/s.
+        Vehicle speed, m/s (default the scenario's ``run.speed``).
 
     Returns
     -------
     vbitools.identification.BridgeIdentification
     """
-    from vbitools.identification import estimated_axle_forces, identify_bridge_frequencies
-    from vbitools.simulation import SimulationResult
-    from vbitools.workflow import estimate_recording
+    from vbitools.identification import identify_recording
+    from vbitools.scenario import load_scenario
 
-    outcome = estimate_recording(scenario, recording)
-    vehicle, bridge = scenario.vehicle_model(), scenario.bridge_model()
-    v = float(scenario["run"]["speed"]) if speed is None else float(speed)
-    t = np.asarray(recording.time, dtype=float)
-    offsets = np.asarray(vehicle.axle_offsets, dtype=float)
-    positions = v * (t - float(scenario["run"]["entry_time"]))[:, None] - offsets[None, :]
-    zeros = np.zeros_like(positions)
-    none = np.zeros((t.size, 0))
-    # The crossing as a record of axle positions (the identification reads the positions, speed, offsets and
-    # static loads; the responses it does not read are zero).
-    crossing = SimulationResult(
-        time=t, axle_position=positions, vehicle_dofs=np.array([], dtype=str),
-        vehicle_displacement=none, vehicle_velocity=none, vehicle_acceleration=none,
-        suspension_names=np.array([], dtype=str), suspension_elongation=none,
-        contact_force=zeros, contact_displacement=zeros, contact_velocity=zeros, contact_acceleration=zeros,
-        road_elevation=zeros, bridge_midspan_displacement=np.zeros(t.size),
-        bridge_midspan_acceleration=np.zeros(t.size), bridge_frequencies=bridge.natural_frequencies(MODES),
-        speed=v, axle_offsets=offsets, static_axle_loads=np.asarray(vehicle.static_axle_loads, dtype=float))
-    forces = estimated_axle_forces(outcome.model, outcome.result, crossing.static_axle_loads)
-    return identify_bridge_frequencies(time=t, estimate=outcome.result.input_estimate, simulation=crossing,
-                                       axle_forces=forces, bridge_length=float(bridge.length), modes=MODES)
+    if speed is not None:
+        scenario = load_scenario(scenario.to_dict(), [f"run.speed={float(speed)!r}"])
+    return identify_recording(scenario, recording, modes=MODES)
 
 
 # --- run ---------------------------------------------------------------------------------------------
