@@ -916,8 +916,9 @@ def _cmd_monitor(args) -> int:
         raise UsageError("give --workers (local processes) or --scheduler (Dask), not both")
     period = parse_baseline(args.baseline)
     try:
-        report = run_monitor(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
-                             baseline=period, bridges=_name_list(args.bridges), figures=not args.no_figures)
+        with ProgressBar("monitor", stage="recordings"):
+            report = run_monitor(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
+                                 baseline=period, bridges=_name_list(args.bridges), figures=not args.no_figures)
     except WorkerLostError as error:
         print(f"vbitools monitor: error: {error}; run the same command again to continue", file=sys.stderr)
         return 1

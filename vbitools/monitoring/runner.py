@@ -286,7 +286,7 @@ def run_monitor(manifest: str | os.PathLike | Manifest, out: str | os.PathLike, 
                     identified += 1
                     if progress is not None:
                         progress(identified, len(tasks))
-                    report("monitor", identified / len(tasks))
+                    report("recordings", identified / len(tasks))
             cache.close()
             complete = all(key in finished for key in keys)
             states: dict[str, str] = {}
