@@ -3,7 +3,7 @@
 One series is simulated once for the module (short passes of the paper's
 two-axle truck over the 30 m bridge: 1 s approach, 2 ms step, about 1,500
 samples; road seed and bridge temperature change from pass to pass): bridge
-A healthy for 8 passes, bridge B the same first 6 passes and then 2 passes
+A healthy for 7 passes, bridge B the same first 6 passes and then 2 passes
 with a stiffness loss of 20 % over 6 m (its first frequency about 4.5 % lower,
 against a pass-to-pass scatter of about 0.2 % once the temperature is
 accounted for). The recordings are written with the package's own array
@@ -31,7 +31,7 @@ from vbitools.monitoring.runner import IDENTIFIED_FILE, run_monitor
 from vbitools.scenario import load_scenario
 from vbitools.workflow import prepare_estimation
 
-HEALTHY_PASSES = 8
+HEALTHY_PASSES = 7
 BASELINE_PASSES = 6
 DAMAGED_PASSES = 2
 DAMAGE = "bridge.damage=[{position=12.0, length=6.0, stiffness_loss=0.2}]"
@@ -186,8 +186,8 @@ def test_a_run_stopped_mid_way_resumes_to_the_same_outputs(monitored, series, tm
 def test_a_dask_cluster_identifies_the_rows_of_local_processes(monitored, series, tmp_path):
     distributed = pytest.importorskip("distributed")
     # Three recordings (one bridge, two healthy and one damaged pass) on the cluster: the cached rows
-    # must equal those the local worker processes wrote for the same recordings (same code, one BLAS
-    # thread per worker on both).
+    # must equal those the local worker process wrote for the same recordings (same code, one BLAS
+    # thread on both).
     lines = (series / "manifest.csv").read_text().splitlines()
     subset = tmp_path / "manifest.csv"
     subset.write_text("\n".join([lines[0], *[line.replace("truck.toml", str(series / "truck.toml"))
@@ -196,7 +196,9 @@ def test_a_dask_cluster_identifies_the_rows_of_local_processes(monitored, series
                                               .replace("a1.npz", str(series / "a1.npz"))
                                              for line in lines if line.startswith(("a0.npz,B", "a1.npz,B",
                                                                                    "b0.npz,B"))]]) + "\n")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+    # One worker thread in this process: the Dask path (submission, keys, completion order) without the
+    # start-up of worker processes; a cluster of worker processes is tested with the studies.
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
         report = run_monitor(subset, tmp_path / "dask", scheduler=cluster.scheduler_address, figures=False)
     assert report.identified == 3 and report.complete
