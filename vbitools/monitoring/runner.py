@@ -125,8 +125,9 @@ class MonitorReport:
         if not self.complete:
             return (f"monitor: {self.identified} recording(s) identified, {self.resumed} reused, {self.lost} lost by "
                     f"the execution engine{failed}; run the same command again to finish ({self.folder})")
-        return (f"monitor: {self.recordings} recordings ({self.identified} identified, {self.resumed} reused{failed}) "
-                f"on {self.executor} in {self.elapsed:.1f} s; {self.alarms} alarm(s); {states} -> {self.folder}")
+        where = f" on {self.executor}" if self.identified else ""
+        return (f"monitor: {self.recordings} recordings ({self.identified} identified, {self.resumed} reused{failed})"
+                f"{where} in {self.elapsed:.1f} s; {self.alarms} alarm(s); {states} -> {self.folder}")
 
 
 # --- the identification of one pass ----------------------------------------------------------------
