@@ -22,8 +22,13 @@ Prints:
    mean and standard deviation of the identified frequency's error against
    the pass's own finite-element frequency, healthy and damaged, and the
    CPU time of a run;
-3. the detectability table of the study's chart (``[detectability]``) and of
-   the other chart on the same passes, and whether the goal holds.
+3. the detectability table of the study's chart (``[detectability]``), of
+   the other chart and of the EWMA with its input clipped at 1.5 standard
+   deviations on the same passes;
+4. the per-pass false-alarm rate and the detection within 50 passes over 20
+   random splits of the healthy passes into baseline and held-out halves
+   (the limit's false-alarm probability is an average over baselines; one
+   split is one draw of it), and whether the goal holds.
 """
 
 from __future__ import annotations
@@ -52,6 +57,35 @@ GOAL_DETECTION = 0.95
 GOAL_FALSE_ALARMS = 0.01
 
 
+SPLITS = 20
+
+
+def _random_splits(data, settings, splits: int = SPLITS, seed: int = 1):
+    """Per-pass false-alarm rate and detection within GOAL_PASSES for random baseline / held-out splits."""
+    from vbitools.monitoring.chart import control_chart, learn_baseline
+
+    rng = np.random.default_rng(seed)
+    condition = np.array(data.condition)
+    healthy = np.flatnonzero(condition == "healthy")
+    damaged = np.flatnonzero(np.isclose(data.stiffness_loss, 0.1))      # the goal's 10 % loss
+    modes = [j for j in range(data.frequencies.shape[1])
+             if np.isfinite(data.frequencies[healthy, j]).mean() >= 0.9]        # the modes found in most passes
+    f, t = data.frequencies[:, modes], data.temperature
+    options = {"method": settings.method, "false_alarm_rate": settings.false_alarm_rate,
+               "smoothing": settings.smoothing, "clip": settings.clip}
+    rates, detected = [], []
+    for _ in range(splits):
+        order = rng.permutation(healthy)
+        base, held = order[:int(math.ceil(settings.baseline_fraction * healthy.size))], order[
+            int(math.ceil(settings.baseline_fraction * healthy.size)):]
+        baseline = learn_baseline(f[base], None, t[base])
+        series = [rng.choice(held, settings.false_alarm_passes) for _ in range(4)]
+        rates.append(np.mean([control_chart(baseline, f[i], None, t[i], **options).alarm.mean() for i in series]))
+        series = [rng.choice(damaged, GOAL_PASSES) for _ in range(50)]   # the goal's damage
+        detected.append(np.mean([control_chart(baseline, f[i], None, t[i], **options).detected for i in series]))
+    return np.array(rates), np.array(detected)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--study", default=str(HERE / "detectability.toml"))
@@ -66,14 +100,19 @@ def main() -> None:
           f"{', '.join(f'{x:.1f}' for x in os.getloadavg())})")
     rows = [row for row in read_results(args.out) if row["status"] == "ok"]
     data = pass_rows(rows)
-    damage = next(zones for zones in data.damage if zones)
     modes = 3
     healthy_fe = design_frequencies(study.base, modes)
-    damaged_fe = design_frequencies(study.base, modes, damage=damage)
     print("\n1. finite-element frequencies at the reference temperature (Hz)")
-    for j in range(modes):
-        print(f"   f{j + 1}: healthy {healthy_fe[j]:.4f}, damaged {damaged_fe[j]:.4f} "
-              f"({100 * (damaged_fe[j] / healthy_fe[j] - 1):+.2f} %)")
+    print(f"   healthy: {', '.join(f'f{j + 1} {healthy_fe[j]:.4f}' for j in range(modes))}")
+    shown = set()
+    for label, damage in zip(data.condition, data.damage):
+        if not damage or label in shown:
+            continue
+        shown.add(label)
+        damaged_fe = design_frequencies(study.base, modes, damage=damage)
+        print(f"   {label}: " + ", ".join(f"f{j + 1} {damaged_fe[j]:.4f} "
+                                          f"({100 * (damaged_fe[j] / healthy_fe[j] - 1):+.2f} %)"
+                                          for j in range(modes)))
     temperatures = [row["bridge.temperature"] for row in rows]
     bridge_f1 = np.array([row["bridge_f1"] for row in rows if not data.damage[rows.index(row)]])
     print(f"   temperature {min(temperatures):.1f} to {max(temperatures):.1f} deg C moves healthy f1 from "
@@ -97,19 +136,30 @@ def main() -> None:
     settings = DetectabilitySettings.from_table(study.detectability)
     other = "t2" if settings.method == "ewma" else "ewma"
     results = {}
-    for method in (settings.method, other):
-        chosen = dataclasses.replace(settings, method=method)
+    variants = [(settings.method, {"method": settings.method}), (other, {"method": other}),
+                ("ewma, clip 1.5", {"method": "ewma", "clip": 1.5})]
+    for name, changes in variants:
+        chosen = dataclasses.replace(settings, **changes)
         started = time.perf_counter()
         result = detectability(data, chosen)
-        results[method] = result
-        print(f"\n3. {method} ({time.perf_counter() - started:.1f} s to resample)")
+        results[name] = result
+        print(f"\n3. {name} ({time.perf_counter() - started:.1f} s to resample)")
         print("   " + format_detectability(result).replace("\n", "\n   "))
         print(f"   baseline: {result.baseline.n_passes} passes, residual std "
               f"{', '.join(f'{100 * s / m:.3f} %' for s, m in zip(result.baseline.std_hz, result.baseline.mean_hz))}"
               f" of the mean, slope "
               f"{', '.join(f'{100 * b / m:+.3f} %/degC' for b, m in zip(result.baseline.slope_hz_per_degc, result.baseline.mean_hz))}")
+    print(f"\n4. {settings.method} over {SPLITS} random splits of the healthy passes into baseline and held-out "
+          f"halves (the limit's false-alarm probability is an average over baselines)")
+    rates, detected = _random_splits(data, settings)
+    print(f"   per-pass false-alarm rate: median {np.median(rates):.4f}, mean {np.mean(rates):.4f}, quartiles "
+          f"{np.quantile(rates, 0.25):.4f}-{np.quantile(rates, 0.75):.4f}, range {min(rates):.4f}-{max(rates):.4f}")
+    print(f"   detected within {GOAL_PASSES} passes: mean {np.mean(detected):.3f}, worst split {min(detected):.3f}")
+
     result = results[settings.method]
-    damaged = [entry for entry in result.table if entry["condition"] != "healthy" and entry["passes"] == GOAL_PASSES]
+    goal = next(label for label, zones in zip(data.condition, data.damage)
+                if zones and math.isclose(max(z["stiffness_loss"] for z in zones), 0.1))
+    damaged = [entry for entry in result.table if entry["condition"] == goal and entry["passes"] == GOAL_PASSES]
     rate = damaged[0]["detection_rate"] if damaged else math.nan
     delay = damaged[0]["median_delay"] if damaged else math.nan
     false_alarms = result.per_pass_false_alarm_rate

@@ -73,6 +73,7 @@ from scipy import stats
 
 from vbitools.errors import ParameterError, VbitoolsError
 from vbitools.monitoring.chart import (
+    DEFAULT_CLIP,
     DEFAULT_FALSE_ALARM_RATE,
     DEFAULT_SMOOTHING,
     METHODS,
@@ -90,6 +91,7 @@ __all__ = [
     "write_detectability",
     "design_frequencies",
     "format_detectability",
+    "plot_detectability",
     "DETECTABILITY_TABLE",
     "DETECTABILITY_FIGURE",
     "DAMAGE_KEY",
@@ -124,6 +126,8 @@ class DetectabilitySettings:
         Control chart, ``"ewma"`` or ``"t2"``.
     smoothing : float
         EWMA smoothing constant lambda, -.
+    clip : float
+        Bound of the EWMA's per-pass input, standard deviations.
     series : int
         Resampled monitoring series per condition.
     baseline_fraction : float
@@ -141,6 +145,7 @@ class DetectabilitySettings:
     false_alarm_rate: float = DEFAULT_FALSE_ALARM_RATE
     method: str = "ewma"
     smoothing: float = DEFAULT_SMOOTHING
+    clip: float = DEFAULT_CLIP
     series: int = 500
     baseline_fraction: float = 0.5
     false_alarm_series: int = 20
@@ -167,6 +172,9 @@ class DetectabilitySettings:
                 or not 0 < self.smoothing <= 1:
             raise DetectabilityError(f"detectability.smoothing (EWMA lambda) must be in (0, 1], got "
                                      f"{self.smoothing!r}")
+        if isinstance(self.clip, bool) or not isinstance(self.clip, (int, float)) or not 0 < self.clip < math.inf:
+            raise DetectabilityError(f"detectability.clip must be a positive number (standard deviations), got "
+                                     f"{self.clip!r}")
         for name in ("series", "false_alarm_series", "false_alarm_passes"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
@@ -284,7 +292,9 @@ class DetectabilityResult:
     baseline : Baseline
         Learnt from the first healthy passes.
     modes : tuple of int
-        Mode numbers charted (those found in at least half of the baseline passes).
+        Mode numbers charted: those found in at least half of the baseline
+        passes, less the rarest while the baseline has too few passes for
+        them all.
     per_pass_false_alarm_rate : float
         Fraction of held-out healthy passes above the limit, -.
     settings : DetectabilitySettings
@@ -350,8 +360,11 @@ def detectability(rows, settings: DetectabilitySettings | Mapping | None = None,
     temperature = data.temperature
     if temperature is not None and np.ptp(temperature[base]) == 0:
         temperature = None   # one temperature: no temperature model
-    found = np.isfinite(data.frequencies[base])
-    modes = [j for j in range(data.frequencies.shape[1]) if np.count_nonzero(found[:, j]) >= 0.5 * base.size]
+    found = np.count_nonzero(np.isfinite(data.frequencies[base]), axis=0)
+    modes = [j for j in range(found.size) if found[j] >= 0.5 * base.size]
+    terms = 1 if temperature is None else 2
+    while modes and min(found[modes]) < len(modes) + terms + 1:   # what learn_baseline needs per mode
+        modes.remove(min(modes, key=lambda j: found[j]))
     if not modes:
         raise DetectabilityError(f"no mode was identified in at least half of the {base.size} baseline passes; "
                                  f"nothing to monitor")
@@ -369,7 +382,7 @@ def detectability(rows, settings: DetectabilitySettings | Mapping | None = None,
         return control_chart(baseline, frequencies[indices], None,
                              None if t_all is None else t_all[indices],
                              false_alarm_rate=settings.false_alarm_rate, method=settings.method,
-                             smoothing=settings.smoothing)
+                             smoothing=settings.smoothing, clip=settings.clip)
 
     labels = data.conditions
     pools = {"healthy": held_out}
@@ -458,7 +471,17 @@ def _table_columns(result: DetectabilityResult) -> list[str]:
 
 
 def format_detectability(result: DetectabilityResult) -> str:
-    """The detectability table as aligned plain text."""
+    """The detectability table as aligned plain text.
+
+    Parameters
+    ----------
+    result : DetectabilityResult
+        From :func:`detectability`.
+
+    Returns
+    -------
+    str
+    """
     lines = [f"{result.settings.method} chart, per-pass false-alarm probability "
              f"{result.settings.false_alarm_rate:g}; baseline of {result.baseline.n_passes} healthy passes, modes "
              f"{', '.join(map(str, result.modes))}; measured per-pass false-alarm rate "
@@ -528,6 +551,7 @@ def plot_detectability(result: DetectabilityResult, *, path: str | os.PathLike |
     Parameters
     ----------
     result : DetectabilityResult
+        From :func:`detectability`.
     path : str or Path, optional
         Where to save the figure (atomic write); not saved if None.
     dpi : int

@@ -28,6 +28,11 @@ draws, or both, over any ``SECTION.KEY`` of the scenario.
     "sensors.noise" = { uniform = [0.0, 0.05] }
     "vehicle.body_mass" = { normal = [4480.0, 200.0] }
 
+A ``[detectability]`` table makes the study a detectability study
+(:mod:`vbitools.detectability`): its runs identify from the design bridge's
+frequencies and the complete study writes the detection and false-alarm
+rates of a control chart.
+
 Runs
 ----
 The runs are every grid point (first key slowest) times every random sample
@@ -672,6 +677,9 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
         another process, or is not a folder.
     vbitools.executors.WorkerLostError
         A local worker process died; the finished runs are saved.
+    vbitools.detectability.DetectabilityError
+        A complete detectability study whose passes cannot give rates (too
+        few healthy passes, no mode found often enough); the runs are saved.
     """
     from vbitools._io import save_arrays
     from vbitools.executors import DaskExecutor, ProcessExecutor, TaskLost

@@ -166,7 +166,17 @@ class Baseline:
         return np.sqrt(np.diag(self.covariance_hz2))
 
     def predicted_hz(self, temperature=None) -> np.ndarray:
-        """Frequencies the baseline expects, Hz, shape (n, m) (temperature in °C, shape (n,); or (1, m))."""
+        """Frequencies the baseline expects, Hz.
+
+        Parameters
+        ----------
+        temperature : array_like, shape (n,), optional
+            Bridge temperatures, °C (ignored without a temperature model).
+
+        Returns
+        -------
+        ndarray, shape (n, m), or (1, m) without temperatures
+        """
         if temperature is None or not self.with_temperature:
             return self.mean_hz[None, :]
         t = np.asarray(temperature, dtype=float).reshape(-1, 1)
@@ -183,8 +193,9 @@ class Chart:
         ``"t2"`` or ``"ewma"``.
     statistic : ndarray, shape (n_passes,)
         Per-pass statistic, - (T²; or the EWMA of the standardised
-        projected residual, positive for lower frequencies). NaN for a pass
-        without any mode found.
+        projected residual, positive for lower frequencies). T²: NaN for a
+        pass without any mode found; EWMA: such a pass keeps the previous
+        value (NaN before the first pass with a mode).
     limit : ndarray, shape (n_passes,)
         Control limit of each pass, - (same units as ``statistic``).
     alarms : ndarray of int
