@@ -83,7 +83,8 @@ def test_crossing_validation_names_field_value_and_unit():
     backwards[50] = backwards[48]
     with pytest.raises(ParameterError, match=r"front_axle_position must increase.*sample 51 .* m"):
         Crossing.from_positions(time, backwards, **common)
-    with pytest.raises(MismatchError, match=r"does not cover the crossing of the 30 m bridge.*front axle is at 2 m"):
+    with pytest.raises(MismatchError, match=r"does not cover the crossing of the 30 m bridge.*front axle is already "
+                                            r"at 2 m"):
         Crossing.from_positions(time, 2.0 + 10.0 * time, **common)
     with pytest.raises(MismatchError, match=r"last axle is at 4\.3 m"):
         Crossing.from_speed(time, 2.0, 0.0, **common)               # 10 m in 5 s: never leaves the bridge
@@ -97,6 +98,9 @@ def test_crossing_validation_names_field_value_and_unit():
         Crossing(time=time, axle_position=ok.axle_position + [0.0, 1.0], speed=20.0, **common)
     with pytest.raises(ParameterError, match=r"no bridge model and no bridge_frequencies \(Hz\)"):
         ok.reference_frequencies(2)
+    with pytest.raises(MismatchError, match=r"bridge_length = 30 m contradicts its bridge's length 40 m"):
+        Crossing.from_speed(time, 20.0, 1.0, **common,
+                            bridge=load_scenario("paper-two-axle", ["bridge.length=40.0"]).bridge_model())
 
 
 def test_a_recording_without_positions_needs_run_speed_and_entry_time(crossing_run, tmp_path):
@@ -144,15 +148,36 @@ def test_identify_data_with_and_without_positions_reports_the_json_keys(crossing
     assert document["speeds"] == [pytest.approx(20.0), pytest.approx(20.0)]
 
 
-def test_noise_free_substeps_10_recording_finds_f1_and_f2_with_foh(crossing_run):
-    from vbitools.identification import identify_recording
+class _PicklingExecutor:
+    """An executor that sends every item through pickle, as the worker processes get them, and runs it here."""
 
-    scenario, _, files = crossing_run
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def imap_unordered(self, function, items):
+        import pickle
+
+        for index, item in enumerate(items):
+            yield index, pickle.loads(pickle.dumps(function))(pickle.loads(pickle.dumps(item)))
+
+
+def test_noise_free_substeps_10_recording_finds_f1_and_f2_with_foh(crossing_run):
+    from vbitools.identification import identify_bridge_frequencies, identify_recordings
+    from vbitools.workflow import prepare_estimation, solve_estimation
+
+    _, run, files = crossing_run
     foh = load_scenario("paper-two-axle", [*RUN, 'model.discretization="foh"'])
-    identification = identify_recording(foh, files["clean"])
-    errors = np.abs(identification.relative_errors[:2])
+    combined = identify_recordings(foh, [files["clean"]], executor=_PicklingExecutor())
+    errors = np.abs(combined.relative_errors[:2])
     # The FOH model against a crossing integrated 10 times finer: the first two modes to well inside 1 % / 2 %.
-    assert errors[0] < 0.01 and errors[1] < 0.02, identification.identified_hz
+    assert errors[0] < 0.01 and errors[1] < 0.02, combined.identified_hz
+    # The same samples through the simulation's path (its own crossing and noise level): the same answer, to
+    # the 17 digits of the CSV file carried through the estimate and the fit's optimiser (1e-6 relative).
+    simulated = identify_bridge_frequencies(solve_estimation(prepare_estimation(foh, simulation=run)))
+    np.testing.assert_allclose(combined.identified_hz, simulated.identified_hz, rtol=1e-6)
 
 
 def test_residual_estimator_runs_on_a_recording(crossing_run):
@@ -181,6 +206,13 @@ def test_residual_estimator_runs_on_a_recording(crossing_run):
     error = np.sqrt(np.mean((outcome.result.input_estimate[after] - run.contact_acceleration[after]) ** 2, axis=0)
                     / np.mean(run.contact_acceleration[after] ** 2, axis=0))
     assert np.all(error < 0.1), error
+    # the outcome of a recording carries its crossing, so it identifies like a simulation's outcome
+    from vbitools.identification import identify_bridge_frequencies
+
+    identification = identify_bridge_frequencies(outcome)
+    np.testing.assert_allclose(identification.bridge_frequencies_hz, run.bridge_frequencies[:3], rtol=1e-9)
+    # the residual estimate of the noise-free recording finds the first mode (within 1 %, as the FOH AKF does)
+    assert abs(identification.relative_errors[0]) < 0.01, identification.identified_hz
 
 
 def test_residual_on_a_recording_without_speed_says_what_it_needs(crossing_run, tmp_path):
@@ -210,7 +242,11 @@ def test_identify_data_mistakes_are_one_line(crossing_run, tmp_path, capsys):
     # a record that starts after the front axle reached the bridge (the first 1.5 s cut off)
     late = tmp_path / "late.csv"
     late.write_text("\n".join([text[0]] + text[1 + 1500:]) + "\n")
-    user_error(capsys, [*base, "--data", late], "late.csv", "does not cover the crossing", "front axle is at 10 m")
+    user_error(capsys, [*base, "--data", late], "late.csv", "does not cover the crossing",
+               "front axle is already at 10 m")
+    # sensors that cannot determine the inputs: refused before any of the recordings is estimated
+    user_error(capsys, [*base, "--set", 'sensors.accelerations=["body"]', "--set", "sensors.elongations=[]",
+                        "--data", files["noisy"], files["clean"]], "not observable")
     # time in ms instead of s: sampled at 1 Hz, far too coarse for the bridge
     coarse = tmp_path / "ms.csv"
     rows = [line.split(",", 1) for line in text[1:]]

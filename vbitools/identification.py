@@ -830,6 +830,9 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     if outcome is not None:
         check_argument_type("outcome", outcome, EstimationOutcome,
                             "a vbitools.workflow.EstimationOutcome (or give time, estimate and crossing)")
+        if "length" not in outcome.scenario.sections.get("bridge", {}):
+            raise ParameterError(f"the outcome's scenario {outcome.scenario.name!r} has no [bridge] (bridge.length, "
+                                 f"m): identification needs the bridge the vehicle crossed")
         scenario_length = float(outcome.scenario["bridge"]["length"])
         if bridge_length is not None:
             given = check_positive("bridge_length", bridge_length, "m")
@@ -837,9 +840,14 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
                 raise MismatchError(f"bridge_length = {given!r} m contradicts the outcome's scenario "
                                     f"(bridge.length = {scenario_length!r} m); leave it out")
         if simulation is None and crossing is None:
-            crossing = getattr(outcome, "crossing", None)
-            if crossing is None:
+            if outcome.simulation is not None:
                 simulation = outcome.simulation
+            else:
+                crossing = outcome.crossing
+                if crossing is None:
+                    raise ParameterError("the outcome's recording has no crossing (no front_axle_position column, "
+                                         "and no run.speed and run.entry_time in its scenario): give crossing= "
+                                         "(vbitools.crossing.Crossing)")
         time = outcome.time if time is None else time
         estimate = outcome.result.input_estimate if estimate is None else estimate
         if axle_forces is None:
@@ -1205,6 +1213,24 @@ def check_recording(scenario, recording, *, crossing=None):
     return recording, crossing
 
 
+def _check_estimable(scenario, method: str | None, time_steps) -> None:
+    """Before any estimate: the sensors determine the inputs at each sampling interval, the settings can finish."""
+    from vbitools.model import contact_point_model, discretize
+    from vbitools.sensors import SensorSpec
+    from vbitools.workflow import _check_observable, _check_settings_finish
+
+    method = scenario["estimator"]["method"] if method is None else method
+    scenario = scenario.for_estimator(method)
+    _check_settings_finish(scenario, method)
+    spec = SensorSpec.from_section(scenario["sensors"])
+    vehicle = scenario.vehicle_model()
+    model = contact_point_model(vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
+                                contact_mass=scenario["model"]["contact_mass"])
+    for step in sorted(time_steps):
+        system = discretize(model.continuous, step, method=scenario["model"]["discretization"])
+        _check_observable(scenario, vehicle, spec, system, method)
+
+
 def identify_recording(scenario, recording, *, crossing=None, method: str | None = None,
                        modes: int = 3) -> BridgeIdentification:
     """Identify the bridge frequencies from one recording of the on-board sensors.
@@ -1254,24 +1280,23 @@ def _identify_checked(scenario, recording, crossing, method, modes) -> BridgeIde
 
 
 def _identify_task(item):
-    """One recording of :func:`identify_recordings` in a worker: ``(scenario dict, recording, crossing,
-    method, modes)`` -> BridgeIdentification, or the user error (type name and message)."""
+    """One recording of :func:`identify_recordings` in a worker: ``(scenario dict, recording, crossing, method,
+    modes)`` -> ``(BridgeIdentification or the user error, [(warning category, message)])``; the caller issues
+    the warnings again."""
     import warnings
 
     from vbitools.errors import VbitoolsError
     from vbitools.scenario import load_scenario
 
-    from vbitools.measured import Recording
-
-    data, (time, channels, source), crossing, method, modes = item
-    scenario = load_scenario(data, required_sections=("vehicle", "bridge"))
-    recording = Recording(time=time, channels=channels, source=source)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return _identify_checked(scenario, recording, crossing, method, modes)
-    except VbitoolsError as error:
-        return error
+    data, recording, crossing, method, modes = item
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            scenario = load_scenario(data, required_sections=("vehicle", "bridge"))
+            result = _identify_checked(scenario, recording, crossing, method, modes)
+        except VbitoolsError as error:
+            result = error
+    return result, [(w.category, str(w.message)) for w in caught]
 
 
 def identify_recordings(scenario, recordings, *, method: str | None = None, modes: int = 3, crossings=None,
@@ -1325,18 +1350,23 @@ def identify_recordings(scenario, recordings, *, method: str | None = None, mode
                                  f"got {len(crossings)}")
     checked = [check_recording(base, recording, crossing=crossing)
                for recording, crossing in zip(recordings, crossings)]       # every file before any heavy work
+    _check_estimable(base, method, {recording.time_step for recording, _ in checked})
     results: list = [None] * len(checked)
     if executor is None or isinstance(executor, SerialExecutor):
         for index, (recording, crossing) in enumerate(checked):
             results[index] = _identify_checked(base, recording, crossing, method, modes)
             report("identification passes", (index + 1) / len(checked))
     else:
-        items = [(base.to_dict(), (np.asarray(recording.time), dict(recording.channels), recording.source), crossing,
-                  method, modes) for recording, crossing in checked]
-        for done, (index, result) in enumerate(executor.imap_unordered(_identify_task, items), 1):
-            if isinstance(result, TaskLost):
+        items = [(base.to_dict(), recording, crossing, method, modes) for recording, crossing in checked]
+        import warnings
+
+        for done, (index, answer) in enumerate(executor.imap_unordered(_identify_task, items), 1):
+            if isinstance(answer, TaskLost):
                 raise RuntimeError(f"{checked[index][0].source}: the worker lost the identification "
-                                   f"({result.message})")
+                                   f"({answer.message})")
+            result, caught = answer
+            for category, message in caught:
+                warnings.warn(message, category, stacklevel=2)
             if isinstance(result, Exception):
                 raise result
             results[index] = result
