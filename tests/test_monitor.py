@@ -236,6 +236,8 @@ GOOD = ["a0.npz,A,2026-01-01T08:00:00,truck.toml,12.0", "a1.npz,A,2026-01-02T08:
      ["line 3", "unknown bridge", "field 'scenario'", "another bridge than line 2", "bridge 'A'",
       "bridge.length 40.0 against 30.0"]),
     ([GOOD[0], GOOD[1].replace(",13.0", ",warm")], ["line 3", "temperature 'warm' (field 'temperature')"]),
+    ([GOOD[0], GOOD[1].replace("T08:00:00", "T08:00:00+01:00")],
+     ["line 3", "has time zone, the time on line 2 has none"]),
 ])
 def test_bad_manifests_are_one_error_line_naming_the_row_and_field(series, tmp_path, capsys, lines, fragments):
     manifest = _manifest(series, tmp_path, lines)
@@ -265,6 +267,16 @@ def test_a_recording_that_does_not_match_its_scenario_is_refused(series, tmp_pat
     manifest = _manifest(series, tmp_path, GOOD)
     save_arrays(tmp_path / "a1.npz", arrays)
     user_error(capsys, ["monitor", manifest, "--out", tmp_path / "out"], *fragments)
+
+
+def test_the_speed_column_replaces_the_scenario_speed(series, tmp_path, capsys):
+    # At 5 m/s instead of the scenario's 20 m/s the last axle leaves the 30 m bridge at
+    # 1 s + (30 m + 5.6 m) / 5 m/s = 8.1 s, after the 2.98 s recording ends.
+    manifest = _manifest(series, tmp_path, [])
+    manifest.write_text("file,bridge,time,scenario,speed\na0.npz,A,2026-01-01T08:00:00,truck.toml,5.0\n")
+    user_error(capsys, ["monitor", manifest, "--out", tmp_path / "out"], "line 2", "/ 5 m/s", "at 8.12 s")
+    manifest.write_text("file,bridge,time,scenario,speed\na0.npz,A,2026-01-01T08:00:00,truck.toml,-5.0\n")
+    user_error(capsys, ["monitor", manifest, "--out", tmp_path / "out"], "line 2", "speed = -5.0 m/s (field 'speed')")
 
 
 def test_manifest_columns_and_baseline_argument(series, tmp_path, capsys):
