@@ -78,20 +78,27 @@ class BridgeChart:
     Attributes
     ----------
     bridge : str
+        The bridge's name.
     times : list of datetime
+        The passes' times, increasing.
     frequencies, std : ndarray, shape (n, MODES)
         Identified frequencies and standard deviations, Hz (NaN: not found).
     temperature : ndarray, shape (n,)
         °C (NaN: unknown).
     in_baseline : ndarray of bool, shape (n,)
+        The passes the baseline is learnt from.
     modes : list of int
         Indices (0-based) of the modes charted.
     baseline : vbitools.monitoring.chart.Baseline or None
+        None when the baseline is insufficient.
     chart : vbitools.monitoring.chart.Chart or None
         Over the passes not in the baseline.
     statistic, limit : ndarray, shape (n,)
-        The chart's, NaN for baseline passes.
+        The chart's, -; NaN for baseline passes.
+    alarm : ndarray of bool, shape (n,)
+        Passes above the limit.
     state : str
+        One of :data:`STATES`.
     note : str
         Why the baseline is insufficient, or which modes were left out.
     """
@@ -147,14 +154,17 @@ def bridge_chart(bridge: str, times: Sequence[datetime], frequencies, std, tempe
     Parameters
     ----------
     bridge : str
+        The bridge's name.
     times : sequence of datetime
-        In increasing order.
+        The passes' times, in increasing order.
     frequencies, std : array_like, shape (n, m)
         Hz; NaN where not found.
     temperature : array_like, shape (n,)
         °C; NaN where unknown.
     period : tuple, optional
+        ``(start, end)`` datetimes of the baseline, both included (None: open end).
     baseline_passes : int
+        Baseline passes without a ``period``.
     method : str
         Chart method (:data:`vbitools.monitoring.chart.METHODS`).
 
@@ -337,6 +347,7 @@ def plot_bridge(chart: BridgeChart):
     Parameters
     ----------
     chart : BridgeChart
+        The bridge's baseline and chart.
 
     Returns
     -------
