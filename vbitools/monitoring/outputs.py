@@ -53,6 +53,8 @@ from vbitools.monitoring.manifest import MODES, Manifest
 __all__ = [
     "write_outputs",
     "bridge_chart",
+    "plot_bridge",
+    "figure_name",
     "BridgeChart",
     "PASSES_FILE",
     "BRIDGES_FILE",
