@@ -17,6 +17,7 @@ identify       bridge frequencies from the estimated residual response (passes)
 compare        several estimators on the same measurements, side by side
 reproduce      the paper's Figs. 4-6 with metrics (the main job)
 study          a parameter study on local processes or a Dask cluster
+monitor        many recordings of many bridges: baselines, control charts, alarms
 
 Each sub-command is one module of this package (``vbitools.cli.road``, ...)
 with ``add_parser(commands)`` and ``run(args)``; :mod:`vbitools.cli.main`

@@ -13,7 +13,19 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vbitools import __version__
-from vbitools.cli import compare, derive, estimate, identify, model, observability, reproduce, road, simulate, study
+from vbitools.cli import (
+    compare,
+    derive,
+    estimate,
+    identify,
+    model,
+    monitor,
+    observability,
+    reproduce,
+    road,
+    simulate,
+    study,
+)
 from vbitools.cli.common import EXIT_INTERNAL_ERROR, EXIT_USER_ERROR, one_line
 from vbitools.cli.progress_bar import end_progress_lines
 from vbitools.errors import VbitoolsError
@@ -107,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_parser(commands)
     reproduce.add_parser(commands)
     study.add_parser(commands)
+    monitor.add_parser(commands)
     return parser
 
 
