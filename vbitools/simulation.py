@@ -629,7 +629,7 @@ class _Setup:
         time = np.arange(steps) * step
         time[::every] = np.arange(n_samples + 1) * dt            # the samples exactly on the sampling grid
         position = (-run.speed * run.entry_time + run.speed * time)[:, None] - vehicle.axle_offsets[None, :]
-        r, r1, r2 = (np.asarray(a, dtype=float).reshape(position.shape) for a in road.evaluate(position))
+        r, r1, r2 = _road_under_axles(road, position, run, step, every)
         initial_vehicle = np.asarray(vehicle.static_displacement(r[0]), dtype=float)
         integration = replace(run, time_step=step, substeps=1)
         return cls(bridge, vehicle, integration, time, position, r, r1, r2, initial_vehicle, every)
@@ -647,6 +647,31 @@ class _Setup:
         return replace(self, run=run, time=self.time[::every], position=self.position[::every],
                        road=self.road[::every], road_slope=self.road_slope[::every],
                        road_curvature=self.road_curvature[::every], sample_every=1)
+
+
+def _road_under_axles(road, position: np.ndarray, run: RunSettings, step: float, every: int):
+    """Road elevation, slope and curvature under every axle at the integration steps, (n_time, n_axles) each.
+
+    Where every axle lies a whole number of integration steps behind the front one (``a_i / (v h)``
+    an integer to 1e-9, as for the presets at 20 m/s and 0.1 ms), the axles run over the same
+    positions and the road is evaluated once on the front axle's path, extended back by the
+    largest delay (about ``1 / n_axles`` of the evaluations). The positions of that path differ
+    from ``position`` by round-off only, and the road values by 4e-13 of their largest (the
+    presets' runs). Otherwise each axle's positions are evaluated.
+    """
+    n_time, n_axles = position.shape
+    delays = np.asarray(position[0, 0] - position[0], dtype=float) / (run.speed * step)
+    whole = np.rint(delays)
+    if n_axles > 1 and np.all(np.abs(delays - whole) <= 1e-9 * np.maximum(whole, 1.0)) and np.all(whole >= 0):
+        shift = whole.astype(int)
+        longest = int(shift.max())
+        if longest < n_time:
+            path = np.empty(n_time + longest)
+            path[longest:] = position[:, 0]
+            path[:longest] = position[0, 0] - run.speed * step * np.arange(longest, 0, -1)
+            values = [np.asarray(a, dtype=float) for a in road.evaluate(path)]
+            return tuple(np.stack([a[longest - d:longest - d + n_time] for d in shift], axis=1) for a in values)
+    return tuple(np.asarray(a, dtype=float).reshape(position.shape) for a in road.evaluate(position))
 
 
 def _bytes_per_step(bridge, vehicle) -> int:
