@@ -89,7 +89,8 @@ def test_a_scenario_without_estimator_section_gives_every_method_its_defaults(tm
         section = load_scenario(path, estimator=name)["estimator"]
         assert section["input_variance"] == "auto" and section["measurement_variance"] == "noise"
     assert load_scenario(path, estimator="jis")["model"]["discretization"] == "zoh"
-    assert load_scenario(path)["model"]["discretization"] == "tustin"
+    # the recordings' default: the first-order hold (the paper files write Tustin themselves)
+    assert load_scenario(path)["model"]["discretization"] == "foh"
 
 
 def test_the_discretisation_rule():
@@ -106,7 +107,7 @@ def test_the_discretisation_rule():
     assert load_scenario(foh, estimator="dkf")["model"]["discretization"] == "tustin"
     jis_file = load_scenario("paper-two-axle", estimator="jis").to_dict()
     assert load_scenario(jis_file)["model"]["discretization"] == "zoh"
-    assert load_scenario(jis_file, estimator="aks")["model"]["discretization"] == "tustin"
+    assert load_scenario(jis_file, estimator="aks")["model"]["discretization"] == "foh"
 
 
 def test_compared_estimators_share_the_overrides_that_each_takes():
@@ -191,7 +192,9 @@ def _estimate(name: str, simulation: Path, tmp_path: Path, *extra: str) -> dict:
 
 def _check_noise_free_accuracy(name: str, document: dict) -> None:
     assert document["method"] == name
-    assert document["discretization"] == get_estimator(name).discretizations[0]
+    # paper-two-axle writes the paper's Tustin: kept by every method that works with it
+    needed = get_estimator(name).discretizations
+    assert document["discretization"] == ("tustin" if "tustin" in needed else needed[0])
     # The paper's accuracy target, met by every estimator with its own defaults (docs/estimation.md:
     # 0.9-1.4 % per wheel, second order in the time step; the bound leaves room for other BLAS/CPUs).
     assert max(document["relative_rms_error"]) <= 0.03, document["relative_rms_error"]

@@ -70,8 +70,8 @@ def test_file_scenario_round_trip(tmp_path):
     scenario = load_scenario(text)
     assert scenario.name == "paper-sprung-mass-copy"
     assert scenario["vehicle"] == base["vehicle"]
-    # optional sections get their defaults
-    assert scenario["model"] == {"contact_mass": 1e-3, "discretization": "tustin"}
+    # optional sections get their defaults: the default estimator's first discretisation, the first-order hold
+    assert scenario["model"] == {"contact_mass": 1e-3, "discretization": "foh"}
 
 
 def test_switching_the_vehicle_preset_drops_the_old_presets_parameters():

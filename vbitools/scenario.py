@@ -31,7 +31,8 @@ the schema below: an unknown section or key is an error that names it.
     time_step = 1e-3           # s
     entry_time = 5.0           # s
     tail_time = 1.0            # s
-    substeps = 1               # integration steps per sample (default 1; 10 for a check against a finer world)
+    substeps = 1               # integration steps per sample (default: time_step / 0.1 ms, 10 at 1 ms;
+                               # the paper scenarios write 1, the paper's own trapezoidal rule at the sample)
     [sensors]
     accelerations = ["body", "pitch", "axle0", "axle1"]
     elongations = ["suspension0", "suspension1"]
@@ -39,7 +40,7 @@ the schema below: an unknown section or key is an error that names it.
     seed = 0
     [model]
     contact_mass = 1e-3        # kg
-    discretization = "tustin"  # tustin | zoh | foh (default: the one the estimator needs)
+    discretization = "tustin"  # tustin | zoh | foh (default: the one the estimator needs, foh; zoh for jis)
     [estimator]                # the paper's fixed settings; omitted keys take the method's defaults
     method = "akf"             # default "gplfm-smoother"; see vbitools.estimation.estimator_names()
     input_variance = 1e6       # (m/s^2)^2 per sample or "auto" (the default)
@@ -79,6 +80,7 @@ __all__ = [
     "parse_override",
     "SELECTOR_KEYS",
     "PATH_KEYS",
+    "INTEGRATION_STEP",
 ]
 
 
@@ -155,6 +157,14 @@ _LIST_ITEMS: dict[tuple[str, str], tuple[tuple[type, ...] | None, str, int | Non
     ("sensors", "elongations"): ((str,), "a suspension name", None),
 }
 
+#: Integration step of a scenario that does not give ``run.substeps``, s: ``substeps`` is
+#: ``ceil(time_step / INTEGRATION_STEP)`` (10 at the paper's 1 ms). At 1 ms the rear-minus-front
+#: residual of the paper truck's crossing (the quantity the bridge frequencies come from) moves by
+#: 2.8 % between 1 and 80 substeps, by 0.11 % at 5 and by 0.03 % at 10 (second order in the step, as
+#: the trapezoidal rule is), so 0.1 ms stands for the continuous world of a recording
+#: (docs/simulation.md).
+INTEGRATION_STEP = 1e-4
+
 # Defaults for the optional sections.
 _DEFAULTS: dict[str, dict[str, Any]] = {
     "sensors": {"noise": 0.0, "seed": 0},
@@ -210,8 +220,9 @@ _KEY_NOTES: dict[str, tuple[str, str]] = {
     "run.time_step": ("", "sampling step (and integration step when `substeps` = 1)"),
     "run.entry_time": ("", "time at which the front axle reaches the left support"),
     "run.tail_time": ("", "time simulated after the last axle leaves the bridge"),
-    "run.substeps": ("", "≥ 1: integrate at `time_step / substeps`, sample at `time_step` (validation "
-                         "against a finer world than the estimators' model, docs/simulation.md)"),
+    "run.substeps": ("`time_step` / 0.1 ms rounded up (10 at 1 ms); the paper scenarios `1`",
+                     "≥ 1: integrate at `time_step / substeps`, sample at `time_step`: a finer world than "
+                     "the estimators' model, as a recording is (docs/simulation.md)"),
     "sensors.accelerations": ("", "measured absolute DOF accelerations (m/s²)"),
     "sensors.elongations": ("", "measured suspension elongations (m)"),
     "sensors.noise": ("", "white-noise std"),
@@ -220,7 +231,9 @@ _KEY_NOTES: dict[str, tuple[str, str]] = {
                                                "([sensors](sensors.md))"),
     "sensors.elongation_noise_density": ("0", "the elongation sensors' noise floor"),
     "model.contact_mass": ("", "ε of the modified vehicle (cancels exactly)"),
-    "model.discretization": ("the estimator's (`tustin`; `zoh` for `jis`)", "Eqs. 28–29"),
+    "model.discretization": ("the estimator's (`foh`; `tustin` for `dkf`, `zoh` for `jis`); the paper "
+                             "scenarios `tustin`", "Eqs. 28–29; the first-order hold is the accurate one "
+                                                   "against recordings (docs/measured-data.md)"),
     "estimator.method": ("", "the other `estimator.*` keys must be settings of this method (a key it does not "
                              "take is an error) and start from its defaults (the table below); the paper "
                              "scenarios use `akf` (docs/estimation.md, \"Defaults\")"),
@@ -506,6 +519,7 @@ def _load(data: dict, source: str, overrides: tuple[str, ...], required_sections
             switched.add(section)
     _choose_discretization(data, switched="estimator" in switched,
                            given="discretization" in overridden.get("model", ()))
+    _choose_substeps(data)
     try:
         scenario = _validate(data, source, required_sections, overridden=overridden.get("estimator", set()),
                              compared=compared)
@@ -538,6 +552,23 @@ def _choose_discretization(data: dict, *, switched: bool, given: bool) -> None:
         data["model"] = {**model, "discretization": needed[0]}
     elif switched and not given and model["discretization"] not in needed:
         data["model"] = {**model, "discretization": needed[0]}
+
+
+def _choose_substeps(data: dict) -> None:
+    """Set ``run.substeps`` where the scenario leaves it open: ``ceil(time_step / INTEGRATION_STEP)``.
+
+    A scenario stands for a recording unless it says otherwise (the paper scenarios write
+    ``substeps = 1``), so its crossing is integrated at :data:`INTEGRATION_STEP` or finer and
+    sampled at ``run.time_step``. A missing or malformed time step is left for :func:`_validate`
+    and :class:`~vbitools.simulation.RunSettings` to name.
+    """
+    run = data.get("run")
+    if not isinstance(run, dict) or "substeps" in run:
+        return
+    step = run.get("time_step")
+    if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
+        return
+    data["run"] = {**run, "substeps": max(1, math.ceil(step / INTEGRATION_STEP - 1e-9))}
 
 
 def parse_override(text: str) -> tuple[str | None, str, Any]:

@@ -61,9 +61,12 @@ DISCRETIZATIONS = ("tustin", "foh", "zoh")
 #: "Defaults").
 _SCENARIO_DEFAULTS = {"input_variance": "auto", "state_variance": 0.0, "measurement_variance": "noise"}
 
-#: The discretisations an estimator works with unless it says otherwise: the trapezoidal rule and
-#: the first-order hold (a zero-order hold's input is held over the sample: half a sample of lag).
-_DEFAULT_DISCRETIZATIONS = ("tustin", "foh")
+#: The discretisations an estimator works with unless it says otherwise, the default first: the
+#: first-order hold, then the trapezoidal rule (a zero-order hold's input is held over the sample:
+#: half a sample of lag). Against a crossing integrated at 0.1 ms and sampled at 1 ms, as a recording
+#: is, the first-order hold gives 0.7 % per wheel and 1.3 % on the rear-minus-front residual of the
+#: paper truck (latent force smoother), Tustin 1.2 % and 102 % (docs/measured-data.md).
+_DEFAULT_DISCRETIZATIONS = ("foh", "tustin")
 
 #: Listing position of an estimator that gives none: after the built-in ones (:attr:`Estimator.order`).
 DEFAULT_ORDER = 1000
@@ -280,7 +283,7 @@ def register_estimator(name: str, *, summary: str, settings: Mapping[str, Settin
         Its documented defaults for a scenario run (:attr:`Estimator.scenario_defaults`).
     discretizations : tuple of str
         The discretisations it works with, the one it needs first
-        (:attr:`Estimator.discretizations`); default Tustin, then FOH.
+        (:attr:`Estimator.discretizations`); default the first-order hold, then Tustin.
     order : int
         Position in the listings, lower first (:attr:`Estimator.order`);
         default after the built-in estimators.
