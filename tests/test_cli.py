@@ -168,6 +168,18 @@ def test_reproduce_writes_figures_and_metrics(tmp_path, capsys):
     identification = metrics["paper-two-axle"]["identification"]
     assert abs(identification["relative_errors"][0]) <= 0.03 and abs(identification["relative_errors"][1]) <= 0.02
     assert "identified bridge frequencies" in summary and (out / "identification_spectrum.png").stat().st_size > 0
+    # The same metrics against the crossing integrated at a tenth of the step (as a recording is), written
+    # beside the paper's and printed. Per wheel the contact acceleration is the road's (the finer crossing
+    # moves it by less than 1e-5), so the paper's 3 % target still holds; the residual is the bridge's part,
+    # which the Tustin model matches exactly only on the simulator's own trapezoidal rule: it is worse.
+    assert "run.substeps = 10" in summary
+    for name, wheels in (("paper-sprung-mass", 1), ("paper-two-axle", 2)):
+        finer = metrics[name]["substeps_10"]
+        assert finer["substeps"] == 10 and finer["discretization"] == "tustin"
+        assert len(finer["relative_rms_error"]) == wheels and max(finer["relative_rms_error"]) <= 0.03
+    finer = metrics["paper-two-axle"]["substeps_10"]["residual"]
+    assert finer["relative_rms_error"] > residual["relative_rms_error"]
+    assert len(finer["identified_frequencies"]) == len(finer["identified_frequencies_actual"]) == 3
 
 
 def _frequency_response(document, section, frequencies):

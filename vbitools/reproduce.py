@@ -33,6 +33,12 @@ estimator settings and writes into one folder:
     uncertainties, from the smoother (``aks``) on the same measurements
     (``identification``, see
     :func:`vbitools.identification.identify_bridge_frequencies`).
+    Each case also holds ``substeps_10``: the same metrics against the
+    crossing integrated at a tenth of the sampling step (``run.substeps =
+    10``, as a recording is; the paper's runs integrate at the sampling
+    step, the Tustin model's own rule, which flatters it), with the
+    paper's estimator and discretisation, and for the truck the residual's
+    peak frequencies, estimated and actual.
 ``identification_spectrum.png``
     the estimated residual's spectrum with the finite-element and the
     identified frequencies marked.
@@ -50,12 +56,16 @@ import numpy as np
 
 from vbitools.errors import OutputPathError
 
-__all__ = ["reproduce", "PAPER_CASES", "RESIDUAL_CUTOFF"]
+__all__ = ["reproduce", "PAPER_CASES", "RESIDUAL_CUTOFF", "FINER_SUBSTEPS", "FINER_KEY"]
 
 #: The scenarios of the paper's §4, in order.
 PAPER_CASES = ("paper-sprung-mass", "paper-two-axle")
 #: Low-pass cutoff of the residual comparison and figure, Hz (above the third bridge mode, 37.5 Hz).
 RESIDUAL_CUTOFF = 45.0
+#: Substeps of the finer crossing the paper's estimates are also scored against (``run.substeps``).
+FINER_SUBSTEPS = 10
+#: Key of those metrics in each case of metrics.json.
+FINER_KEY = "substeps_10"
 #: A residual spectral peak within this relative distance of a bridge frequency is that mode's.
 _MODE_TOLERANCE = 0.05
 
@@ -144,9 +154,57 @@ def reproduce(out: str | os.PathLike = "vbitools-reproduce", *, overrides=()) ->
     metrics["paper-two-axle"]["identification"] = identification.to_dict()
     plot_identification(identification, title="Residual spectrum and identified bridge frequencies",
                         path=folder / "identification_spectrum.png")
+    # The same metrics against a finer world: each crossing integrated at a tenth of the sampling step,
+    # as a recording is (the paper's runs integrate at the sampling step, the Tustin model's own rule).
+    for name in PAPER_CASES:
+        metrics[name][FINER_KEY] = _finer_world(name, overrides, frequencies)
     metrics["total_run_time"] = _time.perf_counter() - started
     save_json(folder / "metrics.json", metrics)
     return _summary(metrics, frequencies, folder)
+
+
+def _finer_world(name: str, overrides, frequencies) -> dict:
+    """Metrics of scenario ``name`` against its crossing integrated with :data:`FINER_SUBSTEPS` substeps.
+
+    The paper's estimator and discretisation, as in Figs. 4-6: the per-wheel ``relative_rms_error``
+    and ``correlation`` and, for the truck, the ``residual`` metrics with the peak frequencies of the
+    estimated and the actual residual.
+    """
+    from vbitools.analysis import match_frequencies
+    from vbitools.scenario import load_scenario
+    from vbitools.workflow import run_estimation
+
+    outcome = run_estimation(load_scenario(name, [*overrides, f"run.substeps={FINER_SUBSTEPS}"]))
+    case = {"substeps": FINER_SUBSTEPS,
+            **{key: outcome.metrics[key] for key in ("discretization", "relative_rms_error", "correlation")}}
+    if "residual" in outcome.metrics:
+        residual = dict(outcome.metrics["residual"])
+        estimated, actual = _residual_peaks(outcome)
+        residual["identified_frequencies"] = estimated
+        residual["frequency_errors"] = [float(e) for e in match_frequencies(estimated, frequencies)]
+        residual["identified_frequencies_actual"] = actual
+        case["residual"] = residual
+    return case
+
+
+def _residual_peaks(outcome) -> tuple[list[float], list[float]]:
+    """Peak frequencies (Hz) of the estimated and the actual residual, low-passed, over the crossing."""
+    from vbitools.analysis import identify_frequencies, lowpass, residual_response
+
+    simulation = outcome.simulation
+    spacing = float(simulation.axle_offsets[1] - simulation.axle_offsets[0])
+    time, actual = residual_response(simulation.time, simulation.contact_acceleration, speed=simulation.speed,
+                                     axle_spacing=spacing)
+    _, estimated = residual_response(simulation.time, outcome.result.input_estimate, speed=simulation.speed,
+                                     axle_spacing=spacing)
+    actual, estimated = lowpass(time, actual, RESIDUAL_CUTOFF), lowpass(time, estimated, RESIDUAL_CUTOFF)
+    length = outcome.scenario["bridge"]["length"]
+    enter = simulation.time[0] - simulation.axle_position[0, 0] / simulation.speed
+    leave = simulation.time[0] + (length - simulation.axle_position[0, 1]) / simulation.speed
+    shown = (time >= enter - 0.25) & (time <= leave + 0.25)
+    peaks = [identify_frequencies(time[shown], values[shown], count=3, fmin=1.0, fmax=RESIDUAL_CUTOFF)
+             for values in (estimated, actual)]
+    return [float(f) for f in peaks[0]], [float(f) for f in peaks[1]]
 
 
 def _far_from_modes(frequency: float, modes) -> bool:
@@ -177,5 +235,17 @@ def _summary(metrics: dict, frequencies, folder: Path) -> str:
     errors = ", ".join("-" if e is None else f"{100 * e:+.2f} %" for e in identification["relative_errors"])
     lines.append(f"identified bridge frequencies (moving-observer fit of the estimated residual): {found} Hz "
                  f"({errors})")
+    lines.append(f"against a crossing integrated at 1/{FINER_SUBSTEPS} of the sampling step (run.substeps = "
+                 f"{FINER_SUBSTEPS}, as a recording is), the same estimators:")
+    for name in PAPER_CASES:
+        case = metrics[name][FINER_KEY]
+        errors = ", ".join(f"{100 * e:.2f} %" for e in case["relative_rms_error"])
+        line = f"  {name:<18} {case['discretization']:<7} per wheel {errors}"
+        if "residual" in case:
+            peaks = ", ".join(f"{f:.2f}" for f in case["residual"]["identified_frequencies"])
+            actual = ", ".join(f"{f:.2f}" for f in case["residual"]["identified_frequencies_actual"])
+            line += (f"; residual (<45 Hz) {100 * case['residual']['relative_rms_error']:.1f} %, peaks: estimated "
+                     f"{peaks} Hz, actual {actual} Hz")
+        lines.append(line)
     lines.append(f"figures and metrics.json in {folder}/ ({metrics['total_run_time']:.1f} s)")
     return "\n".join(lines)
