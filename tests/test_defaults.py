@@ -1,0 +1,80 @@
+"""The defaults of a scenario that states only the experiment: they fit recordings on every vehicle.
+
+A scenario without ``run.substeps``, ``model.discretization`` and ``[estimator]`` integrates its
+crossing at 0.1 ms (10 substeps at the 1 ms sampling step, a finer world than any discrete model,
+as a recording is), models the vehicle with the first-order hold and estimates with the latent force
+smoother, Q_x = 0. Checked on every vehicle preset that carries sensors (the moving force has no
+vehicle DOF, nothing to measure), with a 1 s lead-in before the bridge (the articulated truck's
+trailer states are the slowest to settle), noise-free: the paper's accuracy target is 3 % per wheel,
+the bound here 5 % (measured 0.7-1.5 %; the bound leaves room for other BLAS builds and CPUs).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vbitools.scenario import load_scenario
+from vbitools.vehicles import PRESETS
+from vbitools.workflow import ERROR_START, run_estimation
+
+#: Presets with vehicle DOFs (sensors); the moving force has none.
+MEASURED_PRESETS = tuple(name for name in PRESETS if PRESETS[name]().n_dofs > 0)
+
+
+def _scenario(preset: str):
+    vehicle = PRESETS[preset]()
+    # The paper's bridge and road; a short record: 1 s lead-in (the estimators' start-up, not scored),
+    # the crossing, no tail.
+    return load_scenario({
+        "name": f"defaults-{preset}",
+        "bridge": {"length": 30.0, "mass_per_length": 36000.0, "flexural_rigidity": 205e9},
+        "vehicle": {"model": preset},
+        "road": {"profile": "iso8608", "class": "A", "seed": 1},
+        "run": {"speed": 20.0, "time_step": 1e-3, "entry_time": 1.0, "tail_time": 0.0},
+        "sensors": {"accelerations": list(vehicle.dof_names), "elongations": list(vehicle.suspension_names)},
+    })
+
+
+@pytest.fixture(scope="module")
+def outcomes():
+    """One default run per preset, shared by the tests below."""
+    return {preset: run_estimation(_scenario(preset)) for preset in MEASURED_PRESETS}
+
+
+def test_a_scenario_that_states_only_the_experiment_gets_the_recordings_defaults():
+    scenario = _scenario("two-axle")
+    assert scenario["run"]["substeps"] == 10          # ceil(1 ms / 0.1 ms)
+    assert scenario.run_settings().integration_step == pytest.approx(1e-4, rel=1e-12)
+    assert scenario["model"]["discretization"] == "foh"
+    assert scenario["estimator"]["method"] == "gplfm-smoother" and scenario["estimator"]["state_variance"] == 0.0
+    # another sampling step keeps the integration step at 0.1 ms or below
+    assert load_scenario({**scenario.to_dict(), "run": {**scenario["run"], "time_step": 2.5e-3}})["run"][
+        "substeps"] == 10      # given: kept
+    run = {key: value for key, value in scenario["run"].items() if key != "substeps"}
+    assert load_scenario({**scenario.to_dict(), "run": {**run, "time_step": 2.5e-3}})["run"]["substeps"] == 25
+    # the paper scenarios keep the paper's own settings
+    for name in ("paper-sprung-mass", "paper-two-axle"):
+        paper = load_scenario(name)
+        assert paper["run"]["substeps"] == 1 and paper["model"]["discretization"] == "tustin"
+        assert paper["estimator"]["method"] == "akf" and paper["estimator"]["state_variance"] == 4e-11
+
+
+@pytest.mark.parametrize("preset", MEASURED_PRESETS)
+def test_every_preset_within_5_percent_per_wheel_with_the_defaults(outcomes, preset):
+    metrics = outcomes[preset].metrics
+    assert metrics["discretization"] == "foh" and metrics["method"] == "gplfm-smoother"
+    assert len(metrics["relative_rms_error"]) == PRESETS[preset]().n_axles
+    assert max(metrics["relative_rms_error"]) <= 0.05, metrics["relative_rms_error"]
+
+
+def test_the_posterior_std_covers_the_error_on_the_articulated_truck(outcomes):
+    # The smoother's own input std must not claim more accuracy than it has: per wheel the RMS error
+    # over the scored window is at most the RMS of the posterior std (a ratio of 1 is the limit by
+    # definition; measured 0.33-0.50).
+    outcome = outcomes["tractor-semitrailer"]
+    simulation, result = outcome.simulation, outcome.result
+    window = simulation.time >= simulation.time[0] + ERROR_START
+    error = result.input_estimate[window] - simulation.contact_acceleration[window]
+    ratio = np.sqrt(np.mean(error ** 2, axis=0)) / np.sqrt(np.mean(result.input_std[window] ** 2, axis=0))
+    assert ratio.shape == (5,) and np.all(ratio <= 1.0), ratio
