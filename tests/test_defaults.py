@@ -78,3 +78,52 @@ def test_the_posterior_std_covers_the_error_on_the_articulated_truck(outcomes):
     error = result.input_estimate[window] - simulation.contact_acceleration[window]
     ratio = np.sqrt(np.mean(error ** 2, axis=0)) / np.sqrt(np.mean(result.input_std[window] ** 2, axis=0))
     assert ratio.shape == (5,) and np.all(ratio <= 1.0), ratio
+
+
+def _two_axle_system(method: str = "foh"):
+    from vbitools.model import contact_point_model, discretize
+
+    vehicle = PRESETS["two-axle"]()
+    model = contact_point_model(vehicle, accelerations=vehicle.dof_names, elongations=vehicle.suspension_names)
+    return discretize(model.continuous, 1e-3, method=method)
+
+
+def test_state_variance_scale_is_the_covariance_white_unit_inputs_build_from_rest():
+    import scipy.linalg
+
+    from vbitools.estimation.process_noise import relative_state_variance, state_variance_scale
+
+    system = _two_axle_system()
+    A, B = np.asarray(system.A), np.asarray(system.B)
+    # N samples: the explicit sum of A^k B B^T A^kT (the doubling adds the same terms in another order)
+    total, power = np.zeros_like(A), np.eye(A.shape[0])
+    for _ in range(37):
+        total += power @ B @ B.T @ power.T
+        power = A @ power
+    np.testing.assert_allclose(state_variance_scale(system, horizon=0.037), np.diag(total), rtol=1e-10)
+    # a horizon far beyond the slowest time constant: the stationary (Lyapunov) variance
+    stationary = np.diag(scipy.linalg.solve_discrete_lyapunov(A, B @ B.T))
+    np.testing.assert_allclose(state_variance_scale(system, horizon=200.0), stationary, rtol=1e-8)
+    np.testing.assert_allclose(relative_state_variance(system, 1e-4), 1e-4 * state_variance_scale(system),
+                               rtol=1e-15)
+    # tuple systems need the step; nonsense is refused, naming the value
+    with pytest.raises(ValueError, match="time_step"):
+        state_variance_scale((A, B))
+    with pytest.raises(ValueError, match="non-negative"):
+        relative_state_variance(system, -1.0)
+
+
+def test_state_variance_scale_is_finite_for_the_articulated_trucks_double_integrators():
+    # Two of the tractor-semitrailer's states are double integrators of the contact accelerations (no
+    # stationary variance): over the horizon they get the variance they reach, finite and positive.
+    from vbitools.estimation.process_noise import state_variance_scale
+    from vbitools.model import contact_point_model, discretize
+
+    vehicle = PRESETS["tractor-semitrailer"]()
+    model = contact_point_model(vehicle, accelerations=vehicle.dof_names, elongations=vehicle.suspension_names)
+    system = discretize(model.continuous, 1e-3, method="foh")
+    assert np.max(np.abs(np.linalg.eigvals(np.asarray(system.A)))) == pytest.approx(1.0, abs=1e-9)
+    one, two = state_variance_scale(system, horizon=1.0), state_variance_scale(system, horizon=2.0)
+    assert np.all(np.isfinite(one)) and np.all(one > 0)
+    # a double integrator's displacement variance grows as the horizon cubed: the largest grows ~8 times
+    assert 6.0 < np.max(two / one) < 8.5
