@@ -10,7 +10,8 @@ Run on one core::
 
     OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/bench_simulation.py
 
-Prints, per mesh: steps/s of ``method="modal"`` for the full run and for a
+Prints, per mesh: steps/s of ``method="modal"`` for the full run, for the
+full run integrated with 10 substeps per sample (``--substeps``), and for a
 run with the truck on the bridge all the time (entry 0, tail 0; the
 iterated part only), steps/s of ``method="direct"`` on a short run, the
 agreement of the two methods on that short run, and the peak traced memory
@@ -57,6 +58,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--elements", type=int, nargs="+", default=[30, 200])
+    parser.add_argument("--substeps", type=int, nargs="*", default=[10],
+                        help="also time the paper run integrated with these substeps per sample (the default "
+                             "of a scenario that does not give run.substeps is 10 at 1 ms)")
     args = parser.parse_args()
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} logical cores, "
@@ -76,6 +80,12 @@ def main() -> None:
         steps = result.time.size - 1
         print(f"{elements:4d} elements, modal, paper run ({steps} steps): {steps / seconds:10,.0f} steps/s "
               f"({seconds * 1e3:.0f} ms)")
+        for substeps in args.substeps:
+            fine_run = RunSettings(speed=20.0, time_step=1e-3, entry_time=5.0, tail_time=1.0, substeps=substeps)
+            seconds, result = best_time(lambda: simulate(bridge, vehicle, road, fine_run), args.repeats)
+            steps = (result.time.size - 1) * substeps
+            print(f"{elements:4d} elements, modal, paper run at {substeps} substeps ({steps} integration steps): "
+                  f"{steps / seconds:10,.0f} steps/s ({seconds * 1e3:.0f} ms)")
         seconds, result = best_time(lambda: simulate(bridge, vehicle, road, on_bridge_run), args.repeats)
         steps = result.time.size - 1
         print(f"{elements:4d} elements, modal, on the bridge only ({steps} steps): "

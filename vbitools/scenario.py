@@ -239,6 +239,9 @@ _KEY_NOTES: dict[str, tuple[str, str]] = {
                              "scenarios use `akf` (docs/estimation.md, \"Defaults\")"),
 }
 
+#: Keys whose default the loader derives from other keys (the table shows the note's rule).
+_DERIVED_DEFAULTS = {"run.substeps"}
+
 BUILTIN_SCENARIOS = ("paper-sprung-mass", "paper-two-axle")
 
 
@@ -868,6 +871,8 @@ def scenario_table() -> str:
         field_ = fields.get(section, {}).get(name)
         if name in _DEFAULTS.get(section, {}):
             default = _table_value(_DEFAULTS[section][name])
+        elif key in _DERIVED_DEFAULTS:
+            pass                                      # set by the loader from other keys: the note says how
         elif field_ is not None and field_.default is dataclasses.MISSING:
             default = "required"
         elif field_ is not None and field_.default is not None:
