@@ -123,9 +123,11 @@ class RunSettings:
     substeps : int
         Integration steps per sample (>= 1): the crossing is integrated at
         ``time_step / substeps`` and sampled at ``time_step``. With 1 (the
-        default) the estimators' Tustin model is exactly the simulator's
+        default here) the estimators' Tustin model is exactly the simulator's
         trapezoidal rule, which flatters them; a finer integration stands for
-        the continuous world of a recording (docs/simulation.md).
+        the continuous world of a recording (docs/simulation.md). A scenario
+        that does not give ``run.substeps`` integrates at 0.1 ms
+        (:data:`vbitools.scenario.INTEGRATION_STEP`: 10 at 1 ms).
 
     Raises
     ------
