@@ -543,3 +543,20 @@ def test_substeps_must_be_a_positive_integer():
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="substeps must be an integer >= 1"):
             RunSettings(speed=20.0, time_step=1e-3, substeps=bad)
+
+
+@pytest.mark.parametrize("speed", [20.0, 19.3])
+def test_the_road_under_the_axles_is_the_road_at_their_positions(speed):
+    # At 20 m/s and 0.1 ms every axle of the tractor-semitrailer lies a whole number of integration steps
+    # behind the front one, and the road is evaluated once on the front axle's path; at 19.3 m/s they do
+    # not, and each axle's positions are evaluated. Either way: the road's own values at the positions,
+    # to round-off (a 1e-14 m shift of a position moves r'' by about 1e-13 of its largest).
+    from vbitools.simulation import _Setup
+    from vbitools.vehicles import tractor_semitrailer
+
+    bridge = BridgeModel(length=30.0, mass_per_length=36000.0, flexural_rigidity=205e9, elements=10)
+    road = iso8608_road("A", seed=1)
+    setup = _Setup.build(bridge, tractor_semitrailer(), road,
+                         RunSettings(speed=speed, time_step=1e-3, entry_time=0.5, tail_time=0.0, substeps=10))
+    for got, expected in zip((setup.road, setup.road_slope, setup.road_curvature), road.evaluate(setup.position)):
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-11 * np.max(np.abs(expected)))
