@@ -10,7 +10,7 @@ state's stationary variance it does not:
 .. math::
 
     \\mathbf Q_x = \\rho\\,\\operatorname{diag}(\\boldsymbol\\Sigma_N), \\qquad
-    \\boldsymbol\\Sigma_N = \\sum_{k=0}^{N-1}\\mathbf A_d^k\\mathbf B_d\\mathbf B_d^T(\\mathbf A_d^k)^T,
+    \\boldsymbol\\Sigma_N = \\sum_{k=0}^{N-1}\\mathbf A^k\\mathbf B\\mathbf B^T(\\mathbf A^k)^T,
 
 :math:`\\boldsymbol\\Sigma_N` the covariance the states reach from rest after
 :math:`N` samples (``horizon`` = N Δt, default 1 s) when every contact-point
@@ -55,7 +55,7 @@ def state_variance_scale(system, *, horizon: float = HORIZON, time_step: float |
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, ...).
+        Discrete system (A, B, ...).
     horizon : float
         N Δt, s (> 0); default :data:`HORIZON`.
     time_step : float, optional
@@ -109,7 +109,7 @@ def relative_state_variance(system, fraction: float, *, horizon: float = HORIZON
     Parameters
     ----------
     system : control.StateSpace or tuple of array_like
-        Discrete system (A_d, B_d, ...).
+        Discrete system (A, B, ...).
     fraction : float
         :math:`\\rho`, (m/s²)² (>= 0): the white contact-point acceleration
         variance per sample that moves each state as much as Q_x does.
