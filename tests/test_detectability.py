@@ -134,7 +134,7 @@ def test_detectability_runs_identify_from_the_design_bridge(monkeypatch):
     # the fit, instead of those of the bridge simulated, when the study is a detectability study.
     import types
 
-    import vbitools.signals.analysis
+    import vbitools.studies.study
     from vbitools.studies.study import _identify
 
     seen = []
@@ -143,7 +143,7 @@ def test_detectability_runs_identify_from_the_design_bridge(monkeypatch):
         seen.append(options.get("reference_frequencies"))
         return types.SimpleNamespace(identified_hz=np.zeros(3))
 
-    monkeypatch.setattr(vbitools.signals.analysis, "identify_bridge_frequencies", fake)
+    monkeypatch.setattr(vbitools.studies.study, "identify_bridge_frequencies", fake)   # where the study calls it
     scenario = load_scenario("paper-two-axle", ["bridge.temperature=30.0", "bridge.damage=[{position = 15.0, "
                                                 "length = 3.0, stiffness_loss = 0.1}]"]).to_dict()
     outcome = types.SimpleNamespace(result=types.SimpleNamespace(input_estimate=np.zeros((10, 2))),

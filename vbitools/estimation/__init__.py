@@ -30,8 +30,15 @@ import pkgutil
 
 from vbitools.estimation.augmented import AugmentedModel, augmented_model, detectability, system_matrices
 from vbitools.estimation.covariances import covariance_matrix, measurement_covariance_from_std
-from vbitools.estimation.diagnostics import (RINGING_LIMIT, RINGING_RADIUS, RingingWarning, filter_poles,
-                                              ringing_energy, warn_if_ringing, warn_if_ringing_estimate)
+from vbitools.estimation.diagnostics import (
+    RINGING_LIMIT,
+    RINGING_RADIUS,
+    RingingWarning,
+    filter_poles,
+    ringing_energy,
+    warn_if_ringing,
+    warn_if_ringing_estimate,
+)
 from vbitools.estimation.kalman import ForwardPass, kalman_filter, predict, steady_state_filter, update
 from vbitools.estimation.problem import StateSpaceProblem, state_space_problem
 from vbitools.estimation.recursion import linear_recursion

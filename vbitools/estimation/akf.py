@@ -34,7 +34,7 @@ from vbitools.estimation.problem import StateSpaceProblem, state_space_problem
 from vbitools.estimation.registry import KALMAN_SETTINGS, register_estimator
 from vbitools.estimation.result import EstimationResult, sample_times
 from vbitools.estimation.smoother import rts_smoother
-from vbitools.estimation.steady import SteadyState, steady_state
+from vbitools.estimation.steady import steady_state
 from vbitools.estimation.tuning import tune_input_variance
 
 __all__ = ["KalmanSetup", "kalman_setup", "result_from_estimates"]

@@ -77,13 +77,7 @@ import numpy as np
 import scipy.linalg
 
 from vbitools.errors import DivergenceError, ParameterError
-from vbitools.estimation._family import (
-    GAIN_TOLERANCE,
-    MAX_TRANSIENT_STEPS,
-    family_result,
-    gain_change,
-    split_prior,
-)
+from vbitools.estimation._family import GAIN_TOLERANCE, MAX_TRANSIENT_STEPS, family_result, gain_change, split_prior
 from vbitools.estimation.augmented import augmented_model
 from vbitools.estimation.covariances import (
     FLOOR_STEPS,

@@ -34,6 +34,8 @@ import numpy as np
 
 from vbitools._validation import check_argument_type, check_memory, check_sample_times, check_samples
 from vbitools.errors import ParameterError
+from vbitools.estimation.augmented import system_matrices
+from vbitools.estimation.diagnostics import warn_if_ringing_estimate
 from vbitools.estimation.result import EstimationResult
 
 __all__ = [
@@ -447,7 +449,6 @@ def estimate(system, measurements, *, method: str = "akf", time=None, crossing: 
         raise TypeError(f"estimator {method!r} returned {type(result).__name__}, not an EstimationResult")
     object.__setattr__(result, "run_time", float(_time.perf_counter() - started))
     object.__setattr__(result, "method", estimator.name)
-    from vbitools.estimation.diagnostics import warn_if_ringing_estimate   # Nyquist-rate ringing that costs accuracy
 
     warn_if_ringing_estimate(result, stacklevel=3)
     return result
@@ -463,7 +464,6 @@ ESTIMATE_NUMBERS_PER_SAMPLE = 4
 
 def _check_estimate_memory(system, samples: np.ndarray) -> None:
     """Refuse, before any estimator allocates, a record whose estimate cannot fit in memory."""
-    from vbitools.estimation.augmented import system_matrices
 
     try:
         A, B, C, _, _, _ = system_matrices(system)

@@ -62,7 +62,12 @@ from pathlib import Path
 
 import numpy as np
 
+from vbitools._io import check_input_file
 from vbitools.errors import VbitoolsError
+from vbitools.pipeline.scenario import BUILTIN_SCENARIOS, load_scenario
+from vbitools.sensing.crossing import POSITION_COLUMN
+from vbitools.sensing.recordings import read_recording
+from vbitools.sensing.sensors import SensorSpec
 
 __all__ = [
     "ManifestError",
@@ -187,7 +192,6 @@ def read_manifest(path: str | os.PathLike, *, bridges: Iterable[str] | None = No
     vbitools.errors.DataFileError
         The manifest itself is missing or not a file.
     """
-    from vbitools._io import check_input_file
 
     file = check_input_file(path, name="manifest")
     label = f"manifest {str(file)!r}"
@@ -283,9 +287,6 @@ def check_recordings(manifest: Manifest, *, skip: Iterable[int] = ()) -> None:
     ManifestError
         Naming the line, the file and what does not match.
     """
-    from vbitools.sensing.crossing import POSITION_COLUMN
-    from vbitools.pipeline.scenario import load_scenario
-    from vbitools.sensing.sensors import SensorSpec
 
     skipped = set(skip)
     needs: dict[str, tuple] = {}
@@ -356,7 +357,6 @@ def _number(text: str, name: str, unit: str, where: str) -> float:
 
 
 def _scenario_source(text: str, folder: Path) -> str:
-    from vbitools.pipeline.scenario import BUILTIN_SCENARIOS
 
     if text in BUILTIN_SCENARIOS:
         return text
@@ -365,7 +365,6 @@ def _scenario_source(text: str, folder: Path) -> str:
 
 
 def _load_scenario(source: str, text: str, where: str) -> dict:
-    from vbitools.pipeline.scenario import load_scenario
 
     try:
         return load_scenario(source).to_dict()
@@ -406,7 +405,6 @@ def _check_bridges(rows: Sequence[ManifestRow], scenarios: dict, label: str) -> 
 
 def _recording_header(path: Path, where: str, text: str) -> tuple[list[str], np.ndarray]:
     """Channel names and the time column of a recording, reading as little as the format allows."""
-    from vbitools.sensing.recordings import read_recording
 
     try:
         if path.suffix.lower() == ".npz":

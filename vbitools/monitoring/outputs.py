@@ -48,7 +48,11 @@ from pathlib import Path
 
 import numpy as np
 
+from vbitools._io import atomic_paths
+from vbitools.errors import VbitoolsError
+from vbitools.monitoring.chart import control_chart, learn_baseline
 from vbitools.monitoring.manifest import MODES, Manifest
+from vbitools.plotting import _new_figure, save_figure
 
 __all__ = [
     "write_outputs",
@@ -174,8 +178,6 @@ def bridge_chart(bridge: str, times: Sequence[datetime], frequencies, std, tempe
     -------
     BridgeChart
     """
-    from vbitools.errors import VbitoolsError
-    from vbitools.monitoring.chart import control_chart, learn_baseline
 
     f = np.asarray(frequencies, dtype=float).reshape(len(times), -1)
     s = np.asarray(std, dtype=float).reshape(f.shape)
@@ -254,7 +256,6 @@ def write_outputs(folder: Path, manifest: Manifest, rows: Sequence[dict], *, per
     tuple
         ``({bridge: state}, number of alarms)``.
     """
-    from vbitools._io import atomic_paths
 
     charts: dict[str, BridgeChart] = {}
     position: dict[int, tuple[str, int]] = {}
@@ -329,7 +330,6 @@ def write_outputs(folder: Path, manifest: Manifest, rows: Sequence[dict], *, per
         for temporary, (columns, records) in zip(temporaries, tables.values()):
             temporary.write_text(_table(columns, records), encoding="utf-8")
     if figures:
-        from vbitools.plotting import save_figure
 
         (folder / FIGURES_FOLDER).mkdir(exist_ok=True)
         for bridge, chart in charts.items():
@@ -355,7 +355,6 @@ def plot_bridge(chart: BridgeChart):
     -------
     matplotlib.figure.Figure
     """
-    from vbitools.plotting import _new_figure
 
     from datetime import timezone
 

@@ -42,7 +42,10 @@ from pathlib import Path
 
 import numpy as np
 
+from vbitools._io import atomic_path
 from vbitools.errors import VbitoolsError
+from vbitools.executors import DaskExecutor, ProcessExecutor, TaskLost
+from vbitools.identification.moving_observer import identify_recording
 from vbitools.monitoring.manifest import (
     MODES,
     Manifest,
@@ -51,6 +54,10 @@ from vbitools.monitoring.manifest import (
     read_manifest,
     scenario_digest,
 )
+from vbitools.monitoring.outputs import write_outputs
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.progress import report
+from vbitools.sensing.recordings import read_recording
 
 __all__ = [
     "identify_pass",
@@ -156,8 +163,6 @@ def identify_pass(scenario, recording, *, speed: float | None = None):
     -------
     vbitools.identification.moving_observer.BridgeIdentification
     """
-    from vbitools.identification.moving_observer import identify_recording
-    from vbitools.pipeline.scenario import load_scenario
 
     if speed is not None:
         scenario = load_scenario(scenario.to_dict(), [f"run.speed={float(speed)!r}"])
@@ -243,9 +248,6 @@ def run_monitor(manifest: str | os.PathLike | Manifest, out: str | os.PathLike, 
     vbitools.executors.WorkerLostError
         A local worker process died; the identified recordings are saved.
     """
-    from vbitools.executors import DaskExecutor, ProcessExecutor, TaskLost
-    from vbitools.monitoring.outputs import write_outputs
-    from vbitools.progress import report
 
     started = _time.perf_counter()
     period = parse_baseline(baseline) if isinstance(baseline, str) or baseline is None else tuple(baseline)
@@ -311,14 +313,6 @@ _SCENARIOS: dict[str, object] = {}
 
 def _identify_task(task: dict) -> dict:
     """Read one recording and identify it; never raises (an error is the row's ``error``)."""
-    # Import the pipeline before the clock starts: a worker's first recording would otherwise carry the
-    # one-off import time in its run_time.
-    import scipy.signal  # noqa: F401
-
-    import vbitools.estimation  # noqa: F401
-    import vbitools.identification.moving_observer  # noqa: F401
-    from vbitools.sensing.recordings import read_recording
-    from vbitools.pipeline.scenario import load_scenario
 
     started, started_cpu = _time.perf_counter(), _time.thread_time()
     frequencies = np.full(MODES, np.nan)
@@ -436,7 +430,6 @@ class _Cache:
             raise
 
     def _rewrite(self, rows: list[dict]) -> None:
-        from vbitools._io import atomic_path
 
         self.close()
         with atomic_path(self.path) as tmp:

@@ -31,7 +31,25 @@ from pathlib import Path
 
 import numpy as np
 
-from vbitools.errors import MismatchError, ParameterError
+from vbitools._io import atomic_paths, check_output_path, load_arrays, write_arrays, write_csv, write_json
+from vbitools._validation import check_argument_type, check_positive
+from vbitools.errors import DataFileError, DivergenceError, MismatchError, ParameterError, VbitoolsError
+from vbitools.estimation import Crossing as EstimatorCrossing, Crossing, estimate
+from vbitools.estimation.quality import warn_if_noise_contradicts, warn_if_poor_estimate
+from vbitools.modelling.contact_point import discrete_model
+from vbitools.pipeline.preflight import check_observable, check_settings_finish
+from vbitools.pipeline.scenario import Scenario, load_scenario
+from vbitools.sensing.crossing import POSITION_COLUMN, Crossing as BridgeCrossing, crossing_for_recording
+from vbitools.sensing.recordings import (
+    ImplausibleRecordingWarning,
+    Recording,
+    check_plausibility,
+    read_recording,
+    sampling_interval,
+)
+from vbitools.sensing.sensors import Measurements, SensorSpec, measure
+from vbitools.signals.analysis import correlation, relative_rms_error, residual_metrics, residual_response
+from vbitools.simulation.coupled import SimulationResult, simulate
 
 __all__ = ["MeasurementSource", "EstimationProblem", "EstimationOutcome", "RecordingOutcome", "prepare_estimation",
            "solve_estimation",
@@ -179,7 +197,6 @@ def measurement_covariance(measurements, variance="noise", *, floor: float = NOI
     floor : float
         Relative floor of the standard deviation (-).
     """
-    from vbitools._validation import check_positive
 
     n = len(measurements.names)
     if isinstance(variance, str):
@@ -234,7 +251,6 @@ class MeasurementSource:
         axle_offsets : array_like
             The vehicle's axle offsets, m (used when there is no crossing).
         """
-        from vbitools.estimation import Crossing as EstimatorCrossing
 
         if self.actual is not None:
             return EstimatorCrossing(speed=float(self.actual.speed), axle_offsets=np.asarray(self.actual.axle_offsets))
@@ -331,11 +347,6 @@ def prepare_estimation(scenario, *, simulation=None, recording=None, crossing=No
     vbitools.errors.ParameterError
         Before the simulation, for settings that cannot finish (the limit named).
     """
-    from vbitools.estimation import Crossing
-    from vbitools.modelling.contact_point import discrete_model
-    from vbitools.pipeline.scenario import Scenario, load_scenario
-    from vbitools.sensing.sensors import SensorSpec, measure
-    from vbitools.simulation.coupled import SimulationResult, simulate
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario, required_sections=("vehicle",) if recording is not None else
@@ -393,8 +404,6 @@ def prepare_estimation(scenario, *, simulation=None, recording=None, crossing=No
 
 def _simulation_crossing(simulation, scenario):
     """The crossing of a simulation on the scenario's bridge (None when the record does not cover it)."""
-    from vbitools.sensing.crossing import Crossing as BridgeCrossing
-    from vbitools.errors import VbitoolsError
 
     try:
         return BridgeCrossing.from_simulation(simulation, bridge_length=float(scenario["bridge"]["length"]))
@@ -406,11 +415,6 @@ def _prepare_recording(scenario, recording, *, crossing=None, method: str | None
     """The :class:`EstimationProblem` of a recording (see :func:`estimate_recording`)."""
     import warnings
 
-    from vbitools.sensing.crossing import POSITION_COLUMN, Crossing as BridgeCrossing, crossing_for_recording
-    from vbitools.errors import VbitoolsError
-    from vbitools.sensing.recordings import ImplausibleRecordingWarning, Recording, check_plausibility, read_recording
-    from vbitools.modelling.contact_point import discrete_model
-    from vbitools.sensing.sensors import Measurements, SensorSpec
 
     if not isinstance(recording, Recording):
         recording = read_recording(recording, name="--data")
@@ -453,7 +457,6 @@ def _prepare_recording(scenario, recording, *, crossing=None, method: str | None
     # what is missing: vbitools.identification.moving_observer.identify_recording.)
     speed = None
     if crossing is not None:
-        from vbitools._validation import check_argument_type
 
         check_argument_type("crossing", crossing, BridgeCrossing, "a vbitools.sensing.crossing.Crossing or None")
         crossing.check_matches(recording.time, source=recording.source)
@@ -476,7 +479,6 @@ def _prepare_recording(scenario, recording, *, crossing=None, method: str | None
 
 def _check_settings_finish(scenario, method: str | None, settings=None) -> None:
     """:func:`vbitools.pipeline.preflight.check_settings_finish` for the estimator settings of a scenario."""
-    from vbitools.pipeline.preflight import check_settings_finish
 
     method = scenario["estimator"]["method"] if method is None else method
     check_settings_finish(method, estimator_settings(scenario, method) if settings is None else settings)
@@ -484,7 +486,6 @@ def _check_settings_finish(scenario, method: str | None, settings=None) -> None:
 
 def _check_finite(result, method: str, time) -> None:
     """Refuse an estimate that overflowed (the floating-point warnings are not shown by the command line)."""
-    from vbitools.errors import DivergenceError
 
     finite = np.isfinite(result.input_estimate)
     if not np.all(finite):
@@ -496,7 +497,6 @@ def _check_finite(result, method: str, time) -> None:
 
 def _check_observable(scenario, vehicle, spec, system, method: str | None = None):
     """:func:`vbitools.pipeline.preflight.check_observable` for the sensors of a scenario."""
-    from vbitools.pipeline.preflight import check_observable
 
     return check_observable(system, vehicle=vehicle, accelerations=spec.accelerations, elongations=spec.elongations,
                             contact_mass=scenario["model"]["contact_mass"],
@@ -545,7 +545,6 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
         :func:`estimate_recording` for those of a recording (no errors:
         nothing to score against).
     """
-    from vbitools.estimation import estimate
 
     simulation, measurements = problem.simulation, problem.measurements
     time = problem.time
@@ -555,13 +554,11 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
     discretization = scenario["model"]["discretization"]
     checked = problem.observability is not None
     if discretization != (problem.discretization or problem.scenario["model"]["discretization"]):
-        from vbitools.modelling.contact_point import discrete_model
 
         step = float(time[1] - time[0]) if simulation is not None else problem.source.recording.time_step
         _, system = discrete_model(None, step, model=problem.model, discretization=discretization)
         checked = False
     if not checked:      # a problem built by hand, or another discretisation: checked before any tuning
-        from vbitools.sensing.sensors import SensorSpec
 
         _check_observable(scenario, scenario.vehicle_model(), SensorSpec.from_section(scenario["sensors"]),
                           system, method)
@@ -571,7 +568,6 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
         settings["measurement_variance"] = measurement_covariance(measurements, settings["measurement_variance"])
     result = estimate(system, measurements.values, method=method, time=time, crossing=problem.crossing, **settings)
     _check_finite(result, method, time)
-    from vbitools.estimation.quality import warn_if_noise_contradicts, warn_if_poor_estimate
 
     # noise-dominated or undetermined estimate; declared noise that the innovations contradict
     quality = warn_if_poor_estimate(result, measurements.values, skip_time=ERROR_START, stacklevel=2)
@@ -584,7 +580,6 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
                                      timings, quality, consistency)
         return EstimationOutcome(scenario=scenario, simulation=None, measurements=measurements, model=problem.model,
                                  system=system, result=result, metrics=metrics, source=source)
-    from vbitools.signals.analysis import correlation, relative_rms_error
 
     actual = simulation.contact_acceleration
     window = simulation.time >= simulation.time[0] + ERROR_START
@@ -624,7 +619,6 @@ def solve_estimation(problem: EstimationProblem, method: str | None = None) -> E
 def _recording_metrics(scenario, method, recording, measurements, model, result, timings, quality,
                        consistency) -> dict:
     """The metrics of an estimate from a recording: the run, no errors (see :func:`estimate_recording`)."""
-    from vbitools.sensing.sensors import SensorSpec
 
     spec = SensorSpec.from_section(scenario["sensors"])
     estimate_values, std = result.input_estimate, result.input_std
@@ -755,7 +749,6 @@ def estimate_recording(scenario, recording, *, method: str | None = None, crossi
         or is sampled below twice the highest natural frequency of the
         contact-point model (a ``time`` in ms instead of s shows this way).
     """
-    from vbitools.pipeline.scenario import Scenario, load_scenario
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario, required_sections=("vehicle",))
@@ -804,7 +797,6 @@ def save_estimate(path: str | os.PathLike, *, arrays, columns, metrics=None,
     metrics_path : str or Path, optional
         Where to write ``metrics``.
     """
-    from vbitools._io import atomic_paths, check_output_path, write_arrays, write_csv, write_json
 
     path = check_output_path(path, suffixes=ESTIMATE_SUFFIXES, name="--out")
     targets, names = [path], ["--out"]
@@ -860,7 +852,6 @@ def check_simulation_matches(simulation, scenario, *, source: str = "simulation"
     vbitools.errors.MismatchError
         Naming what differs, the file's value and the scenario's.
     """
-    from vbitools.errors import MismatchError
 
     vehicle = scenario.vehicle_model()
     dofs = tuple(str(name) for name in np.asarray(simulation.vehicle_dofs).ravel())
@@ -988,7 +979,6 @@ def residual_comparison(simulation, estimate, *, bridge_length: float, cutoff: f
         which the front axle has not yet left the bridge and the rear axle is
         already on it, plus ``axle_spacing`` (m) and ``time_shift`` (s).
     """
-    from vbitools.signals.analysis import residual_metrics, residual_response
 
     spacing = float(simulation.axle_offsets[rear] - simulation.axle_offsets[front])
     speed = float(simulation.speed)
@@ -1026,9 +1016,6 @@ _MAY_MISS = ("vehicle_acceleration", "suspension_elongation")
 
 def _load_simulation(path, source: str):
     """Load a ``vbitools simulate`` file; NaN only in the measured channels, nothing infinite."""
-    from vbitools._io import load_arrays
-    from vbitools.errors import DataFileError
-    from vbitools.simulation.coupled import SimulationResult
 
     arrays = load_arrays(path, name="--simulation")
     try:
@@ -1047,7 +1034,6 @@ def _load_simulation(path, source: str):
             what = "infinite" if name in _MAY_MISS else "not finite"
             raise DataFileError(f"{source}: array {name!r} is {what} at index {index} ({value[index]!r}); "
                                 f"NaN may mark a missing sample only in {' and '.join(_MAY_MISS)}")
-    from vbitools.sensing.recordings import sampling_interval
 
     sampling_interval(simulation.time, name=f"{source}: array 'time'")
     return simulation

@@ -54,7 +54,13 @@ from pathlib import Path
 
 import numpy as np
 
+from vbitools._io import save_json
 from vbitools.errors import OutputPathError
+from vbitools.identification.moving_observer import identify_bridge_frequencies
+from vbitools.pipeline.estimate import ERROR_START, run_estimation
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.plotting import plot_identification, plot_time_and_spectrum, plot_wheels, save_figure
+from vbitools.signals.analysis import identify_frequencies, lowpass, match_frequencies, residual_response
 
 __all__ = ["reproduce", "PAPER_CASES", "RESIDUAL_CUTOFF", "FINER_SUBSTEPS", "FINER_KEY"]
 
@@ -86,12 +92,6 @@ def reproduce(out: str | os.PathLike = "vbitools-reproduce", *, overrides=()) ->
     str
         A plain-text summary table.
     """
-    from vbitools._io import save_json
-    from vbitools.signals.analysis import identify_frequencies, lowpass, match_frequencies, residual_response
-    from vbitools.identification.moving_observer import identify_bridge_frequencies
-    from vbitools.plotting import plot_identification, plot_time_and_spectrum, plot_wheels, save_figure
-    from vbitools.pipeline.scenario import load_scenario
-    from vbitools.pipeline.estimate import ERROR_START, run_estimation
 
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
@@ -170,9 +170,6 @@ def _finer_world(name: str, overrides, frequencies) -> dict:
     and ``correlation`` and, for the truck, the ``residual`` metrics with the peak frequencies of the
     estimated and the actual residual.
     """
-    from vbitools.signals.analysis import match_frequencies
-    from vbitools.pipeline.scenario import load_scenario
-    from vbitools.pipeline.estimate import run_estimation
 
     outcome = run_estimation(load_scenario(name, [*overrides, f"run.substeps={FINER_SUBSTEPS}"]))
     case = {"substeps": FINER_SUBSTEPS,
@@ -189,7 +186,6 @@ def _finer_world(name: str, overrides, frequencies) -> dict:
 
 def _residual_peaks(outcome) -> tuple[list[float], list[float]]:
     """Peak frequencies (Hz) of the estimated and the actual residual, low-passed, over the crossing."""
-    from vbitools.signals.analysis import identify_frequencies, lowpass, residual_response
 
     simulation = outcome.simulation
     spacing = float(simulation.axle_offsets[1] - simulation.axle_offsets[0])

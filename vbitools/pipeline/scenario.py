@@ -70,6 +70,12 @@ from pathlib import Path
 from typing import Any
 
 from vbitools.errors import ScenarioError  # re-exported: vbitools.pipeline.scenario.ScenarioError
+from vbitools.estimation.registry import ESTIMATORS, check_settings, estimator_names, get_estimator
+from vbitools.physics.bridge import BridgeModel, Damage, Support
+from vbitools.physics.road import road_from_spec
+from vbitools.physics.vehicles import PRESET_DESCRIPTIONS, PRESETS, vehicle_from_preset
+from vbitools.physics.vehicles.description import vehicle_description_from_mapping
+from vbitools.simulation.coupled import RunSettings
 
 __all__ = [
     "Scenario",
@@ -334,7 +340,6 @@ class Scenario:
     # --- builders -------------------------------------------------------------
     def bridge_model(self):
         """The :class:`vbitools.physics.bridge.BridgeModel` of the ``[bridge]`` section."""
-        from vbitools.physics.bridge import BridgeModel, Damage, Support
 
         spec = dict(self.sections["bridge"])
         supports = spec.pop("supports", None)
@@ -365,7 +370,6 @@ class Scenario:
 
     def vehicle_model(self):
         """The :class:`vbitools.physics.vehicles.VehicleModel` of the ``[vehicle]`` section."""
-        from vbitools.physics.vehicles import PRESETS, vehicle_from_preset
 
         spec = dict(self.sections["vehicle"])
         model = spec.pop("model", None)
@@ -387,8 +391,6 @@ class Scenario:
         index and key) and for the presets built from a description
         (:data:`vbitools.physics.vehicles.PRESET_DESCRIPTIONS`).
         """
-        from vbitools.physics.vehicles.description import vehicle_description_from_mapping
-        from vbitools.physics.vehicles import PRESET_DESCRIPTIONS
 
         spec = self.sections["vehicle"]
         model = spec.get("model")
@@ -410,7 +412,6 @@ class Scenario:
 
     def road_profile(self):
         """The :class:`vbitools.physics.road.RoadProfile` of the ``[road]`` section."""
-        from vbitools.physics.road import road_from_spec
 
         try:
             return road_from_spec(self.sections["road"])
@@ -425,7 +426,6 @@ class Scenario:
 
     def run_settings(self):
         """The :class:`vbitools.simulation.coupled.RunSettings` of the ``[run]`` section."""
-        from vbitools.simulation.coupled import RunSettings
 
         return _build("run", RunSettings, dict(self.sections["run"]))
 
@@ -543,7 +543,6 @@ def _choose_discretization(data: dict, *, switched: bool, given: bool) -> None:
     estimator was switched) and not one this estimator works with: its first, too. Given with
     ``--set``: kept, whatever the estimator.
     """
-    from vbitools.estimation.registry import ESTIMATORS
 
     section = data.get("estimator", {})
     model = data.get("model", {})
@@ -725,7 +724,6 @@ def _check_estimator(given: dict, *, overridden: set[str] = frozenset(), compare
     ``overridden`` are the keys given with ``--set``; one the method does not take is dropped when
     another of the ``compared`` estimators takes it (it is meant for that one).
     """
-    from vbitools.estimation.registry import check_settings, estimator_names, get_estimator
 
     method = given.get("method", _DEFAULTS["estimator"]["method"])
     if not isinstance(method, str) or method not in estimator_names():
@@ -845,10 +843,6 @@ def scenario_table() -> str:
     """
     import dataclasses
 
-    from vbitools.physics.bridge import BridgeModel
-    from vbitools.estimation.registry import estimator_names
-    from vbitools.simulation.coupled import RunSettings
-    from vbitools.physics.vehicles import PRESETS
 
     fields = {section: {item.name: item for item in dataclasses.fields(cls) if item.init}
               for section, cls in (("bridge", BridgeModel), ("run", RunSettings))}

@@ -40,7 +40,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vbitools.errors import DataFileError, MismatchError, ParameterError
+from vbitools._validation import check_argument_type, check_finite, check_positive
+from vbitools.errors import DataFileError, MismatchError, ParameterError, ScenarioError
+from vbitools.estimation import Crossing as EstimatorCrossing
+from vbitools.pipeline.scenario import Scenario, load_scenario
+from vbitools.sensing.recordings import Recording, read_recording
+from vbitools.simulation.coupled import SimulationResult
 
 __all__ = ["Crossing", "crossing_for_recording", "POSITION_COLUMN", "OFFSET_TOLERANCE"]
 
@@ -116,7 +121,6 @@ class Crossing:
     bridge_frequencies: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        from vbitools._validation import check_positive
 
         time = _vector("crossing time", self.time, "s")
         if time.size < 2:
@@ -258,7 +262,6 @@ class Crossing:
         -------
         Crossing
         """
-        from vbitools._validation import check_finite, check_positive
 
         time = _vector("crossing time", time, "s")
         v = check_positive("run.speed", speed, "m/s")
@@ -289,8 +292,6 @@ class Crossing:
         -------
         Crossing
         """
-        from vbitools._validation import check_argument_type, check_positive
-        from vbitools.simulation.coupled import SimulationResult
 
         check_argument_type("simulation", simulation, SimulationResult, "a vbitools.simulation.coupled.SimulationResult")
         if bridge_length is None:
@@ -350,7 +351,6 @@ class Crossing:
 
     def for_estimator(self):
         """The speed and axle offsets an estimator may use (:class:`vbitools.estimation.Crossing`)."""
-        from vbitools.estimation import Crossing as EstimatorCrossing
 
         return EstimatorCrossing(speed=self.speed, axle_offsets=self.axle_offsets)
 
@@ -420,9 +420,6 @@ def crossing_for_recording(scenario, recording) -> Crossing:
     vbitools.errors.MismatchError
         The record does not cover the crossing.
     """
-    from vbitools.errors import ScenarioError
-    from vbitools.sensing.recordings import Recording, read_recording
-    from vbitools.pipeline.scenario import Scenario, load_scenario
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario, required_sections=("vehicle", "bridge"))

@@ -55,6 +55,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from vbitools._io import check_input_file, load_arrays
 from vbitools._validation import check_argument_type
 from vbitools.errors import DataFileError
 
@@ -249,7 +250,6 @@ def read_recording(path: str | os.PathLike, *, name: str = "recording") -> Recor
         infinite value, non-uniform sampling, fewer than :data:`MIN_SAMPLES`
         samples.
     """
-    from vbitools._io import check_input_file, load_arrays
 
     path = check_input_file(path, name=name)
     suffix = path.suffix.lower()

@@ -70,8 +70,12 @@ import scipy.linalg
 import scipy.signal
 import scipy.sparse
 
+from vbitools._io import load_arrays, save_arrays
 from vbitools._validation import check_argument_type, check_choice, check_memory, check_nonnegative, check_positive
 from vbitools.errors import DataFileError, ParameterError
+from vbitools.physics.bridge import BridgeModel
+from vbitools.physics.road import RoadProfile, highest_wavenumber
+from vbitools.physics.vehicles import VehicleModel
 
 __all__ = [
     "SIMULATION_METHODS",
@@ -174,8 +178,6 @@ def end_time(bridge, vehicle, run: RunSettings) -> float:
     float
         s.  The samples are ``k * time_step`` for ``k = 0 .. round(t_end / time_step)``.
     """
-    from vbitools.physics.bridge import BridgeModel
-    from vbitools.physics.vehicles import VehicleModel
 
     check_argument_type("bridge", bridge, BridgeModel, "a vbitools.physics.bridge.BridgeModel")
     check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.physics.vehicles.VehicleModel")
@@ -346,7 +348,6 @@ class SimulationResult:
         Path
             The written file.
         """
-        from vbitools._io import save_arrays
 
         return save_arrays(path, self.to_arrays())
 
@@ -359,7 +360,6 @@ class SimulationResult:
         path : str or Path
             The file.
         """
-        from vbitools._io import load_arrays
 
         check_argument_type("path", path, (str, os.PathLike), "a file name (str or path)")
         arrays = load_arrays(path)
@@ -449,9 +449,6 @@ def simulate(bridge, vehicle, road, run: RunSettings, *,
     .. [2] Y. B. Yang, J. D. Yau and Y. S. Wu, *Vehicle–Bridge Interaction
        Dynamics*, World Scientific, 2004, ch. 2–3.
     """
-    from vbitools.physics.bridge import BridgeModel
-    from vbitools.physics.road import RoadProfile
-    from vbitools.physics.vehicles import VehicleModel
 
     check_argument_type("bridge", bridge, BridgeModel, "a vbitools.physics.bridge.BridgeModel")
     check_argument_type("vehicle", vehicle, VehicleModel, "a vbitools.physics.vehicles.VehicleModel")
@@ -526,7 +523,6 @@ def _warn_if_unresolved(bridge, road, run) -> None:
     first mode, and a mid-span that is a support (its deflection is zero)."""
     from dataclasses import replace
 
-    from vbitools.physics.road import highest_wavenumber
 
     highest = highest_wavenumber(road)
     nyquist = 0.5 / run.time_step

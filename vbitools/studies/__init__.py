@@ -3,5 +3,5 @@
 The names are defined in :mod:`vbitools.studies.study` and re-exported here.
 """
 
-from vbitools.studies.study import *  # noqa: F401,F403
+from vbitools.studies.study import *  # noqa: F401, F403
 from vbitools.studies.study import __all__  # noqa: F401

@@ -71,6 +71,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from vbitools._io import atomic_path
 from vbitools.errors import ParameterError, VbitoolsError
 from vbitools.monitoring.chart import (
     DEFAULT_CLIP,
@@ -81,6 +82,9 @@ from vbitools.monitoring.chart import (
     control_chart,
     learn_baseline,
 )
+from vbitools.pipeline.scenario import load_scenario
+from vbitools.plotting import _new_figure, save_figure
+from vbitools.progress import report
 
 __all__ = [
     "DetectabilitySettings",
@@ -341,7 +345,6 @@ def detectability(rows, settings: DetectabilitySettings | Mapping | None = None,
         No healthy passes, too few to learn a baseline and hold some out,
         or no mode found often enough.
     """
-    from vbitools.progress import report
 
     if settings is None:
         settings = DetectabilitySettings()
@@ -449,7 +452,6 @@ def design_frequencies(scenario, modes: int, *, damage=None) -> np.ndarray:
     -------
     ndarray, shape (modes,)
     """
-    from vbitools.pipeline.scenario import load_scenario
 
     document = scenario.to_dict() if hasattr(scenario, "to_dict") else dict(scenario)
     bridge = dict(document["bridge"])
@@ -494,7 +496,7 @@ def format_detectability(result: DetectabilityResult) -> str:
     return "\n".join(lines)
 
 
-def write_detectability(folder: str | os.PathLike, study, *, figure: bool = True) -> DetectabilityResult:
+def write_detectability(folder: str | os.PathLike, study, rows, *, figure: bool = True) -> DetectabilityResult:
     """Write ``detectability.csv`` (and ``detectability.png``) of a complete detectability study.
 
     Parameters
@@ -503,6 +505,8 @@ def write_detectability(folder: str | os.PathLike, study, *, figure: bool = True
         The study's output folder.
     study : vbitools.studies.study.Study
         The study (its ``detectability`` table and base scenario).
+    rows : list of dict
+        Its ``results.csv`` rows (:func:`vbitools.studies.study.read_results`).
     figure : bool
         Also write the figure.
 
@@ -510,12 +514,10 @@ def write_detectability(folder: str | os.PathLike, study, *, figure: bool = True
     -------
     DetectabilityResult
     """
-    from vbitools._io import atomic_path
-    from vbitools.studies.study import read_results
 
     folder = Path(folder)
     settings = DetectabilitySettings.from_table(study.detectability)
-    data = pass_rows(read_results(folder))
+    data = pass_rows(rows)
     result = detectability(data, settings)
     healthy_fe = design_frequencies(study.base, max(result.modes))
     shifts = {}
@@ -561,7 +563,6 @@ def plot_detectability(result: DetectabilityResult, *, path: str | os.PathLike |
     -------
     matplotlib.figure.Figure
     """
-    from vbitools.plotting import _new_figure, save_figure
 
     figure = _new_figure((10.0, 4.0))
     left, right = figure.subplots(1, 2)

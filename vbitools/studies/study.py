@@ -135,7 +135,18 @@ from typing import Any
 
 import numpy as np
 
+from vbitools import __version__
+from vbitools._io import atomic_path, json_safe, save_arrays, save_json
 from vbitools.errors import VbitoolsError
+from vbitools.estimation.registry import estimator_names
+from vbitools.executors import DaskExecutor, ProcessExecutor, TaskLost
+from vbitools.identification.moving_observer import identify_bridge_frequencies
+from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
+from vbitools.pipeline.reproduce import RESIDUAL_CUTOFF
+from vbitools.pipeline.scenario import BUILTIN_SCENARIOS, load_scenario
+from vbitools.plotting import plot_study_summary
+from vbitools.signals.analysis import identify_frequencies, lowpass, residual_response
+from vbitools.studies.detectability import DetectabilitySettings, design_frequencies, write_detectability
 
 __all__ = [
     "Study",
@@ -306,7 +317,6 @@ class Study:
         object.__setattr__(self, "estimators", tuple(self.estimators))
         object.__setattr__(self, "detectability", dict(self.detectability))
         if self.detectability:
-            from vbitools.studies.detectability import DetectabilitySettings
 
             DetectabilitySettings.from_table(self.detectability)   # checked before any run
         grid_keys = self._grid_keys()
@@ -354,7 +364,6 @@ class Study:
     @cached_property
     def base(self) -> dict:
         """The base scenario with the ``[set]`` overrides, as a mapping (loaded once)."""
-        from vbitools.pipeline.scenario import load_scenario
 
         try:
             return load_scenario(self.scenario, _overrides(self.fixed), compared=self.estimators).to_dict()
@@ -378,7 +387,6 @@ class Study:
     @cached_property
     def runs(self) -> tuple[StudyRun, ...]:
         """Every run of the study, in run order (derived once, before any execution)."""
-        from vbitools.pipeline.scenario import load_scenario
 
         draws = self.draws()
         _ = self.base   # the base scenario and [set] are checked once, with their own message
@@ -564,7 +572,6 @@ def count_runs(rows) -> RunCounts:
 
 def estimator_choices() -> tuple[str, ...]:
     """Names accepted by ``estimators``: the registered estimators (:mod:`vbitools.estimation.registry`)."""
-    from vbitools.estimation.registry import estimator_names
 
     return tuple(estimator_names())
 
@@ -614,7 +621,6 @@ def load_study(path: str | os.PathLike, *, estimators: Sequence[str] | None = No
             raise StudyError(f"{key} must be {_TOP_LEVEL[key].__name__}, got {value!r}")
     if "scenario" not in data:
         raise StudyError(f"{file}: the study names no base scenario (scenario = \"paper-two-axle\" or a path)")
-    from vbitools.pipeline.scenario import BUILTIN_SCENARIOS
 
     scenario = data["scenario"]
     if scenario not in BUILTIN_SCENARIOS and not Path(scenario).is_absolute():
@@ -681,8 +687,6 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
         A complete detectability study whose passes cannot give rates (too
         few healthy passes, no mode found often enough); the runs are saved.
     """
-    from vbitools._io import save_arrays
-    from vbitools.executors import DaskExecutor, ProcessExecutor, TaskLost
 
     started = _time.perf_counter()
     folder = Path(out)
@@ -739,9 +743,8 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
             if figure and finished and (todo or not (folder / SUMMARY_FIGURE).exists()):
                 _write_figure(folder, study.keys)
             if complete and study.detectability:
-                from vbitools.studies.detectability import write_detectability
 
-                write_detectability(folder, study, figure=figure)
+                write_detectability(folder, study, read_results(folder), figure=figure)
     finally:
         if table is not None:
             table.close()
@@ -841,15 +844,6 @@ def _execute_runs(task: dict) -> list[dict]:
     that differ only in the estimator share the simulation, measurements and
     model (their ``run_time`` each include that shared part).
     """
-    # Import the pipeline before the clock starts: a worker's first run would otherwise
-    # carry the one-off import time in its run_time.
-    import control  # noqa: F401
-    import scipy.signal  # noqa: F401
-
-    import vbitools.signals.analysis  # noqa: F401
-    import vbitools.estimation  # noqa: F401
-    from vbitools.pipeline.scenario import load_scenario
-    from vbitools.pipeline.estimate import prepare_estimation
 
     started, started_cpu = _time.perf_counter(), _time.thread_time()
     problem, shared = _recorded(lambda: prepare_estimation(load_scenario(task["scenario"])))
@@ -878,8 +872,6 @@ def _execute_runs(task: dict) -> list[dict]:
 def _solve(problem, method, task: dict, scenario: dict | None = None) -> tuple[dict, dict | None]:
     import dataclasses
 
-    from vbitools.pipeline.scenario import load_scenario
-    from vbitools.pipeline.estimate import solve_estimation
 
     if scenario is not None and scenario != task["scenario"]:   # the run's own [estimator] and discretisation
         problem = dataclasses.replace(problem, scenario=load_scenario(scenario))
@@ -938,11 +930,9 @@ def _identify(outcome, *, design_reference: bool = False) -> np.ndarray:
     would, not from those of the bridge simulated.
     """
     if np.asarray(outcome.result.input_estimate).shape[1] >= 2:
-        from vbitools.identification.moving_observer import identify_bridge_frequencies
 
         reference = None
         if design_reference:
-            from vbitools.studies.detectability import design_frequencies
 
             reference = design_frequencies(outcome.scenario, IDENTIFIED_MODES)
         identified = identify_bridge_frequencies(outcome, modes=IDENTIFIED_MODES,
@@ -953,8 +943,6 @@ def _identify(outcome, *, design_reference: bool = False) -> np.ndarray:
 
 def _peak_frequencies(outcome) -> np.ndarray:
     """Peak picking of the identified frequencies (one-axle vehicles, which have no residual)."""
-    from vbitools.signals.analysis import identify_frequencies, lowpass, residual_response
-    from vbitools.pipeline.reproduce import RESIDUAL_CUTOFF
 
     simulation = outcome.simulation
     estimate = np.asarray(outcome.result.input_estimate)
@@ -1105,7 +1093,6 @@ class _ResultsTable:
 
     def rewrite(self, rows: Sequence[Mapping[str, Any]]) -> None:
         """Replace the file by the header and ``rows``, atomically."""
-        from vbitools._io import atomic_path
 
         self.close()
         with atomic_path(self.path) as tmp:
@@ -1236,7 +1223,6 @@ def _read_manifest(folder: Path) -> dict:
 def _open_table(folder: Path, study: Study, columns: list[str], *, force: bool,
                 retry_failed: bool) -> tuple[_ResultsTable, dict[str, dict]]:
     """Check the folder's study, write the manifest and return the table with its finished rows."""
-    from vbitools._io import atomic_path, save_json
 
     reused = _check_folder(folder, study, force=force)
     table = _ResultsTable(folder / RESULTS_FILE, columns)
@@ -1309,7 +1295,6 @@ def _archive(folder: Path, tag: str) -> list[dict]:
 
 
 def _write_figure(folder: Path, keys: Sequence[str]) -> None:
-    from vbitools.plotting import plot_study_summary
 
     rows = read_results(folder)
     plot_study_summary(rows, keys=keys, path=folder / SUMMARY_FIGURE, poor_error=POOR_ERROR)
@@ -1414,14 +1399,12 @@ def _toml_value(value) -> str:
 
 
 def _canonical(document) -> str:
-    from vbitools._io import json_safe
 
     return json.dumps(json_safe(document), sort_keys=True, separators=(",", ":"))
 
 
 def _axle_count(runs: Sequence[StudyRun]) -> int:
     """The most axles of any run's vehicle (columns per wheel); a vehicle that does not build counts 1."""
-    from vbitools.pipeline.scenario import load_scenario
 
     seen: dict[str, int] = {}
     for run in runs:
@@ -1445,7 +1428,6 @@ def _one_line(error, *, with_type: bool = True) -> str:
 
 
 def _version() -> str:
-    from vbitools import __version__
 
     return __version__
 
