@@ -165,7 +165,8 @@ class _PicklingExecutor:
 
 
 def test_noise_free_substeps_10_recording_finds_f1_and_f2_with_foh(crossing_run):
-    from vbitools.identification.moving_observer import identify_bridge_frequencies, identify_recordings
+    from vbitools.identification.moving_observer import identify_bridge_frequencies
+    from vbitools.pipeline.identify import identify_recordings
     from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
 
     _, run, files = crossing_run

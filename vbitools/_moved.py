@@ -32,6 +32,28 @@ MOVED_MODULES = {
 }
 
 
+#: Former location of a name -> its current module (names that moved between modules).
+MOVED_NAMES = {
+    ("vbitools.identification", "identify_scenario"): "vbitools.pipeline.identify",
+    ("vbitools.identification", "identify_recording"): "vbitools.pipeline.identify",
+    ("vbitools.identification", "identify_recordings"): "vbitools.pipeline.identify",
+    ("vbitools.identification", "check_recording"): "vbitools.pipeline.identify",
+}
+
+
+def moved_name(module: str, name: str):
+    """The object ``name`` that used to be in ``module`` (a module ``__getattr__``), with a warning.
+
+    Raises ``AttributeError`` for a name that did not move, as a module attribute lookup does.
+    """
+    new = MOVED_NAMES.get((module, name))
+    if new is None:
+        raise AttributeError(f"module {module!r} has no attribute {name!r}")
+    warnings.warn(f"{module}.{name} moved to {new}.{name}; the old path will be removed in the next release",
+                  DeprecationWarning, stacklevel=3)
+    return getattr(importlib.import_module(new), name)
+
+
 def alias_module(old: str) -> None:
     """Make the former module path ``old`` name its module's current path."""
     new = MOVED_MODULES[old]

@@ -12,7 +12,7 @@ from vbitools.cli.common import UsageError, estimator_help, load_scenario_args, 
 from vbitools.cli.progress_bar import ProgressBar
 from vbitools.estimation.registry import estimator_names
 from vbitools.executors import ProcessExecutor, SerialExecutor, default_workers
-from vbitools.identification.moving_observer import check_recording, identify_recordings, identify_scenario
+from vbitools.pipeline.identify import check_recording, identify_recordings, identify_scenario
 from vbitools.pipeline.scenario import load_scenario
 from vbitools.plotting import plot_identification
 from vbitools.sensing.recordings import read_recording

@@ -45,7 +45,7 @@ import numpy as np
 from vbitools._io import atomic_path
 from vbitools.errors import VbitoolsError
 from vbitools.executors import DaskExecutor, ProcessExecutor, TaskLost
-from vbitools.identification.moving_observer import identify_recording
+from vbitools.pipeline.identify import identify_recording
 from vbitools.monitoring.manifest import (
     MODES,
     Manifest,
@@ -142,7 +142,7 @@ def identify_pass(scenario, recording, *, speed: float | None = None):
     """Identify the bridge frequencies, with their standard deviations, from one recorded pass.
 
     The one place the monitoring service identifies a recording:
-    :func:`vbitools.identification.moving_observer.identify_recording` with the scenario's
+    :func:`vbitools.pipeline.identify.identify_recording` with the scenario's
     vehicle, sensors, estimator and bridge model (the first
     :data:`~vbitools.monitoring.manifest.MODES` frequencies searched around
     its reference frequencies), and the crossing of

@@ -454,7 +454,7 @@ def _prepare_recording(scenario, recording, *, crossing=None, method: str | None
                       stacklevel=3)
     # The crossing where the recording and the scenario give it; an estimator that needs only the speed
     # gets the scenario's run.speed without it. (Identification asks for the crossing itself and says
-    # what is missing: vbitools.identification.moving_observer.identify_recording.)
+    # what is missing: vbitools.pipeline.identify.identify_recording.)
     speed = None
     if crossing is not None:
 

@@ -43,7 +43,6 @@ import numpy as np
 from vbitools._validation import check_argument_type, check_finite, check_positive
 from vbitools.errors import DataFileError, MismatchError, ParameterError, ScenarioError
 from vbitools.estimation import Crossing as EstimatorCrossing
-from vbitools.pipeline.scenario import Scenario, load_scenario
 from vbitools.sensing.recordings import Recording, read_recording
 from vbitools.simulation.coupled import SimulationResult
 
@@ -400,9 +399,10 @@ def crossing_for_recording(scenario, recording) -> Crossing:
 
     Parameters
     ----------
-    scenario : vbitools.pipeline.scenario.Scenario or str
+    scenario : vbitools.pipeline.scenario.Scenario
         The scenario (its ``[vehicle]`` and ``[bridge]``; ``[run]`` unless
-        the recording holds the positions).
+        the recording holds the positions); load a file or a built-in name
+        with :func:`vbitools.pipeline.scenario.load_scenario`.
     recording : vbitools.sensing.recordings.Recording, str or Path
         The recording, or its file.
 
@@ -421,8 +421,9 @@ def crossing_for_recording(scenario, recording) -> Crossing:
         The record does not cover the crossing.
     """
 
-    if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario, required_sections=("vehicle", "bridge"))
+    if not all(hasattr(scenario, name) for name in ("sections", "bridge_model", "vehicle_model")):
+        raise ParameterError(f"scenario must be a vbitools.pipeline.scenario.Scenario (load_scenario gives one), "
+                             f"got {type(scenario).__name__}")
     if not isinstance(recording, Recording):
         recording = read_recording(recording, name="--data")
     if "length" not in scenario.sections.get("bridge", {}):
