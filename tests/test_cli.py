@@ -226,12 +226,12 @@ def test_derive_rejects_mismatched_scenario(capsys):
 def test_unobservable_sensor_set_fails_cleanly_before_the_simulation(tmp_path, capsys, monkeypatch):
     # Two-axle truck with the body accelerometer only: one constant combination of the two
     # contact accelerations is invisible (PBH rank 9 of 10); the check comes before the simulation.
-    import vbitools.simulation.coupled
+    import vbitools.pipeline.estimate
 
     def no_simulation(*args, **kwargs):
         raise AssertionError("simulated although the sensor set cannot be estimated from")
 
-    monkeypatch.setattr(vbitools.simulation.coupled, "simulate", no_simulation)
+    monkeypatch.setattr(vbitools.pipeline.estimate, "simulate", no_simulation)   # where the pipeline calls it
     out = tmp_path / "est.npz"
     assert main(["estimate", "paper-two-axle", "--set", 'sensors.accelerations=["body"]',
                  "--set", "sensors.elongations=[]", "--out", str(out)]) == 2

@@ -178,12 +178,13 @@ def _must_not_run(what):
 
 
 def test_mesh_too_large_for_memory_is_refused_before_allocating(tmp_path, capsys, monkeypatch):
+    import vbitools.cli.simulate
     import vbitools.physics.bridge
 
     # 2 GiB available: 10000 elements need 8 * 12 * 20002^2 B = 36 GiB (DENSE_WORKSPACE arrays)
     monkeypatch.setattr(vbitools.physics.bridge, "available_memory", lambda: 2 * 2 ** 30)
     # Refused when the bridge model is built, before the simulation (which would assemble it).
-    monkeypatch.setattr("vbitools.simulation.coupled.simulate", _must_not_run("the simulation"))
+    monkeypatch.setattr("vbitools.cli.simulate.simulate", _must_not_run("the simulation"))   # where the command calls it
     line = user_error(capsys, ["simulate", "paper-two-axle", "--set", "bridge.elements=10000",
                                 "--out", tmp_path / "s.npz"], "bridge.elements = 10000", "GiB")
     assert "35.8 GiB" in line
@@ -226,12 +227,12 @@ def test_a_failed_run_changes_no_earlier_output(short_simulation, tmp_path, caps
     assert out.read_bytes() == b"earlier estimate"
 
     # the metrics write fails after the estimate file is complete: neither output changes
-    import vbitools._io
+    import vbitools.pipeline.estimate
 
     def failing_write_json(target, document):
         raise OSError(28, "No space left on device", str(target))
 
-    monkeypatch.setattr(vbitools._io, "write_json", failing_write_json)
+    monkeypatch.setattr(vbitools.pipeline.estimate, "write_json", failing_write_json)   # where the pipeline calls it
     user_error(capsys, ["estimate", "paper-two-axle", *SHORT, "--simulation", path, "--out", out,
                          "--metrics", metrics], "No space left on device")
     assert out.read_bytes() == b"earlier estimate" and metrics.read_text() == "{}"
@@ -337,7 +338,7 @@ def test_reproduce_checks_its_outputs_before_any_work(tmp_path, capsys, monkeypa
     locked.write_bytes(b"an earlier figure")
     locked.chmod(0o444)
     # refused before the two simulations (which take several seconds)
-    monkeypatch.setattr("vbitools.pipeline.reproduce.reproduce", _must_not_run("reproduce"))
+    monkeypatch.setattr("vbitools.cli.reproduce.reproduce", _must_not_run("reproduce"))   # where the command calls it
     try:
         user_error(capsys, ["reproduce", "--out", folder], "fig5_two_axle.png", "read-only")
     finally:

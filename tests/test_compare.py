@@ -53,14 +53,14 @@ def test_compare_writes_table_csv_and_figure_on_the_two_axle_case(tmp_path, caps
 
 
 def test_compare_refuses_an_output_it_may_not_replace_before_any_work(tmp_path, capsys, monkeypatch):
-    import vbitools.pipeline.compare
+    import vbitools.cli.compare
 
     out = tmp_path / "cmp"
     out.mkdir()
     (tmp_path / "elsewhere.csv").write_text("keep\n")
     (out / "comparison.csv").symlink_to(tmp_path / "elsewhere.csv")
     called = []
-    monkeypatch.setattr(vbitools.pipeline.compare, "compare_estimators", lambda *a, **k: called.append(1))
+    monkeypatch.setattr(vbitools.cli.compare, "compare_estimators", lambda *a, **k: called.append(1))   # where the command calls it
     status = main(["compare", "paper-sprung-mass", "--estimators", "akf", "--out", str(out)])
     assert status == 2 and not called
     err = capsys.readouterr().err.strip()

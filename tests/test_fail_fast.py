@@ -14,7 +14,7 @@ import pytest
 import scipy.linalg
 
 import vbitools.estimation.tuning
-import vbitools.simulation.coupled
+import vbitools.pipeline.estimate
 from vbitools.physics import vehicles
 from vbitools.errors import DivergenceError, ObservabilityError, ParameterError
 from vbitools.estimation import estimate, estimator_names
@@ -35,7 +35,7 @@ def no_work(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("work started although the run was to be refused first")
 
-    monkeypatch.setattr(vbitools.simulation.coupled, "simulate", forbidden)
+    monkeypatch.setattr(vbitools.pipeline.estimate, "simulate", forbidden)   # where the pipeline calls it
     monkeypatch.setattr(vbitools.estimation.tuning, "kalman_filter", forbidden)
 
 

@@ -62,7 +62,7 @@ def test_identify_refuses_supports_its_fit_does_not_model_before_simulating(tmp_
     def no_simulation(*args, **kwargs):
         raise AssertionError("simulated although the bridge was refused first")
 
-    monkeypatch.setattr("vbitools.simulation.coupled.simulate", no_simulation)
+    monkeypatch.setattr("vbitools.pipeline.estimate.simulate", no_simulation)   # where the pipeline calls it
     status = main(["identify", "paper-two-axle", "--set", f"bridge.supports={supports}", "--out", str(tmp_path)])
     error = capsys.readouterr().err.strip()
     assert status == 2 and len(error.splitlines()) == 1
