@@ -1,0 +1,1111 @@
+r"""Bridge frequencies from the likelihood of the raw vehicle measurements.
+
+The residual contact-point response (:mod:`vbitools.identification`)
+differences two estimates, each with its own estimation error; from about
+0.5 % sensor noise on, those independent errors bury the residual. This
+module models the measurements themselves instead: one state-space model
+holds
+
+* the vehicle (its lumped model, :class:`vbitools.vehicles.VehicleModel`,
+  with the tyres as springs and dampers to the contact points),
+* the bridge's modal coordinates :math:`y_n` seen through the mode shapes
+  :math:`\phi_n(x_i(t))` at the moving contact points and driven by the
+  axle loads (static plus dynamic tyre forces),
+* the road as one latent input under every axle: the front axle's road
+  :math:`\rho(t)` is a random process (its rate an Ornstein-Uhlenbeck
+  process), and axle i sees :math:`\rho(t - \tau_i)`, :math:`\tau_i =
+  a_i / v`, kept in a delay chain on the model's (decimated) time grid.
+
+The Kalman filter of this time-varying model gives the exact Gaussian
+log-likelihood of the (anti-alias filtered and decimated) measurements;
+it is summed over passes and maximised over the modal frequencies and
+damping ratios. The numerical Hessian of the log-likelihood at its
+maximum is the observed Fisher information: its inverse is the
+Cramér-Rao bound, reported as the standard deviation. A mode is reported
+only where a likelihood-ratio test against the model without it passes
+(false-alarm probability :data:`FALSE_ALARM`, corrected for the search
+over the band). See ``docs/analysis.md``.
+
+References
+----------
+.. [1] F. C. Schweppe, "Evaluation of likelihood functions for Gaussian
+   signals", IEEE Trans. Information Theory 11(1) (1965) 61-70.
+.. [2] C. F. Van Loan, "Computing integrals involving the matrix
+   exponential", IEEE Trans. Automatic Control 23(3) (1978) 395-404.
+.. [3] ISO 8608:2016, Mechanical vibration -- Road surface profiles.
+.. [4] R. B. Davies, "Hypothesis testing when a nuisance parameter is
+   present only under the alternative", Biometrika 74(1) (1987) 33-43.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+import scipy.signal
+
+from vbitools._validation import check_positive
+from vbitools.errors import ParameterError
+
+__all__ = [
+    "FALSE_ALARM",
+    "LikelihoodFit",
+    "PreparedPass",
+    "prepare_pass",
+    "log_likelihood",
+    "identify_bridge_likelihood",
+    "identify_scenario_likelihood",
+    "fit_bridge_likelihood",
+    "scenario_passes",
+    "simply_supported_shapes",
+    "IDENTIFICATION_METHODS",
+    "IdentificationMethod",
+    "identification_method",
+    "identification_method_names",
+    "DEFAULT_IDENTIFICATION_METHOD",
+]
+
+#: False-alarm probability of the likelihood-ratio detection test of a mode (over its whole band).
+FALSE_ALARM = 0.01
+#: Default half-width of each frequency search band (relative).
+SEARCH_BAND = 0.2
+# Damping ratios searched (the bounds of the fit), -.
+_DAMPING_BOUNDS = (0.002, 0.2)
+_START_DAMPING = 0.02
+# A standard deviation above this fraction of the frequency is not sound.
+_MAX_RELATIVE_STD = 0.05
+# Road: ISO 8608 reference wavenumber (cycle/m) and class A geometric mean G_d(n0) (m^3).
+_N0 = 0.1
+_CLASS_A = 16e-6
+
+
+def simply_supported_shapes(length: float, modes: int):
+    r"""Mode shapes :math:`\sin(n\pi x/L)` of a simply supported span and their slopes.
+
+    Parameters
+    ----------
+    length : float
+        Span L, m.
+    modes : int
+        Number of modes.
+
+    Returns
+    -------
+    list of callable
+        ``shape(x, derivative=0)`` per mode: the shape (-) or its slope
+        (1/m) at positions ``x`` (m); zero off the span.
+    """
+    length = check_positive("bridge_length", length, "m")
+
+    def make(n: int):
+        k = n * math.pi / length
+
+        def shape(x, derivative: int = 0):
+            x = np.asarray(x, dtype=float)
+            on = (x >= 0.0) & (x <= length)
+            value = np.sin(k * x) if derivative == 0 else k * np.cos(k * x)
+            return np.where(on, value, 0.0)
+
+        return shape
+
+    return [make(n) for n in range(1, int(modes) + 1)]
+
+
+# ---------------------------------------------------------------------------
+# Passes: anti-alias filter, decimation
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PreparedPass:
+    """One pass on the model's time grid (:func:`prepare_pass`).
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Decimated sample times, s.
+    values : ndarray, shape (n, n_channels)
+        Anti-alias filtered, decimated measurements (channel units); NaN
+        where missing.
+    noise_scale : ndarray, shape (n_channels,)
+        Standard deviation of each channel on the model grid (filtered
+        sensor noise and model-error floor), channel units.
+    axle_position : ndarray, shape (n, n_axles)
+        Axle positions from the left support at the decimated times, m.
+    speed : float
+        m/s.
+    axle_offsets : ndarray, shape (n_axles,)
+        m behind the front axle.
+    static_axle_loads : ndarray, shape (n_axles,)
+        N, compression positive.
+    time_step : float
+        Model step h, s.
+    """
+
+    time: np.ndarray
+    values: np.ndarray
+    noise_scale: np.ndarray
+    axle_position: np.ndarray
+    speed: float
+    axle_offsets: np.ndarray
+    static_axle_loads: np.ndarray
+    time_step: float
+
+    def key(self) -> bytes:
+        """Passes with equal keys share the covariance recursion of the Kalman filter."""
+        return (np.round(self.axle_position, 6).tobytes() + np.isnan(self.values).tobytes()
+                + np.float64(self.speed).tobytes())
+
+
+def _get(item, *names, default=None):
+    for name in names:
+        if isinstance(item, Mapping) and name in item:
+            return item[name]
+        if hasattr(item, name):
+            return getattr(item, name)
+    return default
+
+
+def prepare_pass(item, *, decimation: int, noise_std, floor: float = 1e-3) -> PreparedPass:
+    """Anti-alias filter and decimate one pass.
+
+    Parameters
+    ----------
+    item : object or mapping, or (crossing, measurements)
+        With ``time`` (s), ``measurements`` (n, n_channels) (or
+        ``values``), ``axle_position`` (n, n_axles) m, ``speed`` m/s,
+        ``axle_offsets`` m, ``static_axle_loads`` N.
+    decimation : int
+        Keep every ``decimation``-th sample after a zero-phase FIR low-pass
+        at 0.8 of the new Nyquist frequency.
+    noise_std : array_like, shape (n_channels,)
+        Sensor noise standard deviation per channel at the recorded rate.
+    floor : float
+        Model-error floor added to each channel's noise, as a fraction of
+        the channel's RMS, -.
+    """
+    if isinstance(item, tuple) and len(item) == 2:
+        crossing, measured = item
+    else:
+        crossing = measured = item
+    time = np.asarray(_get(crossing, "time"), dtype=float)
+    values = _get(measured, "measurements", "values")
+    if hasattr(values, "values") and not isinstance(values, np.ndarray):
+        values = values.values
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 1:
+        values = values[:, None]
+    if time.ndim != 1 or values.shape[0] != time.size:
+        raise ParameterError(f"measurements must be (len(time), n_channels) = ({time.size}, ...), got "
+                             f"{values.shape}")
+    positions = np.asarray(_get(crossing, "axle_position"), dtype=float)
+    if positions.ndim != 2 or positions.shape[0] != time.size:
+        raise ParameterError(f"axle_position must be ({time.size}, n_axles) m, got {positions.shape}")
+    speed = check_positive("speed", float(_get(crossing, "speed")), "m/s")
+    offsets = np.asarray(_get(crossing, "axle_offsets"), dtype=float).reshape(-1)
+    loads = np.asarray(_get(crossing, "static_axle_loads"), dtype=float).reshape(-1)
+    if offsets.size != positions.shape[1] or loads.size != positions.shape[1]:
+        raise ParameterError(f"axle_offsets and static_axle_loads need {positions.shape[1]} entries (axles), "
+                             f"got {offsets.size} and {loads.size}")
+    sigma = np.asarray(noise_std, dtype=float).reshape(-1)
+    if sigma.size != values.shape[1] or np.any(sigma < 0) or not np.all(np.isfinite(sigma)):
+        raise ParameterError(f"noise_std must be {values.shape[1]} non-negative numbers (channel units), "
+                             f"got {noise_std!r}")
+    dt = float(np.median(np.diff(time)))
+    r = int(decimation)
+    if r > 1:
+        taps = scipy.signal.firwin(40 * r + 1, 0.5 / r)      # cutoff half the new Nyquist frequency
+        missing = ~np.isfinite(values)
+        filled = np.where(missing, 0.0, values)
+        filtered = scipy.signal.fftconvolve(filled, taps[:, None], mode="same", axes=0)
+        touched = scipy.signal.fftconvolve(missing.astype(float), np.abs(taps)[:, None], mode="same", axes=0)
+        filtered[touched > 1e-9] = np.nan
+        half = 20 * r
+        filtered[:half] = np.nan
+        filtered[-half:] = np.nan
+        gain = float(np.sum(taps ** 2))
+    else:
+        filtered, gain = values.copy(), 1.0
+    keep = slice(0, None, r)
+    decimated = filtered[keep]
+    finite = np.isfinite(values)
+    rms = np.sqrt(np.sum(np.where(finite, values, 0.0) ** 2, axis=0) / np.maximum(finite.sum(axis=0), 1))
+    scale = np.sqrt(sigma ** 2 * gain + (floor * rms) ** 2)
+    scale = np.where(scale > 0, scale, 1.0)
+    return PreparedPass(time=time[keep], values=decimated, noise_scale=scale,
+                        axle_position=positions[keep], speed=speed, axle_offsets=offsets,
+                        static_axle_loads=loads, time_step=dt * r)
+
+
+# ---------------------------------------------------------------------------
+# The model
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Structure:
+    """Everything of the state-space model that does not depend on the bridge parameters."""
+
+    n_v: int                # vehicle DOFs
+    n_axles: int
+    n_modes: int
+    n_head: int             # [q, dq, y, dy, rho, drho] (rho one step ahead of the front axle)
+    n_state: int            # head + delay chain
+    M_inv: np.ndarray
+    K_tot: np.ndarray
+    C_tot: np.ndarray
+    W: np.ndarray
+    k_t: np.ndarray
+    c_t: np.ndarray
+    H_acc: np.ndarray       # selects measured DOF accelerations (rows)
+    H_el: np.ndarray        # elongation rows of Psi (n_el, n_v + n_axles)
+    delays: np.ndarray      # per axle, lag of its road in steps (float, >= 1)
+    road_corner: float      # rad/s
+    road_intensity: float   # m^2/s (two-sided intensity of d rho/dt at low frequency)
+
+    def lag(self, j: int) -> tuple[int, int]:
+        """State indices of (rho, drho) j steps ago (0 = now, in the head)."""
+        if j == 0:
+            return self.n_head - 2, self.n_head - 1
+        base = self.n_head + 2 * (j - 1)
+        return base, base + 1
+
+    def delayed_road(self, axle: int, lag_offset: int, h: float) -> np.ndarray:
+        """Map (2, n_state) from the state to (rho, drho) at t - tau_axle + lag_offset*h... (Hermite)."""
+        position = self.delays[axle] - lag_offset      # steps back from now
+        out = np.zeros((2, self.n_state))
+        j = int(math.floor(position + 1e-9))
+        frac = position - j
+        if frac < 1e-9:
+            a, b = self.lag(j)
+            out[0, a] = 1.0
+            out[1, b] = 1.0
+            return out
+        # between lag j+1 (s = 0) and lag j (s = 1): s = 1 - frac
+        s = 1.0 - frac
+        a0, b0 = self.lag(j + 1)
+        a1, b1 = self.lag(j)
+        h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+        d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+        out[0, a0] += h00
+        out[0, b0] += h10 * h
+        out[0, a1] += h01
+        out[0, b1] += h11 * h
+        out[1, a0] += d00 / h
+        out[1, b0] += d10
+        out[1, a1] += d01 / h
+        out[1, b1] += d11
+        return out
+
+
+def _structure(vehicle, channels, n_modes, h, speed, offsets, road_corner, road_intensity) -> _Structure:
+    M = np.asarray(vehicle.mass_matrix, float)
+    K = np.asarray(vehicle.stiffness_matrix, float)
+    C = np.asarray(vehicle.damping_matrix, float)
+    W = np.asarray(vehicle.contact_matrix, float)
+    k_t = np.asarray(vehicle.tyre_stiffness, float)
+    c_t = np.asarray(vehicle.tyre_damping, float)
+    n_v, n_axles = W.shape
+    dofs = list(vehicle.dof_names)
+    suspensions = list(vehicle.suspension_names)
+    psi = np.asarray(vehicle.elongation_matrix, float)
+    acc_rows, el_rows = [], []
+    for name in channels:
+        if name.endswith("_acceleration") and name[:-len("_acceleration")] in dofs:
+            row = np.zeros(n_v)
+            row[dofs.index(name[:-len("_acceleration")])] = 1.0
+            acc_rows.append((len(acc_rows) + len(el_rows), row))
+        elif name.endswith("_elongation") and name[:-len("_elongation")] in suspensions:
+            el_rows.append((len(acc_rows) + len(el_rows), psi[suspensions.index(name[:-len("_elongation")])]))
+        else:
+            raise ParameterError(f"channels: {name!r} is neither '<dof>_acceleration' of {dofs} nor "
+                                 f"'<suspension>_elongation' of {suspensions}")
+    order = [i for i, _ in acc_rows] + [i for i, _ in el_rows]
+    if order != list(range(len(channels))):
+        raise ParameterError("channels must list the accelerations first, then the elongations "
+                             f"(as vbitools.sensors does), got {list(channels)!r}")
+    # The head holds the road one step ahead of the front axle, so every axle's road over a step is the
+    # cubic Hermite path between two stored (rho, drho) nodes: axle i reads lag tau_i / h + 1.
+    delays = np.asarray(offsets, float) / speed / h + 1.0
+    chain = int(math.floor(float(np.max(delays)) + 1e-9)) + 1
+    n_head = 2 * n_v + 2 * n_modes + 2
+    return _Structure(n_v=n_v, n_axles=n_axles, n_modes=n_modes, n_head=n_head, n_state=n_head + 2 * chain,
+                      M_inv=np.linalg.inv(M), K_tot=K + W @ np.diag(k_t) @ W.T, C_tot=C + W @ np.diag(c_t) @ W.T,
+                      W=W, k_t=k_t, c_t=c_t,
+                      H_acc=np.array([row for _, row in acc_rows]).reshape(-1, n_v),
+                      H_el=np.array([row for _, row in el_rows]).reshape(-1, n_v + n_axles),
+                      delays=delays, road_corner=float(road_corner), road_intensity=float(road_intensity))
+
+
+def _contact_maps(st: _Structure, phi, dphi, v, road):
+    """Linear maps (n_axles, n_state) of u_cp and du_cp from the state, given road maps per axle."""
+    n_v, m = st.n_v, st.n_modes
+    iy = 2 * n_v
+    u = np.zeros((st.n_axles, st.n_state))
+    du = np.zeros((st.n_axles, st.n_state))
+    u[:, iy:iy + m] = phi
+    du[:, iy + m:iy + 2 * m] = phi
+    du[:, iy:iy + m] += v * dphi
+    for i in range(st.n_axles):
+        u[i] += road[i][0]
+        du[i] += road[i][1]
+    return u, du
+
+
+def _road_now(st: _Structure, h: float):
+    """(rho, drho) maps of each axle at the current time (front from the head, others from the chain)."""
+    maps = []
+    for i in range(st.n_axles):
+        maps.append(st.delayed_road(i, 0, h))
+    return maps
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """Per-step shape values of a pass group (independent of the bridge parameters)."""
+
+    phi: np.ndarray         # (n, n_axles, m) at the samples
+    dphi: np.ndarray
+    phi_mid: np.ndarray     # (n-1, n_axles, m) at the step midpoints
+    dphi_mid: np.ndarray
+    H: np.ndarray           # (n, n_channels, n_state) measurement maps
+
+
+def _grid(st: _Structure, shapes, positions: np.ndarray, v: float, h: float) -> _Grid:
+    n = positions.shape[0]
+    mid = 0.5 * (positions[1:] + positions[:-1])
+    phi = np.stack([shape(positions) for shape in shapes], axis=-1)
+    dphi = np.stack([shape(positions, 1) for shape in shapes], axis=-1)
+    phi_mid = np.stack([shape(mid) for shape in shapes], axis=-1)
+    dphi_mid = np.stack([shape(mid, 1) for shape in shapes], axis=-1)
+    road = _road_now(st, h)
+    n_v = st.n_v
+    rows_acc = st.H_acc.shape[0]
+    H = np.zeros((n, rows_acc + st.H_el.shape[0], st.n_state))
+    q = np.zeros((n_v, st.n_state))
+    q[:, :n_v] = np.eye(n_v)
+    dq = np.zeros((n_v, st.n_state))
+    dq[:, n_v:2 * n_v] = np.eye(n_v)
+    for k in range(n):
+        u, du = _contact_maps(st, phi[k], dphi[k], v, road)
+        acc = st.M_inv @ (-st.C_tot @ dq - st.K_tot @ q + st.W @ (st.k_t[:, None] * u + st.c_t[:, None] * du))
+        H[k, :rows_acc] = st.H_acc @ acc
+        H[k, rows_acc:] = st.H_el[:, :n_v] @ q + st.H_el[:, n_v:] @ u
+    return _Grid(phi=phi, dphi=dphi, phi_mid=phi_mid, dphi_mid=dphi_mid, H=H)
+
+
+def _continuous(st: _Structure, phi, dphi, v, omega, zeta, inv_mass, static_loads):
+    """Plant matrices on [q, dq, y, dy]: A, B (road inputs rho_i, drho_i of every axle), b (static loads)."""
+    n_v, m = st.n_v, st.n_modes
+    n_p = 2 * n_v + 2 * m
+    iq, idq, iy, idy = 0, n_v, 2 * n_v, 2 * n_v + m
+    A = np.zeros((n_p, n_p))
+    A[iq:iq + n_v, idq:idq + n_v] = np.eye(n_v)
+    A[iy:iy + m, idy:idy + m] = np.eye(m)
+    # lambda = k_t (phi y + rho - W^T q) + c_t (phi dy + v dphi y + drho - W^T dq)
+    lam = np.zeros((st.n_axles, n_p))
+    lam[:, iq:iq + n_v] = -st.k_t[:, None] * st.W.T
+    lam[:, idq:idq + n_v] = -st.c_t[:, None] * st.W.T
+    lam[:, iy:iy + m] = st.k_t[:, None] * phi + st.c_t[:, None] * v * dphi
+    lam[:, idy:idy + m] = st.c_t[:, None] * phi
+    lam_road = np.zeros((st.n_axles, 2 * st.n_axles))     # lambda from (rho_i, drho_i)
+    for i in range(st.n_axles):
+        lam_road[i, 2 * i] = st.k_t[i]
+        lam_road[i, 2 * i + 1] = st.c_t[i]
+    # m q'' + c q' + k q = W lambda (suspension only: the tyres are in lambda)
+    A[idq:idq + n_v, iq:iq + n_v] = -st.M_inv @ (st.K_tot - st.W @ np.diag(st.k_t) @ st.W.T)
+    A[idq:idq + n_v, idq:idq + n_v] = -st.M_inv @ (st.C_tot - st.W @ np.diag(st.c_t) @ st.W.T)
+    A[idq:idq + n_v] += st.M_inv @ st.W @ lam
+    bridge_force = -(inv_mass[:, None] * phi.T)            # (m, n_axles): y'' per unit (upward-positive) load
+    A[idy:idy + m] += bridge_force @ lam
+    A[idy:idy + m, iy:iy + m] -= np.diag(omega ** 2)
+    A[idy:idy + m, idy:idy + m] -= np.diag(2 * zeta * omega)
+    B = np.zeros((n_p, 2 * st.n_axles))
+    B[idq:idq + n_v] = st.M_inv @ st.W @ lam_road
+    B[idy:idy + m] = bridge_force @ lam_road
+    b = np.zeros(n_p)
+    b[idy:idy + m] = bridge_force @ static_loads
+    return A, B, b
+
+
+# Hermite basis as polynomials in s (columns: s^0..s^3) for (rho0, h drho0, rho1, h drho1), and its derivative.
+_HERMITE = np.array([[1, 0, -3, 2], [0, 1, -2, 1], [0, 0, 3, -2], [0, 0, -1, 1]], dtype=float)
+_HERMITE_D = np.array([[0, -6, 6, 0], [1, -4, 3, 0], [0, 6, -6, 0], [0, -2, 3, 0]], dtype=float)
+
+
+def _discrete_step(st, A, B, b, h, start_maps, end_maps):
+    """Plant rows (n_p x n_state) and static input (n_p,) of one step: exact for the cubic road path."""
+    n_p = A.shape[0]
+    n_in = B.shape[1] + 1
+    size = n_p + 4 * n_in
+    Mx = np.zeros((size, size))
+    Mx[:n_p, :n_p] = A * h
+    Mx[:n_p, n_p:n_p + n_in] = np.column_stack([B, b]) * h
+    for j in range(3):
+        Mx[n_p + j * n_in:n_p + (j + 1) * n_in, n_p + (j + 1) * n_in:n_p + (j + 2) * n_in] = np.eye(n_in)
+    E = scipy.linalg.expm(Mx)
+    gammas = np.stack([math.factorial(j) * E[:n_p, n_p + j * n_in:n_p + (j + 1) * n_in] for j in range(4)])
+    F = np.zeros((n_p, st.n_state))
+    F[:, :n_p] = E[:n_p, :n_p]
+    u = gammas[0][:, -1].copy()               # static loads (constant over the step)
+    for i in range(st.n_axles):
+        e0, e1 = start_maps[i], end_maps[i]
+        nodes = np.vstack([e0[0], h * e0[1], e1[0], h * e1[1]])        # (4, n_state)
+        coeff_rho = _HERMITE.T @ nodes                                  # (4 powers, n_state)
+        coeff_drho = (_HERMITE_D.T @ nodes) / h
+        F += np.einsum("pn,ps->ns", gammas[:, :, 2 * i], coeff_rho) \
+            + np.einsum("pn,ps->ns", gammas[:, :, 2 * i + 1], coeff_drho)
+    return F, u
+
+
+def _road_generator(st: _Structure, h: float):
+    """Transition (2x2) and covariance (2x2) of (rho, drho) over one step (exact OU discretisation)."""
+    a = np.array([[0.0, 1.0], [0.0, -st.road_corner]])
+    q = st.road_intensity * st.road_corner ** 2          # white-noise intensity driving drho
+    V = np.zeros((4, 4))
+    V[:2, :2] = -a * h
+    V[:2, 2:] = np.array([[0.0, 0.0], [0.0, q]]) * h
+    V[2:, 2:] = a.T * h
+    EV = scipy.linalg.expm(V)
+    Fr = EV[2:, 2:].T
+    Q = Fr @ EV[:2, 2:]
+    return Fr, 0.5 * (Q + Q.T)
+
+
+def _transition(st: _Structure, grid: _Grid, k: int, v, h, omega, zeta, inv_mass, static_loads, cache):
+    """Plant rows F_p (n_p x n_state) and static input u_p of step k -> k+1 (cached off the span)."""
+    phi, dphi = grid.phi_mid[k], grid.dphi_mid[k]
+    off = not (np.any(phi) or np.any(dphi))
+    if off and "off" in cache:
+        return cache["off"]
+    if "start" not in cache:
+        cache["start"] = [st.delayed_road(i, 0, h) for i in range(st.n_axles)]
+        cache["end"] = [st.delayed_road(i, 1, h) for i in range(st.n_axles)]
+    A, B, b = _continuous(st, phi, dphi, v, omega, zeta, inv_mass, static_loads)
+    out = _discrete_step(st, A, B, b, h, cache["start"], cache["end"])
+    if off:
+        cache["off"] = out
+    return out
+
+
+def _shift_source(st: _Structure) -> np.ndarray:
+    """For the rows after the plant: the state index each comes from (road generator rows: itself)."""
+    n_p = st.n_head - 2
+    source = np.arange(st.n_state)
+    for j in range(1, (st.n_state - st.n_head) // 2 + 1):
+        a1, c1 = st.lag(j)
+        a0, c0 = st.lag(j - 1)
+        source[a1], source[c1] = a0, c0
+    return source[n_p:]
+
+
+def _propagate(P, X, F_p, u_p, Fr, Qr, source, n_p):
+    """P <- F P F^T + Q and X <- F X + u for the structured F (plant rows, road generator, shift)."""
+    N = P.shape[0]
+    T = np.empty_like(P)
+    T[:n_p] = F_p @ P
+    T[n_p:] = P[source]
+    T[n_p:n_p + 2] = Fr @ P[n_p:n_p + 2]
+    out = np.empty_like(P)
+    out[:, :n_p] = T @ F_p.T
+    out[:, n_p:] = T[:, source]
+    out[:, n_p:n_p + 2] = T[:, n_p:n_p + 2] @ Fr.T
+    out[n_p:n_p + 2, n_p:n_p + 2] += Qr
+    Xn = np.empty_like(X)
+    Xn[:n_p] = F_p @ X + u_p[:, None]
+    Xn[n_p:] = X[source]
+    Xn[n_p:n_p + 2] = Fr @ X[n_p:n_p + 2]
+    return 0.5 * (out + out.T), Xn
+
+
+def _initial(st: _Structure):
+    """Prior mean and covariance before the warm-up: vehicle loose, bridge at rest, road diffuse."""
+    N = st.n_state
+    P = np.zeros((N, N))
+    n_v = st.n_v
+    P[:n_v, :n_v] = np.eye(n_v) * 1e-4
+    P[n_v:2 * n_v, n_v:2 * n_v] = np.eye(n_v) * 1e-2
+    ir, idr = st.lag(0)
+    P[ir, ir] = 1e-4
+    P[idr, idr] = st.road_intensity * st.road_corner / 2.0
+    for j in range(1, (N - st.n_head) // 2 + 1):
+        a, c = st.lag(j)
+        P[a, a] = 1e-4
+        P[c, c] = P[idr, idr]
+    return np.zeros(N), P
+
+
+# ---------------------------------------------------------------------------
+# The likelihood
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class _Problem:
+    structure: _Structure
+    groups: list            # [(grid, Y (n, n_ch, P), h, v, static_loads, n_warm)]
+    shapes: list
+    modal_mass: np.ndarray
+    evaluations: int = 0
+
+
+def _setup(passes: Sequence[PreparedPass], vehicle, channels, shapes, modal_mass, road_corner, road_roughness):
+    first = passes[0]
+    h, v = first.time_step, first.speed
+    groups = {}
+    for p in passes:
+        if not math.isclose(p.time_step, h, rel_tol=1e-9) or not math.isclose(p.speed, v, rel_tol=1e-12):
+            key = None
+        else:
+            key = p.key()
+        groups.setdefault(key if key is not None else id(p), []).append(p)
+    st_cache = {}
+    out = []
+    structure = None
+    for members in groups.values():
+        p0 = members[0]
+        skey = (p0.time_step, p0.speed, tuple(p0.axle_offsets))
+        if skey not in st_cache:
+            st_cache[skey] = _structure(vehicle, channels, len(shapes), p0.time_step, p0.speed, p0.axle_offsets,
+                                        road_corner, 2 * math.pi ** 2 * road_roughness * _N0 ** 2 * p0.speed)
+        st = st_cache[skey]
+        structure = structure or st
+        grid = _grid(st, shapes, p0.axle_position, p0.speed, p0.time_step)
+        scale = np.mean([m.noise_scale for m in members], axis=0)       # one R for the shared recursion
+        grid = _Grid(phi=grid.phi, dphi=grid.dphi, phi_mid=grid.phi_mid, dphi_mid=grid.dphi_mid,
+                     H=grid.H / scale[None, :, None])
+        Y = np.stack([m.values / scale for m in members], axis=-1)
+        out.append((st, grid, Y, p0.time_step, p0.speed, p0.static_axle_loads))
+    return _Problem(structure=structure, groups=out, shapes=list(shapes), modal_mass=np.asarray(modal_mass, float))
+
+
+def _group_log_likelihood(st, grid, Y, h, v, loads, omega, zeta, inv_mass, record=None) -> float:
+    cache = {}
+    x, P = _initial(st)
+    X = np.repeat(x[:, None], Y.shape[2], axis=1)
+    n_p = st.n_head - 2
+    source = _shift_source(st)
+    Fr, Qr = _road_generator(st, h)
+    # warm-up: fill the delay chain with road consistent with the front axle's (no bridge, no data)
+    warm = int(math.ceil(float(np.max(st.delays)))) + 1
+    zero = np.zeros((1,) + grid.phi.shape[1:])
+    F_p, u_p = _transition(st, _Grid(zero, zero, zero, zero, grid.H[:1]), 0, v, h, omega, zeta, inv_mass,
+                           np.zeros_like(loads), {})
+    for _ in range(warm):
+        P, X = _propagate(P, X, F_p, u_p, Fr, Qr, source, n_p)
+    n_bridge = 2 * st.n_v
+    m = st.n_modes
+    P[n_bridge:n_bridge + 2 * m] = 0.0          # the bridge is at rest before the vehicle arrives
+    P[:, n_bridge:n_bridge + 2 * m] = 0.0
+    total = 0.0
+    n = Y.shape[0]
+    count = Y.shape[2]
+    for k in range(n):
+        y = Y[k]
+        seen = np.isfinite(y[:, 0])
+        if np.any(seen):
+            H = grid.H[k][seen]
+            PHt = P @ H.T
+            S = H @ PHt + np.eye(H.shape[0])
+            S_inv = np.linalg.inv(S)
+            sign, logdet = np.linalg.slogdet(S)
+            e = y[seen] - H @ X
+            if record is not None:
+                record.append((k, seen, e / np.sqrt(np.diag(S))[:, None]))
+            gain = PHt @ S_inv
+            X = X + gain @ e
+            P = P - gain @ PHt.T
+            total -= 0.5 * (count * (logdet + H.shape[0] * math.log(2 * math.pi)) + float(np.sum(e * (S_inv @ e))))
+        if k < n - 1:
+            F_p, u_p = _transition(st, grid, k, v, h, omega, zeta, inv_mass, loads, cache)
+            P, X = _propagate(P, X, F_p, u_p, Fr, Qr, source, n_p)
+    return total
+
+
+def log_likelihood(problem: _Problem, frequencies, damping_ratios, *, active=None) -> float:
+    """Gaussian log-likelihood of the prepared passes for given modal parameters.
+
+    Parameters
+    ----------
+    problem : the set-up passes (internal, from :func:`identify_bridge_likelihood`).
+    frequencies : array_like, shape (m,)
+        Undamped natural frequencies, Hz.
+    damping_ratios : array_like, shape (m,)
+        -.
+    active : array_like of bool, optional
+        Modes in the model; an inactive mode is decoupled (the "no mode" model).
+    """
+    omega = 2 * np.pi * np.asarray(frequencies, float)
+    zeta = np.asarray(damping_ratios, float)
+    inv_mass = 1.0 / problem.modal_mass
+    if active is not None:
+        inv_mass = np.where(np.asarray(active, bool), inv_mass, 0.0)
+    problem.evaluations += 1
+    return float(sum(_group_log_likelihood(st, grid, Y, h, v, loads, omega, zeta, inv_mass)
+                     for st, grid, Y, h, v, loads in problem.groups))
+
+
+# ---------------------------------------------------------------------------
+# The fit
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LikelihoodFit:
+    """Result of :func:`fit_bridge_likelihood`.
+
+    Parameters
+    ----------
+    frequencies : ndarray, shape (m,)
+        Maximum-likelihood undamped natural frequencies, Hz.
+    frequency_std : ndarray, shape (m,)
+        Cramér-Rao standard deviations (inverse observed Fisher information), Hz.
+    damping_ratios, damping_ratio_std : ndarray, shape (m,)
+        -.
+    log_likelihood : float
+        At the maximum (sum over passes), -.
+    statistic : ndarray, shape (m,)
+        Likelihood-ratio statistic 2 (l_max - l_without_mode) of each mode.
+    threshold : ndarray, shape (m,)
+        Detection threshold 2 ln(N/p) of each mode.
+    at_band_edge : ndarray of bool, shape (m,)
+    reference_frequencies : ndarray, shape (m,)
+        Centres of the search bands, Hz.
+    sample_rate : float
+        Model sampling rate after decimation, Hz.
+    passes : int
+    samples : int
+        Decimated samples summed over passes.
+    evaluations : int
+        Likelihood evaluations used.
+    window : tuple of float
+        First and last decimated time of the first pass, s.
+    """
+
+    frequencies: np.ndarray
+    frequency_std: np.ndarray
+    damping_ratios: np.ndarray
+    damping_ratio_std: np.ndarray
+    log_likelihood: float
+    statistic: np.ndarray
+    threshold: np.ndarray
+    at_band_edge: np.ndarray
+    reference_frequencies: np.ndarray
+    sample_rate: float
+    passes: int
+    samples: int
+    evaluations: int
+    window: tuple
+
+    @property
+    def detected(self) -> np.ndarray:
+        """Modes whose likelihood-ratio statistic reaches the threshold (bool)."""
+        return self.statistic >= self.threshold
+
+    @property
+    def sound(self) -> np.ndarray:
+        """Detected, inside the band and with a standard deviation below 5 % (bool)."""
+        std = np.where(np.isfinite(self.frequency_std), self.frequency_std, np.inf)
+        return self.detected & ~self.at_band_edge & (std <= _MAX_RELATIVE_STD * self.frequencies)
+
+
+def _mode_shapes(count, bridge_length, mode_shapes, modal_mass, mass_per_length, bridge):
+    """Shapes (callables) and modal masses (kg) from the arguments."""
+    if mode_shapes is not None:
+        shapes = list(mode_shapes)
+        if len(shapes) < count:
+            raise ParameterError(f"mode_shapes holds {len(shapes)} shapes; {count} modes were asked for")
+        shapes = shapes[:count]
+        if modal_mass is None:
+            raise ParameterError("modal_mass (kg) is needed with mode_shapes (1 for mass-normalised shapes)")
+    else:
+        shapes = simply_supported_shapes(bridge_length, count)
+        if modal_mass is None:
+            if mass_per_length is None and bridge is not None:
+                mass_per_length = getattr(bridge, "mass_per_length", None)
+            if mass_per_length is None:
+                raise ParameterError("give modal_mass (kg) or mass_per_length (kg/m) of the bridge")
+            modal_mass = check_positive("mass_per_length", mass_per_length, "kg/m") * bridge_length / 2.0
+    mass = np.broadcast_to(np.asarray(modal_mass, dtype=float), (count,)).copy()
+    if np.any(~np.isfinite(mass)) or np.any(mass <= 0):
+        raise ParameterError(f"modal_mass must be positive and finite, got {modal_mass!r} kg")
+    return shapes, mass
+
+
+def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, reference_frequencies, bridge_length=None,
+                          mode_shapes=None, modal_mass=None, mass_per_length=None, search_band: float = SEARCH_BAND,
+                          decimation: int | None = None, road_roughness: float = _CLASS_A,
+                          model_floor: float = 1e-3, false_alarm: float = FALSE_ALARM, scan_points: int = 9,
+                          progress: Callable[[float], object] | None = None) -> LikelihoodFit:
+    r"""Maximise the likelihood of the raw measurements of several passes over the modal parameters.
+
+    Parameters are those of :func:`identify_bridge_likelihood` (which see);
+    ``reference_frequencies`` (Hz) centre the search bands
+    :math:`[1 - b, 1 + b] f_{ref}`.
+
+    Returns
+    -------
+    LikelihoodFit
+    """
+    items = list(passes)
+    if not items:
+        raise ParameterError("passes must hold at least one pass")
+    reference = np.asarray(reference_frequencies, dtype=float).reshape(-1)
+    if reference.size == 0 or np.any(~np.isfinite(reference)) or np.any(reference <= 0):
+        raise ParameterError(f"reference_frequencies must be positive and finite, got {reference_frequencies!r} Hz")
+    band = float(search_band)
+    if not 0.0 < band < 0.5:
+        raise ParameterError(f"search_band must lie in (0, 0.5) (relative), got {search_band!r}")
+    first = items[0][0] if isinstance(items[0], tuple) else items[0]
+    if bridge_length is None:
+        bridge_length = _get(first, "bridge_length")
+        if bridge_length is None and _get(first, "bridge") is not None:
+            bridge_length = getattr(_get(first, "bridge"), "length", None)
+    length = check_positive("bridge_length", bridge_length, "m")
+    m = reference.size
+    shapes, mass = _mode_shapes(m, length, mode_shapes, modal_mass, mass_per_length, _get(first, "bridge"))
+    time = np.asarray(_get(first, "time"), dtype=float)
+    speed = float(_get(first, "speed"))
+    if decimation is None:
+        # the model grid keeps up to a quarter of its rate: the top band edge plus sidebands and 3 Hz
+        top = float(np.max(reference * (1 + band) + np.arange(1, m + 1) * speed / (2 * length))) + 3.0
+        decimation = max(1, int(1.0 / (float(np.median(np.diff(time))) * 4.0 * top)))
+    prepared = [prepare_pass(item, decimation=decimation, noise_std=noise_std, floor=model_floor) for item in items]
+    problem = _setup(prepared, vehicle_model, tuple(channels), shapes, mass, 2 * math.pi / (4.0 * prepared[0].time_step),
+                     road_roughness)
+    calls = [0]
+    budget = m * (scan_points + 20) + 8 * m + m
+
+    def ll(f, z, active=None):
+        calls[0] += 1
+        if progress is not None:
+            progress(min(calls[0] / budget, 0.99))
+        return log_likelihood(problem, f, z, active=active)
+
+    f = reference.copy()
+    z = np.full(m, _START_DAMPING)
+    best = ll(f, z)
+    lo, hi = reference * (1 - band), reference * (1 + band)
+    for j in range(m):                                      # scan each band, the others where they are
+        grid = np.linspace(lo[j], hi[j], int(scan_points))
+        values = []
+        for g in grid:
+            trial = f.copy()
+            trial[j] = g
+            values.append(ll(trial, z))
+        i = int(np.argmax(values))
+        if values[i] > best:
+            best, f[j] = values[i], grid[i]
+        step = grid[1] - grid[0]
+        f[j], best = _refine(lambda g: ll(np.where(np.arange(m) == j, g, f), z), f[j], step, lo[j], hi[j], best)
+    for _ in range(1):                                      # one sweep over the damping and back to the frequencies
+        for j in range(m):
+            log_z, best = _refine(lambda a: ll(f, np.where(np.arange(m) == j, math.exp(a), z)), math.log(z[j]),
+                                  0.5, math.log(_DAMPING_BOUNDS[0]), math.log(_DAMPING_BOUNDS[1]), best)
+            z[j] = math.exp(log_z)
+            f[j], best = _refine(lambda g: ll(np.where(np.arange(m) == j, g, f), z), f[j],
+                                 0.01 * reference[j], lo[j], hi[j], best)
+    # Observed Fisher information, per mode on (f_n, zeta_n) (the modes barely couple), central differences.
+    f_std = np.full(m, np.nan)
+    z_std = np.full(m, np.nan)
+    for j in range(m):
+        hf, hz = 2e-3 * f[j], 0.15 * z[j]
+        e_f = np.where(np.arange(m) == j, hf, 0.0)
+        e_z = np.where(np.arange(m) == j, hz, 0.0)
+        fpp, fmm = ll(f + e_f, z), ll(f - e_f, z)
+        zpp, zmm = ll(f, z + e_z), ll(f, z - e_z)
+        c_pp, c_pm = ll(f + e_f, z + e_z), ll(f + e_f, z - e_z)
+        c_mp, c_mm = ll(f - e_f, z + e_z), ll(f - e_f, z - e_z)
+        h_ff = (fpp - 2 * best + fmm) / hf ** 2
+        h_zz = (zpp - 2 * best + zmm) / hz ** 2
+        h_fz = (c_pp - c_pm - c_mp + c_mm) / (4 * hf * hz)
+        info = -np.array([[h_ff, h_fz], [h_fz, h_zz]])
+        if np.all(np.isfinite(info)) and np.linalg.det(info) > 0 and info[0, 0] > 0:
+            cov = np.linalg.inv(info)
+            f_std[j], z_std[j] = math.sqrt(cov[0, 0]), math.sqrt(cov[1, 1])
+    # Likelihood-ratio test of each mode against the model without it (the others at their estimates).
+    statistic = np.array([2.0 * (best - ll(f, z, active=np.arange(m) != j)) for j in range(m)])
+    duration = (length + float(np.max(prepared[0].axle_offsets))) / speed
+    trials = np.maximum(2.0 * band * reference * duration, 1.0)
+    threshold = 2.0 * np.log(trials / float(false_alarm))
+    edge = (np.abs(f - lo) < 0.02 * (hi - lo)) | (np.abs(hi - f) < 0.02 * (hi - lo))
+    if progress is not None:
+        progress(1.0)
+    return LikelihoodFit(frequencies=f, frequency_std=f_std, damping_ratios=z, damping_ratio_std=z_std,
+                         log_likelihood=best, statistic=statistic, threshold=threshold, at_band_edge=edge,
+                         reference_frequencies=reference, sample_rate=1.0 / prepared[0].time_step,
+                         passes=len(prepared), samples=int(sum(p.time.size for p in prepared)),
+                         evaluations=calls[0], window=(float(prepared[0].time[0]), float(prepared[0].time[-1])))
+
+
+def _refine(function, x0, step, lo, hi, best):
+    """Bounded scalar maximisation around ``x0`` (Brent in [x0 - step, x0 + step] within [lo, hi])."""
+    a, b = max(lo, x0 - step), min(hi, x0 + step)
+    if b <= a:
+        return x0, best
+    result = scipy.optimize.minimize_scalar(lambda x: -function(x), bounds=(a, b), method="bounded",
+                                            options={"xatol": 1e-4 * max(abs(x0), step), "maxiter": 12})
+    if -result.fun > best:
+        return float(result.x), float(-result.fun)
+    return x0, best
+
+
+def identify_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, modes: int = 2,
+                               reference_frequencies=None, bridge_length=None, mode_shapes=None, modal_mass=None,
+                               mass_per_length=None, search_band: float = SEARCH_BAND, decimation: int | None = None,
+                               road_roughness: float = _CLASS_A, model_floor: float = 1e-3,
+                               false_alarm: float = FALSE_ALARM, progress=None):
+    r"""Identify bridge frequencies from the raw vehicle measurements of one or more passes.
+
+    Parameters
+    ----------
+    passes : sequence
+        Each pass an object or mapping with ``time`` (n,) s,
+        ``measurements`` (n, n_channels) in channel units (NaN = missing),
+        ``axle_position`` (n, n_axles) m from the left support, ``speed``
+        m/s, ``axle_offsets`` (n_axles,) m behind the front axle and
+        ``static_axle_loads`` (n_axles,) N; or a pair ``(crossing,
+        measurements)`` of a crossing description with those attributes
+        (and optionally ``bridge_length``, ``bridge``) and the measured
+        array (or an object with ``values``).
+    vehicle_model : vbitools.vehicles.VehicleModel
+        The vehicle's physical lumped model.
+    channels : sequence of str
+        Channel names, accelerations first (``<dof>_acceleration``, m/s^2)
+        then elongations (``<suspension>_elongation``, m).
+    noise_std : array_like, shape (n_channels,)
+        Sensor noise standard deviation of each channel at the recorded
+        rate, channel units.
+    modes : int
+        Number of modes (used when ``reference_frequencies`` is not given).
+    reference_frequencies : array_like, shape (m,)
+        Design-model frequencies, Hz: the centres of the search bands.
+    bridge_length : float, optional
+        Span L, m (default from the first pass: ``bridge_length`` or
+        ``bridge.length``).
+    mode_shapes : sequence of callable, optional
+        ``shape(x, derivative)`` per mode (x in m from the left support,
+        zero off the span); default :func:`simply_supported_shapes`.
+    modal_mass : float or array_like, optional
+        Modal mass of each shape, kg (needed with ``mode_shapes``; 1 for
+        mass-normalised shapes). Default :math:`\mu L / 2`.
+    mass_per_length : float, optional
+        :math:`\mu`, kg/m (default from ``bridge.mass_per_length``).
+    search_band : float
+        Relative half-width of each search band.
+    decimation : int, optional
+        Decimation factor (default: the model rate is four times the top of
+        the highest band plus its sidebands and 3 Hz).
+    road_roughness : float
+        ISO 8608 :math:`G_d(n_0)` of the road model, m^3 (default class A).
+    model_floor : float
+        Model-error floor added to each channel's noise, fraction of its RMS.
+    false_alarm : float
+        False-alarm probability of each mode's detection test.
+    progress : callable, optional
+        ``progress(fraction)``.
+
+    Returns
+    -------
+    vbitools.identification.CombinedIdentification
+        ``identified_hz`` the joint maximum-likelihood frequencies (``nan``
+        where the mode is not sound), ``uncertainty_hz`` their Cramér-Rao
+        standard deviations, ``spread_hz`` ``nan`` (one joint fit),
+        ``passes_used`` the number of passes where the mode is sound, and
+        one :class:`~vbitools.identification.BridgeIdentification` holding
+        the fit (its ``fit.significance`` the likelihood-ratio statistic).
+    """
+    from vbitools.identification import BridgeIdentification, CombinedIdentification, ModalFit
+
+    items = list(passes)
+    if reference_frequencies is None:
+        raise ParameterError("reference_frequencies (Hz) are needed: the design model's first frequencies")
+    reference = np.asarray(reference_frequencies, dtype=float).reshape(-1)
+    if isinstance(modes, bool) or not isinstance(modes, (int, np.integer)) or modes < 1:
+        raise ParameterError(f"modes must be a positive integer, got {modes!r}")
+    reference = reference[:int(modes)]
+    fit = fit_bridge_likelihood(items, vehicle_model=vehicle_model, channels=channels, noise_std=noise_std,
+                                reference_frequencies=reference, bridge_length=bridge_length, mode_shapes=mode_shapes,
+                                modal_mass=modal_mass, mass_per_length=mass_per_length, search_band=search_band,
+                                decimation=decimation, road_roughness=road_roughness, model_floor=model_floor,
+                                false_alarm=false_alarm, progress=progress)
+    sound = fit.sound
+    identified = np.where(sound, fit.frequencies, np.nan)
+    modal = ModalFit(mode_numbers=np.arange(1, reference.size + 1), frequencies=fit.frequencies,
+                     frequency_std=np.nan_to_num(fit.frequency_std, nan=np.inf), damping_ratios=fit.damping_ratios,
+                     damping_ratio_std=fit.damping_ratio_std, gains=np.full(reference.size, np.nan),
+                     at_band_edge=fit.at_band_edge, significance=fit.statistic, detection_threshold=fit.threshold,
+                     relative_residual=float("nan"), cutoff=fit.sample_rate / 4.0, window=fit.window,
+                     samples=fit.samples)
+    first = items[0][0] if isinstance(items[0], tuple) else items[0]
+    single = BridgeIdentification(identified_hz=identified, uncertainty_hz=fit.frequency_std,
+                                  damping_ratio=fit.damping_ratios, bridge_frequencies_hz=reference,
+                                  raw_peaks_hz=np.full(reference.size, np.nan), mode_numbers=modal.mode_numbers,
+                                  relative_residual=float("nan"), speed=float(_get(first, "speed")), fit=modal)
+    return CombinedIdentification(identified_hz=identified, uncertainty_hz=np.where(sound, fit.frequency_std, np.nan),
+                                  spread_hz=np.full(reference.size, np.nan),
+                                  passes_used=np.where(sound, fit.passes, 0), bridge_frequencies_hz=reference,
+                                  passes=(single,))
+
+
+def scenario_passes(scenario, *, passes: int = 1, speeds=None, progress=None):
+    """Simulate and measure the passes of a scenario (road and sensor seeds increased by one per pass).
+
+    Returns
+    -------
+    list of dict
+        One per pass, the keys :func:`identify_bridge_likelihood` reads, plus
+        ``noise_std`` and ``channels``.
+    """
+    from vbitools.scenario import Scenario, load_scenario
+    from vbitools.sensors import SensorSpec, measure
+    from vbitools.simulation import simulate
+
+    base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    out = []
+    for k in range(int(passes)):
+        overrides = [f"sensors.seed={int(base['sensors'].get('seed', 0)) + k}"]
+        if "seed" in base["road"]:
+            overrides.append(f"road.seed={int(base['road']['seed']) + k}")
+        if speeds is not None:
+            speed_list = list(np.ravel(speeds))
+            overrides.append(f"run.speed={float(speed_list[k % len(speed_list)])!r}")
+        run = load_scenario(base.to_dict(), overrides)
+        simulation = simulate(run.bridge_model(), run.vehicle_model(), run.road_profile(), run.run_settings())
+        measured = measure(simulation, SensorSpec.from_section(run["sensors"]))
+        out.append({"time": simulation.time, "measurements": measured.values, "axle_position": simulation.axle_position,
+                    "speed": simulation.speed, "axle_offsets": simulation.axle_offsets,
+                    "static_axle_loads": simulation.static_axle_loads, "bridge_length": float(run["bridge"]["length"]),
+                    "noise_std": measured.noise_std, "channels": measured.names,
+                    "bridge_frequencies": simulation.bridge_frequencies})
+        if progress is not None:
+            progress((k + 1) / passes)
+    return out
+
+
+def _scenario_shapes(bridge, count):
+    """Sine shapes for a simply supported span, else the FE model's mass-normalised shapes (modal mass 1)."""
+    from vbitools.identification import check_simply_supported
+
+    try:
+        check_simply_supported(bridge)
+        return None, None
+    except ParameterError:
+        length = float(bridge.length)
+
+        def make(n):
+            def shape(x, derivative: int = 0):
+                x = np.asarray(x, dtype=float)
+                on = (x >= 0.0) & (x <= length)
+                return np.where(on, bridge.mode_shape(np.clip(x, 0.0, length), n, derivative=derivative), 0.0)
+            return shape
+        return [make(n) for n in range(1, count + 1)], 1.0
+
+
+def identify_scenario_likelihood(scenario, *, passes: int = 1, speeds=None, modes: int = 2, progress=None, **options):
+    """Simulate ``passes`` passes of a scenario and identify the bridge jointly by :func:`identify_bridge_likelihood`.
+
+    Parameters
+    ----------
+    scenario : vbitools.scenario.Scenario or str
+    passes : int
+    speeds : sequence of float, optional
+        m/s, used in turn.
+    modes : int
+    progress : callable, optional
+    **options
+        Passed to :func:`identify_bridge_likelihood`.
+
+    Returns
+    -------
+    vbitools.identification.CombinedIdentification
+    """
+    from vbitools.progress import report
+    from vbitools.scenario import Scenario, load_scenario
+
+    if isinstance(passes, bool) or not isinstance(passes, (int, np.integer)) or passes < 1:
+        raise ParameterError(f"passes must be a positive integer, got {passes!r}")
+    base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    vehicle = base.vehicle_model()
+    if vehicle.n_axles < 1 or len(vehicle.dof_names) == 0:
+        raise ParameterError(f"the likelihood identification needs a vehicle with DOFs; scenario {base.name!r} "
+                             f"has {vehicle.name!r}")
+    bridge = base.bridge_model()
+    shapes, unit_mass = _scenario_shapes(bridge, int(modes))
+
+    def tell(stage, scale, offset):
+        return lambda fraction: (progress(offset + scale * fraction) if progress is not None
+                                 else report(stage, fraction))
+
+    runs = scenario_passes(base, passes=passes, speeds=speeds, progress=tell("simulation", 0.3, 0.0))
+    return identify_bridge_likelihood(runs, vehicle_model=vehicle, channels=runs[0]["channels"],
+                                      noise_std=np.mean([r["noise_std"] for r in runs], axis=0), modes=modes,
+                                      reference_frequencies=bridge.natural_frequencies(int(modes)),
+                                      mode_shapes=shapes, modal_mass=unit_mass,
+                                      mass_per_length=float(bridge.mass_per_length),
+                                      progress=tell("likelihood", 0.7, 0.3), **options)
+
+
+# ---------------------------------------------------------------------------
+# Registry of identification methods
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class IdentificationMethod:
+    """A registered identification method.
+
+    Parameters
+    ----------
+    name : str
+        Its ``vbitools identify --method`` name.
+    run : callable
+        ``run(scenario, *, passes, speeds, modes, estimator, progress) -> CombinedIdentification``.
+    summary : str
+        One line.
+    """
+
+    name: str
+    run: Callable
+    summary: str
+
+
+def _moving_observer(scenario, *, passes, speeds, modes, estimator=None, progress=None):
+    from vbitools.identification import identify_scenario
+
+    return identify_scenario(scenario, passes=passes, method=estimator, speeds=speeds, modes=modes,
+                             progress=progress)
+
+
+def _likelihood(scenario, *, passes, speeds, modes, estimator=None, progress=None):
+    return identify_scenario_likelihood(scenario, passes=passes, speeds=speeds, modes=modes, progress=progress)
+
+
+IDENTIFICATION_METHODS: dict[str, IdentificationMethod] = {
+    "moving-observer": IdentificationMethod(
+        "moving-observer", _moving_observer,
+        "fit moving-observer modal responses to the estimated rear-minus-front residual, pass by pass"),
+    "likelihood": IdentificationMethod(
+        "likelihood", _likelihood,
+        "maximise the Kalman likelihood of the raw measurements under a vehicle-bridge-road model, all passes"),
+}
+
+#: The method ``vbitools identify`` uses without ``--method``.
+DEFAULT_IDENTIFICATION_METHOD = "moving-observer"
+
+
+def identification_method_names() -> tuple[str, ...]:
+    """Registered identification method names."""
+    return tuple(IDENTIFICATION_METHODS)
+
+
+def identification_method(name: str) -> IdentificationMethod:
+    """The registered method ``name`` (a ParameterError naming the choices otherwise)."""
+    if name not in IDENTIFICATION_METHODS:
+        raise ParameterError(f"identification method {name!r} is not registered; choose one of "
+                             f"{', '.join(IDENTIFICATION_METHODS)}")
+    return IDENTIFICATION_METHODS[name]
