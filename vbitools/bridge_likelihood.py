@@ -373,6 +373,24 @@ class _Grid:
     phi_mid: np.ndarray     # (n-1, n_axles, m) at the step midpoints
     dphi_mid: np.ndarray
     H: np.ndarray           # (n, n_channels, n_state) measurement maps
+    # known tyre force (n-1, n_axles) of the truncated modes' static deflection, N, at the step midpoints
+    residual_force: np.ndarray | None = None
+    offset: np.ndarray | None = None          # (n, n_channels) its share of the measurements
+
+
+def _residual_deflection(positions, loads, length, numbers, inv_stiffness):
+    """Static deflection (n, n_axles) m under the axles from the sine modes left out of the model.
+
+    Mode ``numbers[j]`` has :math:`1 / (m_n \omega_n^2)` = ``inv_stiffness[j]`` (m/N); upward positive (the
+    loads push down).
+    """
+    x = np.asarray(positions, dtype=float)
+    on = (x >= 0.0) & (x <= length)
+    out = np.zeros(x.shape)
+    for n, flexibility in zip(numbers, inv_stiffness):
+        shape = np.where(on, np.sin(n * np.pi * x / length), 0.0)
+        out -= flexibility * shape * (shape @ np.asarray(loads, dtype=float))[:, None]
+    return out
 
 
 def _grid(st: _Structure, shapes, positions: np.ndarray, v: float, h: float) -> _Grid:
@@ -398,7 +416,7 @@ def _grid(st: _Structure, shapes, positions: np.ndarray, v: float, h: float) -> 
     return _Grid(phi=phi, dphi=dphi, phi_mid=phi_mid, dphi_mid=dphi_mid, H=H)
 
 
-def _continuous(st: _Structure, phi, dphi, v, omega, zeta, inv_mass, static_loads):
+def _continuous(st: _Structure, phi, dphi, v, omega, zeta, inv_mass, static_loads, extra=None):
     """Plant matrices on [q, dq, y, dy]: A, B (road inputs rho_i, drho_i of every axle), b (static loads)."""
     n_v, m = st.n_v, st.n_modes
     n_p = 2 * n_v + 2 * m
@@ -429,6 +447,9 @@ def _continuous(st: _Structure, phi, dphi, v, omega, zeta, inv_mass, static_load
     B[idy:idy + m] = bridge_force @ lam_road
     b = np.zeros(n_p)
     b[idy:idy + m] = bridge_force @ static_loads
+    if extra is not None:           # known tyre force of the left-out modes' static deflection
+        b[idq:idq + n_v] += st.M_inv @ st.W @ extra
+        b[idy:idy + m] += bridge_force @ extra
     return A, B, b
 
 
@@ -479,13 +500,14 @@ def _road_generator(st: _Structure, h: float):
 def _transition(st: _Structure, grid: _Grid, k: int, v, h, omega, zeta, inv_mass, static_loads, cache):
     """Plant rows F_p (n_p x n_state) and static input u_p of step k -> k+1 (cached off the span)."""
     phi, dphi = grid.phi_mid[k], grid.dphi_mid[k]
-    off = not (np.any(phi) or np.any(dphi))
+    extra = None if grid.residual_force is None else grid.residual_force[k]
+    off = not (np.any(phi) or np.any(dphi) or (extra is not None and np.any(extra)))
     if off and "off" in cache:
         return cache["off"]
     if "start" not in cache:
         cache["start"] = [st.delayed_road(i, 0, h) for i in range(st.n_axles)]
         cache["end"] = [st.delayed_road(i, 1, h) for i in range(st.n_axles)]
-    A, B, b = _continuous(st, phi, dphi, v, omega, zeta, inv_mass, static_loads)
+    A, B, b = _continuous(st, phi, dphi, v, omega, zeta, inv_mass, static_loads, extra)
     out = _discrete_step(st, A, B, b, h, cache["start"], cache["end"])
     if off:
         cache["off"] = out
@@ -553,7 +575,8 @@ class _Problem:
     evaluations: int = 0
 
 
-def _setup(passes: Sequence[PreparedPass], vehicle, channels, shapes, modal_mass, road_corner, road_roughness):
+def _setup(passes: Sequence[PreparedPass], vehicle, channels, shapes, modal_mass, road_corner, road_roughness,
+           residual=None):
     first = passes[0]
     h, v = first.time_step, first.speed
     groups = {}
@@ -576,8 +599,18 @@ def _setup(passes: Sequence[PreparedPass], vehicle, channels, shapes, modal_mass
         structure = structure or st
         grid = _grid(st, shapes, p0.axle_position, p0.speed, p0.time_step)
         scale = np.mean([m.noise_scale for m in members], axis=0)       # one R for the shared recursion
+        residual_force = offset = None
+        if residual is not None:
+            length, numbers, inv_stiffness = residual
+            deflection = _residual_deflection(p0.axle_position, p0.static_axle_loads, length, numbers, inv_stiffness)
+            rate = np.gradient(deflection, p0.time_step, axis=0)
+            force = st.k_t * deflection + st.c_t * rate              # tyre force it adds, N
+            residual_force = 0.5 * (force[1:] + force[:-1])
+            n_v = st.n_v
+            acc = (st.M_inv @ st.W @ force.T).T                       # (n, n_v)
+            offset = np.column_stack([acc @ st.H_acc.T, deflection @ st.H_el[:, n_v:].T]) / scale
         grid = _Grid(phi=grid.phi, dphi=grid.dphi, phi_mid=grid.phi_mid, dphi_mid=grid.dphi_mid,
-                     H=grid.H / scale[None, :, None])
+                     H=grid.H / scale[None, :, None], residual_force=residual_force, offset=offset)
         Y = np.stack([m.values / scale for m in members], axis=-1)
         out.append((st, grid, Y, p0.time_step, p0.speed, p0.static_axle_loads))
     return _Problem(structure=structure, groups=out, shapes=list(shapes), modal_mass=np.asarray(modal_mass, float))
@@ -614,6 +647,8 @@ def _group_log_likelihood(st, grid, Y, h, v, loads, omega, zeta, inv_mass, recor
             S_inv = np.linalg.inv(S)
             sign, logdet = np.linalg.slogdet(S)
             e = y[seen] - H @ X
+            if grid.offset is not None:
+                e = e - grid.offset[k][seen][:, None]
             if record is not None:
                 record.append((k, seen, e / np.sqrt(np.diag(S))[:, None]))
             gain = PHt @ S_inv
@@ -740,6 +775,7 @@ def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, referen
                           mode_shapes=None, modal_mass=None, mass_per_length=None, search_band: float = SEARCH_BAND,
                           decimation: int | None = None, road_roughness: float = _CLASS_A,
                           model_floor: float = 1e-3, false_alarm: float = FALSE_ALARM, scan_points: int = 9,
+                          residual_modes: int = 40,
                           progress: Callable[[float], object] | None = None) -> LikelihoodFit:
     r"""Maximise the likelihood of the raw measurements of several passes over the modal parameters.
 
@@ -775,8 +811,14 @@ def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, referen
         top = float(np.max(reference * (1 + band) + np.arange(1, m + 1) * speed / (2 * length))) + 3.0
         decimation = max(1, int(1.0 / (float(np.median(np.diff(time))) * 4.0 * top)))
     prepared = [prepare_pass(item, decimation=decimation, noise_std=noise_std, floor=model_floor) for item in items]
+    residual = None
+    if mode_shapes is None and residual_modes > 0:
+        # static deflection of the sine modes left out, omega_n = n^2 omega_1 (uniform simply supported span)
+        numbers = np.arange(m + 1, m + 1 + int(residual_modes))
+        omega_1 = 2 * math.pi * float(reference[0])
+        residual = (length, numbers, 1.0 / (mass[0] * (numbers ** 2 * omega_1) ** 2))
     problem = _setup(prepared, vehicle_model, tuple(channels), shapes, mass, 2 * math.pi / (4.0 * prepared[0].time_step),
-                     road_roughness)
+                     road_roughness, residual)
     calls = [0]
     budget = m * (scan_points + 20) + 8 * m + m
 

@@ -212,6 +212,10 @@ def build_parser() -> argparse.ArgumentParser:
     identify.add_argument("--speeds", type=float, nargs="+", default=None, metavar="V",
                           help="vehicle speeds of the passes, m/s, used in turn (default the scenario's)")
     identify.add_argument("--modes", type=int, default=3, help="number of bridge modes (default 3)")
+    from vbitools.bridge_likelihood import DEFAULT_IDENTIFICATION_METHOD, IDENTIFICATION_METHODS
+    identify.add_argument("--method", choices=tuple(IDENTIFICATION_METHODS), default=DEFAULT_IDENTIFICATION_METHOD,
+                          help="identification method (default %(default)s): "
+                               + "; ".join(f"{m.name}: {m.summary}" for m in IDENTIFICATION_METHODS.values()))
     identify.add_argument("--out", default=None, metavar="DIR",
                           help="folder for identification.json and identification_spectrum.png "
                           "(default vbitools-identify without --json; nothing is written with --json alone)")
@@ -659,11 +663,22 @@ def _cmd_identify(args) -> int:
     if str(folder) not in ("", ".") and folder.exists() and not folder.is_dir():
         raise UsageError(f"--out {str(folder)!r} exists and is not a folder")
     scenario = _load(args, estimator=args.estimator)
+    identification = getattr(args, "method", "moving-observer")
     with ProgressBar(f"identify {scenario.name}", stage="passes") as bar:
-        combined = identify_scenario(scenario, passes=args.passes, method=args.estimator, speeds=args.speeds,
-                                     modes=args.modes, progress=bar)
+        if identification == "moving-observer":
+            combined = identify_scenario(scenario, passes=args.passes, method=args.estimator, speeds=args.speeds,
+                                         modes=args.modes, progress=bar)
+        else:
+            from vbitools.bridge_likelihood import identification_method
+
+            combined = identification_method(identification).run(scenario, passes=args.passes, speeds=args.speeds,
+                                                                  modes=args.modes, estimator=args.estimator,
+                                                                  progress=bar)
     method = args.estimator or scenario["estimator"]["method"]
-    document = {"scenario": scenario.name, "estimator": method, "passes_run": args.passes, **combined.to_dict()}
+    if identification != "moving-observer":
+        method = identification     # no estimator runs: the raw measurements are used
+    document = {"scenario": scenario.name, "estimator": method, "method": identification, "passes_run": args.passes,
+                **combined.to_dict()}
     write = args.out is not None or not args.json
     if write:
         from vbitools.plotting import plot_identification

@@ -1,0 +1,153 @@
+"""The bridge-aware likelihood identification (vbitools.bridge_likelihood)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import vbitools.bridge_likelihood as bl
+from vbitools.cli import main
+from vbitools.scenario import load_scenario
+
+# Finite-element frequencies of the paper bridge, Hz (tests/test_identification.py).
+F1, F2 = 4.164885668791712, 16.659563517010813
+# The recordings of the targets: 1 s before the bridge, 0.3 s after it, integrated at 0.1 ms.
+RECORDING = ["run.substeps=10", "run.entry_time=1.0", "run.tail_time=0.3"]
+
+
+def _scenario(noise, seed=1, speed=20.0):
+    return load_scenario("paper-two-axle", RECORDING + [f"sensors.noise={noise}", f"road.seed={seed}",
+                                                        f"sensors.seed={seed}", f"run.speed={speed}"])
+
+
+def _fit(runs, scenario, modes=1, **options):
+    return bl.fit_bridge_likelihood(runs, vehicle_model=scenario.vehicle_model(), channels=runs[0]["channels"],
+                                    noise_std=runs[0]["noise_std"], reference_frequencies=[F1, F2][:modes],
+                                    mass_per_length=36000.0, **options)
+
+
+@pytest.fixture(scope="module")
+def noisy_pass():
+    scenario = _scenario(0.005)
+    return scenario, bl.scenario_passes(scenario, passes=1)
+
+
+def test_simply_supported_shapes_are_sines_and_vanish_off_the_span():
+    shape = bl.simply_supported_shapes(30.0, 2)[1]
+    x = np.array([-1.0, 0.0, 7.5, 15.0, 31.0])
+    assert shape(x) == pytest.approx([0.0, 0.0, 1.0, 0.0, 0.0], abs=1e-12)
+    assert shape(x, 1) == pytest.approx([0.0, 2 * math.pi / 30, 0.0, -2 * math.pi / 30, 0.0], abs=1e-12)
+
+
+def test_measurement_map_reproduces_the_simulated_channels(noisy_pass):
+    # The model's outputs from the simulator's own states (vehicle DOFs, bridge-free road before the bridge)
+    # must be the simulated channels: both evaluate Eq. 1 and Psi [u_v; u_cp] -- to round-off (1e-9 relative).
+    from vbitools.simulation import simulate
+
+    scenario, _ = noisy_pass
+    sim = simulate(scenario.bridge_model(), scenario.vehicle_model(), scenario.road_profile(),
+                   scenario.run_settings())
+    channels = ("body_acceleration", "pitch_acceleration", "axle0_acceleration", "axle1_acceleration",
+                "suspension0_elongation", "suspension1_elongation")
+    h = sim.time_step
+    st = bl._structure(scenario.vehicle_model(), channels, 2, h, sim.speed, sim.axle_offsets, 1.0, 1.0)
+    grid = bl._grid(st, bl.simply_supported_shapes(30.0, 2), sim.axle_position, sim.speed, h)
+    clean = np.column_stack([sim.vehicle_acceleration, sim.suspension_elongation])
+    n_v = st.n_v
+    for k in (400, 600, 900):            # the rear axle's delay is 280 samples; the bridge starts at 1000
+        state = np.zeros(st.n_state)
+        state[:n_v], state[n_v:2 * n_v] = sim.vehicle_displacement[k], sim.vehicle_velocity[k]
+        for lag in range((st.n_state - st.n_head) // 2 + 1):
+            a, b = st.lag(lag)
+            state[a] = sim.road_elevation[k + 1 - lag, 0]
+            state[b] = sim.contact_velocity[k + 1 - lag, 0]
+        assert grid.H[k] @ state == pytest.approx(clean[k], rel=1e-9, abs=1e-12)
+
+
+def test_one_pass_at_half_a_percent_noise_finds_f1(noisy_pass):
+    # Reduced form of the 0.5 % target (3 passes, f1 within 1 %): one pass, the first mode. Measured: error
+    # 0.08 %, Cramer-Rao std 0.32 %; 1 % is three of those standard deviations.
+    scenario, runs = noisy_pass
+    fit = _fit(runs, scenario)
+    assert fit.sound[0]
+    assert fit.frequencies[0] == pytest.approx(F1, rel=0.01)
+    assert abs(fit.frequencies[0] - F1) <= 3 * fit.frequency_std[0]
+    assert fit.statistic[0] > fit.threshold[0]
+
+
+def test_a_mode_outside_every_band_is_not_reported(noisy_pass):
+    # The first mode searched in 2.5 Hz +- 20 %: the bridge has no mode there; the fit ends on a band edge or
+    # fails the test, and is reported as not found rather than as a frequency.
+    scenario, runs = noisy_pass
+    result = bl.identify_bridge_likelihood(runs, vehicle_model=scenario.vehicle_model(),
+                                           channels=runs[0]["channels"], noise_std=runs[0]["noise_std"], modes=1,
+                                           reference_frequencies=[2.5], mass_per_length=36000.0)
+    assert np.isnan(result.identified_hz[0]) and result.passes_used[0] == 0
+
+
+def test_registry_names_and_unknown_method():
+    assert bl.identification_method_names() == ("moving-observer", "likelihood")
+    assert bl.DEFAULT_IDENTIFICATION_METHOD == "moving-observer"
+    with pytest.raises(ValueError, match="not registered"):
+        bl.identification_method("nope")
+
+
+def test_identify_method_likelihood_json(capsys):
+    assert main(["identify", "paper-two-axle", "--method", "likelihood", "--modes", "1", "--json",
+                 *[item for setting in RECORDING + ["sensors.noise=0.005"] for item in ("--set", setting)]]) == 0
+    document = json.loads(capsys.readouterr().out)
+    assert document["method"] == "likelihood" and document["passes_run"] == 1
+    for key in ("identified_hz", "bridge_frequencies_hz", "uncertainty_hz", "spread_hz", "raw_peaks_hz"):
+        assert key in document
+    assert document["identified_hz"][0] == pytest.approx(F1, rel=0.01)
+
+
+def test_identify_rejects_an_unknown_method(capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["identify", "paper-two-axle", "--method", "nope"])
+    assert stop.value.code == 2
+
+
+# ---------------------------------------------------------------------------
+# The targets, full Monte-Carlo (slow)
+# ---------------------------------------------------------------------------
+
+
+def _trials(noise, passes, trials, speed=20.0, modes=2):
+    out = []
+    for trial in range(trials):
+        scenario = _scenario(noise, seed=1 + 100 * trial, speed=speed)
+        runs = bl.scenario_passes(scenario, passes=passes)
+        out.append(_fit(runs, scenario, modes=modes))
+    return out
+
+
+def _share_within(fits, mode, reference, tolerance):
+    return np.mean([fit.sound[mode] and abs(fit.frequencies[mode] / reference - 1) <= tolerance for fit in fits])
+
+
+@pytest.mark.slow
+def test_target_two_percent_noise_twenty_passes_f1():
+    fits = _trials(0.02, 20, 10, modes=1)
+    assert _share_within(fits, 0, F1, 0.01) >= 0.9
+
+
+@pytest.mark.slow
+def test_target_half_percent_noise_three_passes_f1():
+    fits = _trials(0.005, 3, 10, modes=1)
+    assert _share_within(fits, 0, F1, 0.01) >= 0.9
+
+
+@pytest.mark.slow
+def test_target_ten_metres_per_second_one_pass_one_percent_f1():
+    fits = _trials(0.01, 1, 10, speed=10.0, modes=1)
+    assert _share_within(fits, 0, F1, 0.01) >= 0.9
+
+
+@pytest.mark.slow
+def test_coverage_of_the_cramer_rao_std():
+    fits = _trials(0.02, 1, 20, modes=1)
+    reported = [fit for fit in fits if fit.sound[0]]
+    covered = [abs(fit.frequencies[0] - F1) <= 2 * fit.frequency_std[0] for fit in reported]
+    assert len(reported) >= 10 and np.mean(covered) >= 0.9
