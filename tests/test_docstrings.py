@@ -8,7 +8,7 @@ import pytest
 
 MODULES = ["vbitools.bridge", "vbitools.road", "vbitools.vehicles", "vbitools.simulation", "vbitools.model",
            "vbitools.symbolic", "vbitools.sensors", "vbitools.estimation", "vbitools.analysis",
-           "vbitools.plotting", "vbitools.scenario", "vbitools.workflow", "vbitools.reproduce",
+           "vbitools.plotting", "vbitools.bridge_likelihood", "vbitools.scenario", "vbitools.workflow", "vbitools.reproduce",
            "vbitools.measured", "vbitools.errors", "vbitools._io",
            "vbitools.studies", "vbitools.executors", "vbitools.identification"]
 

@@ -379,7 +379,7 @@ class _Grid:
 
 
 def _residual_deflection(positions, loads, length, numbers, inv_stiffness):
-    """Static deflection (n, n_axles) m under the axles from the sine modes left out of the model.
+    r"""Static deflection (n, n_axles) m under the axles from the sine modes left out of the model.
 
     Mode ``numbers[j]`` has :math:`1 / (m_n \omega_n^2)` = ``inv_stiffness[j]`` (m/N); upward positive (the
     loads push down).
@@ -774,14 +774,54 @@ def _mode_shapes(count, bridge_length, mode_shapes, modal_mass, mass_per_length,
 def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, reference_frequencies, bridge_length=None,
                           mode_shapes=None, modal_mass=None, mass_per_length=None, search_band: float = SEARCH_BAND,
                           decimation: int | None = None, road_roughness: float = _CLASS_A,
-                          model_floor: float = 1e-3, false_alarm: float = FALSE_ALARM, scan_points: int = 9,
+                          model_floor: float = 1e-3, false_alarm: float = FALSE_ALARM, scan_points: int = 17,
                           residual_modes: int = 40,
                           progress: Callable[[float], object] | None = None) -> LikelihoodFit:
     r"""Maximise the likelihood of the raw measurements of several passes over the modal parameters.
 
-    Parameters are those of :func:`identify_bridge_likelihood` (which see);
-    ``reference_frequencies`` (Hz) centre the search bands
-    :math:`[1 - b, 1 + b] f_{ref}`.
+    Modes are fitted in ascending order: mode j in the model of modes 1..j
+    (the lower ones at their estimates, the higher ones as their static
+    deflection), on the grid mode j needs; a scan of its band, then bounded
+    Brent refinement of :math:`f_j`, :math:`\ln\zeta_j` and :math:`f_j`.
+
+    Parameters
+    ----------
+    passes : sequence
+        The passes, as for :func:`identify_bridge_likelihood`.
+    vehicle_model : vbitools.vehicles.VehicleModel
+        The vehicle's physical lumped model.
+    channels : sequence of str
+        Channel names, accelerations first, then elongations.
+    noise_std : array_like, shape (n_channels,)
+        Sensor noise standard deviation per channel at the recorded rate.
+    reference_frequencies : array_like, shape (m,)
+        Centres of the search bands :math:`[1 - b, 1 + b] f_{ref}`, Hz.
+    bridge_length : float, optional
+        Span L, m.
+    mode_shapes : sequence of callable, optional
+        ``shape(x, derivative)`` per mode; default sine shapes.
+    modal_mass : float or array_like, optional
+        kg per mode.
+    mass_per_length : float, optional
+        kg/m.
+    search_band : float
+        Relative half-width b of the bands.
+    decimation : int, optional
+        Decimation factor for every mode (default: per mode, see
+        :func:`identify_bridge_likelihood`).
+    road_roughness : float
+        ISO 8608 :math:`G_d(n_0)` of the road model, m^3.
+    model_floor : float
+        Model-error floor, fraction of each channel's RMS.
+    false_alarm : float
+        False-alarm probability of the detection test.
+    scan_points : int
+        Points of the scan of each band.
+    residual_modes : int
+        Sine modes above the fitted ones kept as static deflection (0: none;
+        used with the default shapes only).
+    progress : callable, optional
+        ``progress(fraction)``.
 
     Returns
     -------
@@ -806,72 +846,75 @@ def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, referen
     shapes, mass = _mode_shapes(m, length, mode_shapes, modal_mass, mass_per_length, _get(first, "bridge"))
     time = np.asarray(_get(first, "time"), dtype=float)
     speed = float(_get(first, "speed"))
-    if decimation is None:
-        # the model grid keeps up to a quarter of its rate: the top band edge plus sidebands and 3 Hz
-        top = float(np.max(reference * (1 + band) + np.arange(1, m + 1) * speed / (2 * length))) + 3.0
-        decimation = max(1, int(1.0 / (float(np.median(np.diff(time))) * 4.0 * top)))
-    prepared = [prepare_pass(item, decimation=decimation, noise_std=noise_std, floor=model_floor) for item in items]
-    residual = None
-    if mode_shapes is None and residual_modes > 0:
-        # static deflection of the sine modes left out, omega_n = n^2 omega_1 (uniform simply supported span)
-        numbers = np.arange(m + 1, m + 1 + int(residual_modes))
-        omega_1 = 2 * math.pi * float(reference[0])
-        residual = (length, numbers, 1.0 / (mass[0] * (numbers ** 2 * omega_1) ** 2))
-    problem = _setup(prepared, vehicle_model, tuple(channels), shapes, mass, 2 * math.pi / (4.0 * prepared[0].time_step),
-                     road_roughness, residual)
-    calls = [0]
-    budget = m * (scan_points + 20) + 8 * m + m
-
-    def ll(f, z, active=None):
-        calls[0] += 1
-        if progress is not None:
-            progress(min(calls[0] / budget, 0.99))
-        return log_likelihood(problem, f, z, active=active)
-
+    duration = (length + float(np.max(np.asarray(_get(first, "axle_offsets"), dtype=float)))) / speed
+    dt = float(np.median(np.diff(time)))
+    lo, hi = reference * (1 - band), reference * (1 + band)
     f = reference.copy()
     z = np.full(m, _START_DAMPING)
-    best = ll(f, z)
-    lo, hi = reference * (1 - band), reference * (1 + band)
-    for j in range(m):                                      # scan each band, the others where they are
-        grid = np.linspace(lo[j], hi[j], int(scan_points))
-        values = []
-        for g in grid:
-            trial = f.copy()
-            trial[j] = g
-            values.append(ll(trial, z))
-        i = int(np.argmax(values))
-        if values[i] > best:
-            best, f[j] = values[i], grid[i]
-        step = grid[1] - grid[0]
-        f[j], best = _refine(lambda g: ll(np.where(np.arange(m) == j, g, f), z), f[j], step, lo[j], hi[j], best)
-    for _ in range(1):                                      # one sweep over the damping and back to the frequencies
-        for j in range(m):
-            log_z, best = _refine(lambda a: ll(f, np.where(np.arange(m) == j, math.exp(a), z)), math.log(z[j]),
-                                  0.5, math.log(_DAMPING_BOUNDS[0]), math.log(_DAMPING_BOUNDS[1]), best)
-            z[j] = math.exp(log_z)
-            f[j], best = _refine(lambda g: ll(np.where(np.arange(m) == j, g, f), z), f[j],
-                                 0.01 * reference[j], lo[j], hi[j], best)
-    # Observed Fisher information, per mode on (f_n, zeta_n) (the modes barely couple), central differences.
     f_std = np.full(m, np.nan)
     z_std = np.full(m, np.nan)
+    statistic = np.full(m, np.nan)
+    calls = [0]
+    budget = m * (scan_points + 45)
+    best = -np.inf
+    rates = []
+    samples = 0
+    window = (float("nan"), float("nan"))
+    # Mode by mode, ascending: mode j is fitted in the model of modes 1..j (the lower ones at their estimates,
+    # the higher ones as static deflection), on a grid fast enough for mode j alone.
     for j in range(m):
+        if decimation is None:
+            # the model grid keeps up to a quarter of its rate: the top of band j plus its sidebands and 3 Hz
+            top = float(reference[j] * (1 + band) + (j + 1) * speed / (2 * length)) + 3.0
+            r = max(1, int(1.0 / (dt * 4.0 * top)))
+        else:
+            r = int(decimation)
+        prepared = [prepare_pass(item, decimation=r, noise_std=noise_std, floor=model_floor) for item in items]
+        residual = None
+        if mode_shapes is None and residual_modes > 0:
+            # static deflection of the sine modes left out, omega_n = n^2 omega_1 (uniform simply supported span)
+            numbers = np.arange(j + 2, j + 2 + int(residual_modes))
+            omega_1 = 2 * math.pi * float(reference[0])
+            residual = (length, numbers, 1.0 / (mass[0] * (numbers ** 2 * omega_1) ** 2))
+        problem = _setup(prepared, vehicle_model, tuple(channels), shapes[:j + 1], mass[:j + 1],
+                         2 * math.pi / (4.0 * prepared[0].time_step), road_roughness, residual)
+        rates.append(1.0 / prepared[0].time_step)
+        samples = int(sum(p.time.size for p in prepared))
+        window = (float(prepared[0].time[0]), float(prepared[0].time[-1]))
+
+        def ll(fj, zj, active=True, j=j, problem=problem):
+            calls[0] += 1
+            if progress is not None:
+                progress(min(calls[0] / budget, 0.99))
+            trial_f = np.append(f[:j], fj)
+            trial_z = np.append(z[:j], zj)
+            return log_likelihood(problem, trial_f, trial_z, active=np.append(np.ones(j, bool), active))
+
+        grid = np.linspace(lo[j], hi[j], int(scan_points))
+        values = [ll(g, z[j]) for g in grid]
+        i = int(np.argmax(values))
+        f[j], best = grid[i], values[i]
+        step = grid[1] - grid[0]
+        f[j], best = _refine(lambda g: ll(g, z[j]), f[j], step, lo[j], hi[j], best)
+        log_z, best = _refine(lambda a: ll(f[j], math.exp(a)), math.log(z[j]), 1.0, math.log(_DAMPING_BOUNDS[0]),
+                              math.log(_DAMPING_BOUNDS[1]), best)
+        z[j] = math.exp(log_z)
+        f[j], best = _refine(lambda g: ll(g, z[j]), f[j], 0.25 * step, lo[j], hi[j], best)
+        # Observed Fisher information on (f_j, zeta_j), central differences.
         hf, hz = 2e-3 * f[j], 0.15 * z[j]
-        e_f = np.where(np.arange(m) == j, hf, 0.0)
-        e_z = np.where(np.arange(m) == j, hz, 0.0)
-        fpp, fmm = ll(f + e_f, z), ll(f - e_f, z)
-        zpp, zmm = ll(f, z + e_z), ll(f, z - e_z)
-        c_pp, c_pm = ll(f + e_f, z + e_z), ll(f + e_f, z - e_z)
-        c_mp, c_mm = ll(f - e_f, z + e_z), ll(f - e_f, z - e_z)
+        fpp, fmm = ll(f[j] + hf, z[j]), ll(f[j] - hf, z[j])
+        zpp, zmm = ll(f[j], z[j] + hz), ll(f[j], z[j] - hz)
+        c_pp, c_pm = ll(f[j] + hf, z[j] + hz), ll(f[j] + hf, z[j] - hz)
+        c_mp, c_mm = ll(f[j] - hf, z[j] + hz), ll(f[j] - hf, z[j] - hz)
         h_ff = (fpp - 2 * best + fmm) / hf ** 2
         h_zz = (zpp - 2 * best + zmm) / hz ** 2
         h_fz = (c_pp - c_pm - c_mp + c_mm) / (4 * hf * hz)
         info = -np.array([[h_ff, h_fz], [h_fz, h_zz]])
-        if np.all(np.isfinite(info)) and np.linalg.det(info) > 0 and info[0, 0] > 0:
+        if np.all(np.isfinite(info)) and info[0, 0] > 0 and info[1, 1] > 0 and np.linalg.det(info) > 0:
             cov = np.linalg.inv(info)
             f_std[j], z_std[j] = math.sqrt(cov[0, 0]), math.sqrt(cov[1, 1])
-    # Likelihood-ratio test of each mode against the model without it (the others at their estimates).
-    statistic = np.array([2.0 * (best - ll(f, z, active=np.arange(m) != j)) for j in range(m)])
-    duration = (length + float(np.max(prepared[0].axle_offsets))) / speed
+        # Likelihood-ratio test against the model without mode j (the lower modes at their estimates).
+        statistic[j] = 2.0 * (best - ll(f[j], z[j], active=False))
     trials = np.maximum(2.0 * band * reference * duration, 1.0)
     threshold = 2.0 * np.log(trials / float(false_alarm))
     edge = (np.abs(f - lo) < 0.02 * (hi - lo)) | (np.abs(hi - f) < 0.02 * (hi - lo))
@@ -879,9 +922,8 @@ def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, referen
         progress(1.0)
     return LikelihoodFit(frequencies=f, frequency_std=f_std, damping_ratios=z, damping_ratio_std=z_std,
                          log_likelihood=best, statistic=statistic, threshold=threshold, at_band_edge=edge,
-                         reference_frequencies=reference, sample_rate=1.0 / prepared[0].time_step,
-                         passes=len(prepared), samples=int(sum(p.time.size for p in prepared)),
-                         evaluations=calls[0], window=(float(prepared[0].time[0]), float(prepared[0].time[-1])))
+                         reference_frequencies=reference, sample_rate=float(rates[-1]), passes=len(items),
+                         samples=samples, evaluations=calls[0], window=window)
 
 
 def _refine(function, x0, step, lo, hi, best):
@@ -996,6 +1038,17 @@ def identify_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, mo
 
 def scenario_passes(scenario, *, passes: int = 1, speeds=None, progress=None):
     """Simulate and measure the passes of a scenario (road and sensor seeds increased by one per pass).
+
+    Parameters
+    ----------
+    scenario : vbitools.scenario.Scenario or str
+        Scenario object, built-in name or TOML path.
+    passes : int
+        Number of passes.
+    speeds : sequence of float, optional
+        Speeds of the passes, m/s, used in turn (default the scenario's).
+    progress : callable, optional
+        ``progress(fraction)`` after each pass.
 
     Returns
     -------
@@ -1146,7 +1199,13 @@ def identification_method_names() -> tuple[str, ...]:
 
 
 def identification_method(name: str) -> IdentificationMethod:
-    """The registered method ``name`` (a ParameterError naming the choices otherwise)."""
+    """The registered method ``name`` (a ParameterError naming the choices otherwise).
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`IDENTIFICATION_METHODS`.
+    """
     if name not in IDENTIFICATION_METHODS:
         raise ParameterError(f"identification method {name!r} is not registered; choose one of "
                              f"{', '.join(IDENTIFICATION_METHODS)}")
