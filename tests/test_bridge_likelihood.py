@@ -27,10 +27,14 @@ def _fit(runs, scenario, modes=1, **options):
                                     mass_per_length=36000.0, **options)
 
 
+def _passes(scenario, passes=1):
+    return bl.scenario_passes(scenario, passes=passes)
+
+
 @pytest.fixture(scope="module")
 def noisy_pass():
     scenario = _scenario(0.005)
-    return scenario, bl.scenario_passes(scenario, passes=1)
+    return scenario, _passes(scenario)
 
 
 def test_simply_supported_shapes_are_sines_and_vanish_off_the_span():
@@ -40,49 +44,65 @@ def test_simply_supported_shapes_are_sines_and_vanish_off_the_span():
     assert shape(x, 1) == pytest.approx([0.0, 2 * math.pi / 30, 0.0, -2 * math.pi / 30, 0.0], abs=1e-12)
 
 
-def test_measurement_map_reproduces_the_simulated_channels(noisy_pass):
-    # The model's outputs from the simulator's own states (vehicle DOFs, bridge-free road before the bridge)
-    # must be the simulated channels: both evaluate Eq. 1 and Psi [u_v; u_cp] -- to round-off (1e-9 relative).
+def test_measurement_map_reproduces_the_simulated_channels():
+    # The model's outputs from the simulator's own states (vehicle DOFs, road before the bridge) must be the
+    # simulated channels: both evaluate Eq. 1 and Psi [u_v; u_cp] -- to round-off (1e-9 relative).
     from vbitools.simulation import simulate
 
-    scenario, _ = noisy_pass
+    scenario = load_scenario("paper-two-axle", ["run.entry_time=1.0", "run.tail_time=0.0", "run.speed=25.0"])
     sim = simulate(scenario.bridge_model(), scenario.vehicle_model(), scenario.road_profile(),
                    scenario.run_settings())
     channels = ("body_acceleration", "pitch_acceleration", "axle0_acceleration", "axle1_acceleration",
                 "suspension0_elongation", "suspension1_elongation")
-    h = sim.time_step
+    step = 4                                          # every 4th sample: a 4 ms model grid
+    h = step * sim.time_step
     st = bl._structure(scenario.vehicle_model(), channels, 2, h, sim.speed, sim.axle_offsets, 1.0, 1.0)
-    grid = bl._grid(st, bl.simply_supported_shapes(30.0, 2), sim.axle_position, sim.speed, h)
     clean = np.column_stack([sim.vehicle_acceleration, sim.suspension_elongation])
     n_v = st.n_v
-    for k in (400, 600, 900):            # the rear axle's delay is 280 samples; the bridge starts at 1000
+    for k in (300, 600, 900):            # samples of 1 ms; the rear axle's delay is 224; the bridge starts at 1000
+        grid = bl._grid(st, bl.simply_supported_shapes(30.0, 2), sim.axle_position[[k]], sim.speed, h)
         state = np.zeros(st.n_state)
         state[:n_v], state[n_v:2 * n_v] = sim.vehicle_displacement[k], sim.vehicle_velocity[k]
         for lag in range((st.n_state - st.n_head) // 2 + 1):
             a, b = st.lag(lag)
-            state[a] = sim.road_elevation[k + 1 - lag, 0]
-            state[b] = sim.contact_velocity[k + 1 - lag, 0]
-        assert grid.H[k] @ state == pytest.approx(clean[k], rel=1e-9, abs=1e-12)
+            state[a] = sim.road_elevation[k + step * (1 - lag), 0]
+            state[b] = sim.contact_velocity[k + step * (1 - lag), 0]
+        assert grid.H[0] @ state == pytest.approx(clean[k], rel=1e-9, abs=1e-12)
 
 
 def test_one_pass_at_half_a_percent_noise_finds_f1(noisy_pass):
     # Reduced form of the 0.5 % target (3 passes, f1 within 1 %): one pass, the first mode. Measured: error
     # 0.08 %, Cramer-Rao std 0.32 %; 1 % is three of those standard deviations.
     scenario, runs = noisy_pass
-    fit = _fit(runs, scenario)
+    fit = _fit(runs, scenario, search_band=0.1, scan_points=9)
     assert fit.sound[0]
     assert fit.frequencies[0] == pytest.approx(F1, rel=0.01)
     assert abs(fit.frequencies[0] - F1) <= 3 * fit.frequency_std[0]
     assert fit.statistic[0] > fit.threshold[0]
 
 
-def test_a_mode_outside_every_band_is_not_reported(noisy_pass):
-    # The first mode searched in 2.5 Hz +- 20 %: the bridge has no mode there; the fit ends on a band edge or
+def test_two_passes_at_two_percent_noise_find_f1():
+    # Reduced form of the 2 % target (20 passes): two passes share one covariance recursion. The bound is
+    # about 0.2 % for five passes, 0.32 % for two; 1 % is three standard deviations.
+    scenario = _scenario(0.02, seed=7)
+    fit = _fit(_passes(scenario, 2), scenario, search_band=0.1, scan_points=9)
+    assert fit.sound[0] and fit.frequencies[0] == pytest.approx(F1, rel=0.01)
+
+
+def test_one_pass_at_ten_metres_per_second_and_one_percent_finds_f1():
+    # Reduced form of the 10 m/s target (one pass at 1 %, f1 within 1 %): the same, first mode only.
+    scenario = _scenario(0.01, seed=3, speed=10.0)
+    fit = _fit(_passes(scenario), scenario, search_band=0.1, scan_points=9)
+    assert fit.sound[0] and fit.frequencies[0] == pytest.approx(F1, rel=0.01)
+
+
+def test_a_mode_outside_its_band_is_not_reported(noisy_pass):
+    # The first mode searched in 2.5 Hz +- 10 %: the bridge has no mode there; the fit ends on a band edge or
     # fails the test, and is reported as not found rather than as a frequency.
     scenario, runs = noisy_pass
     result = bl.identify_bridge_likelihood(runs, vehicle_model=scenario.vehicle_model(),
                                            channels=runs[0]["channels"], noise_std=runs[0]["noise_std"], modes=1,
-                                           reference_frequencies=[2.5], mass_per_length=36000.0)
+                                           reference_frequencies=[2.5], mass_per_length=36000.0, search_band=0.1)
     assert np.isnan(result.identified_hz[0]) and result.passes_used[0] == 0
 
 
@@ -100,7 +120,8 @@ def test_identify_method_likelihood_json(capsys):
     assert document["method"] == "likelihood" and document["passes_run"] == 1
     for key in ("identified_hz", "bridge_frequencies_hz", "uncertainty_hz", "spread_hz", "raw_peaks_hz"):
         assert key in document
-    assert document["identified_hz"][0] == pytest.approx(F1, rel=0.01)
+    assert document["identified_hz"][0] == pytest.approx(F1, rel=0.01)     # 3 Cramer-Rao std (see above)
+    assert abs(document["identified_hz"][0] - F1) <= 3 * document["uncertainty_hz"][0]
 
 
 def test_identify_rejects_an_unknown_method(capsys):
