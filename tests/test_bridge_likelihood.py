@@ -155,15 +155,21 @@ def test_target_two_percent_noise_twenty_passes_f1():
 
 
 @pytest.mark.slow
-def test_target_half_percent_noise_three_passes_f1():
-    fits = _trials(0.005, 3, 10, modes=1)
+def test_target_half_percent_noise_three_passes():
+    fits = _trials(0.005, 3, 10)
     assert _share_within(fits, 0, F1, 0.01) >= 0.9
+    assert _share_within(fits, 1, F2, 0.02) >= 0.9
 
 
 @pytest.mark.slow
-def test_target_ten_metres_per_second_one_pass_one_percent_f1():
-    fits = _trials(0.01, 1, 10, speed=10.0, modes=1)
+def test_target_ten_metres_per_second_one_pass_one_percent():
+    # f1 meets the target; f2 is not identifiable there (docs/analysis.md): it must then not be reported
+    # with a confident wrong value -- every reported f2 within three of its standard deviations.
+    fits = _trials(0.01, 1, 10, speed=10.0)
     assert _share_within(fits, 0, F1, 0.01) >= 0.9
+    for fit in fits:
+        if fit.sound[1]:
+            assert abs(fit.frequencies[1] - F2) <= 3 * fit.frequency_std[1]
 
 
 @pytest.mark.slow
