@@ -50,8 +50,8 @@ def run_cell(noise: float, passes: int, trials: int, speed: float, modes: int) -
                                        noise_std=np.mean([r["noise_std"] for r in runs], axis=0),
                                        reference_frequencies=reference, mass_per_length=36000.0)
         rows.append({"found": fit.sound.tolist(), "error": (fit.frequencies / reference - 1).tolist(),
-                     "std": (fit.frequency_std / reference).tolist(), "cpu_s": time.process_time() - started,
-                     "evaluations": fit.evaluations})
+                     "std": (fit.frequency_std / reference).tolist(), "ambiguous": fit.ambiguous.tolist(),
+                     "cpu_s": time.process_time() - started, "evaluations": fit.evaluations})
     out = {"noise": noise, "passes": passes, "trials": rows}
     for j in range(modes):
         found = np.array([r["found"][j] for r in rows])

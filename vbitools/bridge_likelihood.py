@@ -719,6 +719,9 @@ class LikelihoodFit:
         Likelihood evaluations used.
     window : tuple of float
         First and last decimated time of the first pass, s.
+    ambiguous : ndarray of bool, shape (m,)
+        Another lobe of the band's scan, beyond half the sideband spacing
+        n v/(2L), is within 2 ln(1/p) of the maximum (2 x log-likelihood).
     """
 
     frequencies: np.ndarray
@@ -735,6 +738,7 @@ class LikelihoodFit:
     samples: int
     evaluations: int
     window: tuple
+    ambiguous: np.ndarray = None
 
     @property
     def detected(self) -> np.ndarray:
@@ -743,9 +747,10 @@ class LikelihoodFit:
 
     @property
     def sound(self) -> np.ndarray:
-        """Detected, inside the band and with a standard deviation below 5 % (bool)."""
+        """Detected, inside the band, not ambiguous and with a standard deviation below 5 % (bool)."""
         std = np.where(np.isfinite(self.frequency_std), self.frequency_std, np.inf)
-        return self.detected & ~self.at_band_edge & (std <= _MAX_RELATIVE_STD * self.frequencies)
+        ambiguous = np.zeros(self.frequencies.shape, bool) if self.ambiguous is None else self.ambiguous
+        return self.detected & ~self.at_band_edge & ~ambiguous & (std <= _MAX_RELATIVE_STD * self.frequencies)
 
 
 def _mode_shapes(count, bridge_length, mode_shapes, modal_mass, mass_per_length, bridge):
@@ -858,6 +863,8 @@ def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, referen
     budget = m * (scan_points + 45)
     best = -np.inf
     rates = []
+    rival = np.full(m, -np.inf)
+    ambiguous = np.zeros(m, dtype=bool)
     samples = 0
     window = (float("nan"), float("nan"))
     # Mode by mode, ascending: mode j is fitted in the model of modes 1..j (the lower ones at their estimates,
@@ -900,6 +907,11 @@ def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, referen
                               math.log(_DAMPING_BOUNDS[1]), best)
         z[j] = math.exp(log_z)
         f[j], best = _refine(lambda g: ll(g, z[j]), f[j], 0.25 * step, lo[j], hi[j], best)
+        # Another lobe of the scan nearly as likely (beyond half the sideband spacing n v / (2L)) makes the
+        # frequency ambiguous: the local curvature would then give a confident wrong answer.
+        away = np.abs(grid - f[j]) > max(0.5 * (j + 1) * speed / (2 * length), 1.5 * step)
+        rival[j] = float(np.max(np.asarray(values)[away])) if np.any(away) else -np.inf
+        ambiguous[j] = 2.0 * (best - rival[j]) < 2.0 * math.log(1.0 / float(false_alarm))
         # Observed Fisher information on (f_j, zeta_j), central differences.
         hf, hz = 2e-3 * f[j], 0.15 * z[j]
         fpp, fmm = ll(f[j] + hf, z[j]), ll(f[j] - hf, z[j])
@@ -923,7 +935,7 @@ def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, referen
     return LikelihoodFit(frequencies=f, frequency_std=f_std, damping_ratios=z, damping_ratio_std=z_std,
                          log_likelihood=best, statistic=statistic, threshold=threshold, at_band_edge=edge,
                          reference_frequencies=reference, sample_rate=float(rates[-1]), passes=len(items),
-                         samples=samples, evaluations=calls[0], window=window)
+                         samples=samples, evaluations=calls[0], window=window, ambiguous=ambiguous)
 
 
 def _refine(function, x0, step, lo, hi, best):
