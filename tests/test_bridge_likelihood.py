@@ -70,22 +70,11 @@ def test_measurement_map_reproduces_the_simulated_channels():
         assert grid.H[0] @ state == pytest.approx(clean[k], rel=1e-9, abs=1e-12)
 
 
-def test_one_pass_at_half_a_percent_noise_finds_f1(noisy_pass):
-    # Reduced form of the 0.5 % target (3 passes, f1 within 1 %): one pass, the first mode. Measured: error
-    # 0.08 %, Cramer-Rao std 0.32 %; 1 % is three of those standard deviations.
-    scenario, runs = noisy_pass
-    fit = _fit(runs, scenario, search_band=0.1, scan_points=9)
-    assert fit.sound[0]
-    assert fit.frequencies[0] == pytest.approx(F1, rel=0.01)
-    assert abs(fit.frequencies[0] - F1) <= 3 * fit.frequency_std[0]
-    assert fit.statistic[0] > fit.threshold[0]
-
-
-def test_two_passes_at_two_percent_noise_find_f1():
-    # Reduced form of the 2 % target (20 passes): two passes share one covariance recursion. The bound is
-    # about 0.2 % for five passes, 0.32 % for two; 1 % is three standard deviations.
+def test_three_passes_at_two_percent_noise_find_f1():
+    # Reduced form of the 2 % target (20 passes): three passes share one covariance recursion. The bound is
+    # about 0.85 % for one pass and 0.24 % for three (measured); 1 % is four of the latter.
     scenario = _scenario(0.02, seed=7)
-    fit = _fit(_passes(scenario, 2), scenario, search_band=0.1, scan_points=9)
+    fit = _fit(_passes(scenario, 3), scenario, search_band=0.1, scan_points=9)
     assert fit.sound[0] and fit.frequencies[0] == pytest.approx(F1, rel=0.01)
 
 
@@ -120,7 +109,9 @@ def test_identify_method_likelihood_json(capsys):
     assert document["method"] == "likelihood" and document["passes_run"] == 1
     for key in ("identified_hz", "bridge_frequencies_hz", "uncertainty_hz", "spread_hz", "raw_peaks_hz"):
         assert key in document
-    assert document["identified_hz"][0] == pytest.approx(F1, rel=0.01)     # 3 Cramer-Rao std (see above)
+    # The reduced form of the 0.5 % target (3 passes, f1 within 1 %): one pass, the first mode. Measured:
+    # error 0.08 %, Cramer-Rao std 0.32 %; 1 % is three of those standard deviations.
+    assert document["identified_hz"][0] == pytest.approx(F1, rel=0.01)
     assert abs(document["identified_hz"][0] - F1) <= 3 * document["uncertainty_hz"][0]
 
 

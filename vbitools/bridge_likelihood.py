@@ -527,7 +527,6 @@ def _shift_source(st: _Structure) -> np.ndarray:
 
 def _propagate(P, X, F_p, u_p, Fr, Qr, source, n_p):
     """P <- F P F^T + Q and X <- F X + u for the structured F (plant rows, road generator, shift)."""
-    N = P.shape[0]
     T = np.empty_like(P)
     T[:n_p] = F_p @ P
     T[n_p:] = P[source]
