@@ -40,7 +40,7 @@ def write_recordings(folder: Path, count: int, noise: float = 0.002) -> list[Pat
     """``count`` CSV recordings of one crossing, each with its own sensor-noise seed."""
     from vbitools.pipeline.scenario import load_scenario
     from vbitools.sensing.sensors import SensorSpec, measure
-    from vbitools.simulation import simulate
+    from vbitools.simulation.coupled import simulate
 
     scenario = load_scenario("paper-two-axle", list(OVERRIDES))
     run = simulate(scenario.bridge_model(), scenario.vehicle_model(), scenario.road_profile(),

@@ -8,7 +8,7 @@ import pytest
 
 MODULES = ["vbitools.physics.bridge", "vbitools.physics.road", "vbitools.physics.vehicles", "vbitools.simulation.coupled", "vbitools.modelling.contact_point",
            "vbitools.modelling.symbolic", "vbitools.sensing.sensors", "vbitools.estimation", "vbitools.signals.analysis",
-           "vbitools.plotting", "vbitools.pipeline.scenario", "vbitools.pipeline.estimate", "vbitools.pipeline.reproduce",
+           "vbitools.plotting", "vbitools.identification.likelihood", "vbitools.pipeline.scenario", "vbitools.pipeline.estimate", "vbitools.pipeline.reproduce",
            "vbitools.sensing.recordings", "vbitools.errors", "vbitools._io",
            "vbitools.studies.study", "vbitools.executors", "vbitools.identification.moving_observer",
            "vbitools.monitoring.chart", "vbitools.studies.detectability"]

@@ -36,7 +36,7 @@ def crossing_run(tmp_path_factory):
     """One substeps-10 crossing of paper-two-axle, written as recordings: noise-free, and 2 % noise with 1 %
     empty cells, each with and without the front_axle_position column."""
     from vbitools.sensing.sensors import SensorSpec, measure
-    from vbitools.simulation import simulate
+    from vbitools.simulation.coupled import simulate
 
     scenario = load_scenario("paper-two-axle", RUN)
     run = simulate(scenario.bridge_model(), scenario.vehicle_model(), scenario.road_profile(),

@@ -12,7 +12,14 @@ from vbitools.cli.common import UsageError, estimator_help, load_scenario_args, 
 from vbitools.cli.progress_bar import ProgressBar
 from vbitools.estimation.registry import estimator_names
 from vbitools.executors import ProcessExecutor, SerialExecutor, default_workers
-from vbitools.pipeline.identify import check_recording, identify_recordings, identify_scenario
+from vbitools.pipeline.identify import (
+    DEFAULT_IDENTIFICATION_METHOD,
+    IDENTIFICATION_METHODS,
+    check_recording,
+    identification_method,
+    identification_method_names,
+    identify_recordings,
+)
 from vbitools.pipeline.scenario import load_scenario
 from vbitools.plotting import plot_identification
 from vbitools.sensing.recordings import read_recording
@@ -34,6 +41,9 @@ def add_parser(commands) -> None:
     identify.add_argument("--speeds", type=float, nargs="+", default=None, metavar="V",
                           help="vehicle speeds of the passes, m/s, used in turn (default the scenario's)")
     identify.add_argument("--modes", type=int, default=3, help="number of bridge modes (default 3)")
+    identify.add_argument("--method", choices=identification_method_names(), default=DEFAULT_IDENTIFICATION_METHOD,
+                          help="identification method (default %(default)s): "
+                               + "; ".join(f"{m.name}: {m.summary}" for m in IDENTIFICATION_METHODS.values()))
     identify.add_argument("--out", default=None, metavar="DIR",
                           help="folder for identification.json and identification_spectrum.png "
                           "(default vbitools-identify without --json; nothing is written with --json alone)")
@@ -59,10 +69,13 @@ def run(args) -> int:
         raise UsageError(f"--out {str(folder)!r} exists and is not a folder")
     scenario = load_scenario_args(args, estimator=args.estimator)
     with ProgressBar(f"identify {scenario.name}", stage="passes") as bar:
-        combined = identify_scenario(scenario, passes=args.passes, method=args.estimator, speeds=args.speeds,
-                                     modes=args.modes, progress=bar)
+        combined = identification_method(args.method).run(scenario, passes=args.passes, speeds=args.speeds,
+                                                          modes=args.modes, estimator=args.estimator, progress=bar)
     method = args.estimator or scenario["estimator"]["method"]
-    document = {"scenario": scenario.name, "estimator": method, "passes_run": args.passes, **combined.to_dict()}
+    if args.method != "moving-observer":
+        method = args.method        # no estimator runs: the raw measurements are used
+    document = {"scenario": scenario.name, "estimator": method, "method": args.method, "passes_run": args.passes,
+                **combined.to_dict()}
     write = args.out is not None or not args.json
     if write:
         folder.mkdir(parents=True, exist_ok=True)
@@ -80,6 +93,9 @@ def run(args) -> int:
 
 def _run_on_recordings(args) -> int:
     """`vbitools identify SCENARIO --data FILE ...`: the bridge frequencies from recordings, combined."""
+    if args.method != "moving-observer":
+        raise UsageError(f"--method {args.method} runs on simulated passes; recordings (--data) are identified "
+                         f"with --method moving-observer")
     given = [option for option, value in (("--passes", args.passes), ("--speeds", args.speeds)) if value is not None]
     if given:
         raise UsageError(f"--data takes the passes from the recordings: give --data or {' and '.join(given)}, "
@@ -104,7 +120,7 @@ def _run_on_recordings(args) -> int:
                                        crossings=crossings, executor=executor)
     method = args.estimator or scenario["estimator"]["method"]
     count = len(recordings)
-    document = {"scenario": scenario.name, "estimator": method, "passes_run": count,
+    document = {"scenario": scenario.name, "estimator": method, "method": args.method, "passes_run": count,
                 "data": [str(path) for path in args.data], **combined.to_dict()}
     if args.out is not None or not args.json:
         folder.mkdir(parents=True, exist_ok=True)

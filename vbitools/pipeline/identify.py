@@ -8,11 +8,15 @@ A recording's crossing comes from :func:`vbitools.sensing.crossing.crossing_for_
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
 
 from vbitools._validation import check_argument_type, check_positive
 from vbitools.errors import MismatchError, ParameterError, ScenarioError, VbitoolsError
 from vbitools.executors import SerialExecutor, TaskLost
+from vbitools.identification.likelihood import identify_bridge_likelihood
 from vbitools.identification.moving_observer import (
     BridgeIdentification,
     CombinedIdentification,
@@ -27,9 +31,22 @@ from vbitools.pipeline.scenario import Scenario, load_scenario
 from vbitools.progress import report
 from vbitools.sensing.crossing import Crossing, crossing_for_recording
 from vbitools.sensing.recordings import Recording, read_recording
-from vbitools.sensing.sensors import SensorSpec
+from vbitools.sensing.sensors import SensorSpec, measure
+from vbitools.simulation.coupled import simulate
 
-__all__ = ["identify_scenario", "identify_recording", "identify_recordings", "check_recording"]
+__all__ = [
+    "identify_scenario",
+    "identify_recording",
+    "identify_recordings",
+    "check_recording",
+    "scenario_passes",
+    "identify_scenario_likelihood",
+    "IdentificationMethod",
+    "IDENTIFICATION_METHODS",
+    "DEFAULT_IDENTIFICATION_METHOD",
+    "identification_method",
+    "identification_method_names",
+]
 
 
 def identify_scenario(scenario, *, passes: int = 1, method: str | None = None, speeds=None, modes: int = 3,
@@ -322,3 +339,176 @@ def identify_recordings(scenario, recordings, *, method: str | None = None, mode
             results[index] = result
             report("identification passes", done / len(checked))
     return combine_identifications(results)
+
+
+# ---------------------------------------------------------------------------
+# The bridge-aware likelihood over a scenario's simulated passes
+# ---------------------------------------------------------------------------
+
+
+def scenario_passes(scenario, *, passes: int = 1, speeds=None, progress=None):
+    """Simulate and measure the passes of a scenario (road and sensor seeds increased by one per pass).
+
+    Parameters
+    ----------
+    scenario : vbitools.pipeline.scenario.Scenario or str
+        Scenario object, built-in name or TOML path.
+    passes : int
+        Number of passes.
+    speeds : sequence of float, optional
+        Speeds of the passes, m/s, used in turn (default the scenario's).
+    progress : callable, optional
+        ``progress(fraction)`` after each pass.
+
+    Returns
+    -------
+    list of dict
+        One per pass, the keys :func:`identify_bridge_likelihood` reads, plus
+        ``noise_std`` and ``channels``.
+    """
+
+    base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    out = []
+    for k in range(int(passes)):
+        overrides = [f"sensors.seed={int(base['sensors'].get('seed', 0)) + k}"]
+        if "seed" in base["road"]:
+            overrides.append(f"road.seed={int(base['road']['seed']) + k}")
+        if speeds is not None:
+            speed_list = list(np.ravel(speeds))
+            overrides.append(f"run.speed={float(speed_list[k % len(speed_list)])!r}")
+        run = load_scenario(base.to_dict(), overrides)
+        simulation = simulate(run.bridge_model(), run.vehicle_model(), run.road_profile(), run.run_settings())
+        measured = measure(simulation, SensorSpec.from_section(run["sensors"]))
+        out.append({"time": simulation.time, "measurements": measured.values, "axle_position": simulation.axle_position,
+                    "speed": simulation.speed, "axle_offsets": simulation.axle_offsets,
+                    "static_axle_loads": simulation.static_axle_loads, "bridge_length": float(run["bridge"]["length"]),
+                    "noise_std": measured.noise_std, "channels": measured.names,
+                    "bridge_frequencies": simulation.bridge_frequencies})
+        if progress is not None:
+            progress((k + 1) / passes)
+    return out
+
+
+def _scenario_shapes(bridge, count):
+    """Sine shapes for a simply supported span, else the FE model's mass-normalised shapes (modal mass 1)."""
+
+    try:
+        check_simply_supported(bridge)
+        return None, None
+    except ParameterError:
+        length = float(bridge.length)
+
+        def make(n):
+            def shape(x, derivative: int = 0):
+                x = np.asarray(x, dtype=float)
+                on = (x >= 0.0) & (x <= length)
+                return np.where(on, bridge.mode_shape(np.clip(x, 0.0, length), n, derivative=derivative), 0.0)
+            return shape
+        return [make(n) for n in range(1, count + 1)], 1.0
+
+
+def identify_scenario_likelihood(scenario, *, passes: int = 1, speeds=None, modes: int = 2, progress=None, **options):
+    """Simulate ``passes`` passes of a scenario and identify the bridge jointly by :func:`identify_bridge_likelihood`.
+
+    Parameters
+    ----------
+    scenario : vbitools.pipeline.scenario.Scenario or str
+    passes : int
+    speeds : sequence of float, optional
+        m/s, used in turn.
+    modes : int
+    progress : callable, optional
+    **options
+        Passed to :func:`identify_bridge_likelihood`.
+
+    Returns
+    -------
+    vbitools.identification.moving_observer.CombinedIdentification
+    """
+
+    if isinstance(passes, bool) or not isinstance(passes, (int, np.integer)) or passes < 1:
+        raise ParameterError(f"passes must be a positive integer, got {passes!r}")
+    base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    vehicle = base.vehicle_model()
+    if vehicle.n_axles < 1 or len(vehicle.dof_names) == 0:
+        raise ParameterError(f"the likelihood identification needs a vehicle with DOFs; scenario {base.name!r} "
+                             f"has {vehicle.name!r}")
+    bridge = base.bridge_model()
+    shapes, unit_mass = _scenario_shapes(bridge, int(modes))
+
+    def tell(stage, scale, offset):
+        return lambda fraction: (progress(offset + scale * fraction) if progress is not None
+                                 else report(stage, fraction))
+
+    runs = scenario_passes(base, passes=passes, speeds=speeds, progress=tell("simulation", 0.3, 0.0))
+    return identify_bridge_likelihood(runs, vehicle_model=vehicle, channels=runs[0]["channels"],
+                                      noise_std=np.mean([r["noise_std"] for r in runs], axis=0), modes=modes,
+                                      reference_frequencies=bridge.natural_frequencies(int(modes)),
+                                      mode_shapes=shapes, modal_mass=unit_mass,
+                                      mass_per_length=float(bridge.mass_per_length),
+                                      progress=tell("likelihood", 0.7, 0.3), **options)
+
+
+# ---------------------------------------------------------------------------
+# Registry of identification methods
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class IdentificationMethod:
+    """A registered identification method.
+
+    Parameters
+    ----------
+    name : str
+        Its ``vbitools identify --method`` name.
+    run : callable
+        ``run(scenario, *, passes, speeds, modes, estimator, progress) -> CombinedIdentification``.
+    summary : str
+        One line.
+    """
+
+    name: str
+    run: Callable
+    summary: str
+
+
+def _moving_observer(scenario, *, passes, speeds, modes, estimator=None, progress=None):
+    return identify_scenario(scenario, passes=passes, method=estimator, speeds=speeds, modes=modes,
+                             progress=progress)
+
+
+def _likelihood(scenario, *, passes, speeds, modes, estimator=None, progress=None):
+    return identify_scenario_likelihood(scenario, passes=passes, speeds=speeds, modes=modes, progress=progress)
+
+
+IDENTIFICATION_METHODS: dict[str, IdentificationMethod] = {
+    "moving-observer": IdentificationMethod(
+        "moving-observer", _moving_observer,
+        "fit moving-observer modal responses to the estimated rear-minus-front residual, pass by pass"),
+    "likelihood": IdentificationMethod(
+        "likelihood", _likelihood,
+        "maximise the Kalman likelihood of the raw measurements under a vehicle-bridge-road model, all passes"),
+}
+
+#: The method ``vbitools identify`` uses without ``--method``.
+DEFAULT_IDENTIFICATION_METHOD = "moving-observer"
+
+
+def identification_method_names() -> tuple[str, ...]:
+    """Registered identification method names."""
+    return tuple(IDENTIFICATION_METHODS)
+
+
+def identification_method(name: str) -> IdentificationMethod:
+    """The registered method ``name`` (a ParameterError naming the choices otherwise).
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`IDENTIFICATION_METHODS`.
+    """
+    if name not in IDENTIFICATION_METHODS:
+        raise ParameterError(f"identification method {name!r} is not registered; choose one of "
+                             f"{', '.join(IDENTIFICATION_METHODS)}")
+    return IDENTIFICATION_METHODS[name]
