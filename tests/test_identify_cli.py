@@ -51,14 +51,14 @@ def test_identify_user_mistakes_give_one_line_and_status_2(argv, fragment):
 
 
 @pytest.mark.parametrize("supports", [
-    "[{position = 0.0, kind = 'fixed'}, {position = 30.0, kind = 'fixed'}]",
-    "[{position = 0.0, kind = 'pinned'}, {position = 15.0, kind = 'pinned'}, {position = 30.0, kind = 'pinned'}]",
     "[{position = 0.0, kind = 'spring', stiffness = 1e9}, {position = 30.0, kind = 'pinned'}]",
+    "[{position = 0.0, kind = 'pinned'}, {position = 24.0, kind = 'pinned'}]",
 ])
 def test_identify_refuses_supports_its_fit_does_not_model_before_simulating(tmp_path, capsys, monkeypatch,
                                                                           supports):
-    # The moving-observer fit uses the simply supported span's shapes sin(n pi x / L): any other support
-    # is refused at once (the simulation must not start), with the supports named.
+    # The moving-observer fit models the deck ends by the slope impulses of a deck end held vertically:
+    # a spring support or a free overhang at an end (the contact displacement jumps there) is refused at
+    # once (the simulation must not start), with the supports named.
     def no_simulation(*args, **kwargs):
         raise AssertionError("simulated although the bridge was refused first")
 
@@ -66,11 +66,14 @@ def test_identify_refuses_supports_its_fit_does_not_model_before_simulating(tmp_
     status = main(["identify", "paper-two-axle", "--set", f"bridge.supports={supports}", "--out", str(tmp_path)])
     error = capsys.readouterr().err.strip()
     assert status == 2 and len(error.splitlines()) == 1
-    assert "simply supported span" in error and "bridge.supports (" in error
+    assert "both deck ends pinned or fixed" in error and "bridge.supports (" in error
 
 
 def test_explicit_pins_at_both_ends_are_the_simply_supported_span():
     from vbitools.identification import check_simply_supported
+    from vbitools.mode_shapes import bridge_mode_shapes
 
-    check_simply_supported(load_scenario("paper-two-axle", [
-        "bridge.supports=[{position = 30.0, kind = 'pinned'}, {position = 0.0, kind = 'pinned'}]"]).bridge_model())
+    bridge = load_scenario("paper-two-axle", [
+        "bridge.supports=[{position = 30.0, kind = 'pinned'}, {position = 0.0, kind = 'pinned'}]"]).bridge_model()
+    check_simply_supported(bridge)          # the former name still answers
+    assert bridge_mode_shapes(bridge).source == "sine"

@@ -65,6 +65,7 @@ __all__ = [
     "fit_moving_observer_modes",
     "estimated_axle_forces",
     "BridgeIdentification",
+    "check_fit_supports",
     "check_simply_supported",
     "identify_bridge_frequencies",
     "CombinedIdentification",
@@ -176,7 +177,8 @@ class ModalFit:
 def fit_moving_observer_modes(time, record, *, span_length: float, speed: float, observer_position,
                               load_position, load_force, initial_frequencies, delay: float = 0.0,
                               mode_numbers: Sequence[int] | None = None, search_band: float = SEARCH_BAND,
-                              cutoff: float | None = None, nuisance_degree: int = 2) -> ModalFit:
+                              cutoff: float | None = None, nuisance_degree: int = 2,
+                              mode_shapes=None) -> ModalFit:
     r"""Fit damped modal responses seen by a moving observer to a contact-point record.
 
     The model of the record :math:`a(t)` while the observer is on the span
@@ -214,7 +216,7 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
         Observed contact-point (or residual) acceleration, m/s^2; finite
         from the first load's entry to the observer's exit.
     span_length : float
-        Span L, m (simply supported: shapes :math:`\sin(n\pi x/L)`).
+        Deck length L, m (the observer is on the deck for 0 <= x <= L).
     speed : float
         Observer speed v, m/s.
     observer_position : array_like, shape (n_time,)
@@ -240,6 +242,12 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
         estimate's error grows fast with frequency).
     nuisance_degree : int
         Degree d of the Legendre nuisance polynomial (>= 0, or -1 for none).
+    mode_shapes : vbitools.mode_shapes.ModeShapes or vbitools.bridge.BridgeModel, optional
+        The shapes :math:`\phi_n` of the bridge (a bridge model gives
+        :func:`vbitools.mode_shapes.bridge_mode_shapes`: fixed ends,
+        intermediate supports, damage); default the simply supported span's
+        :math:`\sin(n\pi x/L)`.  ``mode_numbers`` count its modes in
+        ascending frequency.
 
     Returns
     -------
@@ -282,12 +290,14 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     if modes.size != reference.size or np.any(modes < 1) or not np.all(modes == np.round(modes)):
         raise ParameterError(f"mode_numbers must be one positive integer per initial frequency, got {mode_numbers!r}")
     modes = modes.astype(int)
+    shapes = _fit_mode_shapes(mode_shapes, length, modes)
     if isinstance(nuisance_degree, bool) or not isinstance(nuisance_degree, (int, np.integer)) \
             or nuisance_degree < -1:
         raise ParameterError(f"nuisance_degree must be an integer >= -1, got {nuisance_degree!r}")
     fs = 1.0 / h
     if cutoff is None:
-        cutoff_value = min(1.25 * float(np.max(reference + modes * v / (2 * length))), 0.4 * fs)
+        sideband = np.array([v * shapes.wavenumber(int(n)) / (2 * math.pi) for n in modes])
+        cutoff_value = min(1.25 * float(np.max(reference + sideband)), 0.4 * fs)
     else:
         cutoff_value = check_positive("cutoff", cutoff, "Hz")
         if cutoff_value >= 0.5 * fs:
@@ -357,16 +367,15 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
 
     def mode_terms(index: int) -> tuple[np.ndarray, ...]:
         if index not in shape_terms:
-            k = modes[index] * math.pi / length
-            forcing = -np.sum(np.where(on_loads, fl * np.sin(k * xl), 0.0), axis=1)
-            phi = np.sin(k * xo)
-            shape_terms[index] = (forcing, phi, 2 * v * k * np.cos(k * xo), (v * k) ** 2 * phi)
+            n = int(modes[index])
+            load_phi = shapes.evaluate(n, xl.ravel())[0].reshape(xl.shape)
+            forcing = -np.sum(np.where(on_loads, fl * load_phi, 0.0), axis=1)
+            phi, dphi, ddphi = shapes.evaluate(n, xo)
+            shape_terms[index] = (forcing, phi, 2 * v * dphi, v ** 2 * ddphi, shapes.end_slopes(n))
         return shape_terms[index]
 
     def column(index: int, omega_d: float, sigma: float) -> np.ndarray:
-        n = modes[index]
-        k = n * math.pi / length
-        forcing, phi, velocity_term, stiffness_term = mode_terms(index)
+        forcing, phi, velocity_term, curvature_term, end_slopes = mode_terms(index)
         y, dy, ddy = _oscillator_response(forcing, h, omega_d, sigma)
         if tau > 0.0 and not integer_shift:
             y_d, dy_d = _cubic_delay(local_t, y, dy, tau)
@@ -374,9 +383,9 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
         else:
             y_d, dy_d, ddy_d = delayed(y), delayed(dy), delayed(ddy)
         Y, dY, ddY = y - y_d, dy - dy_d, ddy - ddy_d
-        seen = np.where(on_local, phi * ddY + velocity_term * dY - stiffness_term * Y, 0.0)
+        seen = np.where(on_local, phi * ddY + velocity_term * dY + curvature_term * Y, 0.0)
         for (sample, theta, which) in crossings:
-            slope = k if which == 0 else k * math.cos(n * math.pi)
+            slope = end_slopes[which]
             sign = 1.0 if which == 0 else -1.0
             value = (1.0 - theta) * Y[sample] + theta * Y[min(sample + 1, Y.size - 1)]
             jump = sign * v * slope * value
@@ -461,6 +470,25 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
                     relative_residual=float(np.sqrt(np.mean(error ** 2))),
                     cutoff=float(cutoff_value),
                     window=(float(t[begin + rows[0]]), float(t[begin + rows[-1]])), samples=int(rows.size))
+
+
+def _fit_mode_shapes(mode_shapes, length: float, modes: np.ndarray):
+    """The fit's :class:`vbitools.mode_shapes.ModeShapes`: ``mode_shapes``, a bridge's, or the sines of ``length``."""
+    from vbitools.bridge import BridgeModel
+    from vbitools.mode_shapes import ModeShapes, bridge_mode_shapes, simply_supported_shapes
+
+    if mode_shapes is None:
+        return simply_supported_shapes(length)
+    shapes = bridge_mode_shapes(mode_shapes) if isinstance(mode_shapes, BridgeModel) else mode_shapes
+    if not isinstance(shapes, ModeShapes):
+        raise ParameterError("mode_shapes must be a vbitools.mode_shapes.ModeShapes or a vbitools.bridge.BridgeModel, "
+                             f"got {type(mode_shapes).__name__}")
+    if not math.isclose(shapes.length, length, rel_tol=1e-9):
+        raise MismatchError(f"mode_shapes are those of a {shapes.length!r} m deck, but span_length = {length!r} m")
+    if shapes.max_mode is not None and int(np.max(modes)) > shapes.max_mode:
+        raise ParameterError(f"mode_numbers reach {int(np.max(modes))}, beyond the {shapes.max_mode} modes of "
+                             "the finite-element bridge")
+    return shapes
 
 
 def _whitening_filter(t, a, x_obs, x_load, length, cutoff, decimation, fitted, *, skip: int,
@@ -722,15 +750,17 @@ class BridgeIdentification:
         }
 
 
-def check_simply_supported(bridge) -> None:
-    """Refuse a bridge whose mode shapes are not those of one simply supported span.
+def check_fit_supports(bridge) -> None:
+    r"""Refuse a bridge whose supports the moving-observer fit cannot represent.
 
-    The moving-observer fit models the residual through the shapes
-    :math:`\\sin(n\\pi x / L)` and their slopes at the two ends; a fixed end,
-    a spring support or an intermediate support changes the shapes (and the
-    jumps the observer sees where it enters and leaves the span), so the fit
-    does not apply there.  Local damage and temperature keep the supports and
-    change the shapes only slightly; they are accepted.
+    The fit uses the bridge's own mode shapes
+    (:func:`vbitools.mode_shapes.bridge_mode_shapes`: the sines of a simply
+    supported span, the finite-element shapes of fixed ends, intermediate
+    supports and damage), and models the deck ends by the impulses
+    :math:`\pm v\,\phi_n'(x_e)\,q_n`.  That needs both deck ends held
+    vertically (pinned or fixed): a spring support or a free overhang at an
+    end makes the contact displacement itself jump where a wheel enters or
+    leaves the deck, which it does not model.
 
     Parameters
     ----------
@@ -740,21 +770,16 @@ def check_simply_supported(bridge) -> None:
     Raises
     ------
     vbitools.errors.ParameterError
-        Naming the supports that the fit cannot represent.
+        Naming the supports and the deck end that moves.
     """
-    if bridge.supports is None:
-        return
-    ends = sorted((float(support.position), support.kind) for support in bridge.supports)
-    length = float(bridge.length)
-    simple = (len(ends) == 2 and all(kind == "pinned" for _, kind in ends)
-              and math.isclose(ends[0][0], 0.0, abs_tol=1e-9 * length)
-              and math.isclose(ends[1][0], length, rel_tol=1e-9))
-    if not simple:
-        listed = ", ".join(f"{kind} at {position:g} m" for position, kind in ends)
-        raise ParameterError(f"the moving-observer identification models one simply supported span (mode shapes "
-                             f"sin(n pi x / L)); bridge.supports ({listed}) gives other shapes, which it does not "
-                             f"represent: use the raw spectral peaks of the residual (identification "
-                             f"'raw_peaks_hz') for this bridge")
+    from vbitools.mode_shapes import check_deck_ends
+
+    check_deck_ends(bridge)
+
+
+def check_simply_supported(bridge) -> None:
+    """Former name of :func:`check_fit_supports` (the fit now takes any supports it can represent)."""
+    check_fit_supports(bridge)
 
 
 def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simulation=None, axle_forces=None,
@@ -883,7 +908,8 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     fit = fit_moving_observer_modes(t, record, span_length=length, speed=speed,
                                     observer_position=positions[:, rear_index], load_position=positions,
                                     load_force=forces, initial_frequencies=reference, delay=spacing / speed,
-                                    search_band=search_band, cutoff=cutoff)
+                                    search_band=search_band, cutoff=cutoff,
+                                    mode_shapes=None if outcome is None else outcome.scenario.bridge_model())
     identified = np.where(fit.sound, fit.frequencies, np.nan)
 
     # Raw spectrum of the residual while the rear wheel is on the span (no moving-observer model).
