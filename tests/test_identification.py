@@ -199,13 +199,17 @@ def _identification(values, stds):
 
 def test_combination_is_the_inverse_variance_mean_with_the_sample_spread():
     # Hand computation: f = (4.0/0.1^2 + 4.2/0.2^2) / (1/0.1^2 + 1/0.2^2) = 4.04 Hz; spread = std(ddof=1)
-    # of (4.0, 4.2) = 0.1414 Hz; uncertainty = max(1/sqrt(125) = 0.0894, 0.1414/sqrt(2) = 0.1) = 0.1 Hz.
-    # A mode that was not found in a pass (nan) is left out of that mode's mean.
+    # of (4.0, 4.2) = 0.1414 Hz; chi^2 = 0.04^2/0.01 + 0.16^2/0.04 = 0.8 < P - 1 = 1, so the uncertainty is
+    # the propagated 1/sqrt(125) = 0.0894 Hz.  A mode that was not found in a pass (nan) is left out.
     combined = combine_identifications([_identification([4.0, 16.0], [0.1, 0.5]),
                                         _identification([4.2, np.nan], [0.2, 0.5])])
     assert combined.identified_hz[0] == pytest.approx(4.04)
     assert combined.spread_hz[0] == pytest.approx(math.sqrt(0.02))
-    assert combined.uncertainty_hz[0] == pytest.approx(0.1)
+    assert combined.uncertainty_hz[0] == pytest.approx(1 / math.sqrt(125))
+    # Passes scattering far more than their stds: 4.0 and 4.2 Hz, each +- 0.01 Hz: chi^2 = 200 on one
+    # degree of freedom, Birge ratio sqrt(200); u = 0.01/sqrt(2) * sqrt(200) = 0.1 Hz.
+    scattered = combine_identifications([_identification([4.0], [0.01]), _identification([4.2], [0.01])])
+    assert scattered.uncertainty_hz[0] == pytest.approx(0.1)
     assert combined.identified_hz[1] == 16.0 and combined.passes_used.tolist() == [2, 1]
     assert math.isnan(combined.spread_hz[1])
     document = json.loads(json.dumps(combined.to_dict()))

@@ -54,6 +54,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
@@ -88,6 +89,8 @@ _EDGE_FRACTION = 0.02
 _MAX_RELATIVE_STD = 0.05
 # False-alarm probability of the detection test of a mode.
 _FALSE_ALARM = 0.01
+# Lags of the lag-window estimate of the fit error's autocovariance (decimated samples).
+_NOISE_LAGS = 24
 
 
 # ---------------------------------------------------------------------------
@@ -102,27 +105,37 @@ class ModalFit:
     Parameters
     ----------
     mode_numbers : ndarray of int, shape (m,)
-        Mode number n of each fitted mode (shape :math:`\sin(n\pi x/L)`).
+        Mode number n of each fitted mode (the bridge's n-th mode in ascending
+        frequency; :math:`\sin(n\pi x/L)` on a simply supported span).
     frequencies : ndarray, shape (m,)
         Undamped natural frequencies :math:`f_n`, Hz.
     frequency_std : ndarray, shape (m,)
-        Their standard deviations from the least-squares covariance, Hz.
+        Their standard deviations, Hz: the sandwich covariance of the
+        linearised fit with the fit error's own (coloured) autocovariance
+        (docs/analysis.md).
     damping_ratios : ndarray, shape (m,)
         :math:`\zeta_n = \sigma_n / \omega_n`, -.
     damping_ratio_std : ndarray, shape (m,)
         Their standard deviations, -.
     gains : ndarray, shape (m,)
-        Linear gain :math:`g_n` of each mode, 1/kg (for the shapes
-        :math:`\sin(n\pi x/L)` of a uniform beam it is :math:`2/(\bar m L)`).
+        Linear gain :math:`g_n` of each mode, 1/kg (the shapes are scaled to
+        :math:`\int\phi_n^2 dx = L/2`, so for a uniform beam it is
+        :math:`2/(\bar m L)`).
     at_band_edge : ndarray of bool, shape (m,)
-        The frequency ended on (within 2 % of) an edge of its search band.
+        The frequency ended on (within 2 % of) an edge of its search band,
+        or within one frequency resolution 1/T (T the window) of the
+        low-pass cutoff: the record cannot tell it from that edge.
     significance : ndarray, shape (m,)
-        Increase of the (whitened) misfit when the mode is left out, in units
-        of the noise variance: about 3 for a mode that only fits noise.
+        Wald statistic of the mode's gain, :math:`\hat g^2/\mathrm{var}(\hat g)`
+        with the variance from the fit error's own autocovariance (white
+        noise: the increase of the misfit when the mode is left out, in
+        noise variances); about 1 for a mode that only fits noise at a
+        fixed frequency.
     detection_threshold : ndarray, shape (m,)
         The significance above which the mode counts as detected:
         :math:`2\ln(N/p)`, N = 2 b f_ref T independent trial frequencies in
-        the band (T the window), p = 0.01.
+        the band (T the window), p = 0.01 the false-alarm probability per
+        mode and pass.
     relative_residual : float
         RMS of the fit error over RMS of the record in the window, both
         low-passed, decimated and whitened, -.
@@ -207,6 +220,15 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     The search starts from a scan of each mode's band
     :math:`[1 - b, 1 + b]\,f_{ref}` and ends with a bounded trust-region
     least-squares fit of all :math:`(\omega_{d,n}, \sigma_n)` together.
+
+    Uncertainty and detection use the fit error's own autocovariance
+    :math:`\hat\Sigma` (Bartlett lag window of 24 decimated samples, scaled
+    by N/(N − parameters)), because the error is coloured: the standard
+    deviations are the sandwich :math:`B J^T\hat\Sigma J B`,
+    :math:`B = (J^TJ)^{-1}`, J the Jacobian of the variable-projection
+    residual; a mode is detected when the Wald statistic of its gain
+    exceeds :math:`2\ln(N_f/p)`, :math:`N_f = 2 b f_{ref} T`, p = 0.01; see
+    :attr:`ModalFit.sound` for what is reported.
 
     Parameters
     ----------
@@ -435,11 +457,21 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     error, coefficients = solve([column(j, p[j], p[n_modes + j]) for j in range(n_modes)])
     omega_d, sigma = p[:n_modes], p[n_modes:]
     omega_n = np.sqrt(omega_d ** 2 + sigma ** 2)
-    # Covariance of (omega_d, sigma): s^2 (J^T J)^-1 with s^2 from the fit error (in data units).
-    dof = max(rows.size - p.size - len(columns) - len(nuisance), 1)
-    variance = float(np.sum(error ** 2)) / dof
+    # Noise covariance of the fitted samples: the fit error is coloured (the whitener is fitted off the
+    # span and the model error is not white), so a lag-window (Bartlett) estimate of its autocovariance
+    # replaces the white-noise s^2 I, with a degrees-of-freedom correction for the fitted parameters.
+    final_columns = [column(j, p[j], p[n_modes + j]) for j in range(n_modes)]
+    basis = np.column_stack(final_columns + nuisance)
+    norms = np.linalg.norm(basis, axis=0)
+    norms[norms == 0] = 1.0
+    basis = basis / norms
+    fitted_parameters = p.size + basis.shape[1]
+    noise = _noise_covariance(error, fitted_parameters)
+    # Frequencies and decay rates: sandwich covariance of the linearised variable-projection estimate,
+    # delta p = -(J^T J)^-1 J^T e  ->  B J^T Sigma J B with B = (J^T J)^-1.
     jacobian = solution.jac
-    covariance = variance * np.linalg.pinv(jacobian.T @ jacobian)
+    bread = np.linalg.pinv(jacobian.T @ jacobian)
+    covariance = bread @ (jacobian.T @ noise @ jacobian) @ bread
     frequency_std = np.empty(n_modes)
     damping_std = np.empty(n_modes)
     for j in range(n_modes):
@@ -448,21 +480,26 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
         grad_z = np.array([-sigma[j] * omega_d[j], omega_d[j] ** 2]) / omega_n[j] ** 3
         frequency_std[j] = math.sqrt(max(float(grad_f @ block @ grad_f), 0.0))
         damping_std[j] = math.sqrt(max(float(grad_z @ block @ grad_z), 0.0))
-    # Significance of each mode: the increase of the misfit without it, in units of the noise variance.
-    final_columns = [column(j, p[j], p[n_modes + j]) for j in range(n_modes)]
-    base_cost = float(np.sum(error ** 2))
+    # Significance of each mode: Wald statistic of its gain, g^2 / var(g), var(g) = a^T Sigma a with
+    # a = A (A^T A)^-1 e_j the gain's weights on the samples; with white noise it is the increase of
+    # the misfit when the mode is left out, in units of the noise variance.
+    weights = basis @ np.linalg.pinv(basis.T @ basis)
+    estimates = weights.T @ (filtered / scale)
     significance = np.empty(n_modes)
     for j in range(n_modes):
-        reduced = final_columns[:j] + final_columns[j + 1:]
-        significance[j] = (float(np.sum(solve(reduced)[0] ** 2)) - base_cost) / max(base_cost / dof, 1e-300)
-    # Detection threshold: a mode that fits only noise raises the misfit like a chi-square with about
-    # two degrees of freedom, maximised over the independent frequencies of its band (look-elsewhere):
+        variance_j = float(weights[:, j] @ noise @ weights[:, j])
+        significance[j] = estimates[j] ** 2 / max(variance_j, 1e-300)
+    # Detection threshold: a mode that fits only noise gives a Wald statistic like a chi-square,
+    # maximised over the independent frequencies of its band (look-elsewhere):
     # 2 ln(trials / p) with trials = 2 b f_ref T and a false-alarm probability p = 1 %.
     duration = (rows[-1] - rows[0]) * h
     trials = np.maximum(2.0 * band * reference * duration, 1.0)
     threshold = 2.0 * np.log(trials / _FALSE_ALARM)
+    # A minimum on a band edge is the edge, not a mode; and one within the frequency resolution 1/T of
+    # the low-pass cutoff may be the filter's edge (the record cannot tell frequencies 1/T apart).
     edge = _EDGE_FRACTION * band * omega_ref
-    at_edge = (omega_d <= lower[:n_modes] + edge) | (omega_d >= upper[:n_modes] - edge)
+    at_edge = ((omega_d <= lower[:n_modes] + edge) | (omega_d >= upper[:n_modes] - edge)
+               | (omega_n >= 2 * math.pi * (cutoff_value - 1.0 / duration)))
     return ModalFit(mode_numbers=modes, frequencies=omega_n / (2 * math.pi), frequency_std=frequency_std,
                     damping_ratios=sigma / omega_n, damping_ratio_std=damping_std,
                     gains=coefficients[:n_modes], at_band_edge=at_edge, significance=significance,
@@ -470,6 +507,22 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
                     relative_residual=float(np.sqrt(np.mean(error ** 2))),
                     cutoff=float(cutoff_value),
                     window=(float(t[begin + rows[0]]), float(t[begin + rows[-1]])), samples=int(rows.size))
+
+
+def _noise_covariance(error: np.ndarray, parameters: int, lags: int | None = None) -> np.ndarray:
+    """Toeplitz covariance of the fit error from its Bartlett-windowed autocovariance (PSD), data units^2.
+
+    gamma_l = sum_t e_t e_(t+l) / (N - parameters) for l < M, weighted by 1 - l / M;
+    M = ``lags`` (default ``_NOISE_LAGS``, at most N / 4).
+    """
+    n = error.size
+    m = max(1, min(_NOISE_LAGS if lags is None else int(lags), n // 4))
+    dof = max(n - parameters, 1)
+    acov = np.array([float(np.dot(error[:n - k], error[k:])) for k in range(m)]) / dof
+    acov *= 1.0 - np.arange(m) / m
+    column_values = np.zeros(n)
+    column_values[:m] = acov
+    return scipy.linalg.toeplitz(column_values)
 
 
 def _fit_mode_shapes(mode_shapes, length: float, modes: np.ndarray):
@@ -955,8 +1008,9 @@ class CombinedIdentification:
     identified_hz : ndarray, shape (m,)
         Inverse-variance weighted mean of the sound per-pass frequencies, Hz.
     uncertainty_hz : ndarray, shape (m,)
-        Standard deviation of that mean, Hz: the larger of the propagated
-        per-pass uncertainties and spread / sqrt(passes).
+        Standard deviation of that mean, Hz: the propagated per-pass
+        uncertainties, scaled up by the Birge ratio where the passes scatter
+        more than those uncertainties say.
     spread_hz : ndarray, shape (m,)
         Standard deviation of the per-pass frequencies (ddof = 1), Hz.
     passes_used : ndarray of int, shape (m,)
@@ -1014,11 +1068,15 @@ def combine_identifications(identifications: Sequence[BridgeIdentification]) -> 
 
         \bar f = \frac{\sum_p \hat f_p / s_p^2}{\sum_p 1 / s_p^2},\qquad
         \mathrm{spread} = \sqrt{\frac{\sum_p (\hat f_p - \bar f_u)^2}{P - 1}},\qquad
-        u = \max\Bigl(\bigl(\textstyle\sum_p s_p^{-2}\bigr)^{-1/2},\ \mathrm{spread}/\sqrt P\Bigr),
+        u = \Bigl(\textstyle\sum_p s_p^{-2}\Bigr)^{-1/2}
+            \max\Bigl(1, \sqrt{\chi^2/(P - 1)}\Bigr),\quad
+        \chi^2 = \sum_p \frac{(\hat f_p - \bar f)^2}{s_p^2},
 
-    :math:`\bar f_u` the unweighted mean.  The spread (pass-to-pass
-    scatter from road, noise and speed) is usually the honest measure; the
-    per-pass least-squares uncertainties ignore the model error.
+    :math:`\bar f_u` the unweighted mean.  The per-pass standard deviations
+    are calibrated (:func:`fit_moving_observer_modes`), so :math:`\chi^2`
+    is about P − 1; passes that scatter more (model error the single pass
+    does not see, different speeds) raise u by the Birge ratio
+    :math:`\sqrt{\chi^2/(P-1)}`.
 
     Parameters
     ----------
@@ -1052,7 +1110,10 @@ def combine_identifications(identifications: Sequence[BridgeIdentification]) -> 
         propagated = float(1.0 / math.sqrt(np.sum(weights)))
         if used[j] >= 2:
             spread[j] = float(np.std(values[ok, j], ddof=1))
-            uncertainty[j] = max(propagated, spread[j] / math.sqrt(used[j]))
+            # Birge ratio: the passes' scatter about the mean against their own standard deviations;
+            # above 1 they scatter more than their stds say (model error), and the mean's std grows with it.
+            chi_square = float(np.sum(weights * (values[ok, j] - mean[j]) ** 2))
+            uncertainty[j] = propagated * max(1.0, math.sqrt(chi_square / (used[j] - 1)))
         else:
             uncertainty[j] = propagated
     return CombinedIdentification(identified_hz=mean, uncertainty_hz=uncertainty, spread_hz=spread,
