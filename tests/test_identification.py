@@ -33,7 +33,11 @@ F1, F2 = 4.164885668791712, 16.659563517010813     # FE values of the paper brid
 
 
 def fryba_contact_acceleration(time, *, n, force, speed):
-    """d^2/dt^2 [sin(n pi v t / L) q_n(t)] for a force entering at t = 0 (Frýba Eq. 1.30), m/s^2."""
+    """d^2/dt^2 [sin(n pi v t / L) q_n(t)] for a force entering at t = 0 (Frýba Eq. 1.30), m/s^2.
+
+    Frýba's deflection is positive downward; the record is returned positive upward, as the simulation's
+    contact acceleration (the fit's convention, with the forces positive downward).
+    """
     omega = (n * math.pi / LENGTH) ** 2 * math.sqrt(EI / MASS)
     big = n * math.pi * speed / LENGTH
     amplitude = 2.0 * force / (MASS * LENGTH) / (omega ** 2 - big ** 2)
@@ -42,7 +46,7 @@ def fryba_contact_acceleration(time, *, n, force, speed):
     dq = amplitude * big * (np.cos(big * t) - np.cos(omega * t))
     ddq = amplitude * (-big ** 2 * np.sin(big * t) + big * omega * np.sin(omega * t))
     phi, dphi, ddphi = np.sin(big * t), big * np.cos(big * t), -big ** 2 * np.sin(big * t)
-    return np.where(t >= 0, phi * ddq + 2 * dphi * dq + ddphi * q, 0.0), omega / (2 * math.pi)
+    return -np.where(t >= 0, phi * ddq + 2 * dphi * dq + ddphi * q, 0.0), omega / (2 * math.pi)
 
 
 @pytest.mark.parametrize("n", [1, 2])
@@ -130,6 +134,11 @@ def test_one_noisy_pass_finds_f1():
     result = _noisy_pass(3)
     assert abs(result.relative_errors[0]) <= 0.03
     assert result.fit.detected[0]
+    # Its std covers the error: a calibrated std puts a reported mode beyond 3 sigma with probability
+    # 0.27 % (tests/test_identification_coverage.py, docs/analysis.md for the Monte-Carlo).
+    reported = np.isfinite(result.identified_hz)
+    assert np.all(np.abs(result.identified_hz - result.bridge_frequencies_hz)[reported]
+                  <= 3 * result.uncertainty_hz[reported])
 
 
 def test_five_noisy_passes_with_the_default_smoother_combine_with_a_spread_covering_the_fe_value():
@@ -137,10 +146,21 @@ def test_five_noisy_passes_with_the_default_smoother_combine_with_a_spread_cover
     # f1 within 3 %, with a reported spread that covers the FE value (mean +- 2 spread). The default
     # smoother, the latent force smoother with its hyperparameters by likelihood: f1 detected in all
     # five passes, 4.1674 +- 0.0047 Hz (measured 2026-12-15).
-    combined = combine_identifications([_noisy_pass(seed, "gplfm-smoother") for seed in range(1, 6)])
+    passes = [_noisy_pass(seed, "gplfm-smoother") for seed in range(1, 6)]
+    combined = combine_identifications(passes)
     assert combined.passes_used[0] >= 4
     assert abs(combined.relative_errors[0]) <= 0.03
     assert abs(combined.identified_hz[0] - F1) <= 2 * combined.spread_hz[0]
+    # The reduced Monte-Carlo of the default run: every reported mode of the five passes lies within
+    # 3 std of the FE frequency (calibrated: P(any of 10 beyond) <= 2.7 %), and so does the combination
+    # (Birge-scaled std).
+    values = np.array([p.identified_hz for p in passes])
+    stds = np.array([p.uncertainty_hz for p in passes])
+    reported = np.isfinite(values)
+    assert np.all(np.abs(values - combined.bridge_frequencies_hz)[reported] <= 3 * stds[reported])
+    found = combined.passes_used > 0
+    assert np.all(np.abs(combined.identified_hz - combined.bridge_frequencies_hz)[found]
+                  <= 3 * combined.uncertainty_hz[found])
 
 
 @pytest.mark.slow

@@ -163,8 +163,13 @@ class ModalFit:
 
     @property
     def detected(self) -> np.ndarray:
-        """Modes whose significance reaches the detection threshold (bool, per mode)."""
-        return self.significance >= self.detection_threshold
+        """Modes with a positive gain whose significance reaches the detection threshold (bool, per mode).
+
+        The gain of a bridge mode is its inverse modal mass, positive for a record
+        positive upward and forces positive downward; a negative gain is an
+        oscillation in anti-phase with the response the loads force, not the mode.
+        """
+        return (self.significance >= self.detection_threshold) & (self.gains > 0)
 
     @property
     def sound(self) -> np.ndarray:
@@ -235,8 +240,9 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     time : array_like, shape (n_time,)
         Uniform sample times, s.
     record : array_like, shape (n_time,)
-        Observed contact-point (or residual) acceleration, m/s^2; finite
-        from the first load's entry to the observer's exit.
+        Observed contact-point (or residual) acceleration, m/s^2, positive
+        upward (as the simulation's); finite from the first load's entry to
+        the observer's exit.
     span_length : float
         Deck length L, m (the observer is on the deck for 0 <= x <= L).
     speed : float
