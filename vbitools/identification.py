@@ -1,8 +1,9 @@
 r"""Bridge-frequency identification from a moving observer (residual contact-point response).
 
-A wheel at :math:`x(t)` on a simply supported span of length L sees mode n
-of the bridge as :math:`\phi_n(x(t))\,q_n(t)`, :math:`\phi_n(x) = \sin(n\pi
-x/L)`.  Its contact acceleration holds the second time derivative of that
+A wheel at :math:`x(t)` on a bridge of length L sees mode n as
+:math:`\phi_n(x(t))\,q_n(t)` (:math:`\phi_n(x) = \sin(n\pi x/L)` on a
+simply supported span; the bridge's own shapes otherwise,
+:mod:`vbitools.mode_shapes`).  Its contact acceleration holds the second time derivative of that
 product (Eq. 8 of the method paper),
 
 .. math::
@@ -741,7 +742,8 @@ class BridgeIdentification:
         is not sound (:attr:`ModalFit.sound`: not detected above the noise,
         on a band edge or a standard deviation above 5 %).
     uncertainty_hz : ndarray, shape (m,)
-        Standard deviation of each, Hz (least-squares covariance).
+        Standard deviation of each, Hz (:attr:`ModalFit.frequency_std`: the
+        sandwich covariance with the fit error's own autocovariance).
     damping_ratio : ndarray, shape (m,)
         Identified damping ratios, -.
     bridge_frequencies_hz : ndarray, shape (m,)
@@ -837,7 +839,13 @@ def check_fit_supports(bridge) -> None:
 
 
 def check_simply_supported(bridge) -> None:
-    """Former name of :func:`check_fit_supports` (the fit now takes any supports it can represent)."""
+    """Former name of :func:`check_fit_supports` (the fit now takes any supports it can represent).
+
+    Parameters
+    ----------
+    bridge : vbitools.bridge.BridgeModel
+        The bridge as modelled.
+    """
     check_fit_supports(bridge)
 
 
