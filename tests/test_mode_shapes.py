@@ -117,3 +117,22 @@ def test_a_fixed_fixed_crossing_is_identified_with_its_own_mode_shapes(fixed_fix
     sines = identify_bridge_frequencies(time=simulation.time, estimate=outcome.result.input_estimate,
                                         simulation=simulation, axle_forces=forces, bridge_length=LENGTH, modes=2)
     assert own.relative_residual < 0.1 < sines.relative_residual
+
+
+def test_two_equal_continuous_spans_have_the_single_span_mode_first():
+    # Pinned at 0, L/2 and L: the first mode is the simply supported mode of each half, in anti-phase,
+    # sin(2 pi x / L) (already normalised to int phi^2 = L/2), at the frequency of a 15 m span, i.e. the
+    # 30 m span's second, 16.66 Hz (Blevins Table 8-1).  Hermite interpolation error as above (2 pi h / L
+    # = 0.21: phi'' to 0.4 %).
+    supports = (Support(0.0, "pinned"), Support(LENGTH / 2, "pinned"), Support(LENGTH, "pinned"))
+    bridge = BridgeModel(LENGTH, MASS, EI, supports=supports)
+    shapes = bridge_mode_shapes(bridge)
+    assert shapes.source == "finite-element"
+    k = 2 * math.pi / LENGTH
+    assert bridge.natural_frequencies(1)[0] == pytest.approx(k ** 2 * math.sqrt(EI / MASS) / (2 * math.pi), rel=1e-4)
+    x = np.linspace(0.0, LENGTH, 1201)
+    phi, dphi, ddphi = shapes.evaluate(1, x)
+    assert np.max(np.abs(phi - np.sin(k * x))) <= 1e-4
+    assert np.max(np.abs(ddphi + k * k * np.sin(k * x))) <= (k * LENGTH / 30) ** 2 / 12 * k * k
+    # The interior support has a slope but no jump; the deck ends have the sine's slopes.
+    assert shapes.end_slopes(1) == pytest.approx((k, k), rel=1e-3)
