@@ -6,7 +6,7 @@ discretisation, the per-wheel smoother (``aks``) with automatic tuning; pass k
 has road and sensor seed k.  For each noise level it prints how many passes
 reported each mode, the fraction of reported modes whose error against the
 finite-element frequency is within 2 standard deviations and beyond 3, the
-RMS normalised error per mode (Birge ratio), and the same for groups of
+RMS normalised error per mode, and the same for groups of
 passes combined by ``combine_identifications``.
 
 Run::

@@ -116,7 +116,7 @@ class CoverageSummary:
         return [
             f"noise {self.noise:.2%}: {self.passes} passes; reported {modes} ({self.z.size} modes in all)",
             f"  per pass: |z| <= 2 for {fraction(self.z, 2.0, False)}, |z| > 3 for {fraction(self.z, 3.0, True)}; "
-            f"Birge ratio per mode {np.array2string(self.birge_ratio, precision=2)}",
+            f"RMS z per mode {np.array2string(self.birge_ratio, precision=2)}",
             f"  combined ({self.group_size} passes a group): |z| <= 2 for {fraction(self.combined_z, 2.0, False)}, "
             f"|z| > 3 for {fraction(self.combined_z, 3.0, True)}",
         ]
