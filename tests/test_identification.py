@@ -33,7 +33,11 @@ F1, F2 = 4.164885668791712, 16.659563517010813     # FE values of the paper brid
 
 
 def fryba_contact_acceleration(time, *, n, force, speed):
-    """d^2/dt^2 [sin(n pi v t / L) q_n(t)] for a force entering at t = 0 (Frýba Eq. 1.30), m/s^2."""
+    """d^2/dt^2 [sin(n pi v t / L) q_n(t)] for a force entering at t = 0 (Frýba Eq. 1.30), m/s^2.
+
+    Frýba's deflection is positive downward; the record is returned positive upward, as the simulation's
+    contact acceleration (the fit's convention, with the forces positive downward).
+    """
     omega = (n * math.pi / LENGTH) ** 2 * math.sqrt(EI / MASS)
     big = n * math.pi * speed / LENGTH
     amplitude = 2.0 * force / (MASS * LENGTH) / (omega ** 2 - big ** 2)
@@ -42,7 +46,7 @@ def fryba_contact_acceleration(time, *, n, force, speed):
     dq = amplitude * big * (np.cos(big * t) - np.cos(omega * t))
     ddq = amplitude * (-big ** 2 * np.sin(big * t) + big * omega * np.sin(omega * t))
     phi, dphi, ddphi = np.sin(big * t), big * np.cos(big * t), -big ** 2 * np.sin(big * t)
-    return np.where(t >= 0, phi * ddq + 2 * dphi * dq + ddphi * q, 0.0), omega / (2 * math.pi)
+    return -np.where(t >= 0, phi * ddq + 2 * dphi * dq + ddphi * q, 0.0), omega / (2 * math.pi)
 
 
 @pytest.mark.parametrize("n", [1, 2])
@@ -130,6 +134,11 @@ def test_one_noisy_pass_finds_f1():
     result = _noisy_pass(3)
     assert abs(result.relative_errors[0]) <= 0.03
     assert result.fit.detected[0]
+    # Its std covers the error: a calibrated std puts a reported mode beyond 3 sigma with probability
+    # 0.27 % (tests/test_identification_coverage.py, docs/analysis.md for the Monte-Carlo).
+    reported = np.isfinite(result.identified_hz)
+    assert np.all(np.abs(result.identified_hz - result.bridge_frequencies_hz)[reported]
+                  <= 3 * result.uncertainty_hz[reported])
 
 
 def test_five_noisy_passes_with_the_default_smoother_combine_with_a_spread_covering_the_fe_value():
@@ -137,10 +146,21 @@ def test_five_noisy_passes_with_the_default_smoother_combine_with_a_spread_cover
     # f1 within 3 %, with a reported spread that covers the FE value (mean +- 2 spread). The default
     # smoother, the latent force smoother with its hyperparameters by likelihood: f1 detected in all
     # five passes, 4.1674 +- 0.0047 Hz (measured 2026-12-15).
-    combined = combine_identifications([_noisy_pass(seed, "gplfm-smoother") for seed in range(1, 6)])
+    passes = [_noisy_pass(seed, "gplfm-smoother") for seed in range(1, 6)]
+    combined = combine_identifications(passes)
     assert combined.passes_used[0] >= 4
     assert abs(combined.relative_errors[0]) <= 0.03
     assert abs(combined.identified_hz[0] - F1) <= 2 * combined.spread_hz[0]
+    # The reduced Monte-Carlo of the default run: every reported mode of the five passes lies within
+    # 3 std of the FE frequency (calibrated: P(any of 10 beyond) <= 2.7 %), and so does the combination
+    # (Birge-scaled std).
+    values = np.array([p.identified_hz for p in passes])
+    stds = np.array([p.uncertainty_hz for p in passes])
+    reported = np.isfinite(values)
+    assert np.all(np.abs(values - combined.bridge_frequencies_hz)[reported] <= 3 * stds[reported])
+    found = combined.passes_used > 0
+    assert np.all(np.abs(combined.identified_hz - combined.bridge_frequencies_hz)[found]
+                  <= 3 * combined.uncertainty_hz[found])
 
 
 @pytest.mark.slow
@@ -199,13 +219,17 @@ def _identification(values, stds):
 
 def test_combination_is_the_inverse_variance_mean_with_the_sample_spread():
     # Hand computation: f = (4.0/0.1^2 + 4.2/0.2^2) / (1/0.1^2 + 1/0.2^2) = 4.04 Hz; spread = std(ddof=1)
-    # of (4.0, 4.2) = 0.1414 Hz; uncertainty = max(1/sqrt(125) = 0.0894, 0.1414/sqrt(2) = 0.1) = 0.1 Hz.
-    # A mode that was not found in a pass (nan) is left out of that mode's mean.
+    # of (4.0, 4.2) = 0.1414 Hz; chi^2 = 0.04^2/0.01 + 0.16^2/0.04 = 0.8 < P - 1 = 1, so the uncertainty is
+    # the propagated 1/sqrt(125) = 0.0894 Hz.  A mode that was not found in a pass (nan) is left out.
     combined = combine_identifications([_identification([4.0, 16.0], [0.1, 0.5]),
                                         _identification([4.2, np.nan], [0.2, 0.5])])
     assert combined.identified_hz[0] == pytest.approx(4.04)
     assert combined.spread_hz[0] == pytest.approx(math.sqrt(0.02))
-    assert combined.uncertainty_hz[0] == pytest.approx(0.1)
+    assert combined.uncertainty_hz[0] == pytest.approx(1 / math.sqrt(125))
+    # Passes scattering far more than their stds: 4.0 and 4.2 Hz, each +- 0.01 Hz: chi^2 = 200 on one
+    # degree of freedom, Birge ratio sqrt(200); u = 0.01/sqrt(2) * sqrt(200) = 0.1 Hz.
+    scattered = combine_identifications([_identification([4.0], [0.01]), _identification([4.2], [0.01])])
+    assert scattered.uncertainty_hz[0] == pytest.approx(0.1)
     assert combined.identified_hz[1] == 16.0 and combined.passes_used.tolist() == [2, 1]
     assert math.isnan(combined.spread_hz[1])
     document = json.loads(json.dumps(combined.to_dict()))

@@ -1,8 +1,9 @@
 r"""Bridge-frequency identification from a moving observer (residual contact-point response).
 
-A wheel at :math:`x(t)` on a simply supported span of length L sees mode n
-of the bridge as :math:`\phi_n(x(t))\,q_n(t)`, :math:`\phi_n(x) = \sin(n\pi
-x/L)`.  Its contact acceleration holds the second time derivative of that
+A wheel at :math:`x(t)` on a bridge of length L sees mode n as
+:math:`\phi_n(x(t))\,q_n(t)` (:math:`\phi_n(x) = \sin(n\pi x/L)` on a
+simply supported span; the bridge's own shapes otherwise,
+:mod:`vbitools.physics.mode_shapes`).  Its contact acceleration holds the second time derivative of that
 product (Eq. 8 of the method paper),
 
 .. math::
@@ -54,18 +55,28 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
 from vbitools._io import json_safe
 from vbitools._validation import check_argument_type, check_positive
 from vbitools.errors import MismatchError, ParameterError
+from vbitools.estimation.result import EstimationResult
+from vbitools.modelling.contact_point import ContactPointModel
+from vbitools.physics.bridge import BridgeModel
+from vbitools.physics.mode_shapes import ModeShapes, bridge_mode_shapes, check_deck_ends, simply_supported_shapes
+from vbitools.pipeline.estimate import EstimationOutcome
+from vbitools.sensing.crossing import Crossing
+from vbitools.signals.analysis import _time_vector, _uniform_step, amplitude_spectrum, lowpass, residual_response
+from vbitools.simulation.coupled import SimulationResult
 
 __all__ = [
     "ModalFit",
     "fit_moving_observer_modes",
     "estimated_axle_forces",
     "BridgeIdentification",
+    "check_fit_supports",
     "check_simply_supported",
     "identify_bridge_frequencies",
     "CombinedIdentification",
@@ -87,6 +98,8 @@ _EDGE_FRACTION = 0.02
 _MAX_RELATIVE_STD = 0.05
 # False-alarm probability of the detection test of a mode.
 _FALSE_ALARM = 0.01
+# Lags of the lag-window estimate of the fit error's autocovariance (decimated samples).
+_NOISE_LAGS = 24
 
 
 # ---------------------------------------------------------------------------
@@ -101,27 +114,37 @@ class ModalFit:
     Parameters
     ----------
     mode_numbers : ndarray of int, shape (m,)
-        Mode number n of each fitted mode (shape :math:`\sin(n\pi x/L)`).
+        Mode number n of each fitted mode (the bridge's n-th mode in ascending
+        frequency; :math:`\sin(n\pi x/L)` on a simply supported span).
     frequencies : ndarray, shape (m,)
         Undamped natural frequencies :math:`f_n`, Hz.
     frequency_std : ndarray, shape (m,)
-        Their standard deviations from the least-squares covariance, Hz.
+        Their standard deviations, Hz: the sandwich covariance of the
+        linearised fit with the fit error's own (coloured) autocovariance
+        (docs/analysis.md).
     damping_ratios : ndarray, shape (m,)
         :math:`\zeta_n = \sigma_n / \omega_n`, -.
     damping_ratio_std : ndarray, shape (m,)
         Their standard deviations, -.
     gains : ndarray, shape (m,)
-        Linear gain :math:`g_n` of each mode, 1/kg (for the shapes
-        :math:`\sin(n\pi x/L)` of a uniform beam it is :math:`2/(\bar m L)`).
+        Linear gain :math:`g_n` of each mode, 1/kg (the shapes are scaled to
+        :math:`\int\phi_n^2 dx = L/2`, so for a uniform beam it is
+        :math:`2/(\bar m L)`).
     at_band_edge : ndarray of bool, shape (m,)
-        The frequency ended on (within 2 % of) an edge of its search band.
+        The frequency ended on (within 2 % of) an edge of its search band,
+        or within one frequency resolution 1/T (T the window) of the
+        low-pass cutoff: the record cannot tell it from that edge.
     significance : ndarray, shape (m,)
-        Increase of the (whitened) misfit when the mode is left out, in units
-        of the noise variance: about 3 for a mode that only fits noise.
+        Wald statistic of the mode's gain, :math:`\hat g^2/\mathrm{var}(\hat g)`
+        with the variance from the fit error's own autocovariance (white
+        noise: the increase of the misfit when the mode is left out, in
+        noise variances); about 1 for a mode that only fits noise at a
+        fixed frequency.
     detection_threshold : ndarray, shape (m,)
         The significance above which the mode counts as detected:
         :math:`2\ln(N/p)`, N = 2 b f_ref T independent trial frequencies in
-        the band (T the window), p = 0.01.
+        the band (T the window), p = 0.01 the false-alarm probability per
+        mode and pass.
     relative_residual : float
         RMS of the fit error over RMS of the record in the window, both
         low-passed, decimated and whitened, -.
@@ -149,8 +172,13 @@ class ModalFit:
 
     @property
     def detected(self) -> np.ndarray:
-        """Modes whose significance reaches the detection threshold (bool, per mode)."""
-        return self.significance >= self.detection_threshold
+        """Modes with a positive gain whose significance reaches the detection threshold (bool, per mode).
+
+        The gain of a bridge mode is its inverse modal mass, positive for a record
+        positive upward and forces positive downward; a negative gain is an
+        oscillation in anti-phase with the response the loads force, not the mode.
+        """
+        return (self.significance >= self.detection_threshold) & (self.gains > 0)
 
     @property
     def sound(self) -> np.ndarray:
@@ -176,7 +204,8 @@ class ModalFit:
 def fit_moving_observer_modes(time, record, *, span_length: float, speed: float, observer_position,
                               load_position, load_force, initial_frequencies, delay: float = 0.0,
                               mode_numbers: Sequence[int] | None = None, search_band: float = SEARCH_BAND,
-                              cutoff: float | None = None, nuisance_degree: int = 2) -> ModalFit:
+                              cutoff: float | None = None, nuisance_degree: int = 2,
+                              mode_shapes=None) -> ModalFit:
     r"""Fit damped modal responses seen by a moving observer to a contact-point record.
 
     The model of the record :math:`a(t)` while the observer is on the span
@@ -206,15 +235,25 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     :math:`[1 - b, 1 + b]\,f_{ref}` and ends with a bounded trust-region
     least-squares fit of all :math:`(\omega_{d,n}, \sigma_n)` together.
 
+    Uncertainty and detection use the fit error's own autocovariance
+    :math:`\hat\Sigma` (Bartlett lag window of 24 decimated samples, scaled
+    by N/(N − parameters)), because the error is coloured: the standard
+    deviations are the sandwich :math:`B J^T\hat\Sigma J B`,
+    :math:`B = (J^TJ)^{-1}`, J the Jacobian of the variable-projection
+    residual; a mode is detected when the Wald statistic of its gain
+    exceeds :math:`2\ln(N_f/p)`, :math:`N_f = 2 b f_{ref} T`, p = 0.01; see
+    :attr:`ModalFit.sound` for what is reported.
+
     Parameters
     ----------
     time : array_like, shape (n_time,)
         Uniform sample times, s.
     record : array_like, shape (n_time,)
-        Observed contact-point (or residual) acceleration, m/s^2; finite
-        from the first load's entry to the observer's exit.
+        Observed contact-point (or residual) acceleration, m/s^2, positive
+        upward (as the simulation's); finite from the first load's entry to
+        the observer's exit.
     span_length : float
-        Span L, m (simply supported: shapes :math:`\sin(n\pi x/L)`).
+        Deck length L, m (the observer is on the deck for 0 <= x <= L).
     speed : float
         Observer speed v, m/s.
     observer_position : array_like, shape (n_time,)
@@ -240,6 +279,12 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
         estimate's error grows fast with frequency).
     nuisance_degree : int
         Degree d of the Legendre nuisance polynomial (>= 0, or -1 for none).
+    mode_shapes : vbitools.physics.mode_shapes.ModeShapes or vbitools.physics.bridge.BridgeModel, optional
+        The shapes :math:`\phi_n` of the bridge (a bridge model gives
+        :func:`vbitools.physics.mode_shapes.bridge_mode_shapes`: fixed ends,
+        intermediate supports, damage); default the simply supported span's
+        :math:`\sin(n\pi x/L)`.  ``mode_numbers`` count its modes in
+        ascending frequency.
 
     Returns
     -------
@@ -250,7 +295,6 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     ValueError
         Naming the argument, value and unit.
     """
-    from vbitools.signals.analysis import _time_vector, _uniform_step
 
     t = _time_vector(time, minimum_length=8)
     h = _uniform_step(t)
@@ -282,12 +326,14 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     if modes.size != reference.size or np.any(modes < 1) or not np.all(modes == np.round(modes)):
         raise ParameterError(f"mode_numbers must be one positive integer per initial frequency, got {mode_numbers!r}")
     modes = modes.astype(int)
+    shapes = _fit_mode_shapes(mode_shapes, length, modes)
     if isinstance(nuisance_degree, bool) or not isinstance(nuisance_degree, (int, np.integer)) \
             or nuisance_degree < -1:
         raise ParameterError(f"nuisance_degree must be an integer >= -1, got {nuisance_degree!r}")
     fs = 1.0 / h
     if cutoff is None:
-        cutoff_value = min(1.25 * float(np.max(reference + modes * v / (2 * length))), 0.4 * fs)
+        sideband = np.array([v * shapes.wavenumber(int(n)) / (2 * math.pi) for n in modes])
+        cutoff_value = min(1.25 * float(np.max(reference + sideband)), 0.4 * fs)
     else:
         cutoff_value = check_positive("cutoff", cutoff, "Hz")
         if cutoff_value >= 0.5 * fs:
@@ -357,16 +403,15 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
 
     def mode_terms(index: int) -> tuple[np.ndarray, ...]:
         if index not in shape_terms:
-            k = modes[index] * math.pi / length
-            forcing = -np.sum(np.where(on_loads, fl * np.sin(k * xl), 0.0), axis=1)
-            phi = np.sin(k * xo)
-            shape_terms[index] = (forcing, phi, 2 * v * k * np.cos(k * xo), (v * k) ** 2 * phi)
+            n = int(modes[index])
+            load_phi = shapes.evaluate(n, xl.ravel())[0].reshape(xl.shape)
+            forcing = -np.sum(np.where(on_loads, fl * load_phi, 0.0), axis=1)
+            phi, dphi, ddphi = shapes.evaluate(n, xo)
+            shape_terms[index] = (forcing, phi, 2 * v * dphi, v ** 2 * ddphi, shapes.end_slopes(n))
         return shape_terms[index]
 
     def column(index: int, omega_d: float, sigma: float) -> np.ndarray:
-        n = modes[index]
-        k = n * math.pi / length
-        forcing, phi, velocity_term, stiffness_term = mode_terms(index)
+        forcing, phi, velocity_term, curvature_term, end_slopes = mode_terms(index)
         y, dy, ddy = _oscillator_response(forcing, h, omega_d, sigma)
         if tau > 0.0 and not integer_shift:
             y_d, dy_d = _cubic_delay(local_t, y, dy, tau)
@@ -374,9 +419,9 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
         else:
             y_d, dy_d, ddy_d = delayed(y), delayed(dy), delayed(ddy)
         Y, dY, ddY = y - y_d, dy - dy_d, ddy - ddy_d
-        seen = np.where(on_local, phi * ddY + velocity_term * dY - stiffness_term * Y, 0.0)
+        seen = np.where(on_local, phi * ddY + velocity_term * dY + curvature_term * Y, 0.0)
         for (sample, theta, which) in crossings:
-            slope = k if which == 0 else k * math.cos(n * math.pi)
+            slope = end_slopes[which]
             sign = 1.0 if which == 0 else -1.0
             value = (1.0 - theta) * Y[sample] + theta * Y[min(sample + 1, Y.size - 1)]
             jump = sign * v * slope * value
@@ -426,11 +471,21 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
     error, coefficients = solve([column(j, p[j], p[n_modes + j]) for j in range(n_modes)])
     omega_d, sigma = p[:n_modes], p[n_modes:]
     omega_n = np.sqrt(omega_d ** 2 + sigma ** 2)
-    # Covariance of (omega_d, sigma): s^2 (J^T J)^-1 with s^2 from the fit error (in data units).
-    dof = max(rows.size - p.size - len(columns) - len(nuisance), 1)
-    variance = float(np.sum(error ** 2)) / dof
+    # Noise covariance of the fitted samples: the fit error is coloured (the whitener is fitted off the
+    # span and the model error is not white), so a lag-window (Bartlett) estimate of its autocovariance
+    # replaces the white-noise s^2 I, with a degrees-of-freedom correction for the fitted parameters.
+    final_columns = [column(j, p[j], p[n_modes + j]) for j in range(n_modes)]
+    basis = np.column_stack(final_columns + nuisance)
+    norms = np.linalg.norm(basis, axis=0)
+    norms[norms == 0] = 1.0
+    basis = basis / norms
+    fitted_parameters = p.size + basis.shape[1]
+    noise = _noise_covariance(error, fitted_parameters)
+    # Frequencies and decay rates: sandwich covariance of the linearised variable-projection estimate,
+    # delta p = -(J^T J)^-1 J^T e  ->  B J^T Sigma J B with B = (J^T J)^-1.
     jacobian = solution.jac
-    covariance = variance * np.linalg.pinv(jacobian.T @ jacobian)
+    bread = np.linalg.pinv(jacobian.T @ jacobian)
+    covariance = bread @ (jacobian.T @ noise @ jacobian) @ bread
     frequency_std = np.empty(n_modes)
     damping_std = np.empty(n_modes)
     for j in range(n_modes):
@@ -439,21 +494,26 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
         grad_z = np.array([-sigma[j] * omega_d[j], omega_d[j] ** 2]) / omega_n[j] ** 3
         frequency_std[j] = math.sqrt(max(float(grad_f @ block @ grad_f), 0.0))
         damping_std[j] = math.sqrt(max(float(grad_z @ block @ grad_z), 0.0))
-    # Significance of each mode: the increase of the misfit without it, in units of the noise variance.
-    final_columns = [column(j, p[j], p[n_modes + j]) for j in range(n_modes)]
-    base_cost = float(np.sum(error ** 2))
+    # Significance of each mode: Wald statistic of its gain, g^2 / var(g), var(g) = a^T Sigma a with
+    # a = A (A^T A)^-1 e_j the gain's weights on the samples; with white noise it is the increase of
+    # the misfit when the mode is left out, in units of the noise variance.
+    weights = basis @ np.linalg.pinv(basis.T @ basis)
+    estimates = weights.T @ (filtered / scale)
     significance = np.empty(n_modes)
     for j in range(n_modes):
-        reduced = final_columns[:j] + final_columns[j + 1:]
-        significance[j] = (float(np.sum(solve(reduced)[0] ** 2)) - base_cost) / max(base_cost / dof, 1e-300)
-    # Detection threshold: a mode that fits only noise raises the misfit like a chi-square with about
-    # two degrees of freedom, maximised over the independent frequencies of its band (look-elsewhere):
+        variance_j = float(weights[:, j] @ noise @ weights[:, j])
+        significance[j] = estimates[j] ** 2 / max(variance_j, 1e-300)
+    # Detection threshold: a mode that fits only noise gives a Wald statistic like a chi-square,
+    # maximised over the independent frequencies of its band (look-elsewhere):
     # 2 ln(trials / p) with trials = 2 b f_ref T and a false-alarm probability p = 1 %.
     duration = (rows[-1] - rows[0]) * h
     trials = np.maximum(2.0 * band * reference * duration, 1.0)
     threshold = 2.0 * np.log(trials / _FALSE_ALARM)
+    # A minimum on a band edge is the edge, not a mode; and one within the frequency resolution 1/T of
+    # the low-pass cutoff may be the filter's edge (the record cannot tell frequencies 1/T apart).
     edge = _EDGE_FRACTION * band * omega_ref
-    at_edge = (omega_d <= lower[:n_modes] + edge) | (omega_d >= upper[:n_modes] - edge)
+    at_edge = ((omega_d <= lower[:n_modes] + edge) | (omega_d >= upper[:n_modes] - edge)
+               | (omega_n >= 2 * math.pi * (cutoff_value - 1.0 / duration)))
     return ModalFit(mode_numbers=modes, frequencies=omega_n / (2 * math.pi), frequency_std=frequency_std,
                     damping_ratios=sigma / omega_n, damping_ratio_std=damping_std,
                     gains=coefficients[:n_modes], at_band_edge=at_edge, significance=significance,
@@ -461,6 +521,39 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
                     relative_residual=float(np.sqrt(np.mean(error ** 2))),
                     cutoff=float(cutoff_value),
                     window=(float(t[begin + rows[0]]), float(t[begin + rows[-1]])), samples=int(rows.size))
+
+
+def _noise_covariance(error: np.ndarray, parameters: int, lags: int | None = None) -> np.ndarray:
+    """Toeplitz covariance of the fit error from its Bartlett-windowed autocovariance (PSD), data units^2.
+
+    gamma_l = sum_t e_t e_(t+l) / (N - parameters) for l < M, weighted by 1 - l / M;
+    M = ``lags`` (default ``_NOISE_LAGS``, at most N / 4).
+    """
+    n = error.size
+    m = max(1, min(_NOISE_LAGS if lags is None else int(lags), n // 4))
+    dof = max(n - parameters, 1)
+    acov = np.array([float(np.dot(error[:n - k], error[k:])) for k in range(m)]) / dof
+    acov *= 1.0 - np.arange(m) / m
+    column_values = np.zeros(n)
+    column_values[:m] = acov
+    return scipy.linalg.toeplitz(column_values)
+
+
+def _fit_mode_shapes(mode_shapes, length: float, modes: np.ndarray):
+    """The fit's :class:`vbitools.physics.mode_shapes.ModeShapes`: ``mode_shapes``, a bridge's, or the sines of ``length``."""
+
+    if mode_shapes is None:
+        return simply_supported_shapes(length)
+    shapes = bridge_mode_shapes(mode_shapes) if isinstance(mode_shapes, BridgeModel) else mode_shapes
+    if not isinstance(shapes, ModeShapes):
+        raise ParameterError("mode_shapes must be a vbitools.physics.mode_shapes.ModeShapes or a vbitools.physics.bridge.BridgeModel, "
+                             f"got {type(mode_shapes).__name__}")
+    if not math.isclose(shapes.length, length, rel_tol=1e-9):
+        raise MismatchError(f"mode_shapes are those of a {shapes.length!r} m deck, but span_length = {length!r} m")
+    if shapes.max_mode is not None and int(np.max(modes)) > shapes.max_mode:
+        raise ParameterError(f"mode_numbers reach {int(np.max(modes))}, beyond the {shapes.max_mode} modes of "
+                             "the finite-element bridge")
+    return shapes
 
 
 def _whitening_filter(t, a, x_obs, x_load, length, cutoff, decimation, fitted, *, skip: int,
@@ -472,7 +565,6 @@ def _whitening_filter(t, a, x_obs, x_load, length, cutoff, decimation, fitted, *
     decimated like the fitted samples.  Yule-Walker AR(order) on their autocovariance plus a white floor
     of ``floor`` times the fitted record's RMS (the model error, which is not in the noise segment).
     """
-    from vbitools.signals.analysis import lowpass
 
     h = t[1] - t[0]
     any_load = np.any((x_load >= 0.0) & (x_load <= length), axis=1)
@@ -607,8 +699,6 @@ def estimated_axle_forces(model, result, static_axle_loads) -> np.ndarray:
     ndarray, shape (n_time, n_axles)
         Estimated total contact forces, N, compression positive.
     """
-    from vbitools.estimation.result import EstimationResult
-    from vbitools.modelling.contact_point import ContactPointModel
 
     check_argument_type("model", model, ContactPointModel, "a vbitools.modelling.contact_point.ContactPointModel")
     check_argument_type("result", result, EstimationResult, "a vbitools.estimation.EstimationResult")
@@ -645,7 +735,8 @@ class BridgeIdentification:
         is not sound (:attr:`ModalFit.sound`: not detected above the noise,
         on a band edge or a standard deviation above 5 %).
     uncertainty_hz : ndarray, shape (m,)
-        Standard deviation of each, Hz (least-squares covariance).
+        Standard deviation of each, Hz (:attr:`ModalFit.frequency_std`: the
+        sandwich covariance with the fit error's own autocovariance).
     damping_ratio : ndarray, shape (m,)
         Identified damping ratios, -.
     bridge_frequencies_hz : ndarray, shape (m,)
@@ -713,15 +804,17 @@ class BridgeIdentification:
         })
 
 
-def check_simply_supported(bridge) -> None:
-    """Refuse a bridge whose mode shapes are not those of one simply supported span.
+def check_fit_supports(bridge) -> None:
+    r"""Refuse a bridge whose supports the moving-observer fit cannot represent.
 
-    The moving-observer fit models the residual through the shapes
-    :math:`\\sin(n\\pi x / L)` and their slopes at the two ends; a fixed end,
-    a spring support or an intermediate support changes the shapes (and the
-    jumps the observer sees where it enters and leaves the span), so the fit
-    does not apply there.  Local damage and temperature keep the supports and
-    change the shapes only slightly; they are accepted.
+    The fit uses the bridge's own mode shapes
+    (:func:`vbitools.physics.mode_shapes.bridge_mode_shapes`: the sines of a simply
+    supported span, the finite-element shapes of fixed ends, intermediate
+    supports and damage), and models the deck ends by the impulses
+    :math:`\pm v\,\phi_n'(x_e)\,q_n`.  That needs both deck ends held
+    vertically (pinned or fixed): a spring support or a free overhang at an
+    end makes the contact displacement itself jump where a wheel enters or
+    leaves the deck, which it does not model.
 
     Parameters
     ----------
@@ -731,21 +824,21 @@ def check_simply_supported(bridge) -> None:
     Raises
     ------
     vbitools.errors.ParameterError
-        Naming the supports that the fit cannot represent.
+        Naming the supports and the deck end that moves.
     """
-    if bridge.supports is None:
-        return
-    ends = sorted((float(support.position), support.kind) for support in bridge.supports)
-    length = float(bridge.length)
-    simple = (len(ends) == 2 and all(kind == "pinned" for _, kind in ends)
-              and math.isclose(ends[0][0], 0.0, abs_tol=1e-9 * length)
-              and math.isclose(ends[1][0], length, rel_tol=1e-9))
-    if not simple:
-        listed = ", ".join(f"{kind} at {position:g} m" for position, kind in ends)
-        raise ParameterError(f"the moving-observer identification models one simply supported span (mode shapes "
-                             f"sin(n pi x / L)); bridge.supports ({listed}) gives other shapes, which it does not "
-                             f"represent: use the raw spectral peaks of the residual (identification "
-                             f"'raw_peaks_hz') for this bridge")
+
+    check_deck_ends(bridge)
+
+
+def check_simply_supported(bridge) -> None:
+    """Former name of :func:`check_fit_supports` (the fit now takes any supports it can represent).
+
+    Parameters
+    ----------
+    bridge : vbitools.physics.bridge.BridgeModel
+        The bridge as modelled.
+    """
+    check_fit_supports(bridge)
 
 
 def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simulation=None, crossing=None,
@@ -811,10 +904,6 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     ValueError
         A single-axle vehicle (no residual), missing parts, bad values.
     """
-    from vbitools.signals.analysis import _time_vector, amplitude_spectrum, residual_response
-    from vbitools.sensing.crossing import Crossing
-    from vbitools.simulation.coupled import SimulationResult
-    from vbitools.pipeline.estimate import EstimationOutcome
 
     if outcome is not None:
         check_argument_type("outcome", outcome, EstimationOutcome,
@@ -904,7 +993,8 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     fit = fit_moving_observer_modes(t, record, span_length=length, speed=speed,
                                     observer_position=positions[:, rear_index], load_position=positions,
                                     load_force=forces, initial_frequencies=reference, delay=spacing / speed,
-                                    search_band=search_band, cutoff=cutoff)
+                                    search_band=search_band, cutoff=cutoff,
+                                    mode_shapes=None if outcome is None else outcome.scenario.bridge_model())
     identified = np.where(fit.sound, fit.frequencies, np.nan)
 
     # Raw spectrum of the residual while the rear wheel is on the span (no moving-observer model).
@@ -950,8 +1040,9 @@ class CombinedIdentification:
     identified_hz : ndarray, shape (m,)
         Inverse-variance weighted mean of the sound per-pass frequencies, Hz.
     uncertainty_hz : ndarray, shape (m,)
-        Standard deviation of that mean, Hz: the larger of the propagated
-        per-pass uncertainties and spread / sqrt(passes).
+        Standard deviation of that mean, Hz: the propagated per-pass
+        uncertainties, scaled up by the Birge ratio where the passes scatter
+        more than those uncertainties say.
     spread_hz : ndarray, shape (m,)
         Standard deviation of the per-pass frequencies (ddof = 1), Hz.
     passes_used : ndarray of int, shape (m,)
@@ -1009,11 +1100,15 @@ def combine_identifications(identifications: Sequence[BridgeIdentification]) -> 
 
         \bar f = \frac{\sum_p \hat f_p / s_p^2}{\sum_p 1 / s_p^2},\qquad
         \mathrm{spread} = \sqrt{\frac{\sum_p (\hat f_p - \bar f_u)^2}{P - 1}},\qquad
-        u = \max\Bigl(\bigl(\textstyle\sum_p s_p^{-2}\bigr)^{-1/2},\ \mathrm{spread}/\sqrt P\Bigr),
+        u = \Bigl(\textstyle\sum_p s_p^{-2}\Bigr)^{-1/2}
+            \max\Bigl(1, \sqrt{\chi^2/(P - 1)}\Bigr),\quad
+        \chi^2 = \sum_p \frac{(\hat f_p - \bar f)^2}{s_p^2},
 
-    :math:`\bar f_u` the unweighted mean.  The spread (pass-to-pass
-    scatter from road, noise and speed) is usually the honest measure; the
-    per-pass least-squares uncertainties ignore the model error.
+    :math:`\bar f_u` the unweighted mean.  The per-pass standard deviations
+    are calibrated (:func:`fit_moving_observer_modes`), so :math:`\chi^2`
+    is about P − 1; passes that scatter more (model error the single pass
+    does not see, different speeds) raise u by the Birge ratio
+    :math:`\sqrt{\chi^2/(P-1)}`.
 
     Parameters
     ----------
@@ -1047,7 +1142,10 @@ def combine_identifications(identifications: Sequence[BridgeIdentification]) -> 
         propagated = float(1.0 / math.sqrt(np.sum(weights)))
         if used[j] >= 2:
             spread[j] = float(np.std(values[ok, j], ddof=1))
-            uncertainty[j] = max(propagated, spread[j] / math.sqrt(used[j]))
+            # Birge ratio: the passes' scatter about the mean against their own standard deviations;
+            # above 1 they scatter more than their stds say (model error), and the mean's std grows with it.
+            chi_square = float(np.sum(weights * (values[ok, j] - mean[j]) ** 2))
+            uncertainty[j] = propagated * max(1.0, math.sqrt(chi_square / (used[j] - 1)))
         else:
             uncertainty[j] = propagated
     return CombinedIdentification(identified_hz=mean, uncertainty_hz=uncertainty, spread_hz=spread,
