@@ -162,7 +162,7 @@ def test_settings_that_cannot_finish_are_refused_before_simulating(no_work, over
 
 
 def test_qrqp_is_not_a_solver_choice():
-    with pytest.raises(ValueError, match="estimator.solver must be 'active-set' or 'proxqp' or 'osqp' or 'ipopt'"):
+    with pytest.raises(ValueError, match="estimator.solver must be 'active-set' or 'hpipm' or 'qpoases' or 'osqp'"):
         load_scenario("paper-two-axle", ["estimator={}", "estimator.method=mhe", "estimator.solver=qrqp"])
 
 

@@ -88,31 +88,34 @@ def test_bounds_that_are_never_active_change_nothing(sprung_record):
     np.testing.assert_array_equal(bounded.input_estimate, free.input_estimate)
 
 
-def test_two_qp_solvers_agree_on_the_bounded_batch_problem(sprung_record):
-    # The default active-set method on the window's KKT system against two CasADi solvers,
-    # ProxQP (proximal augmented Lagrangian) and OSQP (ADMM, polished, tolerances 1e-10):
-    # independent checks of the bounded optimum. The problem is ill-conditioned (Hessian
-    # entries from 1 to 1e12), so the check is on the objective, which both must reach to
-    # 1e-7 relative, and on the bounds. The minimiser itself is poorly determined along
-    # directions the cost hardly sees: the two estimates differ by about 4 % RMS (measured).
+def test_three_qp_solvers_agree_on_the_bounded_batch_problem(sprung_record):
+    # The default active-set method on the window's KKT factors against two CasADi solvers on the
+    # stage-wise batch QP: HPIPM (interior point for optimal-control QPs) and OSQP (ADMM, polished,
+    # tolerances 1e-10), independent checks of the bounded optimum. The problem is ill-conditioned
+    # (Hessian entries from 1 to 1e12). HPIPM reaches the active-set minimiser to 4e-14 and the
+    # objective to 1e-16 relative (measured): tolerances 1e-9 and 1e-12. OSQP's ADMM stops at its
+    # tolerance: objective to 6e-13 (tolerance 1e-9), states to 2e-4 relative (measured; the
+    # directions the cost hardly sees are poorly determined), tolerance 1e-2.
     system, y, _ = sprung_record
     y = y[:150]
     free = estimate(system, y, method="mhe", horizon="full", **SETTINGS).input_estimate
     lo, hi = np.quantile(free, [0.1, 0.9])
     results = {solver: estimate(system, y, method="mhe", horizon="full", input_bounds=[lo, hi], solver=solver,
-                                **SETTINGS) for solver in ("active-set", "proxqp", "osqp")}
+                                **SETTINGS) for solver in ("active-set", "hpipm", "osqp")}
     objectives = {solver: result.details["mhe"].objective for solver, result in results.items()}
-    assert objectives["osqp"] == pytest.approx(objectives["proxqp"], rel=1e-7)
-    assert objectives["active-set"] == pytest.approx(objectives["proxqp"], rel=1e-9)
-    assert np.all(results["active-set"].input_estimate >= lo) and np.all(results["active-set"].input_estimate <= hi)
-    estimates = {solver: result.input_estimate for solver, result in results.items()}
-    rms = np.sqrt(np.mean((estimates["osqp"] - estimates["proxqp"]) ** 2) / np.mean(estimates["proxqp"] ** 2))
-    assert rms < 0.1
-    assert np.all(estimates["proxqp"] >= lo) and np.all(estimates["proxqp"] <= hi)
+    assert objectives["hpipm"] == pytest.approx(objectives["active-set"], rel=1e-12)
+    assert objectives["osqp"] == pytest.approx(objectives["active-set"], rel=1e-9)
+    states = {solver: np.column_stack([result.states, result.input_estimate]) for solver, result in results.items()}
+    assert relative(states["hpipm"], states["active-set"]) < 1e-9
+    assert relative(states["osqp"], states["active-set"]) < 1e-2
+    for result in results.values():
+        assert np.all(result.input_estimate >= lo) and np.all(result.input_estimate <= hi)
+        assert result.details["mhe"].solvers_run == (result.details["mhe"].solver,)
     # The bounds bind: the bounded batch solution is not the clipped smoother, and costs more.
-    assert relative(np.clip(free, lo, hi), estimates["proxqp"]) > 1e-3
+    estimate_ = results["active-set"].input_estimate
+    assert relative(np.clip(free, lo, hi), estimate_) > 1e-3
     unbounded = estimate(system, y, method="mhe", horizon="full", **SETTINGS).details["mhe"].objective
-    assert unbounded < objectives["proxqp"]
+    assert unbounded < objectives["active-set"]
 
 
 def _window_qp(system, y, lower_per_sample, upper_per_sample):
@@ -155,7 +158,7 @@ def _dense_kkt_solution(H, g, A_eq, b, active, values):
 def _qpoases_solution(H, g, A_eq, b, lower, upper):
     import casadi
 
-    from vbitools.estimation.mhe import _to_dm
+    from vbitools.estimation.qp import to_dm as _to_dm
 
     qpoases = casadi.conic("window", "qpoases", {"h": _to_dm(H).sparsity(), "a": _to_dm(A_eq).sparsity()},
                            {"printLevel": "none", "sparse": True})
@@ -240,7 +243,7 @@ def test_qrqp_is_refused_with_the_solvers_offered(sprung_record):
     # CasADi's qrqp reports "success" on ill-conditioned MHE windows with the bounds violated; it is
     # not offered, and asking for it is one clear error naming the setting and the solvers offered.
     system, y, _ = sprung_record
-    with pytest.raises(ValueError, match="estimator.solver must be 'active-set' or 'proxqp'") as caught:
+    with pytest.raises(ValueError, match="estimator.solver must be 'active-set' or 'hpipm' or 'qpoases' or 'osqp'") as caught:
         estimate(system, y[:50], method="mhe", input_bounds=[-1.0, 1.0], solver="qrqp", **SETTINGS)
     assert "qrqp" in str(caught.value) and "a number" not in str(caught.value)
 
@@ -249,7 +252,7 @@ def test_qrqp_is_refused_with_the_solvers_offered(sprung_record):
     (150, dict(horizon=1_000_000_000), "limit of 250 samples"),
     (150, dict(horizon=10, input_bounds=[-1.0, 1.0], solver="osqp"), "limit of 50"),
     # 400 samples x 3 augmented states of the sprung mass: 1,200 > 1,000
-    (400, dict(horizon="full", input_bounds=[-1.0, 1.0], solver="proxqp"), "limit of 1000"),
+    (400, dict(horizon="full", input_bounds=[-1.0, 1.0], solver="osqp"), "limit of 1000"),
 ])
 def test_settings_that_cannot_finish_are_refused_with_the_limit(sprung_record, samples, settings, limit):
     # Refused before any window is solved (150 samples are 3 x the CasADi window limit).

@@ -260,7 +260,7 @@ def test_mhe_metrics_record_the_solver_the_bounds_and_the_active_windows(sprung_
     free, bounded, (lo, hi) = sprung_mhe
     record = json.loads(json.dumps(_estimator_record(bounded)))["mhe"]
     assert record["input_bounds"] == [[lo, hi]] and record["state_bounds"] is None
-    assert record["solver"] == "active-set" and record["solvers_run"] in (["active-set"], ["active-set", "proxqp"])
+    assert record["solver"] == "active-set" and record["solvers_run"] in (["active-set"], ["active-set", "hpipm"])
     # One window per sample; the bounds cut 40 % of the free estimate, so some windows, not all, are bounded.
     assert record["windows"] == 300 and 0 < record["constrained_windows"] < 300
     assert record["fallback_windows"] <= record["constrained_windows"]

@@ -67,21 +67,21 @@ References
 
 from __future__ import annotations
 
+import time
 from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
-import scipy.sparse
-import scipy.sparse.linalg
 
-from vbitools.estimation._active_set import SchurActiveSet
+from vbitools.errors import ParameterError
 from vbitools.estimation.akf import KalmanSetup, kalman_setup, result_from_estimates
 from vbitools.estimation.covariances import _scaled_change
 from vbitools.estimation.kalman import kalman_filter
+from vbitools.estimation.qp.backends import BACKENDS, KKTFactors, MHESolverError, make_backend, to_dm
+from vbitools.estimation.qp.window import WindowQP
+from vbitools.estimation.qp.window import square_root as _square_root
 from vbitools.estimation.registry import KALMAN_SETTINGS, Setting, register_estimator
 from vbitools.estimation.smoother import rts_smoother
-from vbitools.errors import ParameterError, VbitoolsError
 from vbitools.progress import report
 
 __all__ = ["DEFAULT_HORIZON", "MHE_SOLVERS", "MAX_HORIZON", "MAX_CASADI_WINDOWS", "MAX_CASADI_SIZE", "MHESolverError",
@@ -89,21 +89,21 @@ __all__ = ["DEFAULT_HORIZON", "MHE_SOLVERS", "MAX_HORIZON", "MAX_CASADI_WINDOWS"
 
 #: Default window length N, samples (chosen by benchmarks/bench_mhe.py: see docs/performance.md).
 DEFAULT_HORIZON = 50
-#: Solvers of the bounded windows: the active-set method on the window's KKT system, or a
-#: CasADi conic solver.
-MHE_SOLVERS = ("active-set", "proxqp", "osqp", "ipopt")
+#: Solvers of the bounded windows (:mod:`vbitools.estimation.qp.backends`): the active-set method on
+#: the window's KKT factors, HPIPM, hot-started qpOASES or OSQP (CasADi), on the stage-wise window QP.
+MHE_SOLVERS = BACKENDS
 #: Longest window accepted, samples.  Every start-up window (and every missing-sample pattern) is
 #: a KKT factorisation of its own, so time and memory grow like N^2: on the two-axle model
 #: (10 augmented states, 6 channels) N = 200 took 6 s and 0.5 GB, N = 500 39 s and 2 GB on two
 #: shared cores; ``horizon = "full"`` is the one batch problem over the record.
 MAX_HORIZON = 250
-#: Most windows a record may have when its bounded windows go to a CasADi solver (``solver`` other
-#: than "active-set" with a moving horizon): each bounded window takes seconds there (OSQP and
-#: ProxQP 4-5 s per window of at most 21 samples of the two-axle model on two shared cores).
+#: Most windows a record may have when its bounded windows go to qpOASES or OSQP with a moving
+#: horizon: each bounded window takes them a large fraction of a second or more (two-axle model,
+#: N = 50: qpOASES hot-started about 0.5 s, cold 10 s; OSQP about 1 s; benchmarks/bench_mhe.py).
+#: HPIPM (milliseconds per window) and the active-set method have no such limit.
 MAX_CASADI_WINDOWS = 50
-#: Largest bounded batch problem (``horizon = "full"``) given to a CasADi solver, samples times
-#: augmented states: on the two-axle model (10 augmented states) 200 samples took Ipopt 3 s,
-#: OSQP 37 s and ProxQP over 150 s on two shared cores, 1,000 samples ProxQP over 5 minutes.
+#: Largest bounded batch problem (``horizon = "full"``) given to qpOASES or OSQP, samples times
+#: augmented states (200 samples of the two-axle model took OSQP 37 s).
 MAX_CASADI_SIZE = 1000
 #: Longest bounded batch problem (``horizon = "full"``) given to the active-set method, samples:
 #: each active bound adds a column to the Schur complement of the whole record's KKT system, so
@@ -111,40 +111,29 @@ MAX_CASADI_SIZE = 1000
 #: with input bounds of +-5 m/s^2 at 2 % noise: 200 samples 0.6 s, 400 samples 24 s, 800 samples
 #: 70 s of CPU on two shared cores). A moving horizon solves any record length.
 MAX_ACTIVE_SET_BATCH = 250
-#: Iteration and time limits of one CasADi solve; the answer is checked afterwards, so a solver that
-#: stops early ends in a clear error instead of a run without end.
-_CASADI_MAX_ITERATIONS = 10000
-_CASADI_MAX_SECONDS = 60.0
 #: Default solver of the bounded windows, chosen by measurement (benchmarks/bench_mhe.py,
-#: docs/performance.md): the active-set method on the window's cached KKT factors reaches the
-#: optimum exactly (the objective of qpOASES to 1e-13, tests/test_mhe.py) in well under 1 ms per
-#: full-length bounded window of the two-axle model at N = 50, where ProxQP, the fastest CasADi
-#: solver whose answers pass the check, takes seconds (the windows span twelve decades); CasADi's
-#: qrqp reports success with violated bounds, and OSQP needs tolerances of 1e-10. A window the
-#: active-set method cannot finish goes to ProxQP.
+#: docs/performance.md): the active-set method on the window's cached KKT factors is exact (the
+#: KKT conditions of its active set hold to round-off, tests/test_mhe.py) and the fastest of the
+#: four on the two-axle windows; HPIPM reaches the same minimiser to about 1e-12 in a few
+#: milliseconds per window, qpOASES and OSQP take a large fraction of a second or more.
 DEFAULT_SOLVER = "active-set"
-#: Solvers refused with the reason (CasADi's qrqp reports success on the MHE windows with bounds
-#: violated by metres per second squared).
-_REFUSED_SOLVERS = {"qrqp": "CasADi's qrqp reports success on these ill-conditioned windows with the bounds "
-                            "violated (its answers fail the check)"}
+#: Solver of the degenerate bounded windows of the active-set method (active bounds linearly
+#: dependent on the equalities): HPIPM's interior-point method needs no independent active set.
+_FALLBACK_SOLVER = "hpipm"
+#: The solvers whose time per bounded window limits the record (:data:`MAX_CASADI_WINDOWS`).
+_SLOW_SOLVERS = ("qpoases", "osqp")
 
-
-class MHESolverError(VbitoolsError, FloatingPointError):
-    """A bounded MHE window's QP solver gave no acceptable answer (bounds or equalities violated, or it stopped)."""
-
-
-# The solver's answer must meet the bounds and equalities to these (relative) tolerances,
-# else the window is an error naming the solver.
-_ANSWER_TOLERANCE = 1e-5
 # A bound counts as violated by the unconstrained solution beyond this fraction of the
 # bound interval's scale (the solver is then called).
 _BOUND_TOLERANCE = 1e-12
-# KKT factorisations kept (one per window length and missing pattern).
+# Window shapes (KKT factorisations) kept (one per window length and missing pattern).
 _CACHE_SIZE = 64
 # An arrival covariance that differs from the factorised one by at most this (each entry
 # relative to sqrt(P_ii P_jj)) reuses the factorisation: the change of the solution is of
 # the same relative order, far below the estimate's own uncertainty.
 _REUSE_TOLERANCE = 1e-10
+# Kept for callers of the earlier name.
+_to_dm = to_dm
 
 _ARRAY = (list, tuple, np.ndarray)
 MHE_SETTINGS = {
@@ -156,8 +145,9 @@ MHE_SETTINGS = {
                             "bounds [lo, hi] on every contact-point acceleration, or one [lo, hi] pair per wheel"),
     "state_bounds": Setting(None, _ARRAY, "state units",
                             "one [lo, hi] pair per state of the discrete model (inf for none)"),
-    "solver": Setting(DEFAULT_SOLVER, (str,), "", "solver for windows with an active bound: the active-set "
-                      "method on the window's KKT system, or a CasADi conic solver",
+    "solver": Setting(DEFAULT_SOLVER, (str,), "", "solver for windows with an active bound: the exact active-set "
+                      "method on the window's KKT factors (fastest, measured), or HPIPM, hot-started qpOASES or "
+                      "OSQP through CasADi on the stage-wise window QP",
                       choices=MHE_SOLVERS),
 }
 
@@ -171,7 +161,7 @@ class MovingHorizonRecord:
     horizon : int or str
         Window length N, samples, or ``"full"``.
     solver : str
-        Solver of the bounded windows (``"active-set"`` or a CasADi conic solver).
+        Solver of the bounded windows (:data:`MHE_SOLVERS`).
     windows : int
         Number of window problems solved.
     constrained_windows : int
@@ -189,8 +179,12 @@ class MovingHorizonRecord:
         The ``[lo, hi]`` applied to each vehicle state (state units); None
         if no state bound was given.
     fallback_windows : int
-        Bounded windows the active-set method could not finish, solved by
-        ProxQP instead.
+        Bounded windows the active-set method could not finish (active
+        bounds linearly dependent on the equalities), solved by HPIPM instead.
+    cpu_seconds : float
+        CPU time of all window solves, s (``time.process_time``).
+    max_window_cpu_seconds : float
+        CPU time of the slowest window, s.
     """
 
     horizon: int | str
@@ -202,15 +196,17 @@ class MovingHorizonRecord:
     input_bounds: tuple | None = None
     state_bounds: tuple | None = None
     fallback_windows: int = 0
+    cpu_seconds: float = 0.0
+    max_window_cpu_seconds: float = 0.0
 
     @property
     def solvers_run(self) -> tuple[str, ...]:
         """The solvers that solved bounded windows: ``()`` if no bound was active, else
-        ``solver`` and, after a fallback, ``"proxqp"``."""
+        ``solver`` and, after a fallback, ``"hpipm"``."""
         if self.constrained_windows == 0:
             return ()
         run = () if self.fallback_windows >= self.constrained_windows else (self.solver,)
-        return run + (("proxqp",) if self.fallback_windows and "proxqp" not in run else ())
+        return run + ((_FALLBACK_SOLVER,) if self.fallback_windows and _FALLBACK_SOLVER not in run else ())
 
     def to_dict(self) -> dict:
         """JSON-friendly fields (the workflow's metrics ``"mhe"``); bounds as ``[lo, hi]`` lists, ``null`` for
@@ -222,7 +218,8 @@ class MovingHorizonRecord:
                 "windows": int(self.windows), "constrained_windows": int(self.constrained_windows),
                 "fallback_windows": int(self.fallback_windows), "factorisations": int(self.factorisations),
                 "objective": float(self.objective) if np.isfinite(self.objective) else None,
-                "input_bounds": pairs(self.input_bounds), "state_bounds": pairs(self.state_bounds)}
+                "input_bounds": pairs(self.input_bounds), "state_bounds": pairs(self.state_bounds),
+                "cpu_seconds": float(self.cpu_seconds), "max_window_cpu_seconds": float(self.max_window_cpu_seconds)}
 
 
 @register_estimator("mhe", summary="moving-horizon estimator on the augmented model, optional bounds "
@@ -251,7 +248,8 @@ def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, h
     state_bounds : array_like, optional
         ``[[lo, hi], ...]`` per state of the discrete model, state units.
     solver : str
-        Solver for bounded windows (:data:`MHE_SOLVERS`): "active-set" (default) or a CasADi conic solver.
+        Solver for bounded windows (:data:`MHE_SOLVERS`): "active-set" (default), "hpipm", "qpoases" or
+        "osqp".
     **kalman_settings
         :data:`vbitools.estimation.registry.KALMAN_SETTINGS` (the same
         Q_x, Q_lambda, Q_y, prior as the AKF).
@@ -273,9 +271,6 @@ def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, h
         raise ParameterError(f"estimator.horizon must be a positive integer (samples) or 'full', got {horizon!r}")
     if not full and (isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1):
         raise ParameterError(f"estimator.horizon must be a positive integer (samples) or 'full', got {horizon!r}")
-    if solver in _REFUSED_SOLVERS:
-        raise ParameterError(f"estimator.solver = {solver!r} is not offered: {_REFUSED_SOLVERS[solver]}; use one "
-                             f"of {', '.join(MHE_SOLVERS)}")
     if solver not in MHE_SOLVERS:
         raise ParameterError(f"estimator.solver must be one of {', '.join(MHE_SOLVERS)}, got {solver!r}")
     lower, upper = _bounds(model, input_bounds, state_bounds)
@@ -297,7 +292,8 @@ def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, h
                                  factorisations=windows.factorisations, objective=windows.objective,
                                  input_bounds=None if input_bounds is None else _pairs(lower[ns:], upper[ns:]),
                                  state_bounds=None if state_bounds is None else _pairs(lower[:ns], upper[:ns]),
-                                 fallback_windows=windows.fallbacks)
+                                 fallback_windows=windows.fallbacks, cpu_seconds=windows.cpu_seconds,
+                                 max_window_cpu_seconds=windows.max_cpu_seconds)
     log_likelihood = forward.log_likelihood if windows.constrained == 0 else float("nan")
     return result_from_estimates(setup, estimates, std, method="mhe", time=time, innovations=innovations,
                                  log_likelihood=log_likelihood, details={"mhe": record})
@@ -326,7 +322,7 @@ def check_cost(horizon, solver: str, *, bounded: bool, n_time: int | None = None
         Naming the setting, its value and the limit (:data:`MAX_HORIZON`, :data:`MAX_CASADI_WINDOWS`,
         :data:`MAX_CASADI_SIZE`, :data:`MAX_ACTIVE_SET_BATCH`).
     """
-    casadi = bounded and solver != "active-set" and n_time is not None
+    casadi = bounded and solver in _SLOW_SOLVERS and n_time is not None
     if isinstance(horizon, str):
         if bounded and solver == "active-set" and n_time is not None and n_time > MAX_ACTIVE_SET_BATCH:
             raise ParameterError(f"estimator.horizon = 'full' with bounds solves one problem over the record's "
@@ -336,7 +332,7 @@ def check_cost(horizon, solver: str, *, bounded: bool, n_time: int | None = None
         if casadi and n_states is not None and n_time * n_states > MAX_CASADI_SIZE:
             raise ParameterError(f"estimator.solver = {solver!r} on the bounded batch problem (horizon = 'full') of "
                                  f"{n_time} samples x {n_states} augmented states is beyond the limit of "
-                                 f"{MAX_CASADI_SIZE} (CasADi's solvers take minutes there); use "
+                                 f"{MAX_CASADI_SIZE} (it takes minutes there); use "
                                  f"estimator.solver = 'active-set' (the default) or a shorter record")
         return
     if isinstance(horizon, bool) or not isinstance(horizon, (int, float, np.integer)):
@@ -346,17 +342,18 @@ def check_cost(horizon, solver: str, *, bounded: bool, n_time: int | None = None
                              f"(time and memory grow with the square of the window length); use "
                              f"estimator.horizon = 'full' for one batch problem over the record")
     if casadi and n_time > MAX_CASADI_WINDOWS:
-        raise ParameterError(f"estimator.solver = {solver!r} with a moving horizon solves every bounded window in "
-                             f"CasADi, seconds each: the record's {n_time} windows are beyond the limit of "
+        raise ParameterError(f"estimator.solver = {solver!r} with a moving horizon takes a large fraction of a "
+                             f"second or more per bounded window: the record's {n_time} windows are beyond the limit of "
                              f"{MAX_CASADI_WINDOWS}; use estimator.solver = 'active-set' (the default) or "
                              f"estimator.horizon = 'full' (one batch problem)")
 
 
 def window_problem(setup: KalmanSetup, start: int, stop: int, prior_mean, prior_covariance):
-    """The sparse QP of the window of samples ``start`` ... ``stop`` (inclusive).
+    """The sparse QP of the window of samples ``start`` ... ``stop`` (inclusive), ordered stage by stage.
 
-    Variables ``z = [xi (n), e_0..e_{L-1} (r each), x_0..x_L (n each)]``;
-    cost :math:`\\tfrac12 z^T H z + g^T z`; equalities :math:`A_{eq} z = b`.
+    Variables ``z = [xi (n_xi), x_0 (n), e_0 (r), x_1, e_1, ..., x_L]``
+    (:class:`vbitools.estimation.qp.window.WindowQP`); cost
+    :math:`\\tfrac12 z^T H z + g^T z`; equalities :math:`A_{eq} z = b`.
 
     Parameters
     ----------
@@ -375,189 +372,49 @@ def window_problem(setup: KalmanSetup, start: int, stop: int, prior_mean, prior_
     g : ndarray
     A_eq : scipy.sparse.csc_matrix
     b : ndarray
-    x_slice : slice
-        Where ``x_0..x_L`` sit in ``z`` (reshape to (L + 1, n)).
+    x_index : ndarray of int
+        Where ``x_0..x_L`` sit in ``z`` (``z[x_index].reshape(L + 1, n)``).
     """
-    structure = _Structure(setup, stop - start, _square_root(prior_covariance),
-                           np.isfinite(setup.measurements[start:stop + 1]))
-    g, b = structure.vectors(setup.measurements[start:stop + 1], prior_mean)
-    return structure.H, g, structure.A_eq, b, structure.x_slice
+    qp = WindowQP(setup.model, stop - start, _square_root(prior_covariance),
+                  np.isfinite(setup.measurements[start:stop + 1]))
+    g, b = qp.vectors(setup.measurements[start:stop + 1], prior_mean)
+    return qp.H, g, qp.A_eq, b, qp.x_index
 
 
 # --------------------------------------------------------------------------- internals
 
-class _Structure:
-    """KKT data of one window shape: length L, arrival factor S, missing pattern."""
+class _Shape:
+    """One window shape (length, arrival factor, missing pattern): its QP, KKT factors and back-ends."""
 
-    def __init__(self, setup: KalmanSetup, L: int, S: np.ndarray, present: np.ndarray,
-                 shared: dict | None = None):
-        model = setup.model
-        A, G, R = model.A, model.G, model.R
-        n, m = A.shape[0], G.shape[0]
-        shared = {} if shared is None else shared
-        if "L_Q" not in shared:
-            shared["L_Q"] = _square_root(model.Q)
-        L_Q = shared["L_Q"]
-        r = L_Q.shape[1]
-        self.n, self.r, self.L = n, r, L
-        n_xi, n_e, n_x = S.shape[1], L * r, (L + 1) * n
-        self.n_z = n_xi + n_e + n_x
-        self.x_slice = slice(n_xi + n_e, self.n_z)
-        # Measurement weights per sample: G_s^T R_s^-1 G_s (Hessian) and G_s^T R_s^-1
-        # (gradient), computed once per missing-channel pattern (``shared`` keeps them).
-        weights = np.empty((L + 1, n, m))
-        blocks = np.empty((L + 1, n, n))
-        for j in range(L + 1):
-            key = present[j].tobytes()
-            if key not in shared:
-                channels = np.flatnonzero(present[j])
-                weight = np.zeros((n, m))
-                if channels.size:
-                    weight[:, channels] = G[channels].T @ np.linalg.inv(R[np.ix_(channels, channels)])
-                shared[key] = (weight, weight @ G)
-            weights[j], blocks[j] = shared[key]
-        self.weight_stack = weights
-        # Hessian: identity on [xi, e], the blocks on x (COO, all at once).
-        x0 = n_xi + n_e
-        block_rows = (x0 + np.arange(L + 1)[:, None, None] * n + np.arange(n)[None, :, None]
-                      + np.zeros((1, 1, n), dtype=int)).ravel()
-        block_cols = (x0 + np.arange(L + 1)[:, None, None] * n + np.arange(n)[None, None, :]
-                      + np.zeros((1, n, 1), dtype=int)).ravel()
-        h_rows = np.concatenate([np.arange(x0), block_rows])
-        h_cols = np.concatenate([np.arange(x0), block_cols])
-        h_vals = np.concatenate([np.ones(x0), blocks.ravel()])
-        self.H = scipy.sparse.csc_matrix((h_vals, (h_rows, h_cols)), shape=(self.n_z, self.n_z))
-        # Equalities: x_0 - S xi = x_bar; x_{j+1} - A x_j - L_Q e_j = 0 (COO, all at once).
-        i_n, k_n = np.divmod(np.arange(n * n), n)
-        i_r, k_r = np.divmod(np.arange(n * r), r)
-        i_s, k_s = np.divmod(np.arange(n * n_xi), max(n_xi, 1))
-        stage = np.arange(L)[:, None]
-        rows = [i_s, np.arange(n),
-                ((stage + 1) * n + i_n).ravel(), ((stage + 1) * n + np.arange(n)).ravel(),
-                ((stage + 1) * n + i_r).ravel()]
-        cols = [k_s, x0 + np.arange(n),
-                (x0 + stage * n + k_n).ravel(), (x0 + (stage + 1) * n + np.arange(n)).ravel(),
-                (n_xi + stage * r + k_r).ravel()]
-        vals = [-S.ravel(), np.ones(n), np.tile(-A.ravel(), L), np.ones(L * n), np.tile(-L_Q.ravel(), L)]
-        a_rows, a_cols, a_vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
-        self.A_eq = scipy.sparse.csc_matrix((a_vals, (a_rows, a_cols)), shape=(n_x, self.n_z))
-        # KKT matrix [[H, A_eq^T], [A_eq, 0]], from the same entries.
-        kkt_rows = np.concatenate([h_rows, self.n_z + a_rows, a_cols])
-        kkt_cols = np.concatenate([h_cols, a_cols, self.n_z + a_rows])
-        self._kkt = scipy.sparse.csc_matrix((np.concatenate([h_vals, a_vals, a_vals]), (kkt_rows, kkt_cols)),
-                                            shape=(self.n_z + n_x, self.n_z + n_x))
+    def __init__(self, setup: KalmanSetup, L: int, S: np.ndarray, present: np.ndarray, shared: dict):
+        self.qp = WindowQP(setup.model, L, S, present, shared)
+        self.factors = KKTFactors(self.qp)
         self.covariance = self.covariance_key = None
-        self._lu = None
-        self._active_set = None
-        self._conic = None
+        self.backends: dict = {}
+        self.last = None        # the last bounded solution of this shape (start of the next one)
 
-    def vectors(self, y_window: np.ndarray, prior_mean: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        y = np.where(np.isfinite(y_window), y_window, 0.0)
-        g = np.zeros(self.n_z)
-        g[self.x_slice] = -np.einsum("jnm,jm->jn", self.weight_stack, y).ravel()
-        b = np.zeros(self.A_eq.shape[0])
-        b[: self.n] = prior_mean
-        return g, b
-
-    def solve_unconstrained(self, g: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """The minimiser with the equalities only (no bound), from the cached LU factors."""
-        if self._lu is None:
-            self._lu = scipy.sparse.linalg.splu(self._kkt)
-        rhs = np.concatenate([-g, b])
-        solution = self._lu.solve(rhs)
-        # One step of iterative refinement: a noise-free record's KKT matrix spans many
-        # decades (Q_y at 1e-4 of the channel RMS), and a plain LU solve loses digits.
-        solution += self._lu.solve(rhs - self._kkt @ solution)
-        return solution[: self.n_z]
-
-    def solve_active_set(self, g, b, lower, upper, start, warm=None):
-        """Bounded minimiser by the active-set method on the cached KKT factors.
-
-        The active bounds enter through a Schur complement on the factors of
-        the window's equality-constrained KKT matrix
-        (:class:`vbitools.estimation._active_set.SchurActiveSet`), whose
-        columns are kept with the structure, so windows of the same shape
-        share them.
-
-        Returns ``(z, (lower_set, upper_set))`` (the sets as masks over
-        ``z``), or ``None`` if the active bounds are linearly dependent on
-        the equalities or the dual active-set method exceeds its step limit.
-        """
-        if self._lu is None:
-            self.solve_unconstrained(g, b)
-        n_z = self.n_z
-        lbx, ubx = np.full(n_z, -np.inf), np.full(n_z, np.inf)
-        lbx[self.x_slice] = np.tile(lower, self.L + 1)
-        ubx[self.x_slice] = np.tile(upper, self.L + 1)
-        bounded = np.flatnonzero(np.isfinite(lbx) | np.isfinite(ubx))
-        if self._active_set is None or not np.array_equal(self._active_set.bounded, bounded):
-            self._active_set = SchurActiveSet(self._kkt, self._lu, bounded)
-        rhs = np.concatenate([-g, b])
-        solved = self._active_set.solve(rhs, start, lbx[bounded], ubx[bounded],
-                                        None if warm is None else (warm[0][bounded], warm[1][bounded]))
-        if solved is None:
-            return None
-        w, (low, high) = solved
-        masks = []
-        for mask in (low, high):
-            full = np.zeros(n_z, dtype=bool)
-            full[bounded] = mask
-            masks.append(full)
-        return w[:n_z], tuple(masks)
-
-    def solve_bounded(self, g, b, lower, upper, start, solver: str) -> np.ndarray:
-        import casadi
-
-        if self._conic is None:
-            self._H_dm = _to_dm(self.H)
-            self._A_dm = _to_dm(self.A_eq)
-            options = {"proxqp": {"proxqp": {"max_iter": _CASADI_MAX_ITERATIONS}, "error_on_fail": False},
-                       "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10,
-                                         "polish": True, "max_iter": 200000}, "error_on_fail": False},
-                       "ipopt": {"nlpsol": "ipopt", "error_on_fail": False,
-                                 "nlpsol_options": {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-                                                    "ipopt.tol": 1e-12,
-                                                    "ipopt.max_iter": _CASADI_MAX_ITERATIONS,
-                                                    "ipopt.max_wall_time": _CASADI_MAX_SECONDS}}}[solver]
-            plugin = "nlpsol" if solver == "ipopt" else solver
-            self._conic = casadi.conic("mhe_window", plugin, {"h": self._H_dm.sparsity(),
-                                                               "a": self._A_dm.sparsity()}, options)
-        lbx = np.full(self.n_z, -np.inf)
-        ubx = np.full(self.n_z, np.inf)
-        lbx[self.x_slice] = np.tile(lower, self.L + 1)
-        ubx[self.x_slice] = np.tile(upper, self.L + 1)
-        solution = self._conic(h=self._H_dm, g=g, a=self._A_dm, lba=b, uba=b, lbx=lbx, ubx=ubx,
-                               x0=np.clip(start, lbx, ubx))
-        z = np.asarray(solution["x"]).ravel()
-        # Check the answer, not the solver's word for it (qrqp reports success on
-        # these problems with bounds violated by metres per second squared).
-        scale = np.where(np.isfinite(ubx - lbx), np.abs(ubx - lbx), 1.0)
-        bound_error = np.max(np.maximum(lbx - z, z - ubx) / scale, initial=0.0)
-        equality_error = np.max(np.abs(self.A_eq @ z - b)) / max(np.max(np.abs(b)), np.max(np.abs(z)), 1e-300)
-        if not np.all(np.isfinite(z)) or bound_error > _ANSWER_TOLERANCE or equality_error > _ANSWER_TOLERANCE:
-            raise MHESolverError(
-                f"the MHE window QP has no acceptable solution from solver {solver!r} (bounds violated by "
-                f"{bound_error:.2g}, equalities by {equality_error:.2g} relative, within its limits of "
-                f"{_CASADI_MAX_ITERATIONS} iterations); try estimator.solver = 'active-set' or 'proxqp', "
-                f"or wider bounds")
-        return z
+    def backend(self, name: str):
+        if name not in self.backends:
+            self.backends[name] = make_backend(name, self.qp, self.factors)
+        return self.backends[name]
 
 
 class _WindowSolver:
-    """Solves window problems, caching the KKT structures."""
+    """Solves window problems, caching the window shapes and their factors."""
 
     def __init__(self, setup: KalmanSetup, lower: np.ndarray, upper: np.ndarray, solver: str):
         self.setup, self.lower, self.upper, self.solver = setup, lower, upper, solver
         self.bounded = bool(np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
         self.scale = np.where(np.isfinite(upper - lower), np.abs(upper - lower), 1.0)
         self.count = self.constrained = self.factorisations = self.fallbacks = 0
+        self.cpu_seconds = self.max_cpu_seconds = 0.0
         self._active = None
         self.objective = float("nan")
         self.cache: OrderedDict = OrderedDict()
         self.shared: dict = {}   # process-noise factor and per-pattern measurement weights
 
-    def structure(self, start: int, stop: int, covariance_key, covariance: np.ndarray) -> _Structure:
-        """The KKT structure of a window; reused while the arrival covariance changes by round-off only."""
+    def structure(self, start: int, stop: int, covariance_key, covariance: np.ndarray) -> _Shape:
+        """The window shape; reused while the arrival covariance changes by round-off only."""
         present = np.isfinite(self.setup.measurements[start:stop + 1])
         key = (stop - start, present.tobytes())
         cached = self.cache.get(key)
@@ -565,7 +422,7 @@ class _WindowSolver:
                                    or _scaled_change(covariance, cached.covariance) <= _REUSE_TOLERANCE):
             self.cache.move_to_end(key)
             return cached
-        built = _Structure(self.setup, stop - start, _square_root(covariance), present, self.shared)
+        built = _Shape(self.setup, stop - start, _square_root(covariance), present, self.shared)
         built.covariance, built.covariance_key = covariance, covariance_key
         self.factorisations += 1
         self.cache[key] = built
@@ -574,7 +431,7 @@ class _WindowSolver:
             self.cache.popitem(last=False)
         return built
 
-    def _warm(self, structure: _Structure, start: int, unconstrained: np.ndarray):
+    def _warm(self, qp: WindowQP, start: int, unconstrained: np.ndarray):
         """The previous bounded window's active set, moved to this window's samples.
 
         Samples the previous window did not hold (the new last sample) start
@@ -584,16 +441,15 @@ class _WindowSolver:
             return None
         previous_start, previous, (low, high) = self._active
         shift = start - previous_start
-        n = structure.n
-        x = unconstrained[structure.x_slice].reshape(-1, n)
+        x = qp.states(unconstrained)
         result = []
         for mask, violated in ((low, x < self.lower), (high, x > self.upper)):
-            x_old = mask[previous.x_slice].reshape(-1, n)
+            x_old = previous.states(mask)
             x_new = violated.copy()
-            kept = x_old[max(shift, 0):shift + structure.L + 1]
+            kept = x_old[max(shift, 0):shift + qp.L + 1]
             x_new[:kept.shape[0]] = kept
-            full = np.zeros(structure.n_z, dtype=bool)
-            full[structure.x_slice] = x_new.ravel()
+            full = np.zeros(qp.n_z, dtype=bool)
+            full[qp.x_index] = x_new.ravel()
             result.append(full)
         return tuple(result)
 
@@ -603,29 +459,38 @@ class _WindowSolver:
 
         ``covariance_key`` identifies the arrival covariance (equal keys: equal covariances).
         """
+        started = time.process_time()
         covariance = self.setup.P0 if covariance is None else covariance
-        structure = self.structure(start, stop, covariance_key, covariance)
-        g, b = structure.vectors(self.setup.measurements[start:stop + 1], prior_mean)
-        z = structure.solve_unconstrained(g, b)
+        shape = self.structure(start, stop, covariance_key, covariance)
+        qp = shape.qp
+        g, b = qp.vectors(self.setup.measurements[start:stop + 1], prior_mean)
+        z = shape.factors.unconstrained(g, b)
         self.count += 1
-        x = z[structure.x_slice].reshape(-1, structure.n)
+        x = qp.states(z)
         if self.bounded and np.any((x < self.lower - _BOUND_TOLERANCE * self.scale)
                                    | (x > self.upper + _BOUND_TOLERANCE * self.scale)):
             self.constrained += 1
-            solved = None
+            lbx, ubx = qp.variable_bounds(self.lower, self.upper)
             if self.solver == "active-set":
-                solved = structure.solve_active_set(g, b, self.lower, self.upper, z,
-                                                    self._warm(structure, start, z))
-            if solved is not None:
-                z, active = solved
-                self._active = (start, structure, active)
+                solved = shape.backend("active-set").solve(g, b, lbx, ubx, z, self._warm(qp, start, z))
+                if solved is not None:
+                    z, active = solved
+                    self._active = (start, qp, active)
+                else:
+                    # Degenerate window (active bounds dependent on the equalities) or the dual
+                    # method's step limit: HPIPM, which needs no independent active set.
+                    self.fallbacks += 1
+                    z = shape.backend(_FALLBACK_SOLVER).solve(g, b, lbx, ubx, z)
             else:
-                # Dependent active bounds or the dual method's step limit (or a CasADi solver was asked for).
-                solver = "proxqp" if self.solver == "active-set" else self.solver
-                self.fallbacks += self.solver == "active-set"
-                z = structure.solve_bounded(g, b, self.lower, self.upper, z, solver)
-            x = np.clip(z[structure.x_slice].reshape(-1, structure.n), self.lower, self.upper)
-        self.objective = float(0.5 * z @ (structure.H @ z) + g @ z)
+                # Warm start: this shape's previous bounded solution moved on by the samples since.
+                warm = z if shape.last is None else qp.shift(shape.last[1], start - shape.last[0])
+                z = shape.backend(self.solver).solve(g, b, lbx, ubx, warm)
+                shape.last = (start, z)
+            x = np.clip(qp.states(z), self.lower, self.upper)
+        self.objective = float(0.5 * z @ (qp.H @ z) + g @ z)
+        elapsed = time.process_time() - started
+        self.cpu_seconds += elapsed
+        self.max_cpu_seconds = max(self.max_cpu_seconds, elapsed)
         return x
 
 
@@ -696,26 +561,3 @@ def _bounds(model, input_bounds, state_bounds) -> tuple[np.ndarray, np.ndarray]:
             raise ParameterError(f"estimator.{name} needs lo <= hi in every pair ({unit}), got {value!r}")
         lower[offset:offset + count], upper[offset:offset + count] = pairs[:, 0], pairs[:, 1]
     return lower, upper
-
-
-def _square_root(covariance: np.ndarray) -> np.ndarray:
-    """A factor F with F F^T = covariance, without the directions of zero variance.
-
-    Negative eigenvalues of round-off size count as zero; the arrival and
-    process-noise covariances of the vehicle models are singular or nearly
-    so (a condition number of 1e19 is usual), which is why the MHE never
-    inverts them.
-    """
-    covariance = np.asarray(covariance, dtype=float)
-    eigenvalues, vectors = scipy.linalg.eigh(0.5 * (covariance + covariance.T))
-    keep = eigenvalues > 0
-    return vectors[:, keep] * np.sqrt(eigenvalues[keep])
-
-
-def _to_dm(matrix):
-    import casadi
-
-    csc = scipy.sparse.csc_matrix(matrix)
-    csc.sort_indices()
-    sparsity = casadi.Sparsity(csc.shape[0], csc.shape[1], csc.indptr.tolist(), csc.indices.tolist())
-    return casadi.DM(sparsity, csc.data.tolist())

@@ -1,0 +1,219 @@
+"""Solvers of the bounded MHE window QP (:class:`vbitools.estimation.qp.window.WindowQP`).
+
+Every window is first solved without its bounds, from the sparse LU factors
+of its KKT matrix (:class:`KKTFactors`, kept with the window shape). Only a
+window whose unconstrained minimiser violates a bound goes to a back-end:
+
+``"active-set"``
+    the primal-dual active-set method on the same factors, the active
+    bounds through a Schur complement
+    (:class:`vbitools.estimation._active_set.SchurActiveSet`), warm-started
+    from the previous window's active set shifted by one sample. Exact (the
+    KKT conditions hold to round-off). Where its active bounds are linearly
+    dependent on the equalities (a degenerate window), the window goes to
+    HPIPM, which does not need independent active constraints.
+``"hpipm"``
+    HPIPM's interior-point method for optimal-control QPs through
+    ``casadi.conic``, given the stage structure (``N``, ``nx``, ``nu``,
+    ``ng``) of the stage-wise ordering; a fixed number of iterations
+    (:data:`HPIPM_ITERATIONS`: on these windows HPIPM reaches the active-set
+    answer to about 1e-12 in 30 iterations but does not meet its own
+    stopping test, so it always reports the iteration limit).
+``"qpoases"``
+    qpOASES (sparse), hot-started: CasADi keeps one qpOASES instance per
+    window shape and starts each call from the working set of the previous
+    call of that shape (the previous window's; CasADi passes no working set
+    in, so it is not shifted by one sample).
+``"osqp"``
+    OSQP (ADMM, polished, tolerances 1e-10), warm-started from the previous
+    window's solution shifted by one sample.
+
+A CasADi answer is checked (bounds and equalities to
+:data:`ANSWER_TOLERANCE` relative) before it is used; one that fails is a
+:class:`MHESolverError` naming the solver.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse
+import scipy.sparse.linalg
+
+from vbitools.errors import ParameterError, VbitoolsError
+from vbitools.estimation._active_set import SchurActiveSet
+from vbitools.estimation.qp.window import WindowQP
+
+__all__ = ["BACKENDS", "ANSWER_TOLERANCE", "HPIPM_ITERATIONS", "MHESolverError", "KKTFactors",
+           "ActiveSetBackend", "CasadiBackend", "make_backend", "to_dm"]
+
+#: Back-ends of the bounded windows, the default first.
+BACKENDS = ("active-set", "hpipm", "qpoases", "osqp")
+#: A CasADi answer must meet the bounds and equalities to this (relative) tolerance.
+ANSWER_TOLERANCE = 1e-5
+#: Interior-point iterations of HPIPM per window (its stopping test is never met on these windows; 30
+#: iterations reach the active-set answer to about 1e-12 on the two-axle windows at N = 50, 20 do not).
+HPIPM_ITERATIONS = 50
+#: Iteration limit of qpOASES and OSQP per window (the answer is checked afterwards).
+_MAX_ITERATIONS = 10000
+
+
+class MHESolverError(VbitoolsError, FloatingPointError):
+    """A bounded MHE window's QP solver gave no acceptable answer (bounds or equalities violated, or it stopped)."""
+
+
+class KKTFactors:
+    """Sparse LU factors of a window's KKT matrix, with refined solves.
+
+    Parameters
+    ----------
+    qp : WindowQP
+        The window; its ``kkt`` matrix is factorised on first use.
+    """
+
+    def __init__(self, qp: WindowQP):
+        self.qp = qp
+        self._lu = None
+
+    @property
+    def lu(self):
+        """The ``scipy.sparse.linalg.SuperLU`` factors."""
+        if self._lu is None:
+            self._lu = scipy.sparse.linalg.splu(self.qp.kkt)
+        return self._lu
+
+    def unconstrained(self, g: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The minimiser with the equalities only (no bound), shape (n_z,)."""
+        rhs = np.concatenate([-g, b])
+        solution = self.lu.solve(rhs)
+        # One step of iterative refinement: a noise-free record's KKT matrix spans many
+        # decades (Q_y at 1e-4 of the channel RMS), and a plain LU solve loses digits.
+        solution += self.lu.solve(rhs - self.qp.kkt @ solution)
+        return solution[: self.qp.n_z]
+
+
+class ActiveSetBackend:
+    """The active-set method on a window's cached KKT factors (exact; the default).
+
+    Parameters
+    ----------
+    factors : KKTFactors
+        The window's factors.
+    """
+
+    name = "active-set"
+
+    def __init__(self, factors: KKTFactors):
+        self.factors = factors
+        self._active_set = None
+
+    def solve(self, g, b, lbx, ubx, unconstrained, warm=None):
+        """Bounded minimiser.
+
+        Parameters
+        ----------
+        g, b : ndarray
+            The window's gradient and equality right-hand side.
+        lbx, ubx : ndarray, shape (n_z,)
+            Variable bounds (infinite: none).
+        unconstrained : ndarray, shape (n_z,)
+            The minimiser without bounds.
+        warm : tuple of two bool ndarrays, optional
+            Starting lower and upper active sets, masks over z.
+
+        Returns
+        -------
+        tuple or None
+            ``(z, (lower_set, upper_set))`` (the sets as masks over z), or ``None`` if
+            the active bounds are linearly dependent on the equalities (a degenerate
+            window) or the dual active-set method exceeds its step limit.
+        """
+        qp = self.factors.qp
+        bounded = np.flatnonzero(np.isfinite(lbx) | np.isfinite(ubx))
+        if self._active_set is None or not np.array_equal(self._active_set.bounded, bounded):
+            self._active_set = SchurActiveSet(qp.kkt, self.factors.lu, bounded)
+        rhs = np.concatenate([-g, b])
+        solved = self._active_set.solve(rhs, unconstrained, lbx[bounded], ubx[bounded],
+                                        None if warm is None else (warm[0][bounded], warm[1][bounded]))
+        if solved is None:
+            return None
+        w, (low, high) = solved
+        masks = []
+        for mask in (low, high):
+            full = np.zeros(qp.n_z, dtype=bool)
+            full[bounded] = mask
+            masks.append(full)
+        return w[: qp.n_z], tuple(masks)
+
+
+class CasadiBackend:
+    """A CasADi conic solver of one window shape, built once and called for every window of that shape.
+
+    Parameters
+    ----------
+    qp : WindowQP
+        The window shape (its H and A fix the sparsity; HPIPM also gets the stage structure).
+    plugin : str
+        ``"hpipm"``, ``"qpoases"`` or ``"osqp"``.
+    iterations : int, optional
+        HPIPM's iteration count (default :data:`HPIPM_ITERATIONS`).
+    """
+
+    def __init__(self, qp: WindowQP, plugin: str, iterations: int | None = None):
+        import casadi
+
+        self.qp, self.name = qp, plugin
+        self._H, self._A = to_dm(qp.H), to_dm(qp.A_eq)
+        if plugin == "hpipm":
+            stages = qp.stages
+            options = {"N": stages["N"], "nx": stages["nx"], "nu": stages["nu"], "ng": stages["ng"],
+                       "hpipm": {"iter_max": int(iterations or HPIPM_ITERATIONS), "mode": "speed"}}
+        elif plugin == "qpoases":
+            options = {"printLevel": "none", "sparse": True, "nWSR": _MAX_ITERATIONS}
+        elif plugin == "osqp":
+            options = {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10, "polish": True,
+                                "max_iter": 20 * _MAX_ITERATIONS}, "warm_start_primal": True}
+        else:
+            raise ParameterError(f"estimator.solver must be one of {', '.join(BACKENDS)}, got {plugin!r}")
+        self._conic = casadi.conic(f"mhe_window_{plugin}", plugin, {"h": self._H.sparsity(), "a": self._A.sparsity()},
+                                   {**options, "error_on_fail": False})
+
+    def solve(self, g, b, lbx, ubx, start) -> np.ndarray:
+        """Bounded minimiser from the start ``start`` (used by OSQP; qpOASES hot-starts itself).
+
+        Raises
+        ------
+        MHESolverError
+            If the answer violates the bounds or equalities beyond :data:`ANSWER_TOLERANCE`.
+        """
+        solution = self._conic(h=self._H, g=g, a=self._A, lba=b, uba=b, lbx=lbx, ubx=ubx,
+                               x0=np.clip(start, lbx, ubx))
+        z = np.asarray(solution["x"]).ravel()
+        # Check the answer, not the solver's word for it (HPIPM always reports its iteration
+        # limit on these windows; CasADi's qrqp reported success with bounds violated).
+        scale = np.where(np.isfinite(ubx - lbx), np.abs(ubx - lbx), 1.0)
+        bound_error = np.max(np.maximum(lbx - z, z - ubx) / scale, initial=0.0)
+        equality_error = (np.max(np.abs(self.qp.A_eq @ z - b))
+                          / max(np.max(np.abs(b)), np.max(np.abs(z)), 1e-300))
+        if not np.all(np.isfinite(z)) or bound_error > ANSWER_TOLERANCE or equality_error > ANSWER_TOLERANCE:
+            raise MHESolverError(
+                f"the MHE window QP has no acceptable solution from solver {self.name!r} (bounds violated by "
+                f"{bound_error:.2g}, equalities by {equality_error:.2g} relative); try "
+                f"estimator.solver = 'active-set' (the default), or wider bounds")
+        return np.clip(z, lbx, ubx)
+
+
+def make_backend(name: str, qp: WindowQP, factors: KKTFactors):
+    """The back-end ``name`` (:data:`BACKENDS`) for the window shape ``qp``."""
+    if name == "active-set":
+        return ActiveSetBackend(factors)
+    return CasadiBackend(qp, name)
+
+
+def to_dm(matrix):
+    """A scipy sparse matrix as a ``casadi.DM`` of the same sparsity."""
+    import casadi
+
+    csc = scipy.sparse.csc_matrix(matrix)
+    csc.sort_indices()
+    sparsity = casadi.Sparsity(csc.shape[0], csc.shape[1], csc.indptr.tolist(), csc.indices.tolist())
+    return casadi.DM(sparsity, csc.data.tolist())
