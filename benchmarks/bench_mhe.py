@@ -1,29 +1,37 @@
-"""Speed of the moving-horizon estimator and the choice of its QP solver.
+"""Speed and exactness of the MHE's bounded-window solvers, side by side on the same windows.
 
-Model: the paper's two-axle truck with all four DOF accelerations and both
-suspension elongations (8 states + 2 augmented inputs, 6 outputs), Tustin at
-1 kHz; data: a random-walk contact acceleration plus white noise (as in
-bench_estimation.py).
+Each case is one moving-horizon run with the default solver (the active-set
+method on the window's KKT factors); every window it solves is recorded (the
+arrival mean and covariance it was given) and replayed with each other
+back-end (HPIPM, hot-started qpOASES, OSQP; vbitools.estimation.qp.backends)
+in the same order, so that each solver sees exactly the same windows and its
+hot or warm starts are those of a real run. Per window: the CPU time of the
+whole window solve (``time.process_time``: the machine is shared; the
+unconstrained solve from the cached KKT factors, the factorisation of a new
+window shape, building a CasADi solver and the bounded solve itself), and
+the largest difference of the window's states to the active-set answer
+(relative to the largest state of the window); the active-set answer is
+exact (its KKT conditions hold, tests/test_mhe.py, tests/test_mhe_qp.py).
 
-Run on one core::
+Cases:
 
-    OMP_NUM_THREADS=1 python benchmarks/bench_mhe.py
+* the two-axle model (all sensors, 10 augmented states, 6 outputs, Tustin at
+  1 kHz) with a random-walk input and 0.1 % noise, N + 300 samples, input
+  bounds at the 30th and 70th percentile of the free estimate (every window
+  bounded, most inputs at a bound), N = 10, 50, 200;
+* the noise-free ``paper-two-axle`` record (7,781 samples) with
+  ``input_bounds = [-5.0, 5.0]`` (active in every window), N = 50.
 
-Prints, for N = 10, 50, 200: the time per window without an active bound
-(cached KKT factorisation) and with input bounds active in nearly every
-window, for the active-set method and (at N = 10 only: ProxQP took over 5
-minutes for 90 windows at N = 50) each CasADi solver, with the objective each
-solver reaches (a solver whose answer is rejected by the MHE's check is
-reported as such). The bounded figures (active-set: best of three runs) are
-given twice: per full-length window (N + 1 samples), as the difference of
-two runs over N + 200 and N samples divided by 200 -- the steady state of a
-long record; and per window over the N + 200 windows of one run, whose
-first N start-up windows (0 ... N - 1 samples before them) each have a KKT
-matrix of their own to factorise. Last, the whole noise-free
-`paper-two-axle` MHE run (7,781 samples) next to the AKF.
+qpOASES and OSQP take a large fraction of a second or more per window (a
+cold qpOASES start ten seconds at N = 50), so they are replayed on a stretch
+of consecutive full-length windows only (the first of which builds the
+solver and starts cold); HPIPM at N = 200 likewise.
 
-Run from the checkout with its ``vbitools`` first on the path (a script's
-own folder comes first otherwise, and an installed copy would be timed).
+Run on one core, from the checkout (its ``vbitools`` first on the path)::
+
+    OMP_NUM_THREADS=1 PYTHONPATH=. python benchmarks/bench_mhe.py [--quick]
+
+``--quick``: N = 10 and 50 of the synthetic record only.
 """
 
 from __future__ import annotations
@@ -33,6 +41,7 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import sys  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -40,14 +49,17 @@ from scipy.signal import dlsim  # noqa: E402
 
 from vbitools import model as contact_model  # noqa: E402
 from vbitools import vehicles  # noqa: E402
-from vbitools.estimation import estimate  # noqa: E402
+from vbitools.estimation import estimate, mhe  # noqa: E402
+from vbitools.estimation.akf import kalman_setup  # noqa: E402
+from vbitools.estimation.kalman import kalman_filter  # noqa: E402
 
 SETTINGS = dict(input_variance=1.0, state_variance=0.0, measurement_std=1e-3)
-# Full-length windows (N + 1 samples) after the N start-up windows in the bounded runs.
-FULL_WINDOWS = 200
+# Windows replayed with the slow solvers: (first full-length window after the start-up, count).
+SLOW_STRETCH = {"qpoases": 10, "osqp": 10}
+SOLVERS = ("active-set", "hpipm", "qpoases", "osqp")
 
 
-def record(n_time: int, seed: int = 0):
+def synthetic(n_time: int, seed: int = 0):
     vehicle = vehicles.two_axle()
     system = contact_model.discretize(contact_model.contact_point_model(
         vehicle, accelerations=vehicle.dof_names, elongations=vehicle.suspension_names), 1e-3)
@@ -57,64 +69,90 @@ def record(n_time: int, seed: int = 0):
     return system, outputs + rng.normal(scale=1e-3, size=outputs.shape)
 
 
-def per_window(system, y, horizon, **extra):
-    started = time.perf_counter()
-    result = estimate(system, y, method="mhe", horizon=horizon, **SETTINGS, **extra)
-    elapsed = time.perf_counter() - started
-    record_ = result.details["mhe"]
-    return elapsed / record_.windows, record_, result
+def reference_run(setup, lower, upper, horizon):
+    """The active-set run, every window recorded: [(arguments, states, cpu seconds), ...]."""
+    forward = kalman_filter(setup.model, setup.measurements, x0=setup.x0, P0=setup.P0)
+    mhe._window_log = []
+    try:
+        windows = mhe._WindowSolver(setup, lower, upper, "active-set")
+        mhe._sliding(windows, setup, forward, horizon)
+        return mhe._window_log, windows
+    finally:
+        mhe._window_log = None
+
+
+def replay(setup, lower, upper, solver, log, selection):
+    """CPU seconds and largest relative state difference of ``solver`` on the windows ``selection``."""
+    windows = mhe._WindowSolver(setup, lower, upper, solver)
+    seconds, errors = [], []
+    mhe._window_log = []
+    try:
+        for index in selection:
+            arguments, reference, _ = log[index]
+            states = windows.solve(*arguments)
+            seconds.append(mhe._window_log[-1][2])
+            errors.append(float(np.max(np.abs(states - reference)) / max(np.max(np.abs(reference)), 1e-300)))
+    finally:
+        mhe._window_log = None
+    return np.array(seconds), np.array(errors), windows
+
+
+def compare(label, setup, lower, upper, horizon, slow_stretch=SLOW_STRETCH, hpipm_stretch=None):
+    started = time.process_time()
+    log, reference = reference_run(setup, lower, upper, horizon)
+    print(f"{label}, N = {horizon}: {len(log)} windows, {reference.constrained} bounded, "
+          f"{reference.factorisations} factorisations, {reference.fallbacks} degenerate (to HPIPM); "
+          f"reference run {time.process_time() - started:.1f} s CPU", flush=True)
+    rows = []
+    for solver in SOLVERS:
+        if solver == "active-set":
+            seconds = np.array([entry[2] for entry in log])
+            errors = np.zeros(len(log))
+            what = f"all {len(log)}"
+        else:
+            count = slow_stretch.get(solver) if solver != "hpipm" else hpipm_stretch
+            first = min(horizon + 50, len(log) - 1)
+            selection = range(len(log)) if count is None else range(first, min(first + count, len(log)))
+            what = f"all {len(log)}" if count is None else f"{len(selection)} full-length from #{first}"
+            try:
+                seconds, errors, _ = replay(setup, lower, upper, solver, log, selection)
+            except FloatingPointError as error:
+                print(f"    {solver:>10}: answer rejected ({str(error)[:80]}...)", flush=True)
+                continue
+        rows.append((solver, what, 1e3 * seconds.mean(), 1e3 * seconds.max(), errors.max()))
+        print(f"    {solver:>10} ({what}): mean {1e3 * seconds.mean():8.2f} ms, max {1e3 * seconds.max():8.2f} ms "
+              f"CPU per window; largest state difference to the active-set answer {errors.max():.1e}", flush=True)
+    return rows
 
 
 def main() -> None:
-    from vbitools.estimation import mhe
-
-    mhe.MAX_CASADI_WINDOWS = 10**6   # a measurement of the CasADi solvers' window times, beyond the run limit
-    system, y = record(2000)
-    print("MHE time per window, two-axle model (10 states, 6 outputs)")
-    for horizon in (10, 50, 200):
-        free, info, result = per_window(system, y, horizon)
-        print(f"  N = {horizon:3d}: no active bound  {1e3 * free:7.3f} ms/window "
-              f"({info.factorisations} factorisations over {info.windows} windows)")
-        # Bounds that bind in every window: the 30th-70th percentile of the free estimate.
-        lo, hi = np.quantile(result.input_estimate[200:], [0.3, 0.7])
-        # Every solver on the same windows: the first N (growing) and FULL_WINDOWS full-length ones.
-        for solver in ("active-set", "proxqp", "osqp"):
-            if solver != "active-set" and horizon > 10:
-                continue   # ProxQP took over 5 minutes for the 90 windows at N = 50 (2026-12-15)
-            try:
-                # Best of three for the active-set method (the machine is shared); one run of each
-                # CasADi solver (ProxQP takes minutes).
-                best = None
-                for _ in range(3 if solver == "active-set" else 1):
-                    started = time.perf_counter()
-                    per_start_up, _, _ = per_window(system, y[:horizon], horizon, input_bounds=[lo, hi],
-                                                    solver=solver)
-                    start_up = time.perf_counter() - started
-                    started = time.perf_counter()
-                    seconds, info, _ = per_window(system, y[: horizon + FULL_WINDOWS], horizon,
-                                                  input_bounds=[lo, hi], solver=solver)
-                    full_length = (time.perf_counter() - started - start_up) / FULL_WINDOWS
-                    run = (full_length, seconds, per_start_up)
-                    best = run if best is None else tuple(map(min, best, run))
-                full_length, seconds, per_start_up = best
-            except FloatingPointError as error:
-                print(f"          {solver:>10}: answer rejected ({str(error)[:70]}...)")
-                continue
-            print(f"          {solver:>10}: bounds active {1e3 * full_length:7.2f} ms per full-length window, "
-                  f"{1e3 * seconds:7.2f} ms/window over all {info.windows} ({1e3 * per_start_up:.2f} ms per "
-                  f"start-up window); {info.constrained_windows}/{info.windows} bounded, last objective "
-                  f"{info.objective:.10g}")
+    quick = "--quick" in sys.argv
+    print(f"load average at start: {os.getloadavg()}")
+    for horizon in ((10, 50) if quick else (10, 50, 200)):
+        system, y = synthetic(horizon + 300)
+        free = estimate(system, y, method="mhe", horizon=horizon, **SETTINGS).input_estimate
+        lo, hi = np.quantile(free[horizon:], [0.3, 0.7])
+        setup = kalman_setup(system, y, **SETTINGS)
+        lower, upper = mhe._bounds(setup.model, [lo, hi], None)
+        slow = {} if horizon == 200 else SLOW_STRETCH
+        compare("two-axle, random walk", setup, lower, upper, horizon, slow_stretch=slow,
+                hpipm_stretch=50 if horizon == 200 else None)
+    if quick:
+        return
 
     from vbitools.scenario import load_scenario
-    from vbitools.workflow import prepare_estimation, solve_estimation
+    from vbitools.workflow import estimator_settings, measurement_covariance, prepare_estimation
 
     problem = prepare_estimation(load_scenario("paper-two-axle", ["estimator.method=mhe"]))
-    for method in ("akf", "mhe"):
-        started = time.perf_counter()
-        outcome = solve_estimation(problem, method)
-        elapsed = time.perf_counter() - started
-        errors = ", ".join(f"{100 * e:.3f} %" for e in outcome.metrics["relative_rms_error"])
-        print(f"paper-two-axle {method}: {problem.simulation.time.size} samples in {elapsed:.2f} s, error {errors}")
+    settings = estimator_settings(problem.scenario.for_estimator("mhe"), "mhe")
+    if "measurement_variance" in settings:
+        settings["measurement_variance"] = measurement_covariance(problem.measurements,
+                                                                  settings["measurement_variance"])
+    kalman = {key: value for key, value in settings.items() if key in mhe.KALMAN_SETTINGS}
+    setup = kalman_setup(problem.system, problem.measurements.values, **kalman)
+    lower, upper = mhe._bounds(setup.model, [-5.0, 5.0], None)
+    compare("paper-two-axle, input_bounds = [-5, 5]", setup, lower, upper, int(settings["horizon"]))
+    print(f"load average at end: {os.getloadavg()}")
 
 
 if __name__ == "__main__":

@@ -132,6 +132,10 @@ _CACHE_SIZE = 64
 # relative to sqrt(P_ii P_jj)) reuses the factorisation: the change of the solution is of
 # the same relative order, far below the estimate's own uncertainty.
 _REUSE_TOLERANCE = 1e-10
+# A list to which every window solve is appended as ((start, stop, prior_mean, covariance_key,
+# covariance), states, CPU seconds), or None (benchmarks/bench_mhe.py replays the windows of one run
+# with every back-end).
+_window_log: list | None = None
 # Kept for callers of the earlier name.
 _to_dm = to_dm
 
@@ -491,6 +495,8 @@ class _WindowSolver:
         elapsed = time.process_time() - started
         self.cpu_seconds += elapsed
         self.max_cpu_seconds = max(self.max_cpu_seconds, elapsed)
+        if _window_log is not None:
+            _window_log.append(((start, stop, prior_mean, covariance_key, covariance), x, elapsed))
         return x
 
 
