@@ -356,7 +356,8 @@ class SchurActiveSet:
             if not np.any(wrong):
                 break
             side[active[wrong]] = 0
-        scale = np.where(np.isfinite(upper - lower), upper - lower, 1.0)
+        width = upper - lower
+        scale = np.where(np.isfinite(width) & (width > 0), width, 1.0)   # lower = upper: absolute
         tolerance = _VIOLATION_TOLERANCE * scale
         for _ in range(10 * z0.size + 100):
             violation = np.maximum(lower - z, z - upper)

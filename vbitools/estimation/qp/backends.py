@@ -190,7 +190,10 @@ class CasadiBackend:
         z = np.asarray(solution["x"]).ravel()
         # Check the answer, not the solver's word for it (HPIPM always reports its iteration
         # limit on these windows; CasADi's qrqp reported success with bounds violated).
-        scale = np.where(np.isfinite(ubx - lbx), np.abs(ubx - lbx), 1.0)
+        width = np.abs(ubx - lbx)
+        # Relative to the bound interval; to the bound itself where lower = upper, to 1 where open.
+        scale = np.where(np.isfinite(width) & (width > 0), width,
+                         np.where(np.isfinite(lbx), np.maximum(np.abs(lbx), 1.0), 1.0))
         bound_error = np.max(np.maximum(lbx - z, z - ubx) / scale, initial=0.0)
         equality_error = (np.max(np.abs(self.qp.A_eq @ z - b))
                           / max(np.max(np.abs(b)), np.max(np.abs(z)), 1e-300))
