@@ -1,4 +1,4 @@
-"""Moving-horizon estimation (MHE) of the contact-point accelerations, with CasADi.
+"""Moving-horizon estimation (MHE) of the contact-point accelerations, with optional bounds.
 
 The MHE solves, at every sample T, the linear-Gaussian estimation problem of
 the augmented model (Eqs. 31-33) over the window of the last L + 1 samples
@@ -39,21 +39,28 @@ reproduces the AKF; bounds (``input_bounds``, ``state_bounds``) are what it
 adds. ``horizon = "full"`` solves one problem over the whole record (batch
 mode), whose solution without bounds is the Rauch--Tung--Striebel smoother.
 
-Solution: the equality-constrained problem (no bound active) is solved by a
+Solution: the window QP is ordered stage by stage
+(:class:`vbitools.estimation.qp.window.WindowQP`: ``[xi, x_0, e_0, x_1, e_1,
+..., x_L]``, the dynamics rows stage by stage, the optimal-control form of
+HPIPM). The equality-constrained problem (no bound active) is solved by a
 sparse LU factorisation of its KKT matrix, kept while the window length,
 arrival covariance and missing-channel pattern stay the same (in a
 stationary record: one factorisation for all windows). Only where that
-solution violates a bound is the QP with the bounds solved: by default by an
+solution violates a bound is the QP with the bounds solved, by the back-end
+``solver`` (:mod:`vbitools.estimation.qp.backends`). The default is an
 active-set method on the same factors (exact, warm-started from the previous
 window's active set shifted by one sample), which adds the active bounds
 through a Schur complement :math:`\\mathbf E_W\\mathbf K^{-1}\\mathbf E_W^T`
 whose columns are kept with the factorisation
-(:mod:`vbitools.estimation._active_set`); or by a CasADi conic solver
-(``solver``) built once per window structure and warm-started from the
-projected unconstrained solution. A CasADi answer is checked against the
-bounds and equalities and projected onto the bounds to remove the solver's
-tolerance; a window the active-set method cannot finish (active bounds
-linearly dependent on the equalities) goes to ProxQP.
+(:mod:`vbitools.estimation._active_set`); a window whose active bounds are
+linearly dependent on the equalities (a degenerate window) goes to HPIPM.
+HPIPM, hot-started qpOASES and OSQP (CasADi ``conic``) can be chosen instead;
+their answers are checked against the bounds and equalities. The default was
+chosen by measurement (benchmarks/bench_mhe.py, docs/performance.md): on the
+two-axle windows the active-set method is exact and the fastest; HPIPM meets
+its answer to about 1e-9 at several times its cost; qpOASES and OSQP take
+tenths of a second to seconds per window and stop short of the optimum
+(differences of 1e-4 to 1e-2).
 
 References
 ----------
@@ -63,6 +70,9 @@ References
    Theory, Computation, and Design*, 2nd ed., Nob Hill, 2017, ch. 4.
 .. [3] J. A. E. Andersson et al., "CasADi: a software framework for nonlinear
    optimization and optimal control", Math. Prog. Comp. 11 (2019) 1-36.
+.. [4] G. Frison and M. Diehl, "HPIPM: a high-performance quadratic
+   programming framework for model predictive control", IFAC-PapersOnLine
+   53 (2020) 6563-6569.
 """
 
 from __future__ import annotations
@@ -227,7 +237,8 @@ class MovingHorizonRecord:
 
 
 @register_estimator("mhe", summary="moving-horizon estimator on the augmented model, optional bounds "
-                           "(exact active-set QP; CasADi solvers selectable)",
+                           "(stage-wise window QP; bounded windows by an exact active-set method on the "
+                           "KKT factors, the fastest measured; HPIPM, qpOASES, OSQP selectable)",
                     settings=MHE_SETTINGS, order=20)
 def moving_horizon_estimate(system, measurements, *, time=None, crossing=None, horizon=DEFAULT_HORIZON,
                             input_bounds=None, state_bounds=None, solver=DEFAULT_SOLVER,
