@@ -35,6 +35,10 @@ A CasADi answer is checked (bounds and equalities to
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+
 import numpy as np
 import scipy.sparse
 import scipy.sparse.linalg
@@ -174,8 +178,10 @@ class CasadiBackend:
                                 "max_iter": 20 * _MAX_ITERATIONS}, "warm_start_primal": True}
         else:
             raise ParameterError(f"estimator.solver must be one of {', '.join(BACKENDS)}, got {plugin!r}")
-        self._conic = casadi.conic(f"mhe_window_{plugin}", plugin, {"h": self._H.sparsity(), "a": self._A.sparsity()},
-                                   {**options, "error_on_fail": False})
+        with _quiet_stdout(plugin == "qpoases"):   # qpOASES prints its licence banner on stdout when built
+            self._conic = casadi.conic(f"mhe_window_{plugin}", plugin,
+                                       {"h": self._H.sparsity(), "a": self._A.sparsity()},
+                                       {**options, "error_on_fail": False})
 
     def solve(self, g, b, lbx, ubx, start) -> np.ndarray:
         """Bounded minimiser from the start ``start`` (used by OSQP; qpOASES hot-starts itself).
@@ -203,6 +209,25 @@ class CasadiBackend:
                 f"{bound_error:.2g}, equalities by {equality_error:.2g} relative); try "
                 f"estimator.solver = 'active-set' (the default), or wider bounds")
         return np.clip(z, lbx, ubx)
+
+
+@contextlib.contextmanager
+def _quiet_stdout(quiet: bool):
+    """Send what C code writes to the standard output (file descriptor 1) to the null device, if ``quiet``."""
+    if not quiet:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            try:
+                yield
+            finally:
+                os.dup2(saved, 1)
+    finally:
+        os.close(saved)
 
 
 def make_backend(name: str, qp: WindowQP, factors: KKTFactors):
