@@ -130,6 +130,9 @@ DEFAULT_SOLVER = "active-set"
 #: Solver of the degenerate bounded windows of the active-set method (active bounds linearly
 #: dependent on the equalities): HPIPM's interior-point method needs no independent active set.
 _FALLBACK_SOLVER = "hpipm"
+#: HPIPM's iterations on a degenerate window: rare, so with room (``solver = "hpipm"`` takes 50, or
+#: half the window length if more; 100 reach the exact answer to 1e-13 on a two-axle window at N = 200).
+_FALLBACK_ITERATIONS = 300
 #: The solvers whose time per bounded window limits the record (:data:`MAX_CASADI_WINDOWS`).
 _SLOW_SOLVERS = ("qpoases", "osqp")
 
@@ -408,10 +411,10 @@ class _Shape:
         self.backends: dict = {}
         self.last = None        # the last bounded solution of this shape (start of the next one)
 
-    def backend(self, name: str):
-        if name not in self.backends:
-            self.backends[name] = make_backend(name, self.qp, self.factors)
-        return self.backends[name]
+    def backend(self, name: str, iterations: int | None = None):
+        if (name, iterations) not in self.backends:
+            self.backends[name, iterations] = make_backend(name, self.qp, self.factors, iterations)
+        return self.backends[name, iterations]
 
 
 class _WindowSolver:
@@ -495,7 +498,7 @@ class _WindowSolver:
                     # Degenerate window (active bounds dependent on the equalities) or the dual
                     # method's step limit: HPIPM, which needs no independent active set.
                     self.fallbacks += 1
-                    z = shape.backend(_FALLBACK_SOLVER).solve(g, b, lbx, ubx, z)
+                    z = shape.backend(_FALLBACK_SOLVER, _FALLBACK_ITERATIONS).solve(g, b, lbx, ubx, z)
             else:
                 # Warm start: this shape's previous bounded solution moved on by the samples since.
                 warm = z if shape.last is None else qp.shift(shape.last[1], start - shape.last[0])

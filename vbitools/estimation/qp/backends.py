@@ -16,8 +16,9 @@ window whose unconstrained minimiser violates a bound goes to a back-end:
     HPIPM's interior-point method for optimal-control QPs through
     ``casadi.conic``, given the stage structure (``N``, ``nx``, ``nu``,
     ``ng``) of the stage-wise ordering; a fixed number of iterations
-    (:data:`HPIPM_ITERATIONS`: on these windows HPIPM reaches the active-set
-    answer to about 1e-12 in 30 iterations but does not meet its own
+    (:data:`HPIPM_ITERATIONS`, or half the window length if more: on these
+    windows HPIPM reaches the active-set answer to about 1e-12 in 30
+    iterations at N = 50 and 100 at N = 200, but does not meet its own
     stopping test, so it always reports the iteration limit).
 ``"qpoases"``
     qpOASES (sparse), hot-started: CasADi keeps one qpOASES instance per
@@ -54,8 +55,9 @@ __all__ = ["BACKENDS", "ANSWER_TOLERANCE", "HPIPM_ITERATIONS", "MHESolverError",
 BACKENDS = ("active-set", "hpipm", "qpoases", "osqp")
 #: A CasADi answer must meet the bounds and equalities to this (relative) tolerance.
 ANSWER_TOLERANCE = 1e-5
-#: Interior-point iterations of HPIPM per window (its stopping test is never met on these windows; 30
-#: iterations reach the active-set answer to about 1e-12 on the two-axle windows at N = 50, 20 do not).
+#: Interior-point iterations of HPIPM per window of at most 100 samples, half the window length beyond
+#: (its stopping test is never met on these windows; on a two-axle window 30 iterations reach the
+#: active-set answer to about 1e-12 at N = 50, 20 do not; at N = 200, 100 reach 1e-13, 50 do not).
 HPIPM_ITERATIONS = 50
 #: Iteration limit of qpOASES and OSQP per window (the answer is checked afterwards).
 _MAX_ITERATIONS = 10000
@@ -159,7 +161,7 @@ class CasadiBackend:
     plugin : str
         ``"hpipm"``, ``"qpoases"`` or ``"osqp"``.
     iterations : int, optional
-        HPIPM's iteration count (default :data:`HPIPM_ITERATIONS`).
+        HPIPM's iteration count (default: :data:`HPIPM_ITERATIONS`, or half the window length if more).
     """
 
     def __init__(self, qp: WindowQP, plugin: str, iterations: int | None = None):
@@ -170,7 +172,7 @@ class CasadiBackend:
         if plugin == "hpipm":
             stages = qp.stages
             options = {"N": stages["N"], "nx": stages["nx"], "nu": stages["nu"], "ng": stages["ng"],
-                       "hpipm": {"iter_max": int(iterations or HPIPM_ITERATIONS), "mode": "speed"}}
+                       "hpipm": {"iter_max": int(iterations or max(HPIPM_ITERATIONS, qp.L // 2)), "mode": "speed"}}
         elif plugin == "qpoases":
             options = {"printLevel": "none", "sparse": True, "nWSR": _MAX_ITERATIONS}
         elif plugin == "osqp":
@@ -230,11 +232,11 @@ def _quiet_stdout(quiet: bool):
         os.close(saved)
 
 
-def make_backend(name: str, qp: WindowQP, factors: KKTFactors):
-    """The back-end ``name`` (:data:`BACKENDS`) for the window shape ``qp``."""
+def make_backend(name: str, qp: WindowQP, factors: KKTFactors, iterations: int | None = None):
+    """The back-end ``name`` (:data:`BACKENDS`) for the window shape ``qp`` (``iterations``: HPIPM's)."""
     if name == "active-set":
         return ActiveSetBackend(factors)
-    return CasadiBackend(qp, name)
+    return CasadiBackend(qp, name, iterations)
 
 
 def to_dm(matrix):
