@@ -20,7 +20,10 @@ Cases:
   bounds at the 30th and 70th percentile of the free estimate (every window
   bounded, most inputs at a bound), N = 10, 50, 200;
 * the noise-free ``paper-two-axle`` record (7,781 samples) with
-  ``input_bounds = [-5.0, 5.0]`` (active in every window), N = 50.
+  ``input_bounds = [-5.0, 5.0]`` (active in every window), N = 50, through
+  the workflow with the active-set method and with HPIPM, timed by the
+  MHE's own per-window timers (``details["mhe"].cpu_seconds``,
+  ``max_window_cpu_seconds``).
 
 qpOASES and OSQP take a large fraction of a second or more per window (a
 cold qpOASES start ten seconds at N = 50), so they are replayed on a stretch
@@ -141,17 +144,22 @@ def main() -> None:
         return
 
     from vbitools.scenario import load_scenario
-    from vbitools.workflow import estimator_settings, measurement_covariance, prepare_estimation
+    from vbitools.workflow import prepare_estimation, solve_estimation
 
-    problem = prepare_estimation(load_scenario("paper-two-axle", ["estimator.method=mhe"]))
-    settings = estimator_settings(problem.scenario.for_estimator("mhe"), "mhe")
-    if "measurement_variance" in settings:
-        settings["measurement_variance"] = measurement_covariance(problem.measurements,
-                                                                  settings["measurement_variance"])
-    kalman = {key: value for key, value in settings.items() if key in mhe.KALMAN_SETTINGS}
-    setup = kalman_setup(problem.system, problem.measurements.values, **kalman)
-    lower, upper = mhe._bounds(setup.model, [-5.0, 5.0], None)
-    compare("paper-two-axle, input_bounds = [-5, 5]", setup, lower, upper, int(settings["horizon"]))
+    # The paper record through the workflow, with the MHE's own per-window timers (a replay of its
+    # 7,781 windows grew the process to 2 GB and was stopped).
+    for solver in ("active-set", "hpipm"):
+        problem = prepare_estimation(load_scenario("paper-two-axle", [
+            "estimator.method=mhe", "estimator.input_bounds=[-5.0, 5.0]", f"estimator.solver={solver}"]))
+        try:
+            record = solve_estimation(problem, "mhe").result.details["mhe"]
+        except FloatingPointError as error:
+            print(f"paper-two-axle, input_bounds = [-5, 5], N = 50, {solver}: answer rejected ({str(error)[:90]}...)")
+            continue
+        print(f"paper-two-axle, input_bounds = [-5, 5], N = {record.horizon}, {solver}: {record.windows} windows, "
+              f"{record.constrained_windows} bounded, {record.fallback_windows} degenerate; mean "
+              f"{1e3 * record.cpu_seconds / record.windows:.2f} ms, max {1e3 * record.max_window_cpu_seconds:.2f} ms "
+              f"CPU per window", flush=True)
     print(f"load average at end: {os.getloadavg()}")
 
 
