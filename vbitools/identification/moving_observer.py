@@ -66,9 +66,8 @@ from vbitools.estimation.result import EstimationResult
 from vbitools.modelling.contact_point import ContactPointModel
 from vbitools.physics.bridge import BridgeModel
 from vbitools.physics.mode_shapes import ModeShapes, bridge_mode_shapes, check_deck_ends, simply_supported_shapes
-from vbitools.pipeline.estimate import EstimationOutcome
 from vbitools.sensing.crossing import Crossing
-from vbitools.signals.analysis import _time_vector, _uniform_step, amplitude_spectrum, lowpass, residual_response
+from vbitools.signals.analysis import time_vector, uniform_step, amplitude_spectrum, lowpass, residual_response
 from vbitools.simulation.coupled import SimulationResult
 
 __all__ = [
@@ -296,8 +295,8 @@ def fit_moving_observer_modes(time, record, *, span_length: float, speed: float,
         Naming the argument, value and unit.
     """
 
-    t = _time_vector(time, minimum_length=8)
-    h = _uniform_step(t)
+    t = time_vector(time, minimum_length=8)
+    h = uniform_step(t)
     n_time = t.size
     length = check_positive("span_length", span_length, "m")
     v = check_positive("speed", speed, "m/s")
@@ -906,8 +905,9 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
     """
 
     if outcome is not None:
-        check_argument_type("outcome", outcome, EstimationOutcome,
-                            "a vbitools.pipeline.estimate.EstimationOutcome (or give time, estimate and crossing)")
+        if not all(hasattr(outcome, name) for name in ("scenario", "result", "model", "time")):
+            raise ParameterError(f"outcome must be a vbitools.pipeline.estimate.EstimationOutcome (or give time, "
+                                 f"estimate and crossing), got {type(outcome).__name__}")
         if "length" not in outcome.scenario.sections.get("bridge", {}):
             raise ParameterError(f"the outcome's scenario {outcome.scenario.name!r} has no [bridge] (bridge.length, "
                                  f"m): identification needs the bridge the vehicle crossed")
@@ -952,7 +952,7 @@ def identify_bridge_frequencies(outcome=None, *, time=None, estimate=None, simul
                                 f"({crossing.bridge_length!r} m); leave it out")
         if crossing.bridge is not None:
             check_simply_supported(crossing.bridge)
-    t = _time_vector(time, minimum_length=8)
+    t = time_vector(time, minimum_length=8)
     values = np.asarray(estimate, dtype=float)
     if values.ndim != 2 or values.shape[0] != t.size:
         raise ParameterError(f"estimate must be ({t.size}, n_axles) m/s^2, got shape {values.shape}")

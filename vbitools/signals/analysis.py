@@ -70,6 +70,8 @@ __all__ = [
     "identify_frequencies",
     "match_frequencies",
     "residual_metrics",
+    "time_vector",
+    "uniform_step",
 ]
 
 
@@ -194,7 +196,7 @@ def time_window_mask(time, start: float | None = None, stop: float | None = None
     .. [1] The method paper, Section 4.2 (errors concentrate where the wheels
        enter and leave the bridge, so metrics are taken over windows).
     """
-    time_array = _time_vector(time, minimum_length=1)
+    time_array = time_vector(time, minimum_length=1)
     lower = -np.inf if start is None else check_finite("start", start, "s")
     upper = np.inf if stop is None else check_finite("stop", stop, "s")
     if lower > upper:
@@ -280,8 +282,8 @@ def delay_signal(
     .. [1] T. I. Laakso, V. Valimaki, M. Karjalainen, U. K. Laine, "Splitting
        the unit delay", IEEE Signal Processing Magazine 13(1) (1996) 30-60.
     """
-    time_array = _time_vector(time, minimum_length=2)
-    step = _uniform_step(time_array)
+    time_array = time_vector(time, minimum_length=2)
+    step = uniform_step(time_array)
     values, was_1d = _signal_matrix(signal, time_array.size)
     delay_value = check_nonnegative("delay", delay, "s")
     check_choice("method", method, SHIFT_METHODS)
@@ -382,7 +384,7 @@ def residual_response(
     .. [2] The method paper, Section 4.2 and Fig. 6; residual responses after
        Jin et al. and Yang et al. (its refs. [17-22]).
     """
-    time_array = _time_vector(time, minimum_length=2)
+    time_array = time_vector(time, minimum_length=2)
     speed_value = check_positive("speed", speed, "m/s")
     spacing_value = check_positive("axle_spacing", axle_spacing, "m")
     values = np.asarray(contact_acceleration, dtype=float)
@@ -403,7 +405,7 @@ def residual_response(
         raise ParameterError("contact_acceleration must be finite in the front and rear columns (m/s^2)")
 
     delay = spacing_value / speed_value
-    step = _uniform_step(time_array)
+    step = uniform_step(time_array)
     if delay >= time_array[-1] - time_array[0] + step * _INTEGER_SHIFT_TOL:
         raise ParameterError(
             f"axle_spacing / speed = {delay!r} s must be shorter than the record "
@@ -524,8 +526,8 @@ def power_spectral_density(
        of power spectra", IEEE Trans. Audio Electroacoustics 15(2) (1967)
        70-73.
     """
-    time_array = _time_vector(time, minimum_length=2)
-    step = _uniform_step(time_array)
+    time_array = time_vector(time, minimum_length=2)
+    step = uniform_step(time_array)
     values, was_1d = _signal_matrix(signal, time_array.size)
     if segment_duration is None:
         segment_samples = time_array.size
@@ -593,8 +595,8 @@ def lowpass(time, signal, cutoff: float, *, order: int = 4) -> np.ndarray:
        filtering", IEEE Trans. Signal Processing 44(4) (1996) 988-992
        (:func:`scipy.signal.sosfiltfilt`).
     """
-    time_array = _time_vector(time, minimum_length=2)
-    step = _uniform_step(time_array)
+    time_array = time_vector(time, minimum_length=2)
+    step = uniform_step(time_array)
     values, was_1d = _signal_matrix(signal, time_array.size)
     nyquist = 0.5 / step
     cutoff_value = check_positive("cutoff", cutoff, "Hz")
@@ -699,8 +701,8 @@ def identify_frequencies(
     prominence_value = check_finite("prominence", prominence, "")
     if not 0.0 <= prominence_value < 1.0:
         raise ParameterError(f"prominence must lie in [0, 1) (fraction of the largest amplitude), got {prominence!r}")
-    time_array = _time_vector(time, minimum_length=4)
-    step = _uniform_step(time_array)
+    time_array = time_vector(time, minimum_length=4)
+    step = uniform_step(time_array)
     values, _ = _signal_matrix(signal, time_array.size)
     if values.shape[1] != 1:
         raise ParameterError(f"signal must be a single channel, got shape {np.shape(signal)}")
@@ -828,7 +830,7 @@ def residual_metrics(
     ----------
     .. [1] The method paper, Section 4.2 and Fig. 6.
     """
-    time_array = _time_vector(time, minimum_length=2)
+    time_array = time_vector(time, minimum_length=2)
     estimate_array, actual_array = _same_shape("estimate", estimate, "actual", actual)
     if estimate_array.shape[0] != time_array.size:
         raise ParameterError(f"estimate must have {time_array.size} samples (len(time)), got {estimate_array.shape[0]}")
@@ -863,7 +865,8 @@ def residual_metrics(
 # ---------------------------------------------------------------------------
 
 
-def _time_vector(time, *, minimum_length: int) -> np.ndarray:
+def time_vector(time, *, minimum_length: int) -> np.ndarray:
+    """``time`` as a finite, increasing 1-D float array of at least ``minimum_length`` samples, s."""
     try:
         array = np.asarray(time, dtype=float)
     except (TypeError, ValueError):
@@ -879,7 +882,8 @@ def _time_vector(time, *, minimum_length: int) -> np.ndarray:
     return array
 
 
-def _uniform_step(time_array: np.ndarray) -> float:
+def uniform_step(time_array: np.ndarray) -> float:
+    """The sampling step of a uniformly sampled ``time_array``, s (a ParameterError if it is not uniform)."""
     steps = np.diff(time_array)
     step = (time_array[-1] - time_array[0]) / (time_array.size - 1)
     if np.max(np.abs(steps - step)) > _UNIFORM_RTOL * step + 1e-12 * max(abs(time_array[-1]), 1.0):
@@ -981,8 +985,8 @@ def _fft_delay(values: np.ndarray, samples: float) -> np.ndarray:
 
 
 def _windowed_fft(time, signal, *, window, detrend, n_fft):
-    time_array = _time_vector(time, minimum_length=2)
-    step = _uniform_step(time_array)
+    time_array = time_vector(time, minimum_length=2)
+    step = uniform_step(time_array)
     values, was_1d = _signal_matrix(signal, time_array.size)
     n_time = time_array.size
     if detrend is True or detrend == "constant":
