@@ -1,0 +1,5 @@
+"""Former path of :mod:`vbitools.physics.vehicles` (kept for one release; importing it warns)."""
+
+from vbitools._moved import alias_module
+
+alias_module(__name__)
