@@ -866,7 +866,15 @@ def residual_metrics(
 
 
 def time_vector(time, *, minimum_length: int) -> np.ndarray:
-    """``time`` as a finite, increasing 1-D float array of at least ``minimum_length`` samples, s."""
+    """``time`` as a 1-D float array of at least ``minimum_length`` samples.
+
+    Parameters
+    ----------
+    time : array_like
+        Sample times, s.
+    minimum_length : int
+        Fewest samples accepted.
+    """
     try:
         array = np.asarray(time, dtype=float)
     except (TypeError, ValueError):
@@ -883,7 +891,13 @@ def time_vector(time, *, minimum_length: int) -> np.ndarray:
 
 
 def uniform_step(time_array: np.ndarray) -> float:
-    """The sampling step of a uniformly sampled ``time_array``, s (a ParameterError if it is not uniform)."""
+    """The sampling step of a uniformly sampled record, s (a ParameterError if it is not uniform).
+
+    Parameters
+    ----------
+    time_array : numpy.ndarray
+        Sample times, s, increasing (as :func:`time_vector` gives them).
+    """
     steps = np.diff(time_array)
     step = (time_array[-1] - time_array[0]) / (time_array.size - 1)
     if np.max(np.abs(steps - step)) > _UNIFORM_RTOL * step + 1e-12 * max(abs(time_array[-1]), 1.0):
