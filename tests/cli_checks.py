@@ -5,7 +5,10 @@ from vbitools.cli import main
 
 def user_error(capsys, argv, *fragments):
     """Run ``main(argv)``; assert exit 2 and one error line on stderr, no traceback, holding every fragment."""
-    status = main([str(arg) for arg in argv])
+    try:
+        status = main([str(arg) for arg in argv])
+    except SystemExit as exit:          # argparse's own mistakes (unknown option, invalid choice)
+        status = exit.code
     err = capsys.readouterr().err
     assert status == 2, err
     # warnings (``vbitools: warning: ...``) may precede it; the error itself is one line

@@ -1,11 +1,10 @@
 """The command line: outputs as specified, one-line errors with exit status 2, no half-written files."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from cli_checks import user_error
 
 from vbitools.cli import main
 from vbitools.physics.road import road_from_spec
@@ -54,14 +53,11 @@ def test_road_command_mat_output(tmp_path):
     # a request beyond any memory (1e18 samples) is a user mistake too, not a traceback
     (["road", "--length", "1e12", "--dx", "1e-6", "--out", "{out}"], "memory"),
 ])
-def test_user_mistakes_give_one_line_and_status_2(tmp_path, argv, fragment):
+def test_user_mistakes_give_one_line_and_status_2(tmp_path, argv, fragment, capsys):
+    # in-process (a real process: tests/test_cli_errors.py::test_user_error_in_a_real_process)
     out = tmp_path / "out.npz"
     argv = [arg.replace("{out}", str(out)).replace("{tmp}", str(tmp_path)) for arg in argv]
-    proc = subprocess.run([sys.executable, "-m", "vbitools.cli", *argv], capture_output=True, text=True)
-    assert proc.returncode == 2
-    assert "Traceback" not in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1
-    assert fragment in proc.stderr
+    user_error(capsys, argv, fragment)
     assert not out.exists()
     assert not list(tmp_path.iterdir())
 

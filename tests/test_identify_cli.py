@@ -1,10 +1,9 @@
 """The ``vbitools identify`` command (bridge-frequency identification issue)."""
 
 import json
-import subprocess
-import sys
 
 import pytest
+from cli_checks import user_error
 
 from vbitools.cli import main
 from vbitools.pipeline.scenario import load_scenario
@@ -44,10 +43,8 @@ def test_identify_writes_table_json_and_figure(tmp_path, capsys):
     (["identify", "paper-sprung-mass", "--json"], "two axles"),
     (["identify", "paper-two-axle", "--estimator", "nope"], "invalid choice"),
 ])
-def test_identify_user_mistakes_give_one_line_and_status_2(argv, fragment):
-    proc = subprocess.run([sys.executable, "-m", "vbitools.cli", *argv], capture_output=True, text=True)
-    assert proc.returncode == 2
-    assert fragment in proc.stderr and "Traceback" not in proc.stderr
+def test_identify_user_mistakes_give_one_line_and_status_2(argv, fragment, capsys):
+    user_error(capsys, argv, fragment)
 
 
 @pytest.mark.parametrize("supports", [

@@ -14,9 +14,6 @@ import numpy as np
 
 from vbitools._io import ARRAY_SUFFIXES, check_output_path
 from vbitools.errors import VbitoolsError
-from vbitools.estimation.registry import ESTIMATORS
-from vbitools.modelling.contact_point import discrete_model
-from vbitools.pipeline.scenario import load_scenario
 from vbitools.progress import listening
 
 
@@ -36,29 +33,10 @@ class UsageError(VbitoolsError):
     """A command-line mistake: printed as one line, exit status 2."""
 
 
-def estimator_list() -> str:
-    """The registered estimators, one per line with the registry's summary (the epilog of a command's help)."""
-
-    width = max(60, shutil.get_terminal_size().columns - 2)
-    indent = 2 + max(len(name) for name in ESTIMATORS) + 2
-    lines = ["estimators (their settings: docs/scenarios.md):"]
-    for name, estimator in ESTIMATORS.items():
-        lines.extend(textwrap.wrap(estimator.summary, width, initial_indent=f"  {name:<{indent - 4}}  ",
-                                   subsequent_indent=" " * indent))
-    return "\n".join(lines)
-
-
 def scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", metavar="SCENARIO", help="built-in scenario name or TOML path")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                         help="override a scenario value, VALUE in TOML syntax (repeatable)")
-
-
-def load_scenario_args(args, **options):
-    """The scenario of ``args`` with its ``--set`` overrides; ``options`` go to ``load_scenario``
-    (``estimator=`` for ``--estimator``, ``compared=`` for ``compare --estimators``)."""
-
-    return load_scenario(args.scenario, args.overrides, **options)
 
 
 def check_array_out(args) -> None:
@@ -110,15 +88,6 @@ def progress_listener(bar):
         yield
 
 
-def scenario_state_space(scenario):
-    sensors, model = scenario["sensors"], scenario["model"]
-    built, discrete = discrete_model(scenario.vehicle_model(), scenario["run"]["time_step"],
-                                     accelerations=sensors.get("accelerations", ()),
-                                     elongations=sensors.get("elongations", ()), contact_mass=model["contact_mass"],
-                                     discretization=model["discretization"])
-    return built.continuous, discrete
-
-
 def one_line(error) -> str:
     """The first line of an error message; an OSError gets its file name and reason."""
     if isinstance(error, OSError) and error.strerror:
@@ -128,6 +97,3 @@ def one_line(error) -> str:
     return text.splitlines()[0] if text else type(error).__name__
 
 
-def estimator_help() -> dict:
-    """The help layout and epilog (the registered estimators) of a command that runs estimators."""
-    return dict(formatter_class=argparse.RawDescriptionHelpFormatter, epilog=estimator_list())

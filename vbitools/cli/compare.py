@@ -6,17 +6,18 @@ import json
 from pathlib import Path
 
 from vbitools._io import check_output_path
-from vbitools.cli.common import UsageError, estimator_help, load_scenario_args, name_list, scenario_arguments
+from vbitools.cli.common import UsageError, name_list, scenario_arguments
 from vbitools.cli.progress_bar import ProgressBar
+from vbitools.cli.scenarios import estimator_help, load_scenario_args
 from vbitools.estimation.registry import estimator_names
 from vbitools.pipeline.compare import compare_estimators
 from vbitools.pipeline.estimate import ERROR_START
 from vbitools.plotting import plot_estimator_comparison
 
 
-def add_parser(commands) -> None:
-    """Add ``vbitools compare`` to the sub-command parsers ``commands``."""
-    compare = commands.add_parser("compare", help="run several estimators on the same measurements and compare",
+def add_parser(commands, help: str) -> None:
+    """Add ``vbitools compare`` to the sub-command parsers ``commands``, with the one-line ``help``."""
+    compare = commands.add_parser("compare", help=help,
                                   **estimator_help())
     scenario_arguments(compare)
     compare.add_argument("--estimators", nargs="+", default=None, metavar="NAME",

@@ -15,9 +15,9 @@ from vbitools.physics.vehicles.description import vehicle_description_from_mappi
 from vbitools.pipeline.scenario import BUILTIN_SCENARIOS, load_scenario, parse_override
 
 
-def add_parser(commands) -> None:
-    """Add ``vbitools derive`` to the sub-command parsers ``commands``."""
-    derive = commands.add_parser("derive", help="symbolic derivation of a vehicle's contact-point model")
+def add_parser(commands, help: str) -> None:
+    """Add ``vbitools derive`` to the sub-command parsers ``commands``, with the one-line ``help``."""
+    derive = commands.add_parser("derive", help=help)
     derive.add_argument("model", metavar="SCENARIO_OR_TOML",
                         help="a preset (sprung-mass, quarter-car, two-axle, three-axle, tractor-semitrailer, "
                              "three-axle-walking-beam), a built-in scenario or a TOML file with a [vehicle] table")

@@ -4,16 +4,17 @@ from __future__ import annotations
 
 
 from vbitools._io import check_distinct_paths, check_input_file, check_output_path
-from vbitools.cli.common import UsageError, estimator_help, load_scenario_args, scenario_arguments, scenario_file
+from vbitools.cli.common import UsageError, scenario_arguments, scenario_file
 from vbitools.cli.progress_bar import ProgressBar
+from vbitools.cli.scenarios import estimator_help, load_scenario_args
 from vbitools.estimation.registry import estimator_names
 from vbitools.pipeline.estimate import ESTIMATE_SUFFIXES, estimate_recording, run_estimation
 from vbitools.pipeline.scenario import load_scenario
 
 
-def add_parser(commands) -> None:
-    """Add ``vbitools estimate`` to the sub-command parsers ``commands``."""
-    estimate = commands.add_parser("estimate", help="estimate the contact-point acceleration of a scenario",
+def add_parser(commands, help: str) -> None:
+    """Add ``vbitools estimate`` to the sub-command parsers ``commands``, with the one-line ``help``."""
+    estimate = commands.add_parser("estimate", help=help,
                                    **estimator_help())
     scenario_arguments(estimate)
     estimate.add_argument("--out", required=True, help="output .npz, .mat or .csv (time, contact<i>_acceleration, "

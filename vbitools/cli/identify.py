@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from vbitools._io import check_input_file, save_json
-from vbitools.cli.common import UsageError, estimator_help, load_scenario_args, scenario_arguments
+from vbitools.cli.common import UsageError, scenario_arguments
 from vbitools.cli.progress_bar import ProgressBar
+from vbitools.cli.scenarios import estimator_help, load_scenario_args
 from vbitools.estimation.registry import estimator_names
 from vbitools.executors import ProcessExecutor, SerialExecutor, default_workers
 from vbitools.pipeline.identify import (
@@ -25,10 +26,9 @@ from vbitools.plotting import plot_identification
 from vbitools.sensing.recordings import read_recording
 
 
-def add_parser(commands) -> None:
-    """Add ``vbitools identify`` to the sub-command parsers ``commands``."""
-    identify = commands.add_parser("identify", help="identify the bridge frequencies from the estimated "
-                                   "residual contact-point response", **estimator_help())
+def add_parser(commands, help: str) -> None:
+    """Add ``vbitools identify`` to the sub-command parsers ``commands``, with the one-line ``help``."""
+    identify = commands.add_parser("identify", help=help, **estimator_help())
     scenario_arguments(identify)
     identify.add_argument("--passes", type=int, default=None,
                           help="number of passes (road and sensor seeds increase by one per pass; default 1)")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import os
 import signal
 import sys
@@ -13,19 +14,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vbitools import __version__
-from vbitools.cli import (
-    compare,
-    derive,
-    estimate,
-    identify,
-    model,
-    monitor,
-    observability,
-    reproduce,
-    road,
-    simulate,
-    study,
-)
 from vbitools.cli.common import EXIT_INTERNAL_ERROR, EXIT_USER_ERROR, one_line
 from vbitools.cli.progress_bar import end_progress_lines
 from vbitools.errors import VbitoolsError
@@ -34,6 +22,24 @@ from vbitools.errors import VbitoolsError
 #: NumPy's floating-point warnings (and those of its reductions over empty or all-NaN data).
 _NUMPY_FLOATING_POINT = (r"(overflow|invalid value|divide by zero|underflow) encountered|Mean of empty slice|"
                          r"All-NaN (slice|axis) encountered|Degrees of freedom <= 0")
+
+
+#: The sub-commands and their one-line help, in the order ``vbitools --help`` lists them. Command NAME
+#: is the module ``vbitools.cli.NAME``, imported only when NAME runs (or for the whole parser), so that a
+#: command loads only what it uses.
+COMMANDS = {
+    'road': 'sample a road profile (ISO 8608 class, sine or smooth)',
+    'simulate': 'coupled vehicle-bridge simulation of a scenario',
+    'model': 'contact-point state-space model of a scenario',
+    'derive': "symbolic derivation of a vehicle's contact-point model",
+    'observability': 'observability of the augmented discrete system',
+    'estimate': 'estimate the contact-point acceleration of a scenario',
+    'identify': 'identify the bridge frequencies from the estimated residual contact-point response',
+    'compare': 'run several estimators on the same measurements and compare',
+    'reproduce': "reproduce the paper's Figs. 4-6 and metrics",
+    'study': 'run a parameter study (grid / random draws) or summarise one',
+    'monitor': 'identify every recording of a manifest, chart each bridge, raise alarms',
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -55,7 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv : sequence of str, optional
         Arguments without the program name (default ``sys.argv[1:]``).
     """
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command_of(argv) or "")
     args = parser.parse_args(argv)
     if not hasattr(args, "handler"):
         parser.print_help(sys.stderr)
@@ -99,9 +106,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_USER_ERROR
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``vbitools`` command."""
-    """The argument parser of the ``vbitools`` command."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of the ``vbitools`` command.
+
+    Parameters
+    ----------
+    command : str, optional
+        Build the full parser of this sub-command only (the others are listed
+        with their help line): what :func:`main` does for the command it runs.
+        Default: every sub-command in full.
+    """
     parser = _ArgumentParser(
         prog="vbitools",
         description="Drive-by bridge monitoring: simulate vehicle-bridge interaction and "
@@ -109,18 +123,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"vbitools {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
-    road.add_parser(commands)
-    simulate.add_parser(commands)
-    model.add_parser(commands)
-    derive.add_parser(commands)
-    observability.add_parser(commands)
-    estimate.add_parser(commands)
-    identify.add_parser(commands)
-    compare.add_parser(commands)
-    reproduce.add_parser(commands)
-    study.add_parser(commands)
-    monitor.add_parser(commands)
+    for name, help in COMMANDS.items():
+        if command is None or name == command:
+            importlib.import_module(f"vbitools.cli.{name}").add_parser(commands, help)
+        else:
+            commands.add_parser(name, help=help)
     return parser
+
+
+def _command_of(argv: Sequence[str]) -> str | None:
+    """The sub-command named in ``argv`` (its first argument that is not an option), if any."""
+    for argument in argv:
+        if not argument.startswith("-"):
+            return argument if argument in COMMANDS else None
+    return None
 
 
 class _ArgumentParser(argparse.ArgumentParser):

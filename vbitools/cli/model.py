@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 
-from vbitools.cli.common import load_scenario_args, print_models, scenario_arguments, scenario_state_space
+from vbitools.cli.common import print_models, scenario_arguments
+from vbitools.cli.scenarios import load_scenario_args, scenario_state_space
 from vbitools.modelling.contact_point import state_space_to_json
 
 
-def add_parser(commands) -> None:
-    """Add ``vbitools model`` to the sub-command parsers ``commands``."""
-    model = commands.add_parser("model", help="contact-point state-space model of a scenario")
+def add_parser(commands, help: str) -> None:
+    """Add ``vbitools model`` to the sub-command parsers ``commands``, with the one-line ``help``."""
+    model = commands.add_parser("model", help=help)
     scenario_arguments(model)
     model.add_argument("--json", action="store_true", help="print the model as JSON only")
     model.set_defaults(handler=run)

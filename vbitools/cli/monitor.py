@@ -10,10 +10,9 @@ from vbitools.executors import WorkerLostError
 from vbitools.monitoring.runner import parse_baseline, run_monitor
 
 
-def add_parser(commands) -> None:
-    """Add ``vbitools monitor`` to the sub-command parsers ``commands``."""
-    monitor = commands.add_parser("monitor", help="identify every recording of a manifest, chart each bridge, "
-                                  "raise alarms", description="Identify the bridge frequencies of every recording "
+def add_parser(commands, help: str) -> None:
+    """Add ``vbitools monitor`` to the sub-command parsers ``commands``, with the one-line ``help``."""
+    monitor = commands.add_parser("monitor", help=help, description="Identify the bridge frequencies of every recording "
                                   "of MANIFEST (CSV: file, bridge, time, scenario[, temperature, speed]), learn "
                                   "each bridge's baseline, chart the other passes and write DIR/passes.csv, "
                                   "bridges.csv, alarms.csv and figures/ (resumable: identified recordings are "

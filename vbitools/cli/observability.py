@@ -5,21 +5,15 @@ from __future__ import annotations
 import json
 import textwrap
 
-from vbitools.cli.common import (
-    EXIT_NOT_OBSERVABLE,
-    load_scenario_args,
-    progress_listener,
-    scenario_arguments,
-    scenario_state_space,
-    text_width,
-)
+from vbitools.cli.common import EXIT_NOT_OBSERVABLE, progress_listener, scenario_arguments, text_width
 from vbitools.cli.progress_bar import ProgressBar
+from vbitools.cli.scenarios import load_scenario_args, scenario_state_space
 from vbitools.modelling.contact_point import minimal_observable_sensor_sets, observability
 
 
-def add_parser(commands) -> None:
-    """Add ``vbitools observability`` to the sub-command parsers ``commands``."""
-    observability = commands.add_parser("observability", help="observability of the augmented discrete system")
+def add_parser(commands, help: str) -> None:
+    """Add ``vbitools observability`` to the sub-command parsers ``commands``, with the one-line ``help``."""
+    observability = commands.add_parser("observability", help=help)
     scenario_arguments(observability)
     observability.add_argument("--json", action="store_true", help="print the report as JSON only")
     observability.add_argument("--survey", action="store_true",

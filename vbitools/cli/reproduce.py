@@ -10,9 +10,9 @@ from vbitools.cli.common import UsageError
 from vbitools.pipeline.reproduce import reproduce
 
 
-def add_parser(commands) -> None:
-    """Add ``vbitools reproduce`` to the sub-command parsers ``commands``."""
-    reproduce = commands.add_parser("reproduce", help="reproduce the paper's Figs. 4-6 and metrics")
+def add_parser(commands, help: str) -> None:
+    """Add ``vbitools reproduce`` to the sub-command parsers ``commands``, with the one-line ``help``."""
+    reproduce = commands.add_parser("reproduce", help=help)
     reproduce.add_argument("--out", default="vbitools-reproduce", help="output folder (default vbitools-reproduce)")
     reproduce.set_defaults(handler=run)
 

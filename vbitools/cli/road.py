@@ -11,9 +11,9 @@ from vbitools.cli.common import UsageError, check_array_out
 from vbitools.physics.road import road_from_spec, warn_if_undersampled
 
 
-def add_parser(commands) -> None:
-    """Add ``vbitools road`` to the sub-command parsers ``commands``."""
-    road = commands.add_parser("road", help="sample a road profile (ISO 8608 class, sine or smooth)")
+def add_parser(commands, help: str) -> None:
+    """Add ``vbitools road`` to the sub-command parsers ``commands``, with the one-line ``help``."""
+    road = commands.add_parser("road", help=help)
     road.add_argument("--class", dest="road_class", default="A", help="ISO 8608 class A-H (default A)")
     road.add_argument("--profile", default="iso8608", choices=["iso8608", "sine", "smooth"])
     road.add_argument("--length", type=float, default=1000.0, help="profile length, m (default 1000)")

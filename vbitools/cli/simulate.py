@@ -7,14 +7,15 @@ import time as _time
 import numpy as np
 
 from vbitools._io import check_distinct_paths
-from vbitools.cli.common import check_array_out, load_scenario_args, scenario_arguments, scenario_file
+from vbitools.cli.common import check_array_out, scenario_arguments, scenario_file
 from vbitools.cli.progress_bar import ProgressBar
+from vbitools.cli.scenarios import load_scenario_args
 from vbitools.simulation.coupled import simulate
 
 
-def add_parser(commands) -> None:
-    """Add ``vbitools simulate`` to the sub-command parsers ``commands``."""
-    simulate = commands.add_parser("simulate", help="coupled vehicle-bridge simulation of a scenario")
+def add_parser(commands, help: str) -> None:
+    """Add ``vbitools simulate`` to the sub-command parsers ``commands``, with the one-line ``help``."""
+    simulate = commands.add_parser("simulate", help=help)
     scenario_arguments(simulate)
     simulate.add_argument("--out", required=True, help="output .npz (or .mat)")
     simulate.add_argument("--method", default="modal", choices=["modal", "direct"],

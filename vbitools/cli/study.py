@@ -10,9 +10,9 @@ from vbitools.executors import WorkerLostError
 from vbitools.studies.study import load_study, run_study, summarize_study
 
 
-def add_parser(commands) -> None:
-    """Add ``vbitools study`` to the sub-command parsers ``commands``."""
-    study = commands.add_parser("study", help="run a parameter study (grid / random draws) or summarise one",
+def add_parser(commands, help: str) -> None:
+    """Add ``vbitools study`` to the sub-command parsers ``commands``, with the one-line ``help``."""
+    study = commands.add_parser("study", help=help,
                                 description="Run every simulate-estimate-identify run of a study file into "
                                 "DIR/results.csv (resumable: finished runs are skipped), or print the "
                                 "summary of a finished study with --summary DIR.")
