@@ -32,6 +32,7 @@ knows whether a missing sample is allowed.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -61,6 +62,7 @@ __all__ = [
     "json_safe",
     "write_arrays",
     "write_json",
+    "folder_lock",
     "write_csv",
 ]
 
@@ -725,3 +727,36 @@ def _is_hdf5(path: Path) -> bool:
         handle.seek(512)
         return start == signature or handle.read(8) == signature
 
+
+@contextlib.contextmanager
+def folder_lock(folder: Path, *, error, what: str):
+    """Hold an exclusive lock on ``folder/.lock`` for a run that writes ``folder`` (a study, a monitor).
+
+    The OS releases the lock when the process ends, killed or not, so a stale
+    lock never blocks a rerun.  Without POSIX locks (``fcntl``) nothing is
+    locked.
+
+    Parameters
+    ----------
+    folder : Path
+        The output folder (it exists).
+    error : type
+        The exception raised when another process holds the lock (a member of
+        the :class:`vbitools.errors.VbitoolsError` family).
+    what : str
+        What runs there, for the message (``"study"``, ``"monitor"``).
+    """
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        yield
+        return
+    with open(Path(folder) / ".lock", "a+") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise error(f"{folder} is in use by another running {what}") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)

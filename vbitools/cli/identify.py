@@ -64,9 +64,7 @@ def run(args) -> int:
         raise UsageError(f"--passes must be a positive integer, got {args.passes}")
     if args.modes < 1:
         raise UsageError(f"--modes must be a positive integer, got {args.modes}")
-    folder = Path(args.out if args.out is not None else ("vbitools-identify" if not args.json else ""))
-    if str(folder) not in ("", ".") and folder.exists() and not folder.is_dir():
-        raise UsageError(f"--out {str(folder)!r} exists and is not a folder")
+    folder = _output_folder(args)
     scenario = load_scenario_args(args, estimator=args.estimator)
     with ProgressBar(f"identify {scenario.name}", stage="passes") as bar:
         combined = identification_method(args.method).run(scenario, passes=args.passes, speeds=args.speeds,
@@ -76,19 +74,8 @@ def run(args) -> int:
         method = args.method        # no estimator runs: the raw measurements are used
     document = {"scenario": scenario.name, "estimator": method, "method": args.method, "passes_run": args.passes,
                 **combined.to_dict()}
-    write = args.out is not None or not args.json
-    if write:
-        folder.mkdir(parents=True, exist_ok=True)
-        save_json(folder / "identification.json", document)
-        plot_identification(combined, title=f"{scenario.name}: residual spectra ({args.passes} pass(es), {method})",
-                            path=folder / "identification_spectrum.png")
-    if args.json:
-        print(json.dumps(document))
-        return 0
-    print(f"{scenario.name}: {args.passes} pass(es), estimator {method}")
-    _print_identification(combined)
-    print(f"identification.json and identification_spectrum.png in {folder}/")
-    return 0
+    return _report(args, folder, document, combined, f"{scenario.name}: {args.passes} pass(es), estimator {method}",
+                   f"{scenario.name}: residual spectra ({args.passes} pass(es), {method})")
 
 
 def _run_on_recordings(args) -> int:
@@ -102,9 +89,7 @@ def _run_on_recordings(args) -> int:
                          f"not both")
     if args.modes < 1:
         raise UsageError(f"--modes must be a positive integer, got {args.modes}")
-    folder = Path(args.out if args.out is not None else ("vbitools-identify" if not args.json else ""))
-    if str(folder) not in ("", ".") and folder.exists() and not folder.is_dir():
-        raise UsageError(f"--out {str(folder)!r} exists and is not a folder")
+    folder = _output_folder(args)
     for path in args.data:
         check_input_file(path, name="--data")
     scenario = load_scenario(args.scenario, args.overrides, required_sections=("vehicle", "bridge"),
@@ -122,15 +107,28 @@ def _run_on_recordings(args) -> int:
     count = len(recordings)
     document = {"scenario": scenario.name, "estimator": method, "method": args.method, "passes_run": count,
                 "data": [str(path) for path in args.data], **combined.to_dict()}
+    return _report(args, folder, document, combined, f"{scenario.name}: {count} recording(s), estimator {method}",
+                   f"{scenario.name}: residual spectra ({count} recording(s), {method})")
+
+
+def _output_folder(args) -> Path:
+    """The ``--out`` folder (default ``vbitools-identify``; none with ``--json`` alone), refused if it is a file."""
+    folder = Path(args.out if args.out is not None else ("vbitools-identify" if not args.json else ""))
+    if str(folder) not in ("", ".") and folder.exists() and not folder.is_dir():
+        raise UsageError(f"--out {str(folder)!r} exists and is not a folder")
+    return folder
+
+
+def _report(args, folder: Path, document: dict, combined, heading: str, title: str) -> int:
+    """Write identification.json and the spectra figure (unless ``--json`` alone), then print the result."""
     if args.out is not None or not args.json:
         folder.mkdir(parents=True, exist_ok=True)
         save_json(folder / "identification.json", document)
-        plot_identification(combined, title=f"{scenario.name}: residual spectra ({count} recording(s), {method})",
-                            path=folder / "identification_spectrum.png")
+        plot_identification(combined, title=title, path=folder / "identification_spectrum.png")
     if args.json:
         print(json.dumps(document))
         return 0
-    print(f"{scenario.name}: {count} recording(s), estimator {method}")
+    print(heading)
     _print_identification(combined)
     print(f"identification.json and identification_spectrum.png in {folder}/")
     return 0

@@ -26,7 +26,6 @@ folder.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import hashlib
 import io
@@ -42,10 +41,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vbitools._io import atomic_path
+from vbitools._io import atomic_path, folder_lock
 from vbitools.errors import VbitoolsError
 from vbitools.executors import DaskExecutor, ProcessExecutor, TaskLost
-from vbitools.pipeline.identify import identify_recording
 from vbitools.monitoring.manifest import (
     MODES,
     Manifest,
@@ -55,6 +53,7 @@ from vbitools.monitoring.manifest import (
     scenario_digest,
 )
 from vbitools.monitoring.outputs import write_outputs
+from vbitools.pipeline.identify import identify_recording
 from vbitools.pipeline.scenario import load_scenario
 from vbitools.progress import report
 from vbitools.sensing.recordings import read_recording
@@ -265,7 +264,7 @@ def run_monitor(manifest: str | os.PathLike | Manifest, out: str | os.PathLike, 
     description, identified, lost = "nothing to identify", 0, 0
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        with _folder_lock(folder):
+        with folder_lock(folder, error=MonitorError, what="monitor"):
             finished = cache.load()
             resumed = sum(key in finished for key in keys)
             todo: dict[str, ManifestRow] = {}
@@ -468,21 +467,4 @@ def _cell(value) -> str:
     return str(value)
 
 
-@contextlib.contextmanager
-def _folder_lock(folder: Path):
-    """Hold an exclusive lock on ``folder/.lock`` (released by the OS even when the process is killed)."""
-    try:
-        import fcntl
-    except ImportError:  # not POSIX: no lock
-        yield
-        return
-    with open(folder / ".lock", "a+") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise MonitorError(f"{folder} is in use by another running monitor") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
 

@@ -114,7 +114,6 @@ A lock file keeps two processes from writing one folder.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import hashlib
 import io
@@ -136,7 +135,7 @@ from typing import Any
 import numpy as np
 
 from vbitools import __version__
-from vbitools._io import atomic_path, json_safe, save_arrays, save_json
+from vbitools._io import atomic_path, folder_lock, json_safe, save_arrays, save_json
 from vbitools.errors import VbitoolsError
 from vbitools.estimation.registry import estimator_names
 from vbitools.executors import DaskExecutor, ProcessExecutor, TaskLost
@@ -700,7 +699,7 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
     table = None
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        with _folder_lock(folder):
+        with folder_lock(folder, error=StudyError, what="study"):
             table, finished = _open_table(folder, study, columns, force=force, retry_failed=retry_failed)
             resumed = sum(run.run_id in finished for run in runs)
             failed = sum(row["status"] == "failed" for row in finished.values())
@@ -1180,23 +1179,6 @@ def _parse_value(text: str):
 
 
 # --- the output folder ----------------------------------------------------------------------------
-@contextlib.contextmanager
-def _folder_lock(folder: Path):
-    """Hold an exclusive lock on ``folder/.lock`` (released by the OS even when the process is killed)."""
-    try:
-        import fcntl
-    except ImportError:  # not POSIX: no lock
-        yield
-        return
-    with open(folder / ".lock", "a+") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise StudyError(f"{folder} is in use by another running study") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def _read_manifest(folder: Path) -> dict:
