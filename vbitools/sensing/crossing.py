@@ -6,20 +6,20 @@ the same *place* under the front and the rear wheel, and the modes are
 driven by axle loads at known positions.  A :class:`Crossing` holds that
 description for a simulation and for a recording alike:
 
-===================  ==================  ===========================================
-field                unit                what
-===================  ==================  ===========================================
-``time``             s                   the record's sample times (its own clock)
-``axle_position``    m                   (n_time, n_axles): each axle's distance
-                                         from the bridge's left support, front
-                                         axle first (negative before the bridge)
-``speed``            m/s                 mean speed of the crossing
-``axle_offsets``     m                   distance of each axle behind the front axle
-``static_axle_loads``  N                 static contact force of each axle
-``bridge_length``    m                   span L between the outer supports
-``bridge``           --                  the scenario's bridge model (supports and
-                                         reference frequencies), or None
-===================  ==================  ===========================================
+======================  ======  ===========================================
+field                   unit    what
+======================  ======  ===========================================
+``time``                s       the record's sample times (its own clock)
+``axle_position``       m       (n_time, n_axles): each axle's distance
+                                from the bridge's left support, front
+                                axle first (negative before the bridge)
+``speed``               m/s     mean speed of the crossing
+``axle_offsets``        m       distance of each axle behind the front axle
+``static_axle_loads``   N       static contact force of each axle
+``bridge_length``       m       span L between the outer supports
+``bridge``              --      the scenario's bridge model (supports and
+                                reference frequencies), or None
+======================  ======  ===========================================
 
 A recording gives the crossing in one of two ways
 (:func:`crossing_for_recording`): a ``front_axle_position`` column (m from
