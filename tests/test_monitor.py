@@ -295,3 +295,36 @@ def test_manifest_columns_and_baseline_argument(series, tmp_path, capsys):
         manifest.write_text(text.splitlines()[0] + "\n")
         read_manifest(manifest)
     assert re.match(r"^[0-9a-f]{32}$", runner._row_key(rows[0], read_manifest(_manifest(series, tmp_path, GOOD))))
+
+
+@pytest.mark.slow   # a real SIGKILL of a process group; the in-process stop above covers the same resume logic fast
+def test_sigkill_of_the_command_and_its_worker_then_a_rerun_gives_the_same_outputs(monitored, series, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    cache = out / IDENTIFIED_FILE
+    process = subprocess.Popen([sys.executable, "-m", "vbitools.cli", "monitor", str(series / "manifest.csv"),
+                                "--out", str(out), "--workers", "1", "--baseline", BASELINE],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300.0
+        while time.monotonic() < deadline and process.poll() is None:
+            if cache.exists() and cache.read_text().count("\n") >= 3:   # header + 2 identified recordings
+                break
+            time.sleep(0.02)
+        assert process.poll() is None, process.stderr.read().decode()
+        os.killpg(process.pid, signal.SIGKILL)      # the command and its worker, as a batch system does
+    finally:
+        process.wait(timeout=30)
+        process.stderr.close()
+    kept = cache.read_text().splitlines()[1:]
+    assert 2 <= len(kept) < HEALTHY_PASSES + DAMAGED_PASSES and not (out / "passes.csv").exists()
+    assert main(["monitor", str(series / "manifest.csv"), "--out", str(out), "--workers", "1",
+                 "--baseline", BASELINE]) == 0
+    assert set(kept) <= set(cache.read_text().splitlines())   # identified before the kill: kept, not redone
+    for name in OUTPUTS:
+        assert (out / name).read_bytes() == (monitored / name).read_bytes(), name
