@@ -426,3 +426,24 @@ def test_summary_figure_panels(tmp_path):
     np.testing.assert_allclose(axes[2].lines[0].get_ydata()[:2], [2.0, 3.0])
     assert figure.get_suptitle() == ("3 runs: 0 poor (error > 50 %, red rings); 1 with f1 not identified "
                                      "(crosses at the top); 1 failed, not shown")
+
+
+def test_the_dask_executor_keeps_a_bounded_number_of_tasks_in_flight():
+    # Ten items through a window of two: every result comes back once, with its index, and when
+    # the k-th result arrives at most k + 2 items have been submitted.
+    distributed = pytest.importorskip("distributed")
+    from vbitools.executors import DaskExecutor
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster.scheduler_address, set_as_default=False) as client:
+        executor = DaskExecutor(client, max_in_flight=2)
+        submitted, submit = [], client.submit
+        client.submit = lambda *args, **kwargs: submitted.append(1) or submit(*args, **kwargs)
+        seen = []
+        for done, (index, value) in enumerate(executor.imap_unordered(abs, list(range(-10, 0))), start=1):
+            seen.append((index, value))
+            assert len(submitted) <= done + 2
+        assert sorted(seen) == [(i, 10 - i) for i in range(10)]
+        with pytest.raises(ValueError, match="max_in_flight"):
+            DaskExecutor(client, max_in_flight=0)

@@ -251,9 +251,18 @@ class DaskExecutor(Executor):
         client (which :meth:`close` then leaves open).
     timeout : float
         Seconds to wait for the scheduler when connecting.
+    max_in_flight : int, optional
+        Tasks submitted at a time: the next item is submitted when one
+        finishes, so a million items never sit in the scheduler (and their
+        futures in this process) at once. Default four per worker thread,
+        at least 64.
     """
 
-    def __init__(self, scheduler, *, timeout: float = 30.0):
+    def __init__(self, scheduler, *, timeout: float = 30.0, max_in_flight: int | None = None):
+        if max_in_flight is not None and (isinstance(max_in_flight, bool) or not isinstance(max_in_flight, int)
+                                          or max_in_flight < 1):
+            raise ParameterError(f"max_in_flight must be a positive number of tasks, got {max_in_flight!r}")
+        self.max_in_flight = max_in_flight
         try:
             from distributed import Client
         except ImportError:
@@ -290,13 +299,23 @@ class DaskExecutor(Executor):
         if not items:
             return
         prefix = f"vbitools-run-{uuid.uuid4().hex[:12]}"
-        futures = [self._client.submit(function, item, key=f"{prefix}-{index}", pure=False)
-                   for index, item in enumerate(items)]
-        index_of = {future.key: index for index, future in enumerate(futures)}
-        remaining = set(index_of)
+        window = self.max_in_flight or max(64, 4 * sum(self._client.nthreads().values()))
+        pending = as_completed(loop=self._client.loop)
+        in_flight: dict[str, tuple[int, Any]] = {}      # key -> (index, future)
+        submitted = 0
+
+        def submit_next() -> None:
+            nonlocal submitted
+            future = self._client.submit(function, items[submitted], key=f"{prefix}-{submitted}", pure=False)
+            in_flight[future.key] = (submitted, future)
+            pending.add(future)
+            submitted += 1
+
+        while submitted < len(items) and len(in_flight) < window:
+            submit_next()
         try:
-            for future in as_completed(futures, loop=self._client.loop):
-                index = index_of[future.key]
+            for future in pending:
+                index, _ = in_flight.pop(future.key)
                 if future.status == "finished":
                     result = future.result()
                 else:  # "error" (e.g. KilledWorker) or "cancelled" (e.g. the scheduler restarted)
@@ -306,14 +325,15 @@ class DaskExecutor(Executor):
                         error = raised
                     message = " ".join(str(error).split())
                     result = TaskLost(f"{type(error).__name__}: {message}" if message else type(error).__name__)
-                remaining.discard(future.key)
                 future.release()
+                if submitted < len(items):
+                    submit_next()
                 yield index, result
         finally:
-            left = [future for future in futures if future.key in remaining]
+            left = [future for _, future in in_flight.values()]
             if left:
                 self._client.cancel(left)
-            del futures
+            in_flight.clear()
 
     def close(self) -> None:
         """Close the connection to the scheduler if this executor opened it."""
