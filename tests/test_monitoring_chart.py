@@ -224,3 +224,56 @@ def test_user_mistakes_raise_the_project_errors():
         control_chart(baseline, base, method="cusum")
     with pytest.raises(VbitoolsError, match="smoothing"):
         control_chart(baseline, base, smoothing=0.0)
+
+
+def _skewed(rng, n):
+    """One mode whose identification has a heavy lower tail: 90 % N(0, 1 %), 10 % N(-3.5 %, 1.5 %)."""
+    e = rng.normal(size=n)
+    tail = rng.random(n) < 0.1
+    e[tail] = rng.normal(-3.5, 1.5, size=int(tail.sum()))
+    return (4.0 * (1.0 + 0.01 * e))[:, None]
+
+
+def test_bootstrap_limit_matches_the_gaussian_closed_form_on_gaussian_data():
+    # With Gaussian residuals and a large baseline the bootstrap quantile must approach the exact
+    # t-quantile * sqrt(V_k). Its error: the quantile of 4000 draws at alpha = 0.05 has a relative
+    # standard error of about 2 % and the baseline's 400-pass scale one of 3.5 %; 12 % is over 3 of both.
+    rng = np.random.default_rng(11)
+    baseline = learn_baseline(4.0 * (1.0 + 0.01 * rng.normal(size=(400, 1))))
+    new = 4.0 * (1.0 + 0.01 * rng.normal(size=(30, 1)))
+    gaussian = control_chart(baseline, new, method="ewma", false_alarm_rate=0.05)
+    boot = control_chart(baseline, new, method="ewma", false_alarm_rate=0.05, limits="bootstrap")
+    np.testing.assert_allclose(boot.limit, gaussian.limit, rtol=0.12)
+    np.testing.assert_array_equal(boot.statistic, gaussian.statistic)   # the limit changes, not the statistic
+    again = control_chart(baseline, new, method="ewma", false_alarm_rate=0.05, limits="bootstrap")
+    np.testing.assert_array_equal(again.limit, boot.limit)              # seeded
+
+
+def test_bootstrap_limit_keeps_the_false_alarm_rate_of_heavy_tailed_passes():
+    # Each replication learns its own 40-pass baseline (with temperature) of heavy-tailed passes and charts
+    # 20 new ones; the last pass's alarm is one Bernoulli outcome of probability alpha averaged over
+    # baselines, so the count of 100 replications is binomial: within 3.5 standard deviations (fails by
+    # chance 5e-4) plus the bootstrap's own quantile error (400 series: relative 25 % of alpha at most).
+    # (The Gaussian limit gives about twice alpha on such passes: docs/monitoring.md.)
+    rng = np.random.default_rng(3)
+    alpha, replications = 0.1, 100
+    boot = 0
+    for seed in range(replications):
+        t_base, t_new = rng.uniform(10, 30, 40), rng.uniform(10, 30, 20)
+        baseline = learn_baseline(_skewed(rng, 40), None, t_base)
+        new = _skewed(rng, 20)
+        boot += control_chart(baseline, new, None, t_new, false_alarm_rate=alpha, limits="bootstrap",
+                              resamples=400, seed=seed).alarm[-1]
+    low, high = _binomial_band(alpha, replications)
+    assert 0.75 * low <= boot <= 1.25 * high
+
+
+def test_bootstrap_limit_refuses_bad_settings():
+    rng = np.random.default_rng(0)
+    baseline = learn_baseline(_passes(rng, 20))
+    with pytest.raises(ParameterError, match="limits"):
+        control_chart(baseline, _passes(rng, 3), limits="empirical")
+    with pytest.raises(ParameterError, match="method='ewma'"):
+        control_chart(baseline, _passes(rng, 3), method="t2", limits="bootstrap")
+    with pytest.raises(ParameterError, match="resamples"):
+        control_chart(baseline, _passes(rng, 3), limits="bootstrap", resamples=10)

@@ -66,6 +66,8 @@ __all__ = [
     "DEFAULT_FALSE_ALARM_RATE",
     "DEFAULT_SMOOTHING",
     "DEFAULT_CLIP",
+    "LIMITS",
+    "DEFAULT_RESAMPLES",
 ]
 
 #: Control-chart methods of :func:`control_chart`.
@@ -82,6 +84,12 @@ DEFAULT_SMOOTHING = 0.1
 #: The EWMA's per-pass input (a residual in standard deviations) is clipped to +- this value, so that one
 #: wrong identification cannot raise an alarm on its own; a Gaussian pass exceeds it with probability 6e-5.
 DEFAULT_CLIP = 4.0
+#: How the EWMA's limit is set (``limits`` of :func:`control_chart`): from the Gaussian closed form, or
+#: from a bootstrap of the baseline's own residuals.
+LIMITS = ("gaussian", "bootstrap")
+#: Bootstrap series behind a ``limits="bootstrap"`` limit: at alpha = 0.01 about 40 of them lie above
+#: it, so the realised false-alarm probability of the limit has a relative standard error of about 16 %.
+DEFAULT_RESAMPLES = 4000
 
 
 def _frozen(value, dtype=float) -> np.ndarray:
@@ -120,6 +128,13 @@ class Baseline:
         ``sqrt(diag(covariance_hz2))``, the scatter actually seen.
     n_passes : int
         Passes given to the baseline.
+    residuals_hz : ndarray, shape (n_passes, m)
+        Residual of each entry found from its mode's line, Hz, outliers
+        included (NaN where not found): what ``limits="bootstrap"``
+        resamples.
+    temperature_deviation : ndarray, shape (n_passes,)
+        Temperature of each baseline pass less :attr:`reference_temperature`,
+        °C (zeros without temperature).
     """
 
     mean_hz: np.ndarray
@@ -132,9 +147,12 @@ class Baseline:
     outliers: np.ndarray = field(repr=False)
     median_std_hz: np.ndarray = field(repr=False)
     n_passes: int = 0
+    residuals_hz: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
+    temperature_deviation: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
 
     def __post_init__(self) -> None:
-        for name in ("mean_hz", "slope_hz_per_degc", "covariance_hz2", "median_std_hz"):
+        for name in ("mean_hz", "slope_hz_per_degc", "covariance_hz2", "median_std_hz", "residuals_hz",
+                     "temperature_deviation"):
             object.__setattr__(self, name, _frozen(getattr(self, name)))
         for name in ("passes_used", "pair_counts"):
             object.__setattr__(self, name, _frozen(getattr(self, name), int))
@@ -389,7 +407,7 @@ def learn_baseline(frequencies, std=None, temperature=None, *, passes=None) -> B
         a, b = _line(dt[keep], f[keep, j], terms)
         mean[j], slope[j] = a, b
         kept[:, j] = keep
-        residual[keep, j] = f[keep, j] - a - b * dt[keep]
+        residual[ok, j] = f[ok, j] - a - b * dt[ok]
     pairs = kept.T.astype(int) @ kept.astype(int)
     if pairs.min() < minimum:
         j, k = np.unravel_index(int(np.argmin(pairs)), pairs.shape)
@@ -403,7 +421,8 @@ def learn_baseline(frequencies, std=None, temperature=None, *, passes=None) -> B
         median_std = np.array([np.median(s[kept[:, j], j]) for j in range(m)])
     return Baseline(mean_hz=mean, slope_hz_per_degc=slope, covariance_hz2=covariance, reference_temperature=t_ref,
                     temperature_spread=spread, passes_used=kept.sum(axis=0), pair_counts=pairs,
-                    outliers=valid & ~kept, median_std_hz=median_std, n_passes=n)
+                    outliers=valid & ~kept, median_std_hz=median_std, n_passes=n, residuals_hz=residual,
+                    temperature_deviation=dt)
 
 
 def _line(dt: np.ndarray, y: np.ndarray, terms: int) -> tuple[float, float]:
@@ -434,7 +453,8 @@ def _positive_definite(matrix: np.ndarray) -> np.ndarray:
 # --- the chart -----------------------------------------------------------------------------------
 def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *,
                   false_alarm_rate: float = DEFAULT_FALSE_ALARM_RATE, method: str = "ewma",
-                  smoothing: float = DEFAULT_SMOOTHING, direction=None, clip: float = DEFAULT_CLIP) -> Chart:
+                  smoothing: float = DEFAULT_SMOOTHING, direction=None, clip: float = DEFAULT_CLIP,
+                  limits: str = "gaussian", resamples: int = DEFAULT_RESAMPLES, seed: int = 0) -> Chart:
     r"""Chart new passes against a baseline: per-pass statistic, limit and alarms.
 
     Each pass's residual :math:`r_p = f_p - \hat a - \hat b (T_p - \bar T)`
@@ -466,6 +486,24 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
     :math:`\nu` degrees of freedom: exact for one mode, close for several).
     A pass without any mode found leaves :math:`z` as it was.
 
+    ``limits="bootstrap"`` (``"ewma"`` only) drops the Gaussian assumption,
+    which under-covers when the identification's errors have a heavy tail:
+    the limit of pass p is the :math:`1 - \alpha` quantile of
+    :math:`z^*_p` over ``resamples`` bootstrap repetitions of the whole
+    procedure. Each repetition draws a baseline of :math:`n` residual
+    vectors with replacement from the baseline's own complete residual
+    rows (scaled by :math:`\sqrt{n/(n - \text{terms})}`, which undoes the
+    fit's shrinkage), refits mode by mode the line on them at the baseline's
+    temperatures (its intercept and slope are the repetition's baseline
+    error :math:`\delta a^*, \delta b^*`), draws each charted pass's
+    residual :math:`e^*_p` from the same rows and charts
+    :math:`r^*_p = e^*_p - \delta a^* - \delta b^* (T_p - \bar T)` with the
+    chart's own projections, clip and smoothing. The stated probability is
+    thus the per-pass false-alarm probability averaged over baselines, as
+    for the Gaussian limit, under the residuals' empirical distribution
+    instead of a Gaussian one (docs/monitoring.md). Seeded (``seed``): a
+    chart is reproducible.
+
     Parameters
     ----------
     baseline : Baseline
@@ -489,6 +527,12 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
         Frequency change of a stiffness loss, Hz (any scale; ``"ewma"`` only).
     clip : float
         Bound of the EWMA's per-pass input, standard deviations (``"ewma"`` only).
+    limits : str
+        ``"gaussian"`` (closed form) or ``"bootstrap"`` (``"ewma"`` only).
+    resamples : int
+        Bootstrap repetitions (``limits="bootstrap"``), >= 100.
+    seed : int
+        Seed of the bootstrap, >= 0.
 
     Returns
     -------
@@ -509,6 +553,15 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
     if method not in METHODS:
         raise ParameterError(f"method must be one of {', '.join(repr(m) for m in METHODS)}, got {method!r}")
     alpha = _check_rate(false_alarm_rate)
+    if limits not in LIMITS:
+        raise ParameterError(f"limits must be one of {', '.join(repr(m) for m in LIMITS)}, got {limits!r}")
+    if limits == "bootstrap" and method != "ewma":
+        raise ParameterError(f"limits='bootstrap' is for method='ewma', got method={method!r}")
+    if limits == "bootstrap":
+        if isinstance(resamples, bool) or not isinstance(resamples, (int, np.integer)) or resamples < 100:
+            raise ParameterError(f"resamples must be an integer >= 100 (bootstrap series), got {resamples!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ParameterError(f"seed must be a non-negative integer, got {seed!r}")
     f, s, t = _inputs(frequencies, std, temperature, what="control_chart")
     n, m = f.shape
     if m != baseline.n_modes:
@@ -591,12 +644,62 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
             on = latest >= 0
             statistic[on] = z[latest[on]]
             contributions[on] = part[latest[on]]
-            limit[on] = quantile * np.sqrt(variance[latest[on]])
+            if limits == "bootstrap":
+                bound_z = _bootstrap_limit(baseline, u[seen], dt[seen], lam, bound, alpha, int(resamples),
+                                           int(seed))
+                limit[on] = bound_z[latest[on]]
+            else:
+                limit[on] = quantile * np.sqrt(variance[latest[on]])
     above = np.nan_to_num(statistic, nan=-np.inf) > limit
     alarms = np.flatnonzero(above)
     return Chart(method=method, statistic=statistic, limit=limit, alarms=alarms,
                  first_detection=int(alarms[0]) if alarms.size else None, contributions=contributions,
                  residuals_hz=residual, false_alarm_rate=alpha, smoothing=lam)
+
+
+def _bootstrap_limit(baseline: Baseline, u: np.ndarray, dt: np.ndarray, lam: float, bound: float, alpha: float,
+                     resamples: int, seed: int) -> np.ndarray:
+    """The 1 - alpha quantile of the EWMA of each charted pass under the bootstrap (:func:`control_chart`)."""
+    residual = baseline.residuals_hz
+    found = np.all(np.isfinite(residual), axis=1) if residual.size else np.zeros(0, bool)
+    complete = np.flatnonzero(found)                                       # the future passes' pool
+    clean = np.flatnonzero(found & ~baseline.outliers.any(axis=1))         # what a baseline fit keeps
+    minimum = baseline.n_modes + 3
+    if clean.size < minimum:
+        raise ParameterError(f"limits='bootstrap' needs at least {minimum} baseline passes with every mode kept, "
+                             f"the baseline has {clean.size}")
+    terms = 2 if baseline.with_temperature else 1
+    k = clean.size
+    inflation = math.sqrt(k / (k - terms))                     # undo the fit's shrinkage of the residuals
+    fitted = residual[clean] * inflation
+    pool = residual[complete] * inflation
+    t_base = baseline.temperature_deviation[clean]
+    rng = np.random.default_rng(seed)
+    draw = rng.integers(0, k, size=(resamples, k))
+    sample = fitted[draw]                                      # (B, k, m): a resampled baseline
+    mean_error = sample.mean(axis=1)                           # (B, m): its intercept error at the mean dt
+    if terms == 2:
+        x = t_base[draw]
+        xc = x - x.mean(axis=1, keepdims=True)
+        sxx = np.maximum(np.sum(xc ** 2, axis=1), 1e-300)
+        slope_error = np.einsum("bk,bkm->bm", xc, sample) / sxx[:, None]
+        intercept_error = mean_error - slope_error * x.mean(axis=1)[:, None]   # at dt = 0
+    else:
+        slope_error = np.zeros_like(mean_error)
+        intercept_error = mean_error
+    passes = u.shape[0]
+    z = np.zeros(resamples)
+    quantiles = np.empty(passes)
+    block = 64
+    for start in range(0, passes, block):        # in blocks of passes: memory B x block x m
+        stop = min(start + block, passes)
+        e = pool[rng.integers(0, pool.shape[0], size=(resamples, stop - start))]          # (B, block, m)
+        r = e - intercept_error[:, None, :] - slope_error[:, None, :] * dt[None, start:stop, None]
+        y = np.clip(np.einsum("bpm,pm->bp", r, u[start:stop]), -bound, bound)
+        for column in range(stop - start):
+            z = lam * y[:, column] + (1.0 - lam) * z
+            quantiles[start + column] = np.quantile(z, 1.0 - alpha)
+    return quantiles
 
 
 # --- checks --------------------------------------------------------------------------------------
