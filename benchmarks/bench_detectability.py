@@ -72,7 +72,7 @@ def _random_splits(data, settings, splits: int = SPLITS, seed: int = 1):
              if np.isfinite(data.frequencies[healthy, j]).mean() >= 0.9]        # the modes found in most passes
     f, t = data.frequencies[:, modes], data.temperature
     options = {"method": settings.method, "false_alarm_rate": settings.false_alarm_rate,
-               "smoothing": settings.smoothing, "clip": settings.clip}
+               "smoothing": settings.smoothing, "clip": settings.clip, "limits": settings.limits}
     rates, detected = [], []
     for _ in range(splits):
         order = rng.permutation(healthy)
@@ -136,8 +136,10 @@ def main() -> None:
     settings = DetectabilitySettings.from_table(study.detectability)
     other = "t2" if settings.method == "ewma" else "ewma"
     results = {}
-    variants = [(settings.method, {"method": settings.method}), (other, {"method": other}),
-                ("ewma, clip 1.5", {"method": "ewma", "clip": 1.5})]
+    variants = [(settings.method, {"method": settings.method}), (other, {"method": other, "limits": "gaussian"}),
+                ("ewma, clip 1.5", {"method": "ewma", "clip": 1.5, "limits": "gaussian"}),
+                ("ewma, bootstrap limit", {"method": "ewma", "limits": "bootstrap"}),
+                ("ewma, bootstrap limit, clip 2", {"method": "ewma", "clip": 2.0, "limits": "bootstrap"})]
     for name, changes in variants:
         chosen = dataclasses.replace(settings, **changes)
         started = time.perf_counter()
@@ -155,8 +157,15 @@ def main() -> None:
     print(f"   per-pass false-alarm rate: median {np.median(rates):.4f}, mean {np.mean(rates):.4f}, quartiles "
           f"{np.quantile(rates, 0.25):.4f}-{np.quantile(rates, 0.75):.4f}, range {min(rates):.4f}-{max(rates):.4f}")
     print(f"   detected within {GOAL_PASSES} passes: mean {np.mean(detected):.3f}, worst split {min(detected):.3f}")
+    if settings.limits != "bootstrap":
+        settings = dataclasses.replace(settings, method="ewma", limits="bootstrap")
+        print(f"   the same with the bootstrap limit:")
+        rates, detected = _random_splits(data, settings)
+    print(f"   per-pass false-alarm rate: median {np.median(rates):.4f}, mean {np.mean(rates):.4f}, quartiles "
+          f"{np.quantile(rates, 0.25):.4f}-{np.quantile(rates, 0.75):.4f}, range {min(rates):.4f}-{max(rates):.4f}")
+    print(f"   detected within {GOAL_PASSES} passes: mean {np.mean(detected):.3f}, worst split {min(detected):.3f}")
 
-    result = results[settings.method]
+    result = results[settings.method if settings.limits == "gaussian" else "ewma, bootstrap limit"]
     goal = next(label for label, zones in zip(data.condition, data.damage)
                 if zones and math.isclose(max(z["stiffness_loss"] for z in zones), 0.1))
     damaged = [entry for entry in result.table if entry["condition"] == goal and entry["passes"] == GOAL_PASSES]
@@ -164,7 +173,7 @@ def main() -> None:
     delay = damaged[0]["median_delay"] if damaged else math.nan
     false_alarms = result.per_pass_false_alarm_rate
     holds = rate >= GOAL_DETECTION and false_alarms <= GOAL_FALSE_ALARMS
-    print(f"\ngoal ({settings.method}): detected within {GOAL_PASSES} passes in {rate:.3f} of the series "
+    print(f"\ngoal ({settings.method}, {settings.limits} limit): detected within {GOAL_PASSES} passes in {rate:.3f} of the series "
           f"(>= {GOAL_DETECTION}), median delay {delay:g} passes; per-pass false-alarm rate "
           f"{false_alarms:.4f} over {settings.false_alarm_series} x {settings.false_alarm_passes} healthy passes "
           f"(<= {GOAL_FALSE_ALARMS}): {'holds' if holds else 'does not hold'}")

@@ -86,6 +86,22 @@ def test_ewma_detects_the_small_drop_faster_than_t2(rows):
     assert [len(axis.lines) for axis in figure.axes] == [2 * 3, 2 * 2]   # errorbar line + 2 caps; statistic, limit
 
 
+def test_bootstrap_limit_keeps_the_rates_of_gaussian_passes(rows):
+    # On Gaussian passes the bootstrap limit is the closed form's within its quantile error (test of the
+    # chart), so the per-pass false-alarm rate stays near the stated 0.05 (one baseline, EWMA alarms in
+    # runs: 0.15 is far above what a baseline of 60 passes gives) and the 0.4 % drop is still detected.
+    settings = DetectabilitySettings(monitoring_passes=(20,), series=30, false_alarm_series=2,
+                                     false_alarm_passes=200, false_alarm_rate=0.05, limits="bootstrap")
+    result = detectability(rows, settings)
+    rate = next(e["detection_rate"] for e in result.table if e["condition"] != "healthy")
+    assert rate > 0.9
+    assert 0.0 <= result.per_pass_false_alarm_rate < 0.15
+    with pytest.raises(VbitoolsError, match="detectability.limits"):
+        DetectabilitySettings(limits="empirical")
+    with pytest.raises(VbitoolsError, match="method = 'ewma'"):
+        DetectabilitySettings(method="t2", limits="bootstrap")
+
+
 def test_design_frequencies_leave_out_damage_and_temperature():
     scenario = load_scenario("paper-two-axle", ["bridge.temperature=30.0",
                                                 "bridge.damage=[{position = 15.0, length = 3.0, "

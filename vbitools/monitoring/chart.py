@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import stats
+from scipy.signal import lfilter
 
 from vbitools.errors import MismatchError, ParameterError
 
@@ -149,6 +150,7 @@ class Baseline:
     n_passes: int = 0
     residuals_hz: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
     temperature_deviation: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    _bootstrap: dict = field(repr=False, compare=False, default_factory=dict)   # resampled baselines, by seed
 
     def __post_init__(self) -> None:
         for name in ("mean_hz", "slope_hz_per_degc", "covariance_hz2", "median_std_hz", "residuals_hz",
@@ -603,8 +605,6 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
             statistic[rows] = part.sum(axis=1)
             limit[rows] = _t2_quantile(alpha, int(S.size), nu)
     else:
-        from scipy.signal import lfilter
-
         lam = _check_smoothing(smoothing)
         bound = _check_positive_number("clip", clip, "standard deviations")
         d = -baseline.mean_hz if direction is None else np.asarray(direction, dtype=float).reshape(-1)
@@ -674,32 +674,32 @@ def _bootstrap_limit(baseline: Baseline, u: np.ndarray, dt: np.ndarray, lam: flo
     fitted = residual[clean] * inflation
     pool = residual[complete] * inflation
     t_base = baseline.temperature_deviation[clean]
-    rng = np.random.default_rng(seed)
-    draw = rng.integers(0, k, size=(resamples, k))
-    sample = fitted[draw]                                      # (B, k, m): a resampled baseline
-    mean_error = sample.mean(axis=1)                           # (B, m): its intercept error at the mean dt
-    if terms == 2:
-        x = t_base[draw]
-        xc = x - x.mean(axis=1, keepdims=True)
-        sxx = np.maximum(np.sum(xc ** 2, axis=1), 1e-300)
-        slope_error = np.einsum("bk,bkm->bm", xc, sample) / sxx[:, None]
-        intercept_error = mean_error - slope_error * x.mean(axis=1)[:, None]   # at dt = 0
-    else:
-        slope_error = np.zeros_like(mean_error)
-        intercept_error = mean_error
+    cached = baseline._bootstrap.get((resamples, seed))
+    if cached is None:     # the resampled baselines' errors: the same for every chart of this baseline
+        rng = np.random.default_rng(seed)
+        draw = rng.integers(0, k, size=(resamples, k))
+        sample = fitted[draw]                                  # (B, k, m): a resampled baseline
+        mean_error = sample.mean(axis=1)                       # (B, m): its intercept error at the mean dt
+        if terms == 2:
+            x = t_base[draw]
+            xc = x - x.mean(axis=1, keepdims=True)
+            sxx = np.maximum(np.sum(xc ** 2, axis=1), 1e-300)
+            slope_error = np.einsum("bk,bkm->bm", xc, sample) / sxx[:, None]
+            intercept_error = mean_error - slope_error * x.mean(axis=1)[:, None]   # at dt = 0
+        else:
+            slope_error = np.zeros_like(mean_error)
+            intercept_error = mean_error
+        cached = baseline._bootstrap[(resamples, seed)] = (intercept_error, slope_error)
+    intercept_error, slope_error = cached
+    rng = np.random.default_rng([seed, 1])
     passes = u.shape[0]
-    z = np.zeros(resamples)
-    quantiles = np.empty(passes)
-    block = 64
-    for start in range(0, passes, block):        # in blocks of passes: memory B x block x m
-        stop = min(start + block, passes)
-        e = pool[rng.integers(0, pool.shape[0], size=(resamples, stop - start))]          # (B, block, m)
-        r = e - intercept_error[:, None, :] - slope_error[:, None, :] * dt[None, start:stop, None]
-        y = np.clip(np.einsum("bpm,pm->bp", r, u[start:stop]), -bound, bound)
-        for column in range(stop - start):
-            z = lam * y[:, column] + (1.0 - lam) * z
-            quantiles[start + column] = np.quantile(z, 1.0 - alpha)
-    return quantiles
+    # y*_p = u_p . (e*_p - da* - db* dt_p), the passes' draws projected one mode at a time (memory B x passes)
+    index = rng.integers(0, pool.shape[0], size=(resamples, passes))
+    y = np.zeros((resamples, passes))
+    for j in range(baseline.n_modes):
+        y += (pool[index, j] - intercept_error[:, j, None] - slope_error[:, j, None] * dt[None, :]) * u[None, :, j]
+    z = lfilter([lam], [1.0, -(1.0 - lam)], np.clip(y, -bound, bound), axis=1)
+    return np.quantile(z, 1.0 - alpha, axis=0)
 
 
 # --- checks --------------------------------------------------------------------------------------

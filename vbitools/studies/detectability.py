@@ -77,6 +77,7 @@ from vbitools.monitoring.chart import (
     DEFAULT_CLIP,
     DEFAULT_FALSE_ALARM_RATE,
     DEFAULT_SMOOTHING,
+    LIMITS,
     METHODS,
     Baseline,
     control_chart,
@@ -132,6 +133,10 @@ class DetectabilitySettings:
         EWMA smoothing constant lambda, -.
     clip : float
         Bound of the EWMA's per-pass input, standard deviations.
+    limits : str
+        How the EWMA's limit is set: ``"gaussian"`` (closed form) or
+        ``"bootstrap"`` (from the baseline's own residuals;
+        :func:`vbitools.monitoring.chart.control_chart`).
     series : int
         Resampled monitoring series per condition.
     baseline_fraction : float
@@ -150,6 +155,7 @@ class DetectabilitySettings:
     method: str = "ewma"
     smoothing: float = DEFAULT_SMOOTHING
     clip: float = DEFAULT_CLIP
+    limits: str = "gaussian"
     series: int = 500
     baseline_fraction: float = 0.5
     false_alarm_series: int = 20
@@ -179,6 +185,12 @@ class DetectabilitySettings:
         if isinstance(self.clip, bool) or not isinstance(self.clip, (int, float)) or not 0 < self.clip < math.inf:
             raise DetectabilityError(f"detectability.clip must be a positive number (standard deviations), got "
                                      f"{self.clip!r}")
+        if self.limits not in LIMITS:
+            raise DetectabilityError(f"detectability.limits must be one of {', '.join(map(repr, LIMITS))}, got "
+                                     f"{self.limits!r}")
+        if self.limits == "bootstrap" and self.method != "ewma":
+            raise DetectabilityError(f"detectability.limits = 'bootstrap' is for method = 'ewma', got "
+                                     f"{self.method!r}")
         for name in ("series", "false_alarm_series", "false_alarm_passes"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
@@ -382,10 +394,11 @@ def detectability(rows, settings: DetectabilitySettings | Mapping | None = None,
     longest = max(settings.monitoring_passes)
 
     def chart(indices: np.ndarray):
+        extra = {"limits": settings.limits} if settings.limits != "gaussian" else {}
         return control_chart(baseline, frequencies[indices], None,
                              None if t_all is None else t_all[indices],
                              false_alarm_rate=settings.false_alarm_rate, method=settings.method,
-                             smoothing=settings.smoothing, clip=settings.clip)
+                             smoothing=settings.smoothing, clip=settings.clip, **extra)
 
     labels = data.conditions
     pools = {"healthy": held_out}
@@ -484,7 +497,7 @@ def format_detectability(result: DetectabilityResult) -> str:
     -------
     str
     """
-    lines = [f"{result.settings.method} chart, per-pass false-alarm probability "
+    lines = [f"{result.settings.method} chart ({result.settings.limits} limit), per-pass false-alarm probability "
              f"{result.settings.false_alarm_rate:g}; baseline of {result.baseline.n_passes} healthy passes, modes "
              f"{', '.join(map(str, result.modes))}; measured per-pass false-alarm rate "
              f"{result.per_pass_false_alarm_rate:.4f}",
