@@ -69,7 +69,7 @@ def _random_splits(data, settings, splits: int = SPLITS, seed: int = 1):
     healthy = np.flatnonzero(condition == "healthy")
     damaged = np.flatnonzero(np.isclose(data.stiffness_loss, 0.1))      # the goal's 10 % loss
     modes = [j for j in range(data.frequencies.shape[1])
-             if np.isfinite(data.frequencies[healthy, j]).mean() >= 0.9]        # the modes found in most passes
+             if np.isfinite(data.frequencies[healthy, j]).mean() >= 0.5]   # as the study: found in half the passes
     f, t = data.frequencies[:, modes], data.temperature
     options = {"method": settings.method, "false_alarm_rate": settings.false_alarm_rate,
                "smoothing": settings.smoothing, "clip": settings.clip, "limits": settings.limits}
@@ -137,6 +137,7 @@ def main() -> None:
     other = "t2" if settings.method == "ewma" else "ewma"
     results = {}
     variants = [(settings.method, {"method": settings.method}), (other, {"method": other, "limits": "gaussian"}),
+                ("ewma, Gaussian limit", {"method": "ewma", "limits": "gaussian"}),
                 ("ewma, clip 1.5", {"method": "ewma", "clip": 1.5, "limits": "gaussian"}),
                 ("ewma, bootstrap limit", {"method": "ewma", "limits": "bootstrap"}),
                 ("ewma, bootstrap limit, clip 2", {"method": "ewma", "clip": 2.0, "limits": "bootstrap"})]
