@@ -154,17 +154,16 @@ def main() -> None:
               f"{', '.join(f'{100 * b / m:+.3f} %/degC' for b, m in zip(result.baseline.slope_hz_per_degc, result.baseline.mean_hz))}")
     print(f"\n4. {settings.method} over {SPLITS} random splits of the healthy passes into baseline and held-out "
           f"halves (the limit's false-alarm probability is an average over baselines)")
-    rates, detected = _random_splits(data, settings)
-    print(f"   per-pass false-alarm rate: median {np.median(rates):.4f}, mean {np.mean(rates):.4f}, quartiles "
-          f"{np.quantile(rates, 0.25):.4f}-{np.quantile(rates, 0.75):.4f}, range {min(rates):.4f}-{max(rates):.4f}")
-    print(f"   detected within {GOAL_PASSES} passes: mean {np.mean(detected):.3f}, worst split {min(detected):.3f}")
-    if settings.limits != "bootstrap":
-        settings = dataclasses.replace(settings, method="ewma", limits="bootstrap")
-        print(f"   the same with the bootstrap limit:")
-        rates, detected = _random_splits(data, settings)
-    print(f"   per-pass false-alarm rate: median {np.median(rates):.4f}, mean {np.mean(rates):.4f}, quartiles "
-          f"{np.quantile(rates, 0.25):.4f}-{np.quantile(rates, 0.75):.4f}, range {min(rates):.4f}-{max(rates):.4f}")
-    print(f"   detected within {GOAL_PASSES} passes: mean {np.mean(detected):.3f}, worst split {min(detected):.3f}")
+    for limits in dict.fromkeys([settings.limits, "gaussian", "bootstrap"]):
+        chosen = dataclasses.replace(settings, method="ewma" if limits == "bootstrap" else settings.method,
+                                     limits=limits)
+        print(f"   {chosen.method}, {limits} limit:")
+        rates, detected = _random_splits(data, chosen)
+        print(f"     per-pass false-alarm rate: median {np.median(rates):.4f}, mean {np.mean(rates):.4f}, quartiles "
+              f"{np.quantile(rates, 0.25):.4f}-{np.quantile(rates, 0.75):.4f}, range {min(rates):.4f}-"
+              f"{max(rates):.4f}")
+        print(f"     detected within {GOAL_PASSES} passes: mean {np.mean(detected):.3f}, worst split "
+              f"{min(detected):.3f}")
 
     result = results[settings.method if settings.limits == "gaussian" else "ewma, bootstrap limit"]
     goal = next(label for label, zones in zip(data.condition, data.damage)
