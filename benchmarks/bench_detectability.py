@@ -14,6 +14,10 @@ identification changed). Run::
 
     python benchmarks/bench_detectability.py [--out detectability-out] [--workers 2]
 
+``--study benchmarks/detectability_goal.toml`` runs the goal's case only
+(130 healthy and 130 damaged passes at the current simulation defaults,
+the EWMA with the bootstrap limit; about 11 minutes on 2 workers).
+
 Prints:
 
 1. the finite-element frequency shift of the damage (at the reference
@@ -23,12 +27,15 @@ Prints:
    the pass's own finite-element frequency, healthy and damaged, and the
    CPU time of a run;
 3. the detectability table of the study's chart (``[detectability]``), of
-   the other chart and of the EWMA with its input clipped at 1.5 standard
-   deviations on the same passes;
+   the other chart, of the EWMA with the Gaussian limit, with its input
+   clipped at 1.5 standard deviations, and with the bootstrap limit (clip
+   4 and 2) on the same passes;
 4. the per-pass false-alarm rate and the detection within 50 passes over 20
    random splits of the healthy passes into baseline and held-out halves
    (the limit's false-alarm probability is an average over baselines; one
-   split is one draw of it), and whether the goal holds.
+   split is one draw of it), for the study's chart, the Gaussian and the
+   bootstrap limit, and whether the goal holds (for the study's chart; the
+   bootstrap EWMA when the study's limit is the bootstrap one).
 """
 
 from __future__ import annotations

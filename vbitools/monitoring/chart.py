@@ -40,7 +40,9 @@ might have learnt (derivations in ``docs/monitoring.md``).  For the
 :math:`T^2` chart, whose passes are independent given the baseline, the
 in-control average run length is about :math:`1/\alpha`; the EWMA's alarms
 come in runs, so its first false alarm comes later than :math:`1/\alpha` on
-average.
+average. Both closed forms assume Gaussian scatter; ``limits="bootstrap"``
+sets the EWMA's limit from the baseline's own residuals instead (for a heavy
+tail of the identification's errors; :func:`control_chart`).
 """
 
 from __future__ import annotations
