@@ -14,6 +14,10 @@ identification changed). Run::
 
     python benchmarks/bench_detectability.py [--out detectability-out] [--workers 2]
 
+``--study benchmarks/detectability_goal.toml`` runs the goal's case only
+(130 healthy and 130 damaged passes at the current simulation defaults,
+the EWMA with the bootstrap limit; about 11 minutes on 2 workers).
+
 Prints:
 
 1. the finite-element frequency shift of the damage (at the reference
@@ -23,12 +27,15 @@ Prints:
    the pass's own finite-element frequency, healthy and damaged, and the
    CPU time of a run;
 3. the detectability table of the study's chart (``[detectability]``), of
-   the other chart and of the EWMA with its input clipped at 1.5 standard
-   deviations on the same passes;
+   the other chart, of the EWMA with the Gaussian limit, with its input
+   clipped at 1.5 standard deviations, and with the bootstrap limit (clip
+   4 and 2) on the same passes;
 4. the per-pass false-alarm rate and the detection within 50 passes over 20
    random splits of the healthy passes into baseline and held-out halves
    (the limit's false-alarm probability is an average over baselines; one
-   split is one draw of it), and whether the goal holds.
+   split is one draw of it), for the study's chart, the Gaussian and the
+   bootstrap limit, and whether the goal holds (for the study's chart; the
+   bootstrap EWMA when the study's limit is the bootstrap one).
 """
 
 from __future__ import annotations
@@ -69,10 +76,10 @@ def _random_splits(data, settings, splits: int = SPLITS, seed: int = 1):
     healthy = np.flatnonzero(condition == "healthy")
     damaged = np.flatnonzero(np.isclose(data.stiffness_loss, 0.1))      # the goal's 10 % loss
     modes = [j for j in range(data.frequencies.shape[1])
-             if np.isfinite(data.frequencies[healthy, j]).mean() >= 0.9]        # the modes found in most passes
+             if np.isfinite(data.frequencies[healthy, j]).mean() >= 0.5]   # as the study: found in half the passes
     f, t = data.frequencies[:, modes], data.temperature
     options = {"method": settings.method, "false_alarm_rate": settings.false_alarm_rate,
-               "smoothing": settings.smoothing, "clip": settings.clip}
+               "smoothing": settings.smoothing, "clip": settings.clip, "limits": settings.limits}
     rates, detected = [], []
     for _ in range(splits):
         order = rng.permutation(healthy)
@@ -136,8 +143,11 @@ def main() -> None:
     settings = DetectabilitySettings.from_table(study.detectability)
     other = "t2" if settings.method == "ewma" else "ewma"
     results = {}
-    variants = [(settings.method, {"method": settings.method}), (other, {"method": other}),
-                ("ewma, clip 1.5", {"method": "ewma", "clip": 1.5})]
+    variants = [(settings.method, {"method": settings.method}), (other, {"method": other, "limits": "gaussian"}),
+                ("ewma, Gaussian limit", {"method": "ewma", "limits": "gaussian"}),
+                ("ewma, clip 1.5", {"method": "ewma", "clip": 1.5, "limits": "gaussian"}),
+                ("ewma, bootstrap limit", {"method": "ewma", "limits": "bootstrap"}),
+                ("ewma, bootstrap limit, clip 2", {"method": "ewma", "clip": 2.0, "limits": "bootstrap"})]
     for name, changes in variants:
         chosen = dataclasses.replace(settings, **changes)
         started = time.perf_counter()
@@ -151,12 +161,18 @@ def main() -> None:
               f"{', '.join(f'{100 * b / m:+.3f} %/degC' for b, m in zip(result.baseline.slope_hz_per_degc, result.baseline.mean_hz))}")
     print(f"\n4. {settings.method} over {SPLITS} random splits of the healthy passes into baseline and held-out "
           f"halves (the limit's false-alarm probability is an average over baselines)")
-    rates, detected = _random_splits(data, settings)
-    print(f"   per-pass false-alarm rate: median {np.median(rates):.4f}, mean {np.mean(rates):.4f}, quartiles "
-          f"{np.quantile(rates, 0.25):.4f}-{np.quantile(rates, 0.75):.4f}, range {min(rates):.4f}-{max(rates):.4f}")
-    print(f"   detected within {GOAL_PASSES} passes: mean {np.mean(detected):.3f}, worst split {min(detected):.3f}")
+    for limits in dict.fromkeys([settings.limits, "gaussian", "bootstrap"]):
+        chosen = dataclasses.replace(settings, method="ewma" if limits == "bootstrap" else settings.method,
+                                     limits=limits)
+        print(f"   {chosen.method}, {limits} limit:")
+        rates, detected = _random_splits(data, chosen)
+        print(f"     per-pass false-alarm rate: median {np.median(rates):.4f}, mean {np.mean(rates):.4f}, quartiles "
+              f"{np.quantile(rates, 0.25):.4f}-{np.quantile(rates, 0.75):.4f}, range {min(rates):.4f}-"
+              f"{max(rates):.4f}")
+        print(f"     detected within {GOAL_PASSES} passes: mean {np.mean(detected):.3f}, worst split "
+              f"{min(detected):.3f}")
 
-    result = results[settings.method]
+    result = results[settings.method if settings.limits == "gaussian" else "ewma, bootstrap limit"]
     goal = next(label for label, zones in zip(data.condition, data.damage)
                 if zones and math.isclose(max(z["stiffness_loss"] for z in zones), 0.1))
     damaged = [entry for entry in result.table if entry["condition"] == goal and entry["passes"] == GOAL_PASSES]
@@ -164,7 +180,7 @@ def main() -> None:
     delay = damaged[0]["median_delay"] if damaged else math.nan
     false_alarms = result.per_pass_false_alarm_rate
     holds = rate >= GOAL_DETECTION and false_alarms <= GOAL_FALSE_ALARMS
-    print(f"\ngoal ({settings.method}): detected within {GOAL_PASSES} passes in {rate:.3f} of the series "
+    print(f"\ngoal ({settings.method}, {settings.limits} limit): detected within {GOAL_PASSES} passes in {rate:.3f} of the series "
           f"(>= {GOAL_DETECTION}), median delay {delay:g} passes; per-pass false-alarm rate "
           f"{false_alarms:.4f} over {settings.false_alarm_series} x {settings.false_alarm_passes} healthy passes "
           f"(<= {GOAL_FALSE_ALARMS}): {'holds' if holds else 'does not hold'}")
