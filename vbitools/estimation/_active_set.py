@@ -75,6 +75,8 @@ __all__ = ["ACTIVE_SET_ITERATIONS", "SchurActiveSet"]
 
 #: Iterations of the primal-dual active-set rule after which the dual method takes over.
 ACTIVE_SET_ITERATIONS = 30
+#: Iterations of the primal-dual rule on the reduced problem before its primal active-set method.
+BOX_ITERATIONS = 30
 # The dual method stops when no bound is violated by more than this fraction of the bound
 # interval (its round-off; an interval without a finite width counts as 1).
 _VIOLATION_TOLERANCE = 1e-12
@@ -256,6 +258,14 @@ class SchurActiveSet:
             low, high = z0 < lower, z0 > upper
         else:
             low, high = warm[0] & has_lower, warm[1] & has_upper
+        precision = self._precision()
+        if precision is not None:
+            # The optimal sets of the reduced problem in the bounded variables alone (cheap, dense,
+            # no Schur solve with the factors); the iteration below then checks them with the
+            # factors, normally settling at once.
+            sets = _box_active_set(precision, z0, lower, upper, low, high)
+            if sets is not None:
+                low, high = sets
         seen = set()
         settled = False
         for _ in range(ACTIVE_SET_ITERATIONS):
@@ -398,6 +408,97 @@ class SchurActiveSet:
                 return None
             z = fixed[0]
         return None
+
+
+def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                    low: np.ndarray, high: np.ndarray):
+    """Optimal sets of the box-constrained problem in the bounded variables alone.
+
+    With the other variables minimised out, the window QP is
+    :math:`\\min_{\\mathbf x}\\;\\tfrac12(\\mathbf x - \\mathbf z_0)^T
+    \\boldsymbol\\Lambda(\\mathbf x - \\mathbf z_0)` subject to :math:`\\mathbf l
+    \\le \\mathbf x \\le \\mathbf u`, with :math:`\\boldsymbol\\Lambda =
+    \\mathbf S_{\\mathcal B}^{-1}` the precision of the bounded variables; its
+    gradient :math:`\\boldsymbol\\Lambda(\\mathbf x - \\mathbf z_0)` on a fixed
+    variable is that variable's bound multiplier. The primal-dual rule runs
+    first (it settles in a few steps from a good start); if it repeats a set,
+    a primal active-set method continues from its last point projected on the
+    box: a Newton step on the free variables, cut at the first bound it meets
+    (which is fixed), and, at a minimiser on the free variables, the fixed
+    variable with the most wrong-signed multiplier is released (ties by the
+    lowest index, Bland's rule, which excludes cycling). Every matrix is at
+    most the size of the bounded variables, so a step costs microseconds;
+    the sets found are checked by the caller with the factors.
+
+    Returns
+    -------
+    tuple or None
+        ``(low, high)``, or ``None`` after ``10 len(z0) + 100`` steps or with a
+        singular free block.
+    """
+    size = z0.size
+    has_lower, has_upper = np.isfinite(lower), np.isfinite(upper)
+    seen = set()
+    x = None
+    for _ in range(BOX_ITERATIONS):
+        key = low.tobytes() + high.tobytes()
+        if key in seen:
+            break
+        seen.add(key)
+        x = _box_minimiser(precision, z0, np.where(low, lower, upper), low | high)
+        if x is None:
+            return None
+        gradient = precision @ (x - z0)
+        new_low = has_lower & ~high & ((low & (gradient > 0)) | (~low & (x < lower)))
+        new_high = has_upper & ~low & ((high & (gradient < 0)) | (~high & (x > upper)))
+        if np.array_equal(new_low, low) and np.array_equal(new_high, high):
+            return low, high
+        low, high = new_low, new_high
+    # Primal active-set method from the last point, projected on the box.
+    x = np.clip(z0 if x is None else x, lower, upper)
+    low, high = has_lower & (x <= lower), has_upper & ~(x <= lower) & (x >= upper)
+    for _ in range(10 * size + 100):
+        fixed = low | high
+        newton = _box_minimiser(precision, z0, x, fixed)
+        if newton is None:
+            return None
+        step = newton - x
+        free = np.flatnonzero(~fixed)
+        # Ratio test: the first bound the step meets.
+        s = step[free]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(s < 0, (lower[free] - x[free]) / s, np.where(s > 0, (upper[free] - x[free]) / s, np.inf))
+        j = int(np.argmin(ratio)) if free.size else -1
+        if free.size and ratio[j] < 1.0:
+            alpha = max(ratio[j], 0.0)
+            x[free] += alpha * s
+            i = free[j]
+            if s[j] < 0:
+                x[i], low[i] = lower[i], True
+            else:
+                x[i], high[i] = upper[i], True
+            continue
+        x = newton
+        gradient = precision @ (x - z0)
+        wrong = np.where(low, -gradient, np.where(high, gradient, 0.0))
+        k = int(np.argmax(wrong))
+        if wrong[k] <= 0:
+            return low, high
+        low[k] = high[k] = False
+    return None
+
+
+def _box_minimiser(precision: np.ndarray, z0: np.ndarray, values: np.ndarray, fixed: np.ndarray):
+    """Minimiser of 1/2 (x - z0)^T Lambda (x - z0) with x fixed at ``values`` where ``fixed``; None if singular."""
+    x = np.where(fixed, values, z0)
+    free = np.flatnonzero(~fixed)
+    if free.size and free.size < z0.size:
+        rows = precision[free]
+        factor = _cholesky(rows[:, free])
+        if factor is None:
+            return None
+        x[free] = z0[free] - _cholesky_solve(factor, rows[:, fixed] @ (values[fixed] - z0[fixed]))
+    return x
 
 
 def _cholesky(matrix: np.ndarray):
