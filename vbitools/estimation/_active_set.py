@@ -438,16 +438,18 @@ def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, up
     """
     size = z0.size
     has_lower, has_upper = np.isfinite(lower), np.isfinite(upper)
-    seen = set()
-    x = None
+    best, best_objective = None, np.inf
     for _ in range(BOX_ITERATIONS):
-        key = low.tobytes() + high.tobytes()
-        if key in seen:
-            break
-        seen.add(key)
         x = _box_minimiser(precision, z0, np.where(low, lower, upper), low | high)
         if x is None:
             return None
+        # The rule is not monotone (it can wander far from a nearly optimal start): it stops
+        # at the first set whose point, projected on the box, is no better than the best so far.
+        projected = np.clip(x, lower, upper)
+        objective = _box_objective(precision, z0, projected)
+        if objective >= best_objective:
+            break
+        best, best_objective = projected, objective
         gradient = precision @ (x - z0)
         new_low = has_lower & ~high & ((low & (gradient > 0)) | (~low & (x < lower)))
         new_high = has_upper & ~low & ((high & (gradient < 0)) | (~high & (x > upper)))
@@ -455,7 +457,7 @@ def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, up
             return low, high
         low, high = new_low, new_high
     # Primal active-set method from the last point, projected on the box.
-    x = np.clip(z0 if x is None else x, lower, upper)
+    x = np.clip(z0, lower, upper) if best is None else best
     low, high = has_lower & (x <= lower), has_upper & ~(x <= lower) & (x >= upper)
     for _ in range(10 * size + 100):
         fixed = low | high
@@ -470,6 +472,15 @@ def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, up
             ratio = np.where(s < 0, (lower[free] - x[free]) / s, np.where(s > 0, (upper[free] - x[free]) / s, np.inf))
         j = int(np.argmin(ratio)) if free.size else -1
         if free.size and ratio[j] < 1.0:
+            # The Newton step projected on the box fixes every bound it crosses at once; taken
+            # if it lowers the objective more than the step cut at the first bound.
+            projected = np.clip(newton, lower, upper)
+            cut = x.copy()
+            cut[free] += max(ratio[j], 0.0) * s
+            if _box_objective(precision, z0, projected) < _box_objective(precision, z0, cut):
+                x = projected
+                low, high = has_lower & (x <= lower), has_upper & ~(x <= lower) & (x >= upper)
+                continue
             alpha = max(ratio[j], 0.0)
             x[free] += alpha * s
             i = free[j]
@@ -486,6 +497,11 @@ def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, up
             return low, high
         low[k] = high[k] = False
     return None
+
+
+def _box_objective(precision: np.ndarray, z0: np.ndarray, x: np.ndarray) -> float:
+    d = x - z0
+    return float(d @ (precision @ d))
 
 
 def _box_minimiser(precision: np.ndarray, z0: np.ndarray, values: np.ndarray, fixed: np.ndarray):
