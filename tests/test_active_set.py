@@ -100,6 +100,7 @@ def test_the_dual_method_finishes_from_where_the_primal_dual_iteration_stopped(s
     import vbitools.estimation._active_set as active_set
 
     monkeypatch.setattr(active_set, "ACTIVE_SET_ITERATIONS", 1)
+    monkeypatch.setattr(active_set, "_box_active_set", lambda *args: None)   # no reduced-problem start
     H, g, A, b, bounded, lower, upper = random_box_qp(seed)
     kkt, factors = factorised(H, A)
     rhs = np.r_[-g, b]
@@ -112,3 +113,23 @@ def test_the_dual_method_finishes_from_where_the_primal_dual_iteration_stopped(s
     assert len(called) == 1 and np.any(called[0][3] | called[0][4])
     reference = kkt_certificate(H, g, A, b, bounded, lower, upper, low, high)
     np.testing.assert_allclose(w[:H.shape[0]], reference, rtol=0, atol=1e-10 * np.max(np.abs(reference)))
+
+
+@pytest.mark.parametrize("seed", [6, 7, 8])
+def test_the_reduced_problem_gives_the_optimal_sets_from_any_start(seed, monkeypatch):
+    # The box-constrained problem in the bounded variables (their precision matrix), with the
+    # primal-dual rule stopped at once so that the primal active-set method does the work from a
+    # wrong start (every bound at its upper side): its sets must pass the dense KKT certificate.
+    import vbitools.estimation._active_set as active_set
+
+    monkeypatch.setattr(active_set, "BOX_ITERATIONS", 1)
+    H, g, A, b, bounded, lower, upper = random_box_qp(seed)
+    kkt, factors = factorised(H, A)
+    rhs = np.r_[-g, b]
+    unconstrained = factors.solve(rhs)
+    solver = SchurActiveSet(kkt, factors, bounded)
+    precision = solver._precision()
+    start = (np.zeros(bounded.size, dtype=bool), np.isfinite(upper))
+    low, high = active_set._box_active_set(precision, unconstrained[bounded], lower, upper, *start)
+    assert np.count_nonzero(low | high) >= 5
+    kkt_certificate(H, g, A, b, bounded, lower, upper, low, high)

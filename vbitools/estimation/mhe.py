@@ -84,8 +84,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from vbitools.errors import ParameterError
-from vbitools.estimation.akf import KalmanSetup, kalman_setup, result_from_estimates
+from vbitools.estimation.akf import kalman_setup, result_from_estimates
 from vbitools.estimation.covariances import _scaled_change
+from vbitools.estimation.problem import StateSpaceProblem
 from vbitools.estimation.kalman import kalman_filter
 from vbitools.estimation.qp.backends import BACKENDS, KKTFactors, MHESolverError, make_backend, to_dm
 from vbitools.estimation.qp.window import WindowQP, square_root as _square_root
@@ -365,7 +366,7 @@ def check_cost(horizon, solver: str, *, bounded: bool, n_time: int | None = None
                              f"estimator.horizon = 'full' (one batch problem)")
 
 
-def window_problem(setup: KalmanSetup, start: int, stop: int, prior_mean, prior_covariance):
+def window_problem(setup: StateSpaceProblem, start: int, stop: int, prior_mean, prior_covariance):
     """The sparse QP of the window of samples ``start`` ... ``stop`` (inclusive), ordered stage by stage.
 
     Variables ``z = [xi (n_xi), x_0 (n), e_0 (r), x_1, e_1, ..., x_L]``
@@ -374,7 +375,7 @@ def window_problem(setup: KalmanSetup, start: int, stop: int, prior_mean, prior_
 
     Parameters
     ----------
-    setup : KalmanSetup
+    setup : StateSpaceProblem
         The augmented model and measurements.
     start, stop : int
         First and last sample of the window.
@@ -403,7 +404,7 @@ def window_problem(setup: KalmanSetup, start: int, stop: int, prior_mean, prior_
 class _Shape:
     """One window shape (length, arrival factor, missing pattern): its QP, KKT factors and back-ends."""
 
-    def __init__(self, setup: KalmanSetup, L: int, S: np.ndarray, present: np.ndarray, shared: dict):
+    def __init__(self, setup: StateSpaceProblem, L: int, S: np.ndarray, present: np.ndarray, shared: dict):
         self.qp = WindowQP(setup.model, L, S, present, shared)
         self.factors = KKTFactors(self.qp)
         self.covariance = self.covariance_key = None
@@ -419,7 +420,7 @@ class _Shape:
 class _WindowSolver:
     """Solves window problems, caching the window shapes and their factors."""
 
-    def __init__(self, setup: KalmanSetup, lower: np.ndarray, upper: np.ndarray, solver: str):
+    def __init__(self, setup: StateSpaceProblem, lower: np.ndarray, upper: np.ndarray, solver: str):
         self.setup, self.lower, self.upper, self.solver = setup, lower, upper, solver
         self.bounded = bool(np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
         self.scale = np.where(np.isfinite(upper - lower), np.abs(upper - lower), 1.0)
@@ -513,7 +514,7 @@ class _WindowSolver:
         return x
 
 
-def _sliding(windows: _WindowSolver, setup: KalmanSetup, forward, horizon: int) -> np.ndarray:
+def _sliding(windows: _WindowSolver, setup: StateSpaceProblem, forward, horizon: int) -> np.ndarray:
     """Last point of every window T = 0 .. n_time - 1 (``forward``: the Kalman pass for the arrival covariances)."""
     model = setup.model
     y = setup.measurements
@@ -537,19 +538,19 @@ def _sliding(windows: _WindowSolver, setup: KalmanSetup, forward, horizon: int) 
     return filtered
 
 
-def _prior_mean(setup: KalmanSetup) -> np.ndarray:
+def _prior_mean(setup: StateSpaceProblem) -> np.ndarray:
     return np.zeros(setup.model.n_augmented) if setup.x0 is None else np.asarray(setup.x0, dtype=float)
 
 
-def _innovations(setup: KalmanSetup, filtered: np.ndarray) -> np.ndarray:
+def _innovations(setup: StateSpaceProblem, filtered: np.ndarray) -> np.ndarray:
     """y_k - G A x_{k-1|k-1} (x_{0|-1} = the prior mean), NaN where missing."""
     model = setup.model
     predicted = np.vstack([_prior_mean(setup)[None, :], filtered[:-1] @ model.A.T])
-    return setup.measurements - predicted @ model.G.T
+    return setup.measurements - predicted @ model.C.T
 
 
-def _output_residuals(setup: KalmanSetup, estimates: np.ndarray) -> np.ndarray:
-    return setup.measurements - estimates @ setup.model.G.T
+def _output_residuals(setup: StateSpaceProblem, estimates: np.ndarray) -> np.ndarray:
+    return setup.measurements - estimates @ setup.model.C.T
 
 
 def _pairs(lower: np.ndarray, upper: np.ndarray) -> tuple:

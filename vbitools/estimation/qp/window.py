@@ -69,7 +69,7 @@ class WindowQP:
     Parameters
     ----------
     model : AugmentedModel
-        The augmented model (``A``, ``G``, ``R``, ``Q``).
+        The augmented model (``A``, ``C``, ``R``, ``Q``).
     L : int
         Window length, samples (the window holds L + 1 samples).
     S : ndarray, shape (n, n_xi)
@@ -91,7 +91,7 @@ class WindowQP:
     """
 
     def __init__(self, model, L: int, S: np.ndarray, present: np.ndarray, shared: dict | None = None):
-        A, G, R = model.A, model.G, model.R
+        A, G, R = model.A, model.C, model.R
         n, m = A.shape[0], G.shape[0]
         shared = {} if shared is None else shared
         if "L_Q" not in shared:
