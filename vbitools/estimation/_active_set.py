@@ -109,6 +109,9 @@ class SchurActiveSet:
         self._rough = np.zeros(size, dtype=bool)
         self._problems = 0
         self._precision_matrix = None
+        # Whole refined columns K^-1 e_i (row i), kept from a matrix's second problem on (a
+        # matrix used again is a stationary record's): the final answer is then a product.
+        self._full = None
 
     def solve_kkt(self, rhs: np.ndarray) -> np.ndarray:
         """:math:`\\mathbf K^{-1}` times ``rhs`` (a vector or columns), with one step of iterative refinement.
@@ -142,6 +145,10 @@ class SchurActiveSet:
             rough = self._problems <= 1
             columns = self.factors.solve(unit) if rough else self.solve_kkt(unit)
             self._rows[missing] = columns[self.bounded].T
+            if not rough:
+                if self._full is None:
+                    self._full = np.zeros((self.bounded.size, self.kkt.shape[0]))
+                self._full[missing] = columns.T
             self._known[missing] = True
             self._rough[missing] = rough
             self._precision_matrix = None         # from the new columns when next needed
@@ -258,7 +265,9 @@ class SchurActiveSet:
             low, high = z0 < lower, z0 > upper
         else:
             low, high = warm[0] & has_lower, warm[1] & has_upper
-        precision = self._precision()
+        # With most bounded variables fixed (the windows where the rule below tends to cycle), the
+        # reduced problem is small in its free variables; with few, the Schur solves are small.
+        precision = self._precision() if 2 * np.count_nonzero(low | high) > z0.size else None
         if precision is not None:
             # The optimal sets of the reduced problem in the bounded variables alone (cheap, dense,
             # no Schur solve with the factors); the iteration below then checks them with the
@@ -305,8 +314,18 @@ class SchurActiveSet:
             z, nu = fixed
         if not active.size:
             return self.solve_kkt(rhs), (low, high)
-        # The answer of the final set from the factors: w = K^-1 (r - E_W^T nu).
+        # The answer of the final set: w = K^-1 (r - E_W^T nu) = w_0 - K^-1 E_W^T nu, from the
+        # refined columns if kept and the whole unconstrained solution w_0 was given.
         index = self.bounded[active]
+        if (self._full is not None and np.asarray(unconstrained).size == rhs.size
+                and not np.any(self._rough[active])):
+            w = np.asarray(unconstrained) - nu @ self._full[active]
+            # One step of iterative refinement on K w = r - E_W^T nu (as solve_kkt's).
+            extended = rhs.copy()
+            extended[index] -= nu
+            w += self.factors.solve(extended - self.kkt @ w)
+            w[index] = values
+            return w, (low, high)
         extended = rhs.copy()
         extended[index] -= nu
         w = self.solve_kkt(extended)

@@ -79,6 +79,7 @@ class KKTFactors:
     def __init__(self, qp: WindowQP):
         self.qp = qp
         self._lu = None
+        self.last = None        # (rhs, whole solution [z; lambda]) of the last unconstrained solve
 
     @property
     def lu(self):
@@ -94,6 +95,7 @@ class KKTFactors:
         # One step of iterative refinement: a noise-free record's KKT matrix spans many
         # decades (Q_y at 1e-4 of the channel RMS), and a plain LU solve loses digits.
         solution += self.lu.solve(rhs - self.qp.kkt @ solution)
+        self.last = (rhs, solution)
         return solution[: self.qp.n_z]
 
 
@@ -138,6 +140,9 @@ class ActiveSetBackend:
         if self._active_set is None or not np.array_equal(self._active_set.bounded, bounded):
             self._active_set = SchurActiveSet(qp.kkt, self.factors.lu, bounded)
         rhs = np.concatenate([-g, b])
+        last = self.factors.last
+        if last is not None and np.array_equal(last[0], rhs):
+            unconstrained = last[1]           # with the multipliers: the final answer is then a product
         solved = self._active_set.solve(rhs, unconstrained, lbx[bounded], ubx[bounded],
                                         None if warm is None else (warm[0][bounded], warm[1][bounded]))
         if solved is None:
