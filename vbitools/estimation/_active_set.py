@@ -319,7 +319,9 @@ class SchurActiveSet:
         index = self.bounded[active]
         if (self._full is not None and np.asarray(unconstrained).size == rhs.size
                 and not np.any(self._rough[active])):
-            w = np.asarray(unconstrained) - nu @ self._full[active]
+            padded = np.zeros(self.bounded.size)
+            padded[active] = nu                   # a product with all rows: no copy of the active ones
+            w = np.asarray(unconstrained) - padded @ self._full
             # One step of iterative refinement on K w = r - E_W^T nu (as solve_kkt's).
             extended = rhs.copy()
             extended[index] -= nu
@@ -529,10 +531,12 @@ def _box_minimiser(precision: np.ndarray, z0: np.ndarray, values: np.ndarray, fi
     free = np.flatnonzero(~fixed)
     if free.size and free.size < z0.size:
         rows = precision[free]
-        factor = _cholesky(rows[:, free])
-        if factor is None:
+        # Lambda is symmetric (from _precision), so its block is factorised as it is.
+        factor, info = lapack.dpotrf(rows[:, free], lower=1, clean=0)
+        if info != 0:
             return None
-        x[free] = z0[free] - _cholesky_solve(factor, rows[:, fixed] @ (values[fixed] - z0[fixed]))
+        solution, _ = lapack.dpotrs(factor, rows @ (x - z0), lower=1)
+        x[free] -= solution
     return x
 
 
