@@ -24,8 +24,8 @@ That is the optimal-control form of a structure-exploiting QP solver
 n]``) and the controls :math:`(\\boldsymbol\\xi, \\mathbf e_0, \\dots,
 \\mathbf e_{L-1}, \\varnothing)` (``nu = [n_xi, r, ..., r, 0]``), the
 dynamics rows of stage ``k`` followed by no general constraint (``ng = 0``),
-a block-diagonal Hessian (identity on the controls, :math:`\\mathbf G^T
-\\mathbf W_j^T\\mathbf W_j\\mathbf G` on :math:`\\mathbf x_j`) and simple
+a block-diagonal Hessian (identity on the controls, :math:`\\mathbf C^T
+\\mathbf W_j^T\\mathbf W_j\\mathbf C` on :math:`\\mathbf x_j`) and simple
 bounds on the states only. The KKT matrix of this ordering is banded, so its
 sparse LU factorisation has little fill.
 """
