@@ -46,13 +46,22 @@ violates a bound enters the set at that bound, a fixed one whose multiplier
 has the wrong sign (:math:`\\mu_i \\le 0` at a lower bound, :math:`\\mu_i
 \\ge 0` at an upper one) leaves it, and an unchanged set is optimal (the
 KKT conditions hold). (With a weight :math:`c \\sim 1` a variable can jump
-between its two bounds for ever; measured on the two-axle windows.) From a
+between its two bounds for ever; measured on the two-axle windows.) With
+more than half the bounded variables in the starting set, the set is first
+found on the reduced problem in the bounded variables alone (their
+precision matrix, :func:`_box_active_set`: dense steps of the size of the
+bounded variables, no solve with the factors), and the rule then checks it
+with the factors, normally settling at once. From a
 warm start the rule settles in a few iterations; where it cycles
 (windows with nearly every variable at one of its bounds), the dual
 active-set method of Goldfarb and Idnani (:meth:`SchurActiveSet.dual_active_set`)
 continues from its last set and terminates. The answer of the final set is
 :math:`\\mathbf w = \\mathbf K^{-1}(\\mathbf r - \\mathbf E_{\\mathcal
-W}^T\\boldsymbol\\nu)` from the factors. Every solve with the factors
+W}^T\\boldsymbol\\nu)` from the factors, or, from a matrix's second problem
+on (when the whole columns :math:`\\mathbf K^{-1}\\mathbf e_i` are kept)
+and given the whole unconstrained solution :math:`\\mathbf w_0`,
+:math:`\\mathbf w_0 - \\mathbf K^{-1}\\mathbf E_{\\mathcal W}^T\\boldsymbol\\nu`
+with one refinement step. Every solve with the factors
 takes one step of iterative refinement (the window KKT matrices span many
 decades), except the columns for the first problem with a matrix: the
 start-up windows of a record each have a matrix of their own, so those
@@ -242,7 +251,8 @@ class SchurActiveSet:
         rhs : ndarray, shape (n_kkt,)
             Right-hand side :math:`\\mathbf r = [-\\mathbf g; \\mathbf b]` of the KKT system.
         unconstrained : ndarray, shape (n_z,) or longer
-            The minimiser without bounds, :math:`\\mathbf K^{-1}\\mathbf r` (its first n_z entries).
+            The minimiser without bounds, :math:`\\mathbf K^{-1}\\mathbf r` (its first n_z entries;
+            given whole, shape (n_kkt,), it also gives the final answer without a new solve).
         lower, upper : ndarray, shape (len(bounded),)
             Bounds of the bounded variables (infinite on a side without bound).
         warm : tuple of two bool ndarrays, optional
