@@ -46,13 +46,22 @@ violates a bound enters the set at that bound, a fixed one whose multiplier
 has the wrong sign (:math:`\\mu_i \\le 0` at a lower bound, :math:`\\mu_i
 \\ge 0` at an upper one) leaves it, and an unchanged set is optimal (the
 KKT conditions hold). (With a weight :math:`c \\sim 1` a variable can jump
-between its two bounds for ever; measured on the two-axle windows.) From a
+between its two bounds for ever; measured on the two-axle windows.) With
+more than half the bounded variables in the starting set, the set is first
+found on the reduced problem in the bounded variables alone (their
+precision matrix, :func:`_box_active_set`: dense steps of the size of the
+bounded variables, no solve with the factors), and the rule then checks it
+with the factors, normally settling at once. From a
 warm start the rule settles in a few iterations; where it cycles
 (windows with nearly every variable at one of its bounds), the dual
 active-set method of Goldfarb and Idnani (:meth:`SchurActiveSet.dual_active_set`)
 continues from its last set and terminates. The answer of the final set is
 :math:`\\mathbf w = \\mathbf K^{-1}(\\mathbf r - \\mathbf E_{\\mathcal
-W}^T\\boldsymbol\\nu)` from the factors. Every solve with the factors
+W}^T\\boldsymbol\\nu)` from the factors, or, from a matrix's second problem
+on (when the whole columns :math:`\\mathbf K^{-1}\\mathbf e_i` are kept)
+and given the whole unconstrained solution :math:`\\mathbf w_0`,
+:math:`\\mathbf w_0 - \\mathbf K^{-1}\\mathbf E_{\\mathcal W}^T\\boldsymbol\\nu`
+with one refinement step. Every solve with the factors
 takes one step of iterative refinement (the window KKT matrices span many
 decades), except the columns for the first problem with a matrix: the
 start-up windows of a record each have a matrix of their own, so those
@@ -75,6 +84,8 @@ __all__ = ["ACTIVE_SET_ITERATIONS", "SchurActiveSet"]
 
 #: Iterations of the primal-dual active-set rule after which the dual method takes over.
 ACTIVE_SET_ITERATIONS = 30
+#: Iterations of the primal-dual rule on the reduced problem before its primal active-set method.
+BOX_ITERATIONS = 30
 # The dual method stops when no bound is violated by more than this fraction of the bound
 # interval (its round-off; an interval without a finite width counts as 1).
 _VIOLATION_TOLERANCE = 1e-12
@@ -107,6 +118,9 @@ class SchurActiveSet:
         self._rough = np.zeros(size, dtype=bool)
         self._problems = 0
         self._precision_matrix = None
+        # Whole refined columns K^-1 e_i (row i), kept from a matrix's second problem on (a
+        # matrix used again is a stationary record's): the final answer is then a product.
+        self._full = None
 
     def solve_kkt(self, rhs: np.ndarray) -> np.ndarray:
         """:math:`\\mathbf K^{-1}` times ``rhs`` (a vector or columns), with one step of iterative refinement.
@@ -140,6 +154,10 @@ class SchurActiveSet:
             rough = self._problems <= 1
             columns = self.factors.solve(unit) if rough else self.solve_kkt(unit)
             self._rows[missing] = columns[self.bounded].T
+            if not rough:
+                if self._full is None:
+                    self._full = np.zeros((self.bounded.size, self.kkt.shape[0]))
+                self._full[missing] = columns.T
             self._known[missing] = True
             self._rough[missing] = rough
             self._precision_matrix = None         # from the new columns when next needed
@@ -233,7 +251,8 @@ class SchurActiveSet:
         rhs : ndarray, shape (n_kkt,)
             Right-hand side :math:`\\mathbf r = [-\\mathbf g; \\mathbf b]` of the KKT system.
         unconstrained : ndarray, shape (n_z,) or longer
-            The minimiser without bounds, :math:`\\mathbf K^{-1}\\mathbf r` (its first n_z entries).
+            The minimiser without bounds, :math:`\\mathbf K^{-1}\\mathbf r` (its first n_z entries;
+            given whole, shape (n_kkt,), it also gives the final answer without a new solve).
         lower, upper : ndarray, shape (len(bounded),)
             Bounds of the bounded variables (infinite on a side without bound).
         warm : tuple of two bool ndarrays, optional
@@ -256,6 +275,16 @@ class SchurActiveSet:
             low, high = z0 < lower, z0 > upper
         else:
             low, high = warm[0] & has_lower, warm[1] & has_upper
+        # With most bounded variables fixed (the windows where the rule below tends to cycle), the
+        # reduced problem is small in its free variables; with few, the Schur solves are small.
+        precision = self._precision() if 2 * np.count_nonzero(low | high) > z0.size else None
+        if precision is not None:
+            # The optimal sets of the reduced problem in the bounded variables alone (cheap, dense,
+            # no Schur solve with the factors); the iteration below then checks them with the
+            # factors, normally settling at once.
+            sets = _box_active_set(precision, z0, lower, upper, low, high)
+            if sets is not None:
+                low, high = sets
         seen = set()
         settled = False
         for _ in range(ACTIVE_SET_ITERATIONS):
@@ -295,8 +324,20 @@ class SchurActiveSet:
             z, nu = fixed
         if not active.size:
             return self.solve_kkt(rhs), (low, high)
-        # The answer of the final set from the factors: w = K^-1 (r - E_W^T nu).
+        # The answer of the final set: w = K^-1 (r - E_W^T nu) = w_0 - K^-1 E_W^T nu, from the
+        # refined columns if kept and the whole unconstrained solution w_0 was given.
         index = self.bounded[active]
+        if (self._full is not None and np.asarray(unconstrained).size == rhs.size
+                and not np.any(self._rough[active])):
+            padded = np.zeros(self.bounded.size)
+            padded[active] = nu                   # a product with all rows: no copy of the active ones
+            w = np.asarray(unconstrained) - padded @ self._full
+            # One step of iterative refinement on K w = r - E_W^T nu (as solve_kkt's).
+            extended = rhs.copy()
+            extended[index] -= nu
+            w += self.factors.solve(extended - self.kkt @ w)
+            w[index] = values
+            return w, (low, high)
         extended = rhs.copy()
         extended[index] -= nu
         w = self.solve_kkt(extended)
@@ -398,6 +439,115 @@ class SchurActiveSet:
                 return None
             z = fixed[0]
         return None
+
+
+def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                    low: np.ndarray, high: np.ndarray):
+    """Optimal sets of the box-constrained problem in the bounded variables alone.
+
+    With the other variables minimised out, the window QP is
+    :math:`\\min_{\\mathbf x}\\;\\tfrac12(\\mathbf x - \\mathbf z_0)^T
+    \\boldsymbol\\Lambda(\\mathbf x - \\mathbf z_0)` subject to :math:`\\mathbf l
+    \\le \\mathbf x \\le \\mathbf u`, with :math:`\\boldsymbol\\Lambda =
+    \\mathbf S_{\\mathcal B}^{-1}` the precision of the bounded variables; its
+    gradient :math:`\\boldsymbol\\Lambda(\\mathbf x - \\mathbf z_0)` on a fixed
+    variable is that variable's bound multiplier. The primal-dual rule runs
+    first (it settles in a few steps from a good start); if it repeats a set,
+    a primal active-set method continues from its last point projected on the
+    box: a Newton step on the free variables, cut at the first bound it meets
+    (which is fixed), and, at a minimiser on the free variables, the fixed
+    variable with the most wrong-signed multiplier is released (ties by the
+    lowest index, Bland's rule, which excludes cycling). Every matrix is at
+    most the size of the bounded variables, so a step costs microseconds;
+    the sets found are checked by the caller with the factors.
+
+    Returns
+    -------
+    tuple or None
+        ``(low, high)``, or ``None`` after ``10 len(z0) + 100`` steps or with a
+        singular free block.
+    """
+    size = z0.size
+    has_lower, has_upper = np.isfinite(lower), np.isfinite(upper)
+    best, best_objective = None, np.inf
+    for _ in range(BOX_ITERATIONS):
+        x = _box_minimiser(precision, z0, np.where(low, lower, upper), low | high)
+        if x is None:
+            return None
+        # The rule is not monotone (it can wander far from a nearly optimal start): it stops
+        # at the first set whose point, projected on the box, is no better than the best so far.
+        projected = np.clip(x, lower, upper)
+        objective = _box_objective(precision, z0, projected)
+        if objective >= best_objective:
+            break
+        best, best_objective = projected, objective
+        gradient = precision @ (x - z0)
+        new_low = has_lower & ~high & ((low & (gradient > 0)) | (~low & (x < lower)))
+        new_high = has_upper & ~low & ((high & (gradient < 0)) | (~high & (x > upper)))
+        if np.array_equal(new_low, low) and np.array_equal(new_high, high):
+            return low, high
+        low, high = new_low, new_high
+    # Primal active-set method from the last point, projected on the box.
+    x = np.clip(z0, lower, upper) if best is None else best
+    low, high = has_lower & (x <= lower), has_upper & ~(x <= lower) & (x >= upper)
+    for _ in range(10 * size + 100):
+        fixed = low | high
+        newton = _box_minimiser(precision, z0, x, fixed)
+        if newton is None:
+            return None
+        step = newton - x
+        free = np.flatnonzero(~fixed)
+        # Ratio test: the first bound the step meets.
+        s = step[free]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(s < 0, (lower[free] - x[free]) / s, np.where(s > 0, (upper[free] - x[free]) / s, np.inf))
+        j = int(np.argmin(ratio)) if free.size else -1
+        if free.size and ratio[j] < 1.0:
+            # The Newton step projected on the box fixes every bound it crosses at once; taken
+            # if it lowers the objective more than the step cut at the first bound.
+            projected = np.clip(newton, lower, upper)
+            cut = x.copy()
+            cut[free] += max(ratio[j], 0.0) * s
+            if _box_objective(precision, z0, projected) < _box_objective(precision, z0, cut):
+                x = projected
+                low, high = has_lower & (x <= lower), has_upper & ~(x <= lower) & (x >= upper)
+                continue
+            alpha = max(ratio[j], 0.0)
+            x[free] += alpha * s
+            i = free[j]
+            if s[j] < 0:
+                x[i], low[i] = lower[i], True
+            else:
+                x[i], high[i] = upper[i], True
+            continue
+        x = newton
+        gradient = precision @ (x - z0)
+        wrong = np.where(low, -gradient, np.where(high, gradient, 0.0))
+        k = int(np.argmax(wrong))
+        if wrong[k] <= 0:
+            return low, high
+        low[k] = high[k] = False
+    return None
+
+
+def _box_objective(precision: np.ndarray, z0: np.ndarray, x: np.ndarray) -> float:
+    d = x - z0
+    return float(d @ (precision @ d))
+
+
+def _box_minimiser(precision: np.ndarray, z0: np.ndarray, values: np.ndarray, fixed: np.ndarray):
+    """Minimiser of 1/2 (x - z0)^T Lambda (x - z0) with x fixed at ``values`` where ``fixed``; None if singular."""
+    x = np.where(fixed, values, z0)
+    free = np.flatnonzero(~fixed)
+    if free.size and free.size < z0.size:
+        rows = precision[free]
+        # Lambda is symmetric (from _precision), so its block is factorised as it is.
+        factor, info = lapack.dpotrf(rows[:, free], lower=1, clean=0)
+        if info != 0:
+            return None
+        solution, _ = lapack.dpotrs(factor, rows @ (x - z0), lower=1)
+        x[free] -= solution
+    return x
 
 
 def _cholesky(matrix: np.ndarray):
