@@ -1,8 +1,6 @@
 """Symbolic derivation of generic vehicles against the numeric route, and `vbitools derive` on them."""
 
 import json
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
@@ -168,16 +166,18 @@ def test_derive_cli_json_lists_symbols_and_matrices(capsys):
     assert len(document["matrices"]["rigid_modes"][0]) == 3
 
 
-def test_derive_cli_dangling_reference_exits_2_with_one_line(tmp_path):
+def test_derive_cli_dangling_reference_exits_2_with_one_line(tmp_path, capsys):
+    # In-process (a user mistake is decided before any process-level behaviour matters; the real
+    # process's exit status for a user error is checked in tests/test_cli_errors.py).
     text = EXAMPLE.read_text().replace('axle = "axle4"', 'axle = "axle9"', 1)
     assert text != EXAMPLE.read_text() and tomllib.loads(text)
     path = tmp_path / "dangling.toml"
     path.write_text(text)
-    proc = subprocess.run([sys.executable, "-m", "vbitools.cli", "derive", str(path)], capture_output=True,
-                          text=True)
-    assert proc.returncode == 2 and proc.stdout == ""
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    assert main(["derive", str(path)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in captured.err
     assert lines[0] == ('vbitools derive: error: vehicle.suspensions[4].axle: no axle named "axle9"; '
                         "axles are axle0, axle1, axle2, axle3, axle4")
 
