@@ -11,9 +11,12 @@ two-axle truck was reported unobservable (rank 8 of 10), and the estimate had
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
+from vbitools.cli import main
 from vbitools.modelling.contact_point import contact_point_model, discretize, observability, observability_survey
 from vbitools.pipeline.scenario import load_scenario
 from vbitools.simulation.coupled import simulate
@@ -105,14 +108,11 @@ def test_numeric_model_equals_the_symbolic_basis_route(name):
         np.testing.assert_allclose(numeric, np.asarray(getattr(symbolic, key)), atol=1e-12 * scale)
 
 
-def test_observability_command_at_the_issues_contact_mass():
+def test_observability_command_at_the_issues_contact_mass(capsys):
     # `vbitools observability paper-two-axle --set model.contact_mass=1e-5` said rank 8 of 10 before.
-    import json
-    import subprocess
-    import sys
-
-    proc = subprocess.run([sys.executable, "-m", "vbitools.cli", "observability", "paper-two-axle", "--set",
-                           "model.contact_mass=1e-5", "--json"], capture_output=True, text=True)
-    assert proc.returncode == 0 and "Traceback" not in proc.stderr
-    report = json.loads(proc.stdout)
+    # In-process: the command's report is the claim, not the process.
+    status = main(["observability", "paper-two-axle", "--set", "model.contact_mass=1e-5", "--json"])
+    captured = capsys.readouterr()
+    assert status == 0 and "Traceback" not in captured.err
+    report = json.loads(captured.out)
     assert report["observable"] is True and report["rank"] == 10 and report["n_states"] == 10

@@ -7,10 +7,11 @@ traceback is printed.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import re
 import subprocess
-import sys
 import tomllib
 import warnings
 from importlib import resources
@@ -18,6 +19,7 @@ from importlib import resources
 import numpy as np
 import pytest
 
+from vbitools.cli import main
 from vbitools.errors import ParameterError
 from vbitools.estimation import estimate
 from vbitools.estimation.quality import PoorEstimateWarning, estimate_quality
@@ -28,8 +30,16 @@ from vbitools.physics.vehicles import two_axle
 
 
 def run_cli(*argv):
-    """The command in a subprocess, as a user runs it (warnings and tracebacks reach stderr)."""
-    return subprocess.run([sys.executable, "-m", "vbitools.cli", *argv], capture_output=True, text=True)
+    """The command in this process, its output captured as a user sees it.
+
+    ``main`` shows warnings as ``vbitools: warning: ...`` lines on stderr and prints a bug's traceback
+    there (status 1), as the installed command does; in-process saves a Python start per test (the
+    real process's behaviour is covered by tests/test_cli_errors.py).
+    """
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        status = main([str(arg) for arg in argv])
+    return subprocess.CompletedProcess(["vbitools", *argv], status, stdout.getvalue(), stderr.getvalue())
 
 
 def run_main(capsys, *argv):
