@@ -108,7 +108,7 @@ def test_numeric_model_equals_the_symbolic_basis_route(name):
         np.testing.assert_allclose(numeric, np.asarray(getattr(symbolic, key)), atol=1e-12 * scale)
 
 
-def test_observability_command_at_the_issues_contact_mass(capsys):
+def test_observability_command_at_a_contact_mass_of_ten_milligrams(capsys):
     # `vbitools observability paper-two-axle --set model.contact_mass=1e-5` said rank 8 of 10 before.
     # In-process: the command's report is the claim, not the process.
     status = main(["observability", "paper-two-axle", "--set", "model.contact_mass=1e-5", "--json"])
