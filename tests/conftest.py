@@ -24,3 +24,17 @@ from hypothesis import settings  # noqa: E402
 
 settings.register_profile("vbitools", derandomize=True, deadline=None)
 settings.load_profile("vbitools")
+
+
+#: The longest test modules (measured with ``pytest --durations=0``), longest first. With the default
+#: ``--dist=loadscope`` xdist hands whole modules to the workers in collection order; starting the long
+#: ones first keeps both workers busy to the end instead of leaving one to finish a long module alone.
+_LONG_MODULES = ("test_cli", "test_examples", "test_studies", "test_derivations", "test_mhe",
+                 "test_symbolic_generic", "test_cli_errors", "test_compare", "test_bridge_likelihood",
+                 "test_identification", "test_estimator_family", "test_monitor", "test_robustness",
+                 "test_identify_cli", "test_estimation", "test_defaults")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: index for index, name in enumerate(_LONG_MODULES)}
+    items.sort(key=lambda item: rank.get(Path(str(item.fspath)).stem, len(rank)))   # stable: order kept inside

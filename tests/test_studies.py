@@ -109,12 +109,13 @@ def test_grid_study_rows_and_rerun(tmp_path):
 
 
 def test_a_dask_cluster_gives_the_rows_of_local_processes(tmp_path):
-    # The same study on a Dask LocalCluster with 2 worker processes and on this process gives
-    # the same rows (the study machinery only: the sprung mass's runs are the cheapest).
+    # The same study on a Dask LocalCluster with a worker process and on this process gives
+    # the same rows (the study machinery only: the sprung mass's runs are the cheapest; the runs
+    # travel to another process and back, which is what a cluster of any size does).
     distributed = pytest.importorskip("distributed")
     study_file = _write(tmp_path / "grid.toml", GRID_2X2.replace("paper-two-axle", "paper-sprung-mass"))
     run_study(load_study(study_file), tmp_path / "local", executor=SerialExecutor(), figure=False)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         report = run_study(load_study(study_file), tmp_path / "dask", scheduler=cluster.scheduler_address,
                            figure=False)
