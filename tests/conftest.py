@@ -35,6 +35,6 @@ _LONG_MODULES = ("test_cli", "test_examples", "test_studies", "test_derivations"
                  "test_identify_cli", "test_estimation", "test_defaults")
 
 
-def pytest_collection_modifyitems(session, config, items):
+def pytest_collection_modifyitems(items):
     rank = {name: index for index, name in enumerate(_LONG_MODULES)}
     items.sort(key=lambda item: rank.get(Path(str(item.fspath)).stem, len(rank)))   # stable: order kept inside
