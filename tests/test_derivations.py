@@ -25,7 +25,13 @@ def _run(script: str) -> subprocess.CompletedProcess:
                           cwd=DERIVATIONS, timeout=300, env={**os.environ, "PYTHONHASHSEED": "0"})
 
 
-@pytest.mark.parametrize("script", ["sprung_mass.py", "quarter_car.py", "two_axle.py"])
+@pytest.mark.parametrize("script", [
+    "sprung_mass.py", "quarter_car.py",
+    # 8 s of exact proofs: slow. The default run keeps the two-axle model's checks that are fast:
+    # symbolic = numeric matrices and transfer functions, and the eps-free limit
+    # (tests/test_symbolic.py), and the script machinery through the other two scripts.
+    pytest.param("two_axle.py", marks=pytest.mark.slow),
+])
 def test_derivation_script_proves_its_identities(script):
     result = run(script)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
