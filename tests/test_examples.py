@@ -92,6 +92,7 @@ def test_estimator_family_example(capsys):
     assert min(values[1] for values in rows.values()) <= 15.0
 
 
+@pytest.mark.slow   # 7 s; the study machinery it shows (a grid, its rows, the summary) is in tests/test_studies.py
 def test_parameter_study_example(capsys):
     out = _run("parameter_study.py", capsys)
     tables = out.split("sensor noise ")[1:]
