@@ -157,7 +157,7 @@ def test_detectability_runs_identify_from_the_design_bridge(monkeypatch):
 
     def fake(outcome, **options):
         seen.append(options.get("reference_frequencies"))
-        return types.SimpleNamespace(identified_hz=np.zeros(3))
+        return types.SimpleNamespace(identified_hz=np.zeros(3), uncertainty_hz=np.zeros(3))
 
     monkeypatch.setattr(vbitools.studies.study, "identify_bridge_frequencies", fake)   # where the study calls it
     scenario = load_scenario("paper-two-axle", ["bridge.temperature=30.0", "bridge.damage=[{position = 15.0, "

@@ -86,6 +86,12 @@ named exactly as the key (``run.speed``, ...), ``estimator``, then
     the bridge's finite-element frequency of mode n, Hz;
 ``frequency_error_f<n>``
     ``identified_f<n> / bridge_f<n> - 1``, -;
+``identified_std_f<n>``
+    the identification's standard deviation of ``identified_f<n>``, Hz
+    (:attr:`vbitools.identification.moving_observer.BridgeIdentification.uncertainty_hz`;
+    empty for a one-axle vehicle, whose peak picking gives none; results of
+    older versions, without these columns, are read and resumed with them
+    empty);
 ``run_time``, ``cpu_time``
     wall time and CPU time (of the worker's thread) of the run on its worker
     (imports excluded; a simulation shared by several estimators counts in
@@ -908,10 +914,12 @@ def _group_by_scenario(runs: Sequence[StudyRun]) -> list[list[StudyRun]]:
     return list(groups.values())
 
 
-def _identify(outcome, *, design_reference: bool = False) -> np.ndarray:
-    r"""Identified frequency of each of the first :data:`IDENTIFIED_MODES` bridge modes, Hz (NaN: none).
+def _identify(outcome, *, design_reference: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    r"""Identified frequency of each of the first :data:`IDENTIFIED_MODES` bridge modes and its std, Hz (NaN: none).
 
-    The one place a study identifies frequencies; entry n - 1 is mode n.
+    The one place a study identifies frequencies; entry n - 1 is mode n. The
+    standard deviation is the fit's (``uncertainty_hz``); peak picking gives
+    none (NaN).
     For two or more axles: :func:`vbitools.identification.moving_observer.identify_bridge_frequencies`
     (damped modal responses seen through the mode shapes, fitted to the
     estimated residual; ``docs/analysis.md``). For one axle, which has no
@@ -934,10 +942,10 @@ def _identify(outcome, *, design_reference: bool = False) -> np.ndarray:
         if design_reference:
 
             reference = design_frequencies(outcome.scenario, IDENTIFIED_MODES)
-        identified = identify_bridge_frequencies(outcome, modes=IDENTIFIED_MODES,
-                                                 reference_frequencies=reference).identified_hz
-        return np.asarray(identified, dtype=float)
-    return _peak_frequencies(outcome)
+        found = identify_bridge_frequencies(outcome, modes=IDENTIFIED_MODES, reference_frequencies=reference)
+        return np.asarray(found.identified_hz, dtype=float), np.asarray(found.uncertainty_hz, dtype=float)
+    peaks = _peak_frequencies(outcome)
+    return peaks, np.full(peaks.shape, np.nan)
 
 
 def _peak_frequencies(outcome) -> np.ndarray:
@@ -979,14 +987,17 @@ def _run_metrics(outcome, *, n_axles: int, design_reference: bool = False) -> di
     residual = metrics.get("residual")
     values["residual_rel_rms_error"] = residual["relative_rms_error"] if residual else math.nan
     values["residual_correlation"] = residual["correlation"] if residual else math.nan
-    identified = np.full(IDENTIFIED_MODES, np.nan)
-    found = np.asarray(_identify(outcome, design_reference=design_reference), dtype=float).ravel()[:IDENTIFIED_MODES]
+    identified, spread = np.full(IDENTIFIED_MODES, np.nan), np.full(IDENTIFIED_MODES, np.nan)
+    found, std = (np.asarray(value, dtype=float).ravel()[:IDENTIFIED_MODES]
+                  for value in _identify(outcome, design_reference=design_reference))
     identified[:found.size] = found
+    spread[:std.size] = std
+    spread[~np.isfinite(identified)] = np.nan
     bridge = np.full(IDENTIFIED_MODES, np.nan)
     modes = np.asarray(outcome.simulation.bridge_frequencies, dtype=float).ravel()[:IDENTIFIED_MODES]
     bridge[:modes.size] = modes
     for name, column in (("identified_f", identified), ("bridge_f", bridge),
-                         ("frequency_error_f", identified / bridge - 1.0)):
+                         ("frequency_error_f", identified / bridge - 1.0), ("identified_std_f", spread)):
         values.update({f"{name}{mode + 1}": column[mode] for mode in range(IDENTIFIED_MODES)})
     return {name: float(value) for name, value in values.items()}
 
@@ -1001,14 +1012,14 @@ def _columns(keys: Sequence[str], n_axles: int) -> list[str]:
     columns += [f"rel_rms_error_contact{axle}" for axle in range(n_axles)]
     columns += [f"correlation_contact{axle}" for axle in range(n_axles)]
     columns += ["residual_rel_rms_error", "residual_correlation"]
-    for prefix in ("identified_f", "bridge_f", "frequency_error_f"):
+    for prefix in ("identified_f", "bridge_f", "frequency_error_f", "identified_std_f"):
         columns += [f"{prefix}{mode + 1}" for mode in range(IDENTIFIED_MODES)]
     return columns + ["run_time", "cpu_time", "status", "error", "warnings"]
 
 
 def _is_metric(name: str) -> bool:
     return _current_column(name).startswith(("rel_rms_error_contact", "correlation_contact", "identified_f",
-                                             "frequency_error_f"))
+                                             "frequency_error_f", "identified_std_f"))
 
 
 #: Per-wheel columns of results written by older versions: ``rel_rms_error_axle<i>``, ``correlation_axle<i>``.
@@ -1030,10 +1041,22 @@ class _ResultsTable:
         self._handle = None
 
     def readable(self) -> bool:
-        """True if the file's header is this study's (or the file is empty)."""
+        """True if the file's header is this study's, an older version's of it, or the file is empty."""
         with open(self.path, newline="") as handle:
             header = next(csv.reader(handle), None)
-        return header is None or [_current_column(name) for name in header] == self.columns
+        return header is None or self._older(header) is not None
+
+    def _older(self, header: list[str]) -> list[str] | None:
+        """An older version's header under the current names (None: another study's).
+
+        Older versions named the per-wheel columns ``..._axle<i>`` and wrote
+        no ``identified_std_f<n>`` columns.
+        """
+        current = [_current_column(name) for name in header]
+        if current == self.columns or current == [name for name in self.columns
+                                                  if not name.startswith("identified_std_f")]:
+            return current
+        return None
 
     def load(self) -> dict[str, dict]:
         """Rows by run id; repairs a cut-off last line and writes the header of a new file."""
@@ -1047,20 +1070,19 @@ class _ResultsTable:
                 handle.truncate(len(data))
         reader = csv.reader(io.StringIO(data.decode()))
         header = next(reader, None)
-        renamed = header is not None and header != self.columns \
-            and [_current_column(name) for name in header] == self.columns   # an older version's names
-        if renamed:
-            header = self.columns
-        if header != self.columns:
+        current = None if header is None else self._older(header)
+        if current is None:
             raise StudyError(f"{self.path} has other columns than this study writes "
                              f"({', '.join(header or [])[:80]}...); use --force to start afresh")
+        renamed = header != self.columns   # an older version's names or columns: rewritten under the current ones
         rows: dict[str, dict] = {}
         duplicated = False
         for fields in reader:
-            if len(fields) != len(self.columns):
+            if len(fields) != len(current):
                 duplicated = True  # damaged row: drop it (the run is done again)
                 continue
-            row = dict(zip(self.columns, fields))
+            row = {name: "" for name in self.columns}
+            row.update(zip(current, fields))
             if row["run_id"] in rows:
                 duplicated = True
                 continue
