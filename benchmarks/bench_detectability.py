@@ -75,22 +75,46 @@ def _random_splits(data, settings, splits: int = SPLITS, seed: int = 1):
     condition = np.array(data.condition)
     healthy = np.flatnonzero(condition == "healthy")
     damaged = np.flatnonzero(np.isclose(data.stiffness_loss, 0.1))      # the goal's 10 % loss
+    std = data.std if settings.weighted else None
+    usable = np.isfinite(data.frequencies) if std is None else np.isfinite(data.frequencies) & (std > 0)
     modes = [j for j in range(data.frequencies.shape[1])
-             if np.isfinite(data.frequencies[healthy, j]).mean() >= 0.5]   # as the study: found in half the passes
+             if usable[healthy, j].mean() >= 0.5]   # as the study: found in half the passes
     f, t = data.frequencies[:, modes], data.temperature
+    s = None if std is None else std[:, modes]
     options = {"method": settings.method, "false_alarm_rate": settings.false_alarm_rate,
                "smoothing": settings.smoothing, "clip": settings.clip, "limits": settings.limits}
+
+    def chart(baseline, i):
+        return control_chart(baseline, f[i], None if s is None else s[i], t[i], **options)
+
     rates, detected = [], []
     for _ in range(splits):
         order = rng.permutation(healthy)
         base, held = order[:int(math.ceil(settings.baseline_fraction * healthy.size))], order[
             int(math.ceil(settings.baseline_fraction * healthy.size)):]
-        baseline = learn_baseline(f[base], None, t[base])
+        baseline = learn_baseline(f[base], None if s is None else s[base], t[base])
         series = [rng.choice(held, settings.false_alarm_passes) for _ in range(4)]
-        rates.append(np.mean([control_chart(baseline, f[i], None, t[i], **options).alarm.mean() for i in series]))
+        rates.append(np.mean([chart(baseline, i).alarm.mean() for i in series]))
         series = [rng.choice(damaged, GOAL_PASSES) for _ in range(50)]   # the goal's damage
-        detected.append(np.mean([control_chart(baseline, f[i], None, t[i], **options).detected for i in series]))
+        detected.append(np.mean([chart(baseline, i).detected for i in series]))
     return np.array(rates), np.array(detected)
+
+
+#: The charts compared on the same passes (changes to the study's [detectability] settings).
+VARIANTS = (
+    ("ewma, Gaussian limit, unweighted", {"method": "ewma", "limits": "gaussian", "weighted": False}),
+    ("ewma, bootstrap limit, unweighted", {"method": "ewma", "limits": "bootstrap", "weighted": False}),
+    ("t2, unweighted", {"method": "t2", "limits": "gaussian", "weighted": False}),
+    ("ewma, Gaussian limit, weighted", {"method": "ewma", "limits": "gaussian", "weighted": True, "clip": 4.0}),
+    ("ewma, Gaussian limit, weighted, clip 2", {"method": "ewma", "limits": "gaussian", "weighted": True,
+                                                "clip": 2.0}),
+    ("ewma, Gaussian limit, weighted, clip 1.5", {"method": "ewma", "limits": "gaussian", "weighted": True,
+                                                  "clip": 1.5}),
+    ("ewma, bootstrap limit, weighted", {"method": "ewma", "limits": "bootstrap", "weighted": True, "clip": 4.0}),
+    ("ewma, bootstrap limit, weighted, clip 2", {"method": "ewma", "limits": "bootstrap", "weighted": True,
+                                                 "clip": 2.0}),
+    ("t2, weighted", {"method": "t2", "limits": "gaussian", "weighted": True}),
+)
 
 
 def main() -> None:
@@ -98,13 +122,18 @@ def main() -> None:
     parser.add_argument("--study", default=str(HERE / "detectability.toml"))
     parser.add_argument("--out", default="detectability-out")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--chart-only", action="store_true",
+                        help="chart the identified passes already in --out (its results.csv) without running "
+                             "the study")
+    parser.add_argument("--splits", type=int, default=SPLITS, help="random baseline / held-out splits")
     args = parser.parse_args()
 
     study = load_study(args.study)
     started = time.perf_counter()
-    report = run_study(study, args.out, workers=args.workers)
-    print(f"{report.summary_line()} ({time.perf_counter() - started:.0f} s; load average "
-          f"{', '.join(f'{x:.1f}' for x in os.getloadavg())})")
+    if not args.chart_only:
+        report = run_study(study, args.out, workers=args.workers)
+        print(f"{report.summary_line()} ({time.perf_counter() - started:.0f} s; load average "
+              f"{', '.join(f'{x:.1f}' for x in os.getloadavg())})")
     rows = [row for row in read_results(args.out) if row["status"] == "ok"]
     data = pass_rows(rows)
     modes = 3
@@ -141,13 +170,18 @@ def main() -> None:
         print(f"   {label}: " + "; ".join(parts) + f"; median CPU time of a run {cpu:.1f} s")
 
     settings = DetectabilitySettings.from_table(study.detectability)
-    other = "t2" if settings.method == "ewma" else "ewma"
-    results = {}
-    variants = [(settings.method, {"method": settings.method}), (other, {"method": other, "limits": "gaussian"}),
-                ("ewma, Gaussian limit", {"method": "ewma", "limits": "gaussian"}),
-                ("ewma, clip 1.5", {"method": "ewma", "clip": 1.5, "limits": "gaussian"}),
-                ("ewma, bootstrap limit", {"method": "ewma", "limits": "bootstrap"}),
-                ("ewma, bootstrap limit, clip 2", {"method": "ewma", "clip": 2.0, "limits": "bootstrap"})]
+    if data.std is not None:
+        healthy = np.array(data.condition) == "healthy"
+        ok = healthy & np.isfinite(data.frequencies[:, 0]) & np.isfinite(data.std[:, 0])
+        error = data.frequencies[ok, 0] - np.array([row["bridge_f1"] for row in rows])[ok]
+        z = error / data.std[ok, 0]
+        print(f"   healthy f1 reported std: median {100 * np.median(data.std[ok, 0] / data.frequencies[ok, 0]):.3f} "
+              f"%, 5-95 % range {100 * np.quantile(data.std[ok, 0] / data.frequencies[ok, 0], 0.05):.3f}-"
+              f"{100 * np.quantile(data.std[ok, 0] / data.frequencies[ok, 0], 0.95):.3f} % of f1; "
+              f"z = error / std after the mean error: RMS {np.sqrt(np.mean((z - z.mean()) ** 2)):.2f}, "
+              f"|z| > 3 in {np.mean(np.abs(z - z.mean()) > 3):.1%}")
+    results, splits = {}, {}
+    variants = [("the study's chart", {})] + list(VARIANTS)
     for name, changes in variants:
         chosen = dataclasses.replace(settings, **changes)
         started = time.perf_counter()
@@ -155,35 +189,44 @@ def main() -> None:
         results[name] = result
         print(f"\n3. {name} ({time.perf_counter() - started:.1f} s to resample)")
         print("   " + format_detectability(result).replace("\n", "\n   "))
-        print(f"   baseline: {result.baseline.n_passes} passes, residual std "
-              f"{', '.join(f'{100 * s / m:.3f} %' for s, m in zip(result.baseline.std_hz, result.baseline.mean_hz))}"
-              f" of the mean, slope "
-              f"{', '.join(f'{100 * b / m:+.3f} %/degC' for b, m in zip(result.baseline.slope_hz_per_degc, result.baseline.mean_hz))}")
-    print(f"\n4. {settings.method} over {SPLITS} random splits of the healthy passes into baseline and held-out "
+        line = (f"   baseline: {result.baseline.n_passes} passes, residual std "
+                f"{', '.join(f'{100 * s / m:.3f} %' for s, m in zip(result.baseline.std_hz, result.baseline.mean_hz))}"
+                f" of the mean, slope "
+                f"{', '.join(f'{100 * b / m:+.3f} %/degC' for b, m in zip(result.baseline.slope_hz_per_degc, result.baseline.mean_hz))}")
+        if result.baseline.weighted:
+            line += (", between-pass std tau " + ", ".join(f"{100 * b / m:.3f} %" for b, m in zip(
+                result.baseline.between_std_hz, result.baseline.mean_hz)) + " of the mean")
+        print(line)
+    print(f"\n4. over {args.splits} random splits of the healthy passes into baseline and held-out "
           f"halves (the limit's false-alarm probability is an average over baselines)")
-    for limits in dict.fromkeys([settings.limits, "gaussian", "bootstrap"]):
-        chosen = dataclasses.replace(settings, method="ewma" if limits == "bootstrap" else settings.method,
-                                     limits=limits)
-        print(f"   {chosen.method}, {limits} limit:")
-        rates, detected = _random_splits(data, chosen)
+    for name, changes in variants:
+        chosen = dataclasses.replace(settings, **changes)
+        print(f"   {name}:")
+        started = time.perf_counter()
+        rates, detected = _random_splits(data, chosen, splits=args.splits)
         print(f"     per-pass false-alarm rate: median {np.median(rates):.4f}, mean {np.mean(rates):.4f}, quartiles "
               f"{np.quantile(rates, 0.25):.4f}-{np.quantile(rates, 0.75):.4f}, range {min(rates):.4f}-"
-              f"{max(rates):.4f}")
+              f"{max(rates):.4f}; above {GOAL_FALSE_ALARMS} in {np.mean(rates > GOAL_FALSE_ALARMS):.0%} of the splits")
         print(f"     detected within {GOAL_PASSES} passes: mean {np.mean(detected):.3f}, worst split "
-              f"{min(detected):.3f}")
+              f"{min(detected):.3f} ({time.perf_counter() - started:.0f} s)")
+        splits[name] = rates, detected
 
-    result = results[settings.method if settings.limits == "gaussian" else "ewma, bootstrap limit"]
+    result = results["the study's chart"]
     goal = next(label for label, zones in zip(data.condition, data.damage)
                 if zones and math.isclose(max(z["stiffness_loss"] for z in zones), 0.1))
     damaged = [entry for entry in result.table if entry["condition"] == goal and entry["passes"] == GOAL_PASSES]
     rate = damaged[0]["detection_rate"] if damaged else math.nan
     delay = damaged[0]["median_delay"] if damaged else math.nan
     false_alarms = result.per_pass_false_alarm_rate
-    holds = rate >= GOAL_DETECTION and false_alarms <= GOAL_FALSE_ALARMS
-    print(f"\ngoal ({settings.method}, {settings.limits} limit): detected within {GOAL_PASSES} passes in {rate:.3f} of the series "
+    rates, detected = splits["the study's chart"]
+    holds = rate >= GOAL_DETECTION and false_alarms <= GOAL_FALSE_ALARMS and np.mean(rates) <= GOAL_FALSE_ALARMS
+    print(f"\ngoal ({settings.method}, {settings.limits} limit, {'weighted' if result.baseline.weighted else 'unweighted'}"
+          f"): detected within {GOAL_PASSES} passes in {rate:.3f} of the series "
           f"(>= {GOAL_DETECTION}), median delay {delay:g} passes; per-pass false-alarm rate "
           f"{false_alarms:.4f} over {settings.false_alarm_series} x {settings.false_alarm_passes} healthy passes "
-          f"(<= {GOAL_FALSE_ALARMS}): {'holds' if holds else 'does not hold'}")
+          f"for the run-order baseline, {np.median(rates):.4f} median and {np.mean(rates):.4f} mean over "
+          f"{rates.size} random baselines (<= {GOAL_FALSE_ALARMS}, run order and mean): "
+          f"{'holds' if holds else 'does not hold'}")
 
 
 if __name__ == "__main__":

@@ -198,9 +198,11 @@ def test_baseline_is_robust_to_missing_modes_and_outliers():
     assert np.all(np.abs(robust.mean_hz - reference.mean_hz) < 4 * scale)
     assert np.all(np.abs(robust.std_hz / reference.std_hz - 1) < 0.25)
     assert np.all(robust.passes_used <= n) and robust.effective_passes < n
-    # a pass with a mode missing is charted on the others
-    chart = control_chart(robust, np.array([[np.nan, F0[1], F0[2]]]) * 1.0, None, [20.0], method="t2")
+    # a pass with a mode missing is charted on the others (the baseline is weighted: the pass gives its std)
+    chart = control_chart(robust, np.array([[np.nan, F0[1], F0[2]]]), [[np.nan, 0.01, 0.01]], [20.0], method="t2")
     assert chart.contributions[0, 0] == 0 and np.isfinite(chart.statistic[0])
+    plain = control_chart(reference, np.array([[np.nan, F0[1], F0[2]]]), None, [20.0], method="t2")
+    assert plain.contributions[0, 0] == 0 and np.isfinite(plain.statistic[0])
 
 
 def test_user_mistakes_raise_the_project_errors():
@@ -277,3 +279,95 @@ def test_bootstrap_limit_refuses_bad_settings():
         control_chart(baseline, _passes(rng, 3), method="t2", limits="bootstrap")
     with pytest.raises(ParameterError, match="resamples"):
         control_chart(baseline, _passes(rng, 3), limits="bootstrap", resamples=10)
+
+
+# --- weighted baselines: each pass standardised by its own std --------------------------------------------
+
+def _weighted_passes(rng, n, *, temperature=None, between=0.0, spread=0.6, median=0.04):
+    """One mode at 4.2 Hz (-0.2 %/deg C) whose passes have stds (Hz) varying lognormally about `median`,
+    errors N(0, std^2 + between^2): a reported std that is right, plus scatter it does not explain."""
+    s = median * np.exp(spread * rng.normal(size=n))
+    dt = np.zeros(n) if temperature is None else np.asarray(temperature) - 20.0
+    f = 4.2 * (1.0 - 0.002 * dt) + rng.normal(size=n) * np.sqrt(s ** 2 + between ** 2)
+    return f[:, None], s[:, None]
+
+
+def test_between_pass_variance_is_the_paule_mandel_root():
+    # With equal stds s the Paule-Mandel equation sum r^2 / (s^2 + tau^2) = k - terms has the closed-form
+    # root tau^2 = max(0, sample variance about the fitted line - s^2), and the weighted line is the ordinary one.
+    rng = np.random.default_rng(21)
+    n = 40
+    t = rng.uniform(10, 30, n)
+    f = 4.2 * (1.0 - 0.002 * (t - 20.0)) + 0.05 * rng.normal(size=n)
+    for s in (0.02, 0.08):       # tau^2 > 0, then tau^2 = 0 (the stds explain more than the scatter)
+        baseline = learn_baseline(f[:, None], np.full((n, 1), s), t)
+        slope, intercept = np.polyfit(t - t.mean(), f, 1)
+        variance = np.sum((f - intercept - slope * (t - t.mean())) ** 2) / (n - 2)
+        assert baseline.weighted and baseline.outliers.sum() == 0
+        assert baseline.between_std_hz[0] ** 2 == pytest.approx(max(0.0, variance - s ** 2), rel=1e-7, abs=1e-12)
+        assert baseline.mean_hz[0] == pytest.approx(intercept, rel=1e-12)
+        assert baseline.slope_hz_per_degc[0] == pytest.approx(slope, rel=1e-9)
+        # the estimates' covariance is the weighted least-squares one, (X' W X)^-1
+        x = np.column_stack([np.ones(n), t - t.mean()])
+        expected = np.linalg.inv(x.T @ x / (s ** 2 + baseline.between_std_hz[0] ** 2))
+        # (the off-diagonal is zero: dt is centred; the atol is rounding of the variances' size)
+        np.testing.assert_allclose(baseline.estimate_covariance_hz2, expected, rtol=1e-9,
+                                   atol=1e-12 * expected.max())
+
+
+def test_weighted_ewma_statistic_and_limit_match_the_closed_form():
+    # One mode, no temperature, stds that explain all the scatter (tau = 0): the weighted mean
+    # a = sum(f / s^2) / sum(1 / s^2) has variance 1 / sum(1 / s^2); the chart's input is the clipped
+    # -r_k / s_k and its EWMA has variance kappa(c) sum w^2 + P(c)^2 (sum_k w_k / s_k)^2 / sum(1 / s_i^2),
+    # kappa and P the clipped normal's variance and slope (computed here from their integrals).
+    rng = np.random.default_rng(22)
+    n, lam, clip = 50, 0.1, 2.0
+    s_base = 0.04 * np.exp(0.6 * rng.normal(size=n))
+    f_base = 4.2 + 0.5 * s_base * rng.normal(size=n)      # scatter below the stds: tau = 0
+    baseline = learn_baseline(f_base[:, None], s_base[:, None])
+    assert baseline.between_std_hz[0] == 0.0
+    weights = 1.0 / s_base ** 2
+    assert baseline.mean_hz[0] == pytest.approx(np.sum(weights * f_base) / np.sum(weights), rel=1e-12)
+    f_new, s_new = _weighted_passes(rng, 30)
+    chart = control_chart(baseline, f_new, s_new, smoothing=lam, clip=clip, false_alarm_rate=0.01)
+    y = np.clip(-(f_new[:, 0] - baseline.mean_hz[0]) / s_new[:, 0], -clip, clip)
+    z, w_sum, g_sum, expected, limit = 0.0, 0.0, 0.0, [], []
+    kappa = (stats.norm.expect(lambda v: np.clip(v, -clip, clip) ** 2, lb=-12, ub=12))
+    slope = stats.norm.cdf(clip) - stats.norm.cdf(-clip)
+    for k in range(30):
+        z = lam * y[k] + (1 - lam) * z
+        w_sum = (1 - lam) ** 2 * w_sum + lam ** 2
+        g_sum = (1 - lam) * g_sum + lam / s_new[k, 0]
+        expected.append(z)
+        limit.append(stats.norm.ppf(0.99) * math.sqrt(kappa * w_sum + slope ** 2 * g_sum ** 2 / np.sum(weights)))
+    np.testing.assert_allclose(chart.statistic, expected, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(chart.limit, limit, rtol=1e-7)
+    np.testing.assert_allclose(chart.contributions[:, 0], chart.statistic, rtol=1e-9, atol=1e-12)
+    with pytest.raises(MismatchError, match="std"):
+        control_chart(baseline, f_new)
+    with pytest.raises(ParameterError, match="weighted"):
+        learn_baseline(f_base[:, None], None, weighted=True)
+
+
+def test_weighted_ewma_false_alarm_rate_is_the_stated_one(rng_seed):
+    # Each replication learns its own 50-pass weighted baseline at 20 +- 10 deg C (stds varying over a
+    # factor of about 10, scatter they do not explain tau = 0.02 Hz) and charts 25 new passes with the
+    # Huber-clipped EWMA (clip 2); the 25th pass's alarm is one Bernoulli outcome of probability alpha.
+    # The limit neglects the error of tau's estimate and uses the first-order effect of the baseline's error
+    # on the clipped input: the band (3.5 binomial sd) is wide enough to hold that, not a factor 1.5.
+    # The unweighted chart of the same passes (their tails of large std not down-weighted) alarms more.
+    rng = np.random.default_rng(rng_seed + 5)
+    alpha, n, replications = 0.1, 50, 240
+    weighted = unweighted = 0
+    for _ in range(replications):
+        t_base, t_new = rng.uniform(10, 30, n), rng.uniform(10, 30, 25)
+        f_base, s_base = _weighted_passes(rng, n, temperature=t_base, between=0.02, spread=0.8)
+        f_new, s_new = _weighted_passes(rng, 25, temperature=t_new, between=0.02, spread=0.8)
+        chart = control_chart(learn_baseline(f_base, s_base, t_base), f_new, s_new, t_new, clip=2.0,
+                              false_alarm_rate=alpha)
+        weighted += chart.alarm[-1]
+        plain = control_chart(learn_baseline(f_base, None, t_base), f_new, None, t_new, clip=2.0,
+                              false_alarm_rate=alpha)
+        unweighted += plain.alarm[-1]
+    low, high = _binomial_band(alpha, replications)
+    assert low <= weighted <= high

@@ -52,7 +52,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
+from scipy import optimize, stats
 from scipy.signal import lfilter
 
 from vbitools.errors import MismatchError, ParameterError
@@ -71,6 +71,7 @@ __all__ = [
     "DEFAULT_CLIP",
     "LIMITS",
     "DEFAULT_RESAMPLES",
+    "clipped_moments",
 ]
 
 #: Control-chart methods of :func:`control_chart`.
@@ -103,7 +104,7 @@ def _frozen(value, dtype=float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Baseline:
-    """What a healthy bridge's passes look like (:func:`learn_baseline`).
+    r"""What a healthy bridge's passes look like (:func:`learn_baseline`).
 
     Attributes
     ----------
@@ -138,6 +139,26 @@ class Baseline:
     temperature_deviation : ndarray, shape (n_passes,)
         Temperature of each baseline pass less :attr:`reference_temperature`,
         °C (zeros without temperature).
+    weighted : bool
+        Whether the passes are weighted by their standard deviations
+        (:func:`learn_baseline` with ``std``): the line is then fitted by
+        weighted least squares and the chart standardises each pass by its
+        own standard deviation.
+    between_std_hz : ndarray, shape (m,)
+        Weighted baselines: the pass-to-pass scatter :math:`\tau_j` that the
+        passes' standard deviations do not explain, Hz (Paule-Mandel
+        estimate; NaN unweighted).
+    correlation : ndarray, shape (m, m)
+        Weighted baselines: correlation of the standardised residuals
+        between modes, - (NaN unweighted).
+    estimate_covariance_hz2 : ndarray, shape (m * terms, m * terms)
+        Weighted baselines: covariance of the fitted intercepts and slopes,
+        ordered ``a_1, b_1, a_2, b_2, ...`` (``a_1, a_2, ...`` without
+        temperature), Hz^2, Hz^2/°C and Hz^2/°C^2 (empty unweighted).
+    scale_hz : ndarray, shape (n_passes, m)
+        Weighted baselines: each entry's total standard deviation
+        :math:`\sqrt{s_{pj}^2 + \tau_j^2}`, Hz (NaN where not found; empty
+        unweighted).
     """
 
     mean_hz: np.ndarray
@@ -152,11 +173,17 @@ class Baseline:
     n_passes: int = 0
     residuals_hz: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
     temperature_deviation: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    weighted: bool = False
+    between_std_hz: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    correlation: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
+    estimate_covariance_hz2: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
+    scale_hz: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
     _bootstrap: dict = field(repr=False, compare=False, default_factory=dict)   # resampled baselines, by seed
 
     def __post_init__(self) -> None:
         for name in ("mean_hz", "slope_hz_per_degc", "covariance_hz2", "median_std_hz", "residuals_hz",
-                     "temperature_deviation"):
+                     "temperature_deviation", "between_std_hz", "correlation", "estimate_covariance_hz2",
+                     "scale_hz"):
             object.__setattr__(self, name, _frozen(getattr(self, name)))
         for name in ("passes_used", "pair_counts"):
             object.__setattr__(self, name, _frozen(getattr(self, name), int))
@@ -325,7 +352,7 @@ def ewma_variance(smoothing: float, passes: int | None = None) -> float:
 
 
 # --- the baseline --------------------------------------------------------------------------------
-def learn_baseline(frequencies, std=None, temperature=None, *, passes=None) -> Baseline:
+def learn_baseline(frequencies, std=None, temperature=None, *, passes=None, weighted=None) -> Baseline:
     r"""Learn a healthy bridge's frequencies, their temperature dependence and scatter.
 
     Mode by mode, over the passes in which the mode was found (finite
@@ -353,6 +380,18 @@ def learn_baseline(frequencies, std=None, temperature=None, *, passes=None) -> B
     passes : int, slice, bool mask or index array, optional
         The passes (rows) to learn from: an int takes the first that many
         (default: all).
+    weighted : bool, optional
+        Weight the passes by their ``std`` (default: when ``std`` is
+        given). Mode by mode, each entry's variance is
+        :math:`s_{pj}^2 + \tau_j^2`, with :math:`\tau_j^2` the scatter the
+        stds do not explain (Paule-Mandel: the value at which the weighted
+        residuals' sum of squares equals its expectation, the count less
+        the fitted terms; zero when the stds explain all of it); the line
+        is fitted by weighted least squares, the outlier rule applies to
+        the standardised residuals :math:`r_{pj} / \sqrt{s_{pj}^2 +
+        \tau_j^2}`, and the chart standardises each new pass by its own
+        std (:func:`control_chart`). A pass with a large std then counts
+        less.
 
     Returns
     -------
@@ -366,6 +405,12 @@ def learn_baseline(frequencies, std=None, temperature=None, *, passes=None) -> B
         must differ for a slope.
     """
     f, s, t = _inputs(frequencies, std, temperature, what="learn_baseline")
+    if weighted is None:
+        weighted = s is not None
+    elif not isinstance(weighted, (bool, np.bool_)):
+        raise ParameterError(f"learn_baseline: weighted must be True or False, got {weighted!r}")
+    if weighted and s is None:
+        raise ParameterError("learn_baseline: weighted=True needs the passes' std (Hz)")
     rows = _rows(passes, f.shape[0])
     f = f[rows]
     s = s[rows] if s is not None else None
@@ -385,11 +430,13 @@ def learn_baseline(frequencies, std=None, temperature=None, *, passes=None) -> B
                                  f"temperature out)")
     else:
         t_ref, spread, dt = float("nan"), float("nan"), np.zeros(n)
+    minimum = m + terms + 1
+    if weighted:
+        return _weighted_baseline(f, s, valid, dt, t_ref, spread, terms, minimum)
     mean = np.full(m, np.nan)
     slope = np.zeros(m)
     kept = np.zeros((n, m), dtype=bool)
     residual = np.full((n, m), np.nan)
-    minimum = m + terms + 1
     for j in range(m):
         ok = valid[:, j]
         if np.count_nonzero(ok) < minimum:
@@ -427,6 +474,110 @@ def learn_baseline(frequencies, std=None, temperature=None, *, passes=None) -> B
                     temperature_spread=spread, passes_used=kept.sum(axis=0), pair_counts=pairs,
                     outliers=valid & ~kept, median_std_hz=median_std, n_passes=n, residuals_hz=residual,
                     temperature_deviation=dt)
+
+
+def _weighted_baseline(f, s, valid, dt, t_ref, spread, terms, minimum) -> Baseline:
+    """:func:`learn_baseline` with the passes weighted by their standard deviations (``weighted=True``)."""
+    n, m = f.shape
+    design = np.ones((n, terms))
+    if terms == 2:
+        design[:, 1] = dt
+    mean, slope, tau2 = np.full(m, np.nan), np.zeros(m), np.zeros(m)
+    kept = np.zeros((n, m), dtype=bool)
+    residual = np.full((n, m), np.nan)
+    influence = np.zeros((m, terms, n))            # the estimates' weights on the entries: theta_j = H_j f_j
+    for j in range(m):
+        ok = valid[:, j]
+        if np.count_nonzero(ok) < minimum:
+            raise ParameterError(f"learn_baseline: mode {j + 1} was found in {np.count_nonzero(ok)} of {n} "
+                                 f"passes; a baseline of {m} mode(s) needs at least {minimum} per mode")
+        if terms == 2 and not np.ptp(dt[ok]) > 0:
+            raise ParameterError("learn_baseline: the passes in which a mode was found all have the same "
+                                 "temperature; a temperature model needs passes at different temperatures")
+        keep = ok.copy()
+        for _ in range(20):
+            between = _paule_mandel(design[keep], f[keep, j], s[keep, j])
+            theta = _weighted_line(design[keep], f[keep, j], 1.0 / (s[keep, j] ** 2 + between))
+            standardised = (f[:, j] - design @ theta) / np.sqrt(s[:, j] ** 2 + between)
+            centre = np.median(standardised[keep])
+            scale = 1.4826 * np.median(np.abs(standardised[keep] - centre))
+            if not scale > 0:
+                new = ok.copy()
+            else:
+                with np.errstate(invalid="ignore"):
+                    new = ok & (np.abs(standardised - centre) <= OUTLIER_THRESHOLD * scale)
+            if np.count_nonzero(new) < minimum or np.array_equal(new, keep):
+                break
+            keep = new
+        between = _paule_mandel(design[keep], f[keep, j], s[keep, j])
+        w = 1.0 / (s[keep, j] ** 2 + between)
+        theta = _weighted_line(design[keep], f[keep, j], w)
+        normal = design[keep].T @ (w[:, None] * design[keep])
+        influence[j][:, keep] = np.linalg.solve(normal, (w[:, None] * design[keep]).T)
+        mean[j] = theta[0]
+        slope[j] = theta[1] if terms == 2 else 0.0
+        tau2[j] = between
+        kept[:, j] = keep
+        residual[ok, j] = f[ok, j] - design[ok] @ theta
+    pairs = kept.T.astype(int) @ kept.astype(int)
+    if pairs.min() < minimum:
+        j, k = np.unravel_index(int(np.argmin(pairs)), pairs.shape)
+        raise ParameterError(f"learn_baseline: modes {j + 1} and {k + 1} were both found in only {pairs[j, k]} "
+                             f"passes; the covariance needs at least {minimum}")
+    scale = np.where(valid, np.sqrt(np.where(valid, s, 0.0) ** 2 + tau2[None, :]), np.nan)
+    filled = np.where(kept, residual, 0.0)
+    covariance = _positive_definite(0.5 * ((filled.T @ filled) / (pairs - terms)
+                                           + ((filled.T @ filled) / (pairs - terms)).T))
+    standardised = np.where(kept, residual / np.where(valid, scale, 1.0), 0.0)
+    correlation = (standardised.T @ standardised) / (pairs - terms)
+    root = np.sqrt(np.diag(correlation))
+    correlation = _positive_definite(0.5 * (correlation + correlation.T) / np.outer(root, root))
+    # covariance of the estimates: entries of different passes are independent, those of one pass correlated
+    # as the standardised residuals are; Cov(theta_j, theta_k) = H_j diag(R_jk rho_j rho_k [both kept]) H_k'
+    rho = np.where(kept, scale, 0.0)
+    blocks = np.zeros((m, terms, m, terms))
+    for j in range(m):
+        for k in range(m):
+            weights = correlation[j, k] * rho[:, j] * rho[:, k]
+            blocks[j, :, k, :] = (influence[j] * weights[None, :]) @ influence[k].T
+    estimate_covariance = blocks.reshape(m * terms, m * terms)
+    median_std = np.array([np.median(s[kept[:, j], j]) for j in range(m)])
+    return Baseline(mean_hz=mean, slope_hz_per_degc=slope, covariance_hz2=covariance, reference_temperature=t_ref,
+                    temperature_spread=spread, passes_used=kept.sum(axis=0), pair_counts=pairs,
+                    outliers=valid & ~kept, median_std_hz=median_std, n_passes=n, residuals_hz=residual,
+                    temperature_deviation=dt, weighted=True, between_std_hz=np.sqrt(tau2),
+                    correlation=correlation, estimate_covariance_hz2=0.5 * (estimate_covariance
+                                                                           + estimate_covariance.T),
+                    scale_hz=scale)
+
+
+def _weighted_line(design: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Weighted least-squares coefficients of ``y`` on the columns of ``design``."""
+    return np.linalg.solve(design.T @ (w[:, None] * design), design.T @ (w * y))
+
+
+def _paule_mandel(design: np.ndarray, y: np.ndarray, s: np.ndarray) -> float:
+    r"""The between-pass variance :math:`\tau^2` of the Paule-Mandel estimator, Hz^2.
+
+    The root of :math:`Q(\tau^2) = \sum_p (y_p - x_p^\top \hat\theta)^2 / (s_p^2 + \tau^2) = k - t`
+    (k entries, t fitted terms; :math:`\hat\theta` the weighted fit at that :math:`\tau^2`), which
+    decreases in :math:`\tau^2`; zero when :math:`Q(0) \le k - t` (the stds explain the scatter). The
+    iterated DerSimonian-Laird estimator of meta-analysis ("Consensus values and weighting factors").
+    """
+    target = y.size - design.shape[1]
+
+    def excess(tau2: float) -> float:
+        w = 1.0 / (s ** 2 + tau2)
+        r = y - design @ _weighted_line(design, y, w)
+        return float(np.sum(w * r ** 2)) - target
+
+    if excess(0.0) <= 0:
+        return 0.0
+    ordinary = y - design @ np.linalg.lstsq(design, y, rcond=None)[0]
+    upper = float(np.sum(ordinary ** 2)) / target      # Q(upper) < target (the note in the docs)
+    if not excess(upper) < 0:
+        upper *= 2.0
+    return float(optimize.brentq(excess, 0.0, upper, xtol=1e-12 * upper, rtol=1e-10))
 
 
 def _line(dt: np.ndarray, y: np.ndarray, terms: int) -> tuple[float, float]:
@@ -580,6 +731,13 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
     if s is not None:
         valid &= np.isfinite(s) & (s > 0)
     residual = np.where(valid, f - baseline.predicted_hz(t), np.nan)
+    if baseline.weighted:
+        if s is None:
+            raise MismatchError("control_chart: the baseline weights the passes by their std; give the passes' "
+                                "std (Hz), or learn the baseline with weighted=False")
+        return _weighted_chart(baseline, residual, s, valid, t, method=method, alpha=alpha, smoothing=smoothing,
+                               direction=direction, clip=clip, limits=limits, resamples=int(resamples),
+                               seed=int(seed))
     n_base = baseline.effective_passes
     nu = baseline.degrees_of_freedom
     dt = (t - baseline.reference_temperature) if t is not None else np.zeros(n)
@@ -700,6 +858,174 @@ def _bootstrap_limit(baseline: Baseline, u: np.ndarray, dt: np.ndarray, lam: flo
     y = np.zeros((resamples, passes))
     for j in range(baseline.n_modes):
         y += (pool[index, j] - intercept_error[:, j, None] - slope_error[:, j, None] * dt[None, :]) * u[None, :, j]
+    z = lfilter([lam], [1.0, -(1.0 - lam)], np.clip(y, -bound, bound), axis=1)
+    return np.quantile(z, 1.0 - alpha, axis=0)
+
+
+# --- the chart of a weighted baseline ------------------------------------------------------------
+def clipped_moments(clip: float) -> tuple[float, float]:
+    r"""Variance and mean slope of a standard normal value clipped to :math:`\pm c` (Huber's :math:`\psi_c`), -.
+
+    :math:`E\,\psi_c(Y)^2 = 2\Phi(c) - 1 - 2c\varphi(c) + 2c^2(1 - \Phi(c))` and
+    :math:`E\,\psi_c'(Y) = 2\Phi(c) - 1` for :math:`Y \sim N(0, 1)`: the first scales the EWMA's variance
+    due to the passes' own scatter, the second (squared) that due to a small baseline error, which
+    shifts the clipped value by :math:`\psi_c'` times itself on average.
+
+    Parameters
+    ----------
+    clip : float
+        c, standard deviations, > 0.
+
+    Returns
+    -------
+    tuple of float
+        ``(variance, slope)``.
+    """
+    c = _check_positive_number("clip", clip, "standard deviations")
+    inside = 2.0 * stats.norm.cdf(c) - 1.0
+    variance = inside - 2.0 * c * stats.norm.pdf(c) + 2.0 * c * c * stats.norm.sf(c)
+    return float(variance), float(inside)
+
+
+def _design_rows(dt: np.ndarray, terms: int) -> np.ndarray:
+    return np.ones((dt.size, 1)) if terms == 1 else np.column_stack([np.ones(dt.size), dt])
+
+
+def _weighted_chart(baseline: Baseline, residual, s, valid, t, *, method, alpha, smoothing, direction, clip,
+                    limits, resamples, seed) -> Chart:
+    """:func:`control_chart` of a weighted baseline: each pass standardised by its own std."""
+    n, m = residual.shape
+    terms = 2 if baseline.with_temperature else 1
+    dt = (t - baseline.reference_temperature) if t is not None else np.zeros(n)
+    tau2 = baseline.between_std_hz ** 2
+    scale = np.where(valid, np.sqrt(np.where(valid, s, 0.0) ** 2 + tau2[None, :]), 1.0)
+    standardised = np.where(valid, residual / scale, 0.0)
+    correlation = baseline.correlation
+    estimates = baseline.estimate_covariance_hz2.reshape(m, terms, m, terms)
+    x = _design_rows(dt, terms)                                     # (n, terms)
+    statistic = np.full(n, np.nan)
+    limit = np.full(n, np.inf)
+    contributions = np.zeros((n, m))
+    lam = float("nan")
+    patterns, group = np.unique(valid, axis=0, return_inverse=True)
+    group = group.ravel()
+    if method == "t2":
+        # Var r_p = D_p R D_p + X_p C X_p' (scatter + the baseline's error at the pass's temperature)
+        error = np.einsum("pa,jakb,pb->pjk", x, estimates, x)       # (n, m, m)
+        for index, pattern in enumerate(patterns):
+            S = np.flatnonzero(pattern)
+            rows = np.flatnonzero(group == index)
+            if S.size == 0:
+                continue
+            d = scale[np.ix_(rows, S)]
+            total = correlation[np.ix_(S, S)][None] * d[:, :, None] * d[:, None, :] + error[np.ix_(rows, S, S)]
+            r = residual[np.ix_(rows, S)]
+            weighted = np.linalg.solve(total, r[:, :, None])[:, :, 0]
+            part = r * weighted
+            contributions[np.ix_(rows, S)] = part
+            statistic[rows] = part.sum(axis=1)
+            limit[rows] = float(stats.chi2.ppf(1.0 - alpha, S.size))
+        return _finish("t2", statistic, limit, contributions, residual, alpha, lam)
+    lam = _check_smoothing(smoothing)
+    bound = _check_positive_number("clip", clip, "standard deviations")
+    d = -baseline.mean_hz if direction is None else np.asarray(direction, dtype=float).reshape(-1)
+    if d.size != m or not np.all(np.isfinite(d)) or not np.any(d != 0):
+        raise ParameterError(f"direction must be {m} finite frequency changes (Hz), not all zero, got "
+                             f"{direction!r}")
+    u = np.zeros((n, m))       # each pass's unit projection of its standardised residual
+    for index, pattern in enumerate(patterns):
+        S = np.flatnonzero(pattern)
+        rows = np.flatnonzero(group == index)
+        if S.size == 0:
+            continue
+        shift = d[S][None, :] / scale[np.ix_(rows, S)]              # the loss's direction in standard deviations
+        weighted = np.linalg.solve(correlation[np.ix_(S, S)], shift.T).T
+        norm = np.sqrt(np.maximum(np.sum(shift * weighted, axis=1), 0.0))
+        good = norm > 0
+        u[np.ix_(rows[good], S)] = weighted[good] / norm[good, None]
+    seen = np.flatnonzero(valid.any(axis=1))
+    if seen.size:
+        terms_y = u[seen] * standardised[seen]
+        y = terms_y.sum(axis=1)
+        factor = np.minimum(1.0, bound / np.maximum(np.abs(y), 1e-300))     # Huber's clip, each mode's share alike
+        terms_y *= factor[:, None]
+        y = y * factor
+
+        def smooth(values, gain=lam, pole=1.0 - lam):
+            return lfilter([gain], [1.0, -pole], values, axis=0)
+
+        z = smooth(y)
+        part = smooth(terms_y)
+        latest = np.searchsorted(seen, np.arange(n), side="right") - 1
+        on = latest >= 0
+        statistic[on] = z[latest[on]]
+        contributions[on] = part[latest[on]]
+        if limits == "bootstrap":
+            bound_z = _weighted_bootstrap_limit(baseline, u[seen], scale[seen], dt[seen], lam, bound, alpha,
+                                                resamples, seed)
+        else:
+            spread, slope = clipped_moments(bound)
+            noise = smooth(np.ones(seen.size), lam ** 2, (1.0 - lam) ** 2)
+            # the baseline's error enters pass k's input as -(u_k / rho_k) . (da + db dt_k)
+            g = u[seen] / scale[seen]                                            # (p, m)
+            c = smooth(g[:, :, None] * x[seen][:, None, :])                      # (p, m, terms)
+            error = np.einsum("pja,jakb,pkb->p", c, estimates, c)
+            bound_z = float(stats.norm.ppf(1.0 - alpha)) * np.sqrt(spread * noise + slope ** 2 * error)
+        limit[on] = bound_z[latest[on]]
+    return _finish("ewma", statistic, limit, contributions, residual, alpha, lam)
+
+
+def _finish(method, statistic, limit, contributions, residual, alpha, lam) -> Chart:
+    above = np.nan_to_num(statistic, nan=-np.inf) > limit
+    alarms = np.flatnonzero(above)
+    return Chart(method=method, statistic=statistic, limit=limit, alarms=alarms,
+                 first_detection=int(alarms[0]) if alarms.size else None, contributions=contributions,
+                 residuals_hz=residual, false_alarm_rate=alpha, smoothing=lam)
+
+
+def _weighted_bootstrap_limit(baseline: Baseline, u, scale, dt, lam, bound, alpha, resamples, seed) -> np.ndarray:
+    """``limits="bootstrap"`` of a weighted baseline: the standardised residuals resampled."""
+    m = baseline.n_modes
+    terms = 2 if baseline.with_temperature else 1
+    found = np.all(np.isfinite(baseline.residuals_hz), axis=1) if baseline.residuals_hz.size else np.zeros(0, bool)
+    complete = np.flatnonzero(found)
+    clean = np.flatnonzero(found & ~baseline.outliers.any(axis=1))
+    minimum = m + 3
+    if clean.size < minimum:
+        raise ParameterError(f"limits='bootstrap' needs at least {minimum} baseline passes with every mode kept, "
+                             f"the baseline has {clean.size}")
+    k = clean.size
+    inflation = math.sqrt(k / (k - terms))
+    rho = baseline.scale_hz
+    standardised = baseline.residuals_hz / np.where(np.isfinite(rho), rho, 1.0)
+    pool = standardised[complete] * inflation
+    cached = baseline._bootstrap.get(("weighted", resamples, seed))
+    if cached is None:     # the resampled baselines' intercept and slope errors, by weighted least squares
+        rng = np.random.default_rng(seed)
+        draw = clean[rng.integers(0, k, size=(resamples, k))]
+        intercept_error = np.zeros((resamples, m))
+        slope_error = np.zeros((resamples, m))
+        x = baseline.temperature_deviation[draw]
+        for j in range(m):
+            w = 1.0 / rho[draw, j] ** 2
+            r = standardised[draw, j] * inflation * rho[draw, j]
+            s0, t0 = w.sum(axis=1), (w * r).sum(axis=1)
+            if terms == 2:
+                s1, s2, t1 = (w * x).sum(axis=1), (w * x * x).sum(axis=1), (w * x * r).sum(axis=1)
+                det = np.maximum(s0 * s2 - s1 * s1, 1e-300)
+                intercept_error[:, j] = (s2 * t0 - s1 * t1) / det
+                slope_error[:, j] = (s0 * t1 - s1 * t0) / det
+            else:
+                intercept_error[:, j] = t0 / s0
+        cached = baseline._bootstrap[("weighted", resamples, seed)] = (intercept_error, slope_error)
+    intercept_error, slope_error = cached
+    rng = np.random.default_rng([seed, 1])
+    passes = u.shape[0]
+    index = rng.integers(0, pool.shape[0], size=(resamples, passes))
+    y = np.zeros((resamples, passes))
+    for j in range(m):
+        shift = (intercept_error[:, j, None] + slope_error[:, j, None] * dt[None, :]) / scale[None, :, j]
+        y += (pool[index, j] - shift) * u[None, :, j]
     z = lfilter([lam], [1.0, -(1.0 - lam)], np.clip(y, -bound, bound), axis=1)
     return np.quantile(z, 1.0 - alpha, axis=0)
 

@@ -148,6 +148,10 @@ class DetectabilitySettings:
         Passes of each of them.
     seed : int
         Seed of the resampling.
+    weighted : bool
+        Weight the passes by the identification's standard deviation
+        (results columns ``identified_std_f<n>``; :func:`vbitools.monitoring.chart.learn_baseline`
+        with ``std``) when the results have it; False: the frequencies alone.
     """
 
     monitoring_passes: tuple[int, ...] = (5, 10, 20, 50)
@@ -161,6 +165,7 @@ class DetectabilitySettings:
     false_alarm_series: int = 20
     false_alarm_passes: int = 500
     seed: int = 0
+    weighted: bool = True
 
     def __post_init__(self) -> None:
         horizons = self.monitoring_passes
@@ -200,6 +205,8 @@ class DetectabilitySettings:
             raise DetectabilityError(f"detectability.baseline_fraction must be in (0, 1), got {fraction!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise DetectabilityError(f"detectability.seed must be a non-negative integer, got {self.seed!r}")
+        if not isinstance(self.weighted, (bool, np.bool_)):
+            raise DetectabilityError(f"detectability.weighted must be true or false, got {self.weighted!r}")
 
     @classmethod
     def from_table(cls, table: Mapping[str, Any]) -> DetectabilitySettings:
@@ -232,6 +239,9 @@ class PassRows:
         Each pass's damage zones (list of dicts).
     run : ndarray of int, shape (n,)
         Run numbers.
+    std : ndarray, shape (n, m), or None
+        Standard deviations of the identified frequencies, Hz (NaN: none;
+        None: the results have no ``identified_std_f<n>`` columns).
     """
 
     frequencies: np.ndarray
@@ -240,6 +250,7 @@ class PassRows:
     stiffness_loss: np.ndarray
     damage: tuple = field(repr=False)
     run: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0, dtype=int))
+    std: np.ndarray | None = field(repr=False, default=None)
 
     @property
     def conditions(self) -> list[str]:
@@ -273,6 +284,11 @@ def pass_rows(rows: Sequence[Mapping[str, Any]], *, modes: int = 3) -> PassRows:
     if not ok:
         raise DetectabilityError("the study has no successful run to learn from")
     frequencies = np.array([[float(row.get(f"identified_f{j + 1}", math.nan)) for j in range(modes)] for row in ok])
+    std = None
+    if any(f"identified_std_f{j + 1}" in ok[0] for j in range(modes)):
+        std = np.array([[_number(row.get(f"identified_std_f{j + 1}")) for j in range(modes)] for row in ok])
+        if not np.any(np.isfinite(std)):
+            std = None     # a vehicle whose identification gives none (peak picking)
     temperature = None
     if TEMPERATURE_KEY in ok[0]:
         temperature = np.array([float(row[TEMPERATURE_KEY]) for row in ok])
@@ -286,7 +302,13 @@ def pass_rows(rows: Sequence[Mapping[str, Any]], *, modes: int = 3) -> PassRows:
     loss = np.array([max((float(z["stiffness_loss"]) for z in zones), default=0.0) for zones in damages])
     return PassRows(frequencies=frequencies, temperature=temperature,
                     condition=tuple(_damage_label(zones) for zones in damages), stiffness_loss=loss,
-                    damage=tuple(damages), run=np.array([int(row["run"]) for row in ok]))
+                    damage=tuple(damages), run=np.array([int(row["run"]) for row in ok]), std=std)
+
+
+def _number(value) -> float:
+    if value is None or value == "":
+        return math.nan
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -375,7 +397,11 @@ def detectability(rows, settings: DetectabilitySettings | Mapping | None = None,
     temperature = data.temperature
     if temperature is not None and np.ptp(temperature[base]) == 0:
         temperature = None   # one temperature: no temperature model
-    found = np.count_nonzero(np.isfinite(data.frequencies[base]), axis=0)
+    std = data.std if settings.weighted else None
+    usable = np.isfinite(data.frequencies)
+    if std is not None:
+        usable &= np.isfinite(std) & (std > 0)
+    found = np.count_nonzero(usable[base], axis=0)
     modes = [j for j in range(found.size) if found[j] >= 0.5 * base.size]
     terms = 1 if temperature is None else 2
     while modes and min(found[modes]) < len(modes) + terms + 1:   # what learn_baseline needs per mode
@@ -384,9 +410,11 @@ def detectability(rows, settings: DetectabilitySettings | Mapping | None = None,
         raise DetectabilityError(f"no mode was identified in at least half of the {base.size} baseline passes; "
                                  f"nothing to monitor")
     frequencies = data.frequencies[:, modes]
+    spread = None if std is None else std[:, modes]
     t_all = temperature
     try:
-        baseline = learn_baseline(frequencies[base], None, None if t_all is None else t_all[base])
+        baseline = learn_baseline(frequencies[base], None if spread is None else spread[base],
+                                  None if t_all is None else t_all[base])
     except ParameterError as error:
         raise DetectabilityError(f"the {base.size} baseline passes (baseline_fraction "
                                  f"{settings.baseline_fraction:g} of {healthy.size} healthy): {error}") from None
@@ -395,7 +423,7 @@ def detectability(rows, settings: DetectabilitySettings | Mapping | None = None,
 
     def chart(indices: np.ndarray):
         extra = {"limits": settings.limits} if settings.limits != "gaussian" else {}
-        return control_chart(baseline, frequencies[indices], None,
+        return control_chart(baseline, frequencies[indices], None if spread is None else spread[indices],
                              None if t_all is None else t_all[indices],
                              false_alarm_rate=settings.false_alarm_rate, method=settings.method,
                              smoothing=settings.smoothing, clip=settings.clip, **extra)
