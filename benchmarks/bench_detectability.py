@@ -16,7 +16,11 @@ identification changed). Run::
 
 ``--study benchmarks/detectability_goal.toml`` runs the goal's case only
 (130 healthy and 130 damaged passes at the current simulation defaults,
-the EWMA with the bootstrap limit; about 11 minutes on 2 workers).
+the EWMA of the passes standardised by their own std, Gaussian limit;
+about 11 minutes on 2 workers). ``--chart-only`` charts the passes already
+identified in ``--out`` (its ``results.csv``) without running the study, so
+that a changed chart costs no identification; ``--splits`` sets the number
+of random baseline splits (default 20).
 
 Prints:
 
@@ -24,18 +28,19 @@ Prints:
    temperature) and the frequency range the temperature range causes;
 2. the per-pass identification: passes in which each mode was found, the
    mean and standard deviation of the identified frequency's error against
-   the pass's own finite-element frequency, healthy and damaged, and the
-   CPU time of a run;
-3. the detectability table of the study's chart (``[detectability]``), of
-   the other chart, of the EWMA with the Gaussian limit, with its input
-   clipped at 1.5 standard deviations, and with the bootstrap limit (clip
-   4 and 2) on the same passes;
-4. the per-pass false-alarm rate and the detection within 50 passes over 20
-   random splits of the healthy passes into baseline and held-out halves
-   (the limit's false-alarm probability is an average over baselines; one
-   split is one draw of it), for the study's chart, the Gaussian and the
-   bootstrap limit, and whether the goal holds (for the study's chart; the
-   bootstrap EWMA when the study's limit is the bootstrap one).
+   the pass's own finite-element frequency, healthy and damaged, the CPU
+   time of a run, and the reported std of f1 with the normalised errors;
+3. the detectability table of the study's chart (``[detectability]``) and
+   of the charts of :data:`VARIANTS` on the same passes: unweighted (the
+   frequencies alone) with the Gaussian and the bootstrap limit and T²;
+   weighted by the passes' std with the Gaussian limit at clips 4, 2 and
+   1.5, the bootstrap limit and T²;
+4. for each of them, the per-pass false-alarm rate and the detection within
+   50 passes over random splits of the healthy passes into baseline and
+   held-out halves (the limit's false-alarm probability is an average over
+   baselines; one split is one draw of it), and whether the goal holds for
+   the study's chart: detection, and the false-alarm rate of the run-order
+   baseline and its mean over the random ones.
 """
 
 from __future__ import annotations

@@ -139,6 +139,7 @@ def test_example_study_writes_the_table_and_figure(tmp_path):
     assert [line.split(",")[8] for line in text[1:]] == ["2"] * 4 + ["6"] * 4   # pools: held-out, damaged
     data = pass_rows(read_results(tmp_path / "out"))
     assert data.conditions == ["healthy", "50 % over 10 m at 15 m"]
+    assert data.std is None     # one axle: peak picking gives no std, and the chart uses the frequencies alone
     assert data.temperature is not None and np.ptp(data.temperature) > 5
     # the finite-element shift of the damage is in the table: the 50 % loss lowers every monitored mode
     shifts = [cell for name, cell in zip(header, text[-1].split(",")) if name.startswith("fe_shift_f")]
@@ -180,3 +181,53 @@ def test_a_detectability_study_has_its_own_run_ids(tmp_path):
     assert len(with_table.runs) == len(without.runs) == 12
     assert not {run.run_id for run in with_table.runs} & {run.run_id for run in without.runs}
     assert with_table.hash != without.hash
+
+
+def test_passes_weighted_by_their_std_keep_the_false_alarm_rate():
+    # One mode whose identification has a heavy tail that its reported std explains: a fifth of the passes
+    # have a std five times the others' (errors drawn with it). Weighting standardises each pass by its own
+    # std, so the per-pass false-alarm rate of held-out healthy passes stays near alpha = 0.05; the
+    # unweighted chart, whose limit sees one pooled scatter, alarms in the tails (about 2.5 times as often).
+    # One study's rate is that of one baseline and one held-out pool of 150 passes, whose mean errors each
+    # move the EWMA by about 0.35 of its standard deviation; the average of 8 studies lies within a factor
+    # of 2.5 of alpha (and the unweighted one above 1.5 times it).
+    weighted, plain = [], []
+    for seed in range(8):
+        rng = np.random.default_rng([5, seed])
+        n = 300
+        t = rng.uniform(10, 30, n)
+        s = np.where(rng.random(n) < 0.2, 0.10, 0.02)          # Hz
+        f = 4.165 * np.sqrt(1 - 0.004 * (t - 20)) + s * rng.normal(size=n)
+        rows = [{"run": k, "status": "ok", "bridge.damage": [], "bridge.temperature": float(t[k]),
+                 "identified_f1": float(f[k]), "identified_std_f1": float(s[k])} for k in range(n)]
+        data = pass_rows(rows, modes=1)
+        assert data.std is not None
+        settings = {"monitoring_passes": [10], "series": 10, "false_alarm_rate": 0.05, "false_alarm_series": 10}
+        result = detectability(data, settings)
+        other = detectability(data, {**settings, "weighted": False})
+        assert result.baseline.weighted and not other.baseline.weighted
+        weighted.append(result.per_pass_false_alarm_rate)
+        plain.append(other.per_pass_false_alarm_rate)
+    assert 0.02 <= np.mean(weighted) <= 0.125
+    assert np.mean(plain) > 1.5 * np.mean(weighted)
+
+
+def test_results_without_the_std_columns_are_read_and_resumed(tmp_path):
+    # A results table of an older version (no identified_std_f<n>) is resumed: rewritten with the columns,
+    # empty; and its passes are charted on the frequencies alone.
+    from vbitools.studies import study as studies
+
+    columns = studies._columns(["bridge.temperature"], 2)
+    old = [name for name in columns if not name.startswith("identified_std_f")]
+    assert len(old) == len(columns) - studies.IDENTIFIED_MODES
+    path = tmp_path / studies.RESULTS_FILE
+    path.write_text(",".join(old) + "\n" + ",".join("abc" if name == "run_id" else "0" if name == "run" else
+                                                    "ok" if name == "status" else "4.1" if name == "identified_f1"
+                                                    else "" for name in old) + "\n")
+    table = studies._ResultsTable(path, columns)
+    assert table.readable()
+    loaded = table.load()["abc"]
+    assert loaded["identified_f1"] == "4.1" and loaded["identified_std_f1"] == ""
+    assert path.read_text().splitlines()[0].split(",") == columns
+    [row] = read_results(tmp_path)
+    assert math.isnan(row["identified_std_f1"])

@@ -69,6 +69,7 @@ __all__ = [
     "DEFAULT_FALSE_ALARM_RATE",
     "DEFAULT_SMOOTHING",
     "DEFAULT_CLIP",
+    "WEIGHTED_CLIP",
     "LIMITS",
     "DEFAULT_RESAMPLES",
     "clipped_moments",
@@ -88,6 +89,10 @@ DEFAULT_SMOOTHING = 0.1
 #: The EWMA's per-pass input (a residual in standard deviations) is clipped to +- this value, so that one
 #: wrong identification cannot raise an alarm on its own; a Gaussian pass exceeds it with probability 6e-5.
 DEFAULT_CLIP = 4.0
+#: The clip of a weighted chart's input (a residual in its own pass's standard deviations), Huber's usual
+#: constant: a normal value exceeds it with probability 4.6 %, and the clip keeps 92 % of its variance
+#: (:func:`clipped_moments`); it bounds what a pass whose std is too small can do.
+WEIGHTED_CLIP = 2.0
 #: How the EWMA's limit is set (``limits`` of :func:`control_chart`): from the Gaussian closed form, or
 #: from a bootstrap of the baseline's own residuals.
 LIMITS = ("gaussian", "bootstrap")
@@ -608,7 +613,7 @@ def _positive_definite(matrix: np.ndarray) -> np.ndarray:
 # --- the chart -----------------------------------------------------------------------------------
 def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *,
                   false_alarm_rate: float = DEFAULT_FALSE_ALARM_RATE, method: str = "ewma",
-                  smoothing: float = DEFAULT_SMOOTHING, direction=None, clip: float = DEFAULT_CLIP,
+                  smoothing: float = DEFAULT_SMOOTHING, direction=None, clip: float | None = None,
                   limits: str = "gaussian", resamples: int = DEFAULT_RESAMPLES, seed: int = 0) -> Chart:
     r"""Chart new passes against a baseline: per-pass statistic, limit and alarms.
 
@@ -680,8 +685,10 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
         EWMA smoothing constant lambda, in (0, 1] (``"ewma"`` only).
     direction : array_like, shape (n_modes,), optional
         Frequency change of a stiffness loss, Hz (any scale; ``"ewma"`` only).
-    clip : float
-        Bound of the EWMA's per-pass input, standard deviations (``"ewma"`` only).
+    clip : float, optional
+        Bound of the EWMA's per-pass input, standard deviations (``"ewma"``
+        only; default :data:`DEFAULT_CLIP`, or :data:`WEIGHTED_CLIP` for a
+        weighted baseline).
     limits : str
         ``"gaussian"`` (closed form) or ``"bootstrap"`` (``"ewma"`` only).
     resamples : int
@@ -731,6 +738,8 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
     if s is not None:
         valid &= np.isfinite(s) & (s > 0)
     residual = np.where(valid, f - baseline.predicted_hz(t), np.nan)
+    if clip is None:
+        clip = WEIGHTED_CLIP if baseline.weighted else DEFAULT_CLIP
     if baseline.weighted:
         if s is None:
             raise MismatchError("control_chart: the baseline weights the passes by their std; give the passes' "

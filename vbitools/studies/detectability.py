@@ -74,7 +74,6 @@ from scipy import stats
 from vbitools._io import atomic_path
 from vbitools.errors import ParameterError, VbitoolsError
 from vbitools.monitoring.chart import (
-    DEFAULT_CLIP,
     DEFAULT_FALSE_ALARM_RATE,
     DEFAULT_SMOOTHING,
     LIMITS,
@@ -131,8 +130,10 @@ class DetectabilitySettings:
         Control chart, ``"ewma"`` or ``"t2"``.
     smoothing : float
         EWMA smoothing constant lambda, -.
-    clip : float
-        Bound of the EWMA's per-pass input, standard deviations.
+    clip : float or None
+        Bound of the EWMA's per-pass input, standard deviations (None: the
+        chart's default, :data:`vbitools.monitoring.chart.DEFAULT_CLIP`, or
+        :data:`vbitools.monitoring.chart.WEIGHTED_CLIP` when weighted).
     limits : str
         How the EWMA's limit is set: ``"gaussian"`` (closed form) or
         ``"bootstrap"`` (from the baseline's own residuals;
@@ -158,7 +159,7 @@ class DetectabilitySettings:
     false_alarm_rate: float = DEFAULT_FALSE_ALARM_RATE
     method: str = "ewma"
     smoothing: float = DEFAULT_SMOOTHING
-    clip: float = DEFAULT_CLIP
+    clip: float | None = None
     limits: str = "gaussian"
     series: int = 500
     baseline_fraction: float = 0.5
@@ -187,7 +188,8 @@ class DetectabilitySettings:
                 or not 0 < self.smoothing <= 1:
             raise DetectabilityError(f"detectability.smoothing (EWMA lambda) must be in (0, 1], got "
                                      f"{self.smoothing!r}")
-        if isinstance(self.clip, bool) or not isinstance(self.clip, (int, float)) or not 0 < self.clip < math.inf:
+        if self.clip is not None and (isinstance(self.clip, bool) or not isinstance(self.clip, (int, float))
+                                      or not 0 < self.clip < math.inf):
             raise DetectabilityError(f"detectability.clip must be a positive number (standard deviations), got "
                                      f"{self.clip!r}")
         if self.limits not in LIMITS:
@@ -525,7 +527,10 @@ def format_detectability(result: DetectabilityResult) -> str:
     -------
     str
     """
-    lines = [f"{result.settings.method} chart ({result.settings.limits} limit), per-pass false-alarm probability "
+    weighting = "weighted by the passes' std" if result.baseline.weighted else "unweighted"
+    clip = "" if result.settings.clip is None else f", clip {result.settings.clip:g}"
+    lines = [f"{result.settings.method} chart ({result.settings.limits} limit, {weighting}{clip}), per-pass "
+             f"false-alarm probability "
              f"{result.settings.false_alarm_rate:g}; baseline of {result.baseline.n_passes} healthy passes, modes "
              f"{', '.join(map(str, result.modes))}; measured per-pass false-alarm rate "
              f"{result.per_pass_false_alarm_rate:.4f}",
