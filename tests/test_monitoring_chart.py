@@ -355,10 +355,9 @@ def test_weighted_ewma_false_alarm_rate_is_the_stated_one(rng_seed):
     # Huber-clipped EWMA (clip 2); the 25th pass's alarm is one Bernoulli outcome of probability alpha.
     # The limit neglects the error of tau's estimate and uses the first-order effect of the baseline's error
     # on the clipped input: the band (3.5 binomial sd) is wide enough to hold that, not a factor 1.5.
-    # The unweighted chart of the same passes (their tails of large std not down-weighted) alarms more.
     rng = np.random.default_rng(rng_seed + 5)
-    alpha, n, replications = 0.1, 50, 240
-    weighted = unweighted = 0
+    alpha, n, replications = 0.1, 50, 300
+    weighted = 0
     for _ in range(replications):
         t_base, t_new = rng.uniform(10, 30, n), rng.uniform(10, 30, 25)
         f_base, s_base = _weighted_passes(rng, n, temperature=t_base, between=0.02, spread=0.8)
@@ -366,8 +365,5 @@ def test_weighted_ewma_false_alarm_rate_is_the_stated_one(rng_seed):
         chart = control_chart(learn_baseline(f_base, s_base, t_base), f_new, s_new, t_new, clip=2.0,
                               false_alarm_rate=alpha)
         weighted += chart.alarm[-1]
-        plain = control_chart(learn_baseline(f_base, None, t_base), f_new, None, t_new, clip=2.0,
-                              false_alarm_rate=alpha)
-        unweighted += plain.alarm[-1]
     low, high = _binomial_band(alpha, replications)
     assert low <= weighted <= high

@@ -43,6 +43,15 @@ come in runs, so its first false alarm comes later than :math:`1/\alpha` on
 average. Both closed forms assume Gaussian scatter; ``limits="bootstrap"``
 sets the EWMA's limit from the baseline's own residuals instead (for a heavy
 tail of the identification's errors; :func:`control_chart`).
+
+With the passes' standard deviations (``std``, the identification's
+``uncertainty_hz``) the baseline is *weighted*: each entry's variance is
+:math:`s_{pj}^2 + \tau_j^2`, :math:`\tau_j^2` the scatter the stds do not
+explain (Paule-Mandel), the line is fitted by weighted least squares, and
+the chart standardises each new pass by its own std, so that a pass with
+a large std counts less; the EWMA of the standardised residuals is clipped
+at :data:`WEIGHTED_CLIP` (Huber) and its Gaussian limit includes the
+clip's moments (:func:`clipped_moments`) and the weighted fit's error.
 """
 
 from __future__ import annotations
@@ -579,7 +588,9 @@ def _paule_mandel(design: np.ndarray, y: np.ndarray, s: np.ndarray) -> float:
     if excess(0.0) <= 0:
         return 0.0
     ordinary = y - design @ np.linalg.lstsq(design, y, rcond=None)[0]
-    upper = float(np.sum(ordinary ** 2)) / target      # Q(upper) < target (the note in the docs)
+    # Q(upper) < target: the weighted fit minimises the weighted sum of squares, and every weight is below
+    # 1 / upper, so Q(upper) <= sum(w r_ordinary^2) < sum(r_ordinary^2) / upper = target (doubled for rounding)
+    upper = float(np.sum(ordinary ** 2)) / target
     if not excess(upper) < 0:
         upper *= 2.0
     return float(optimize.brentq(excess, 0.0, upper, xtol=1e-12 * upper, rtol=1e-10))
@@ -645,6 +656,26 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
     :math:`t_{1-\alpha}(\nu) \sqrt{V_p}` (Student's t with the covariance's
     :math:`\nu` degrees of freedom: exact for one mode, close for several).
     A pass without any mode found leaves :math:`z` as it was.
+
+    A *weighted* baseline (:func:`learn_baseline` with ``std``) needs the
+    passes' ``std``: each pass is standardised by its own
+    :math:`\rho_{pj} = \sqrt{s_{pj}^2 + \tau_j^2}`,
+    :math:`\varepsilon_{pj} = r_{pj} / \rho_{pj}`, and
+    :math:`y_p = u_p^\top \varepsilon_p` with
+    :math:`u_p = R_{SS}^{-1} \delta_p / \sqrt{\delta_p^\top R_{SS}^{-1} \delta_p}`,
+    :math:`\delta_{pj} = d_j / \rho_{pj}` and :math:`R` the standardised
+    residuals' correlation; clipped to ``±clip`` (Huber's
+    :math:`\psi_c`, default :data:`WEIGHTED_CLIP`). The Gaussian limit is
+    :math:`z_{1-\alpha} \sqrt{V_p}`,
+    :math:`V_p = \kappa(c) \sum_k w_k^2 + P(c)^2 c_p^\top C c_p`, with
+    :math:`\kappa, P` from :func:`clipped_moments`, :math:`c_p` the EWMA
+    of :math:`(u_k / \rho_k) \otimes (1, T_k - \bar T)` and :math:`C`
+    :attr:`Baseline.estimate_covariance_hz2` (first order in the
+    baseline's error); the bootstrap resamples the standardised residuals
+    and refits the weighted line. ``"t2"``:
+    :math:`r_S^\top (D_p R_{SS} D_p + L_p)^{-1} r_S`, :math:`D_p =
+    \mathrm{diag}(\rho_p)` and :math:`L_p` the baseline's error at the
+    pass's temperature, against the chi-square quantile.
 
     ``limits="bootstrap"`` (``"ewma"`` only) drops the Gaussian assumption,
     which under-covers when the identification's errors have a heavy tail:
