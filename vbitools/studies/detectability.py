@@ -74,10 +74,12 @@ from scipy import stats
 from vbitools._io import atomic_path
 from vbitools.errors import ParameterError, VbitoolsError
 from vbitools.monitoring.chart import (
+    DEFAULT_CLIP,
     DEFAULT_FALSE_ALARM_RATE,
     DEFAULT_SMOOTHING,
     LIMITS,
     METHODS,
+    WEIGHTED_CLIP,
     Baseline,
     control_chart,
     learn_baseline,
@@ -528,7 +530,10 @@ def format_detectability(result: DetectabilityResult) -> str:
     str
     """
     weighting = "weighted by the passes' std" if result.baseline.weighted else "unweighted"
-    clip = "" if result.settings.clip is None else f", clip {result.settings.clip:g}"
+    clip = result.settings.clip
+    if clip is None:
+        clip = WEIGHTED_CLIP if result.baseline.weighted else DEFAULT_CLIP
+    clip = f", clip {clip:g}" if result.settings.method == "ewma" else ""
     lines = [f"{result.settings.method} chart ({result.settings.limits} limit, {weighting}{clip}), per-pass "
              f"false-alarm probability "
              f"{result.settings.false_alarm_rate:g}; baseline of {result.baseline.n_passes} healthy passes, modes "
