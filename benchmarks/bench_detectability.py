@@ -33,8 +33,8 @@ Prints:
 3. the detectability table of the study's chart (``[detectability]``) and
    of the charts of :data:`VARIANTS` on the same passes: unweighted (the
    frequencies alone) with the Gaussian and the bootstrap limit and T²;
-   weighted by the passes' std with the Gaussian limit at clips 4, 2 and
-   1.5, the bootstrap limit and T²;
+   weighted by the passes' std with the Gaussian limit at clips 2 and 1.5
+   (the study's: 4), the bootstrap limit at clips 4 and 2, and T²;
 4. for each of them, the per-pass false-alarm rate and the detection within
    50 passes over random splits of the healthy passes into baseline and
    held-out halves (the limit's false-alarm probability is an average over
@@ -110,7 +110,6 @@ VARIANTS = (
     ("ewma, Gaussian limit, unweighted", {"method": "ewma", "limits": "gaussian", "weighted": False}),
     ("ewma, bootstrap limit, unweighted", {"method": "ewma", "limits": "bootstrap", "weighted": False}),
     ("t2, unweighted", {"method": "t2", "limits": "gaussian", "weighted": False}),
-    ("ewma, Gaussian limit, weighted", {"method": "ewma", "limits": "gaussian", "weighted": True, "clip": 4.0}),
     ("ewma, Gaussian limit, weighted, clip 2", {"method": "ewma", "limits": "gaussian", "weighted": True,
                                                 "clip": 2.0}),
     ("ewma, Gaussian limit, weighted, clip 1.5", {"method": "ewma", "limits": "gaussian", "weighted": True,

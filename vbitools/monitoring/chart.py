@@ -50,7 +50,7 @@ With the passes' standard deviations (``std``, the identification's
 explain (Paule-Mandel), the line is fitted by weighted least squares, and
 the chart standardises each new pass by its own std, so that a pass with
 a large std counts less; the EWMA of the standardised residuals is clipped
-at :data:`WEIGHTED_CLIP` (Huber) and its Gaussian limit includes the
+at ``clip`` (Huber) and its Gaussian limit includes the
 clip's moments (:func:`clipped_moments`) and the weighted fit's error.
 """
 
@@ -78,7 +78,6 @@ __all__ = [
     "DEFAULT_FALSE_ALARM_RATE",
     "DEFAULT_SMOOTHING",
     "DEFAULT_CLIP",
-    "WEIGHTED_CLIP",
     "LIMITS",
     "DEFAULT_RESAMPLES",
     "clipped_moments",
@@ -98,10 +97,6 @@ DEFAULT_SMOOTHING = 0.1
 #: The EWMA's per-pass input (a residual in standard deviations) is clipped to +- this value, so that one
 #: wrong identification cannot raise an alarm on its own; a Gaussian pass exceeds it with probability 6e-5.
 DEFAULT_CLIP = 4.0
-#: The clip of a weighted chart's input (a residual in its own pass's standard deviations), Huber's usual
-#: constant: a normal value exceeds it with probability 4.6 %, and the clip keeps 92 % of its variance
-#: (:func:`clipped_moments`); it bounds what a pass whose std is too small can do.
-WEIGHTED_CLIP = 2.0
 #: How the EWMA's limit is set (``limits`` of :func:`control_chart`): from the Gaussian closed form, or
 #: from a bootstrap of the baseline's own residuals.
 LIMITS = ("gaussian", "bootstrap")
@@ -161,10 +156,10 @@ class Baseline:
     between_std_hz : ndarray, shape (m,)
         Weighted baselines: the pass-to-pass scatter :math:`\tau_j` that the
         passes' standard deviations do not explain, Hz (Paule-Mandel
-        estimate; NaN unweighted).
+        estimate; empty unweighted).
     correlation : ndarray, shape (m, m)
         Weighted baselines: correlation of the standardised residuals
-        between modes, - (NaN unweighted).
+        between modes, - (empty unweighted).
     estimate_covariance_hz2 : ndarray, shape (m * terms, m * terms)
         Weighted baselines: covariance of the fitted intercepts and slopes,
         ordered ``a_1, b_1, a_2, b_2, ...`` (``a_1, a_2, ...`` without
@@ -624,7 +619,7 @@ def _positive_definite(matrix: np.ndarray) -> np.ndarray:
 # --- the chart -----------------------------------------------------------------------------------
 def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *,
                   false_alarm_rate: float = DEFAULT_FALSE_ALARM_RATE, method: str = "ewma",
-                  smoothing: float = DEFAULT_SMOOTHING, direction=None, clip: float | None = None,
+                  smoothing: float = DEFAULT_SMOOTHING, direction=None, clip: float = DEFAULT_CLIP,
                   limits: str = "gaussian", resamples: int = DEFAULT_RESAMPLES, seed: int = 0) -> Chart:
     r"""Chart new passes against a baseline: per-pass statistic, limit and alarms.
 
@@ -665,7 +660,7 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
     :math:`u_p = R_{SS}^{-1} \delta_p / \sqrt{\delta_p^\top R_{SS}^{-1} \delta_p}`,
     :math:`\delta_{pj} = d_j / \rho_{pj}` and :math:`R` the standardised
     residuals' correlation; clipped to ``±clip`` (Huber's
-    :math:`\psi_c`, default :data:`WEIGHTED_CLIP`). The Gaussian limit is
+    :math:`\psi_c`). The Gaussian limit is
     :math:`z_{1-\alpha} \sqrt{V_p}`,
     :math:`V_p = \kappa(c) \sum_k w_k^2 + P(c)^2 c_p^\top C c_p`, with
     :math:`\kappa, P` from :func:`clipped_moments`, :math:`c_p` the EWMA
@@ -716,10 +711,11 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
         EWMA smoothing constant lambda, in (0, 1] (``"ewma"`` only).
     direction : array_like, shape (n_modes,), optional
         Frequency change of a stiffness loss, Hz (any scale; ``"ewma"`` only).
-    clip : float, optional
+    clip : float
         Bound of the EWMA's per-pass input, standard deviations (``"ewma"``
-        only; default :data:`DEFAULT_CLIP`, or :data:`WEIGHTED_CLIP` for a
-        weighted baseline).
+        only): Huber's :math:`\psi_c`; a smaller one (2, 1.5) bounds a heavy
+        tail more tightly but slows the detection of a large sudden change
+        (after k passes the EWMA is at most :math:`c (1 - (1 - \lambda)^k)`).
     limits : str
         ``"gaussian"`` (closed form) or ``"bootstrap"`` (``"ewma"`` only).
     resamples : int
@@ -769,8 +765,6 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
     if s is not None:
         valid &= np.isfinite(s) & (s > 0)
     residual = np.where(valid, f - baseline.predicted_hz(t), np.nan)
-    if clip is None:
-        clip = WEIGHTED_CLIP if baseline.weighted else DEFAULT_CLIP
     if baseline.weighted:
         if s is None:
             raise MismatchError("control_chart: the baseline weights the passes by their std; give the passes' "

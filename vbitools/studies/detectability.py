@@ -79,7 +79,6 @@ from vbitools.monitoring.chart import (
     DEFAULT_SMOOTHING,
     LIMITS,
     METHODS,
-    WEIGHTED_CLIP,
     Baseline,
     control_chart,
     learn_baseline,
@@ -132,10 +131,8 @@ class DetectabilitySettings:
         Control chart, ``"ewma"`` or ``"t2"``.
     smoothing : float
         EWMA smoothing constant lambda, -.
-    clip : float or None
-        Bound of the EWMA's per-pass input, standard deviations (None: the
-        chart's default, :data:`vbitools.monitoring.chart.DEFAULT_CLIP`, or
-        :data:`vbitools.monitoring.chart.WEIGHTED_CLIP` when weighted).
+    clip : float
+        Bound of the EWMA's per-pass input, standard deviations.
     limits : str
         How the EWMA's limit is set: ``"gaussian"`` (closed form) or
         ``"bootstrap"`` (from the baseline's own residuals;
@@ -161,7 +158,7 @@ class DetectabilitySettings:
     false_alarm_rate: float = DEFAULT_FALSE_ALARM_RATE
     method: str = "ewma"
     smoothing: float = DEFAULT_SMOOTHING
-    clip: float | None = None
+    clip: float = DEFAULT_CLIP
     limits: str = "gaussian"
     series: int = 500
     baseline_fraction: float = 0.5
@@ -190,8 +187,7 @@ class DetectabilitySettings:
                 or not 0 < self.smoothing <= 1:
             raise DetectabilityError(f"detectability.smoothing (EWMA lambda) must be in (0, 1], got "
                                      f"{self.smoothing!r}")
-        if self.clip is not None and (isinstance(self.clip, bool) or not isinstance(self.clip, (int, float))
-                                      or not 0 < self.clip < math.inf):
+        if isinstance(self.clip, bool) or not isinstance(self.clip, (int, float)) or not 0 < self.clip < math.inf:
             raise DetectabilityError(f"detectability.clip must be a positive number (standard deviations), got "
                                      f"{self.clip!r}")
         if self.limits not in LIMITS:
@@ -530,10 +526,7 @@ def format_detectability(result: DetectabilityResult) -> str:
     str
     """
     weighting = "weighted by the passes' std" if result.baseline.weighted else "unweighted"
-    clip = result.settings.clip
-    if clip is None:
-        clip = WEIGHTED_CLIP if result.baseline.weighted else DEFAULT_CLIP
-    clip = f", clip {clip:g}" if result.settings.method == "ewma" else ""
+    clip = f", clip {result.settings.clip:g}" if result.settings.method == "ewma" else ""
     lines = [f"{result.settings.method} chart ({result.settings.limits} limit, {weighting}{clip}), per-pass "
              f"false-alarm probability "
              f"{result.settings.false_alarm_rate:g}; baseline of {result.baseline.n_passes} healthy passes, modes "
