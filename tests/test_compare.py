@@ -16,18 +16,24 @@ from vbitools.pipeline.estimate import run_estimation
 #: The paper's fixed variances for every compared estimator (each would otherwise start from its own
 #: defaults, "auto": slower, and not the paper's setting).
 PAPER_VARIANCES = ["--set", "estimator.input_variance=1e6", "--set", "estimator.state_variance=4e-11"]
+#: A short record: 1 s of approach (the scoring starts after the estimators' 1 s start-up,
+#: vbitools.pipeline.estimate.ERROR_START), the crossing and 0.2 s after it, instead of the paper's 5 s and
+#: 1 s. What the tests check (the rows, the files, the accuracy targets) does not depend on the record's
+#: length, and the comparison then takes about half the time.
+SHORT = ["--set", "run.entry_time=1.0", "--set", "run.tail_time=0.2"]
 
 
 def test_compare_json_on_the_sprung_mass_matches_single_runs(capsys):
     from vbitools.pipeline.scenario import load_scenario
 
-    status = main(["compare", "paper-sprung-mass", "--estimators", "akf,aks,mhe", "--json", *PAPER_VARIANCES])
+    status = main(["compare", "paper-sprung-mass", "--estimators", "akf,aks,mhe", "--json", *PAPER_VARIANCES,
+                   *SHORT])
     assert status == 0
     document = json.loads(capsys.readouterr().out)
     assert [entry["name"] for entry in document["estimators"]] == ["akf", "aks", "mhe"]
     # Independent check: each row equals a separate `estimate` run of the same scenario
     # (same simulation, same sensors: the comparison adds nothing of its own).
-    scenario = load_scenario("paper-sprung-mass", PAPER_VARIANCES[1::2], estimator="aks")
+    scenario = load_scenario("paper-sprung-mass", [*PAPER_VARIANCES[1::2], *SHORT[1::2]], estimator="aks")
     single = run_estimation(scenario, method="aks").metrics["relative_rms_error"]
     aks = document["estimators"][1]
     np.testing.assert_allclose(aks["relative_rms_error"], single, rtol=1e-12)
@@ -39,7 +45,8 @@ def test_compare_json_on_the_sprung_mass_matches_single_runs(capsys):
 
 def test_compare_writes_table_csv_and_figure_on_the_two_axle_case(tmp_path, capsys):
     out = tmp_path / "cmp"
-    status = main(["compare", "paper-two-axle", "--estimators", "akf,mhe", "--out", str(out), *PAPER_VARIANCES])
+    status = main(["compare", "paper-two-axle", "--estimators", "akf,mhe", "--out", str(out), *PAPER_VARIANCES,
+                   *SHORT])
     assert status == 0
     printed = capsys.readouterr().out
     assert "akf" in printed and "mhe" in printed and "residual" in printed
@@ -69,11 +76,11 @@ def test_compare_refuses_an_output_it_may_not_replace_before_any_work(tmp_path, 
 
 
 def test_compare_lists_the_whole_family_with_two_percent_noise(capsys):
-    # The estimator-family issue's check: every registered estimator is a row of `compare` on the noisy
-    # paper two-axle case (2 % noise), each with finite errors, and the best within 15 %.
+    # Every registered estimator is a row of `compare` on the noisy paper two-axle case (2 % noise, short
+    # record), each with finite errors, and the best within 15 % (measured: the latent force smoother, 9 %).
     from vbitools.estimation import estimator_names
 
-    status = main(["compare", "paper-two-axle", "--set", "sensors.noise=0.02", "--json"])
+    status = main(["compare", "paper-two-axle", "--set", "sensors.noise=0.02", "--json", *SHORT])
     assert status == 0
     rows = json.loads(capsys.readouterr().out)["estimators"]
     assert [row["name"] for row in rows] == list(estimator_names())
