@@ -23,7 +23,8 @@ def _signals(n_axles: int = 2, seed: int = 4):
     return time, actual, estimate
 
 
-def test_importing_analysis_and_plotting_does_not_import_matplotlib():
+@pytest.mark.slow   # a new interpreter (1.5 s); tests/test_project.py::test_import_does_not_load_casadi_or_matplotlib
+def test_importing_analysis_and_plotting_does_not_import_matplotlib():   # imports these two modules there too
     # matplotlib is imported inside the plotting functions only.
     code = "import vbitools.signals.analysis, vbitools.plotting, sys; print('matplotlib' in sys.modules)"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -28,12 +28,27 @@ def test_ci_runs_readme_test_command_verbatim():
     assert test_command in ci_lines
 
 
-def test_import_does_not_load_casadi_or_matplotlib():
-    code = ("import sys, vbitools, vbitools.physics.bridge, vbitools.physics.road, vbitools.physics.vehicles, vbitools.pipeline.scenario, "
-            "vbitools.sensing.sensors, vbitools.cli; "
-            "print(sorted(m for m in ('casadi', 'matplotlib') if m in sys.modules))")
+#: Modules that must not load the heavy optional packages when imported (matplotlib is imported inside
+#: the plotting functions, casadi inside the MHE's solver).
+_LIGHT_MODULES = ("vbitools", "vbitools.physics.bridge", "vbitools.physics.road", "vbitools.physics.vehicles",
+                  "vbitools.pipeline.scenario", "vbitools.sensing.sensors", "vbitools.cli",
+                  "vbitools.signals.analysis", "vbitools.plotting")
+
+
+@pytest.fixture(scope="module")
+def fresh_interpreter():
+    """One new interpreter (this one has loaded everything): what importing the light modules loads,
+    then the number of top-level names that resolve and what resolving them all has loaded."""
+    code = ("import importlib, sys; heavy = lambda: sorted(m for m in ('casadi', 'matplotlib') if m in sys.modules); "
+            f"[importlib.import_module(m) for m in {_LIGHT_MODULES!r}]; print(heavy()); "
+            "import vbitools; names = [n for n in vbitools.__all__ if n != '__version__']; "
+            "loaded = [getattr(vbitools, n) for n in names]; print(len(loaded), heavy())")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "[]"
+    return out.splitlines()
+
+
+def test_import_does_not_load_casadi_or_matplotlib(fresh_interpreter):
+    assert fresh_interpreter[0].strip() == "[]"
 
 
 def test_version():
@@ -42,11 +57,9 @@ def test_version():
     assert re.fullmatch(r"\d+\.\d+\.\d+.*", vbitools.__version__)
 
 
-def test_top_level_names_resolve_lazily():
-    code = ("import sys, vbitools; names = [n for n in vbitools.__all__ if n != '__version__']; "
-            "loaded = [getattr(vbitools, n) for n in names]; "
-            "print(len(loaded), sorted(m for m in ('casadi', 'matplotlib') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+def test_top_level_names_resolve_lazily(fresh_interpreter):
+    # Resolved after the light modules were imported: what loads casadi or matplotlib would show here.
+    out = fresh_interpreter[1]
     import vbitools
 
     assert out.split()[0] == str(len(vbitools.__all__) - 1)
