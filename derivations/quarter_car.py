@@ -49,7 +49,9 @@ transfer = transfer_function(basis, s)
 prove("transfer function = base excitation (independent derivation)", transfer - base_excitation_transfer(basis, s),
       how="cancel")
 frequency = 7 * sp.I
-numeric = {name: sp.Matrix(matrix).subs(point).evalf(50) for name, matrix in modal.matrices().items()}
+# xreplace: the values put in as they are (subs would try to simplify the radicals on the way, 2x slower).
+exact_point = {symbol: sp.S(value) for symbol, value in point.items()}
+numeric = {name: sp.Matrix(matrix).xreplace(exact_point).evalf(50) for name, matrix in modal.matrices().items()}
 modal_transfer = numeric["G"] * (frequency * sp.eye(4) - numeric["A_c"]).LUsolve(numeric["B_c"]) + numeric["J"]
 basis_transfer = transfer.subs(point).subs(s, frequency).evalf(50)
 check("modal route transfer = basis route transfer at s = 7i (50-digit arithmetic, |difference| < 1e-35)",
