@@ -295,12 +295,15 @@ def test_user_error_in_a_real_process(tmp_path):
     assert "bridge.supports[0]" in proc.stderr
 
 
-def test_closed_pipe_ends_quietly():
-    """``vbitools model --json | head -c 0``: the reader is gone; no traceback, no 'Exception ignored', status 141."""
+def test_closed_pipe_ends_quietly(tmp_path):
+    """``vbitools road ... | head -c 0``: the reader is gone; no traceback, no 'Exception ignored', status 141."""
     read, write = os.pipe()
     os.close(read)                            # nobody will ever read stdout
+    # `road` (its one line of summary) rather than a command that builds a model: the same handler of a
+    # closed stdout, without the seconds of a model in the new process.
     try:
-        proc = subprocess.run([sys.executable, "-m", "vbitools.cli", "model", "paper-two-axle", "--json"],
+        proc = subprocess.run([sys.executable, "-m", "vbitools.cli", "road", "--profile", "smooth", "--length", "10",
+                               "--out", str(tmp_path / "road.npz")],
                               stdout=write, stderr=subprocess.PIPE, text=True, timeout=60)
     finally:
         os.close(write)
