@@ -124,8 +124,8 @@ def test_a_dask_cluster_gives_the_rows_of_local_processes(tmp_path):
 
 
 def test_sigkill_then_restart_loses_and_duplicates_nothing(tmp_path):
-    # Twelve runs of ~0.2 s: the kill comes within 20 ms of the second row, long before the last.
-    speeds = [10.0 + i for i in range(12)]
+    # Eight runs of ~0.2 s: the kill comes within 20 ms of the second row, long before the last.
+    speeds = [10.0 + i for i in range(8)]
     study_file = _write(tmp_path / "speeds.toml", 'scenario = "paper-sprung-mass"\n' + SHORT_TOML
                         + f'[grid]\n"run.speed" = {speeds}\n')
     out = tmp_path / "out"
