@@ -88,13 +88,13 @@ def test_a_deck_end_that_moves_is_refused_naming_it(supports, end):
 
 @pytest.fixture(scope="module")
 def fixed_fixed_crossing():
-    # Noise-free crossing of the fixed-fixed span; a short record (2 s before entry, 0.5 s after exit)
-    # keeps it fast: the fit's window is the rear wheel's crossing.
+    # Noise-free crossing of the fixed-fixed span; a short record (1 s before entry, the smoother's
+    # start-up, and 0.5 s after exit) keeps it fast: the fit's window is the rear wheel's crossing.
     from vbitools.pipeline.scenario import load_scenario
     from vbitools.pipeline.estimate import run_estimation
 
     supports = "[{position = 0.0, kind = 'fixed'}, {position = 30.0, kind = 'fixed'}]"
-    return run_estimation(load_scenario("paper-two-axle", [f"bridge.supports={supports}", "run.entry_time=2.0",
+    return run_estimation(load_scenario("paper-two-axle", [f"bridge.supports={supports}", "run.entry_time=1.0",
                                                            "run.tail_time=0.5"]), method="aks")
 
 
