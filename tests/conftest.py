@@ -20,6 +20,7 @@ os.environ["PYTHONPATH"] = os.pathsep.join(
 
 # Property-based tests draw their examples deterministically, so every run of the
 # suite sees the same cases (the project's "seed every random generator" rule).
+import pytest  # noqa: E402
 from hypothesis import settings  # noqa: E402
 
 settings.register_profile("vbitools", derandomize=True, deadline=None)
@@ -27,14 +28,39 @@ settings.load_profile("vbitools")
 
 
 #: The longest test modules (measured with ``pytest --durations=0``), longest first. With the default
-#: ``--dist=loadscope`` xdist hands whole modules to the workers in collection order; starting the long
+#: ``--dist=loadscope`` xdist hands whole modules to the workers in collection order (the scheduler below
+#: keeps that order; xdist itself would put the modules with the most tests first); starting the long
 #: ones first keeps both workers busy to the end instead of leaving one to finish a long module alone.
-_LONG_MODULES = ("test_cli", "test_examples", "test_studies", "test_derivations", "test_mhe",
-                 "test_symbolic_generic", "test_cli_errors", "test_compare", "test_bridge_likelihood",
-                 "test_identification", "test_estimator_family", "test_monitor", "test_robustness",
-                 "test_identify_cli", "test_estimation", "test_defaults")
+_LONG_MODULES = ("test_examples", "test_symbolic_generic", "test_studies", "test_bridge_likelihood", "test_mhe",
+                 "test_estimator_family", "test_cli", "test_compare", "test_identification", "test_monitor",
+                 "test_defaults", "test_cli_errors", "test_derivations", "test_estimation", "test_missing_samples",
+                 "test_simulation", "test_properties", "test_measured", "test_estimation_accuracy")
+
+#: Modules that run in one xdist work unit, one after the other in the same worker process, because
+#: they share an in-process cache: the articulated-truck example and `vbitools derive` on its scenario
+#: file derive the same symbolic model (``vbitools.modelling.symbolic`` keeps it, 2.6 s to derive).
+_SHARED_SCOPES = {"test_symbolic_generic": "test_examples"}
 
 
 def pytest_collection_modifyitems(items):
     rank = {name: index for index, name in enumerate(_LONG_MODULES)}
     items.sort(key=lambda item: rank.get(Path(str(item.fspath)).stem, len(rank)))   # stable: order kept inside
+
+
+@pytest.hookimpl(optionalhook=True)   # an xdist hook: the suite also runs without xdist (-p no:xdist)
+def pytest_xdist_make_scheduler(config, log):
+    """``--dist=loadscope`` with the collection order above and the shared work units; other modes as xdist's."""
+    if config.getvalue("dist") != "loadscope":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class Scheduling(LoadScopeScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            path = nodeid.split("::", 1)[0]
+            module = path.rsplit("/", 1)[-1].removesuffix(".py")
+            if module in _SHARED_SCOPES:
+                return path[:len(path) - len(module) - 3] + _SHARED_SCOPES[module] + ".py"
+            return super()._split_scope(nodeid)
+
+    config.option.loadscopereorder = False   # xdist >= 3.6 would otherwise order the units by test count
+    return Scheduling(config, log)
