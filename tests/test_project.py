@@ -32,7 +32,7 @@ def test_ci_runs_readme_test_command_verbatim():
 #: the plotting functions, casadi inside the MHE's solver).
 _LIGHT_MODULES = ("vbitools", "vbitools.physics.bridge", "vbitools.physics.road", "vbitools.physics.vehicles",
                   "vbitools.pipeline.scenario", "vbitools.sensing.sensors", "vbitools.cli",
-                  "vbitools.signals.analysis", "vbitools.plotting")
+                  "vbitools.estimation", "vbitools.signals.analysis", "vbitools.plotting")
 
 
 @pytest.fixture(scope="module")
