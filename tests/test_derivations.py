@@ -1,8 +1,11 @@
 """Run the derivation scripts: each proves its identities and exits non-zero if one fails."""
 
-import os
+import contextlib
+import io
+import runpy
 import subprocess
 import sys
+import traceback
 from pathlib import Path
 
 import pytest
@@ -16,13 +19,34 @@ _OUTPUTS: dict[str, subprocess.CompletedProcess] = {}
 def run(script: str) -> subprocess.CompletedProcess:
     """Run a derivation script once per test run (several tests read its output)."""
     if script not in _OUTPUTS:
-        _OUTPUTS[script] = _run(script)
+        _OUTPUTS[script] = _run(DERIVATIONS / script)
     return _OUTPUTS[script]
 
 
-def _run(script: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(DERIVATIONS / script)], capture_output=True, text=True,
-                          cwd=DERIVATIONS, timeout=300, env={**os.environ, "PYTHONHASHSEED": "0"})
+def _run(path: Path) -> subprocess.CompletedProcess:
+    """``python PATH`` with derivations/ importable, in this process (a new interpreter would spend more
+    time importing SymPy and vbitools than the quick scripts take): the exit status is that of the
+    script's ``sys.exit`` (1 for an exception, whose traceback goes to stderr), its output is captured,
+    and each run gets a new ``_proofs`` module (the record of failed identities)."""
+    stdout, stderr = io.StringIO(), io.StringIO()
+    saved_path, saved_proofs = sys.path[:], sys.modules.pop("_proofs", None)
+    sys.path.insert(0, str(DERIVATIONS))
+    try:
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            try:
+                runpy.run_path(str(path), run_name="__main__")
+                status = 0
+            except SystemExit as exit:
+                status = exit.code if isinstance(exit.code, int) else int(exit.code is not None)
+            except Exception:
+                traceback.print_exc()
+                status = 1
+    finally:
+        sys.path[:] = saved_path
+        sys.modules.pop("_proofs", None)
+        if saved_proofs is not None:
+            sys.modules["_proofs"] = saved_proofs
+    return subprocess.CompletedProcess([sys.executable, str(path)], status, stdout.getvalue(), stderr.getvalue())
 
 
 @pytest.mark.parametrize("script", [
@@ -58,9 +82,8 @@ def test_a_failing_identity_gives_a_nonzero_exit_status(tmp_path):
                       "how='algebraic')\n"
                       "prove('radicals hold', sp.sqrt(2) * sp.sqrt(3) - sp.sqrt(6), how='algebraic')\n"
                       "finish()\n")
-    result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60,
-                            env={**os.environ, "PYTHONPATH": str(DERIVATIONS)})
-    assert result.returncode == 1
+    result = _run(script)
+    assert result.returncode == 1, result.stdout[-3000:] + result.stderr[-3000:]
     for label in ("x = x + 1", "expand", "cancel", "radicals"):
         assert f"[FAILED] {label} (" in result.stdout
     assert "[PROVED] radicals hold (" in result.stdout
