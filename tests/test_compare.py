@@ -87,6 +87,8 @@ def test_compare_lists_the_whole_family_with_two_percent_noise(capsys):
     assert all("error" not in row and None not in row["relative_rms_error"] for row in rows), rows
     assert all(np.all(np.isfinite(row["relative_rms_error"])) for row in rows)
     assert min(max(row["relative_rms_error"]) for row in rows) <= 0.15
+    worst = {row["name"]: max(row["relative_rms_error"]) for row in rows}
+    assert worst["gplfm-smoother"] <= 0.15   # the default estimator; measured 9 %
 
 
 @pytest.mark.parametrize("argv, message", [

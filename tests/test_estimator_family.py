@@ -31,6 +31,10 @@ from vbitools.estimation.jis import UnstableInversionWarning
 from vbitools.pipeline.estimate import prepare_estimation, solve_estimation
 
 FAMILY = ("jis", "jis-smoother", "dkf", "gplfm", "gplfm-smoother")
+#: The paper-two-axle case on a short record: 1 s of approach (the scoring starts after the estimators'
+#: 1 s start-up, vbitools.pipeline.estimate.ERROR_START) and 0.2 s after the bridge instead of 5 s and
+#: 1 s. The estimators whose covariance never settles (Q_x = 0) then take a third of the time.
+SHORT_RECORD = ("run.entry_time=1.0", "run.tail_time=0.2")
 
 
 def _random_system(seed=3, n=4, m=2, p=3):
@@ -420,7 +424,7 @@ def test_jis_smoother_refuses_a_backward_pass_that_overflows():
     from vbitools.pipeline.estimate import measurement_covariance
 
     problem = prepare_estimation(load_scenario("paper-two-axle", [
-        'sensors.accelerations=["body", "pitch"]', "sensors.noise=0.0", "model.discretization=zoh"]))
+        'sensors.accelerations=["body", "pitch"]', "sensors.noise=0.0", "model.discretization=zoh", *SHORT_RECORD]))
     with pytest.raises(ValueError, match="backward pass overflowed"):
         estimate(problem.system, problem.measurements.values, method="jis-smoother", state_variance=4e-11,
                  measurement_variance=measurement_covariance(problem.measurements, "noise"))
@@ -428,10 +432,10 @@ def test_jis_smoother_refuses_a_backward_pass_that_overflows():
 
 # ------------------------------------------------------------------- paper two-axle accuracy
 
-# Settings of each family member for the noise-free paper-two-axle case (scenario noise floor R):
-# measured 1.00 / 0.95 % (jis, ZOH: the one-sample-delay form), 1.00 / 0.94 % (jis-smoother, ZOH),
-# 0.84 / 1.15 % (jis-smoother, FOH: the direct form), 1.26 / 1.25 % (dkf), 0.71 / 0.71 % (gplfm),
-# 0.55 / 0.64 % (gplfm-smoother); see docs/estimation.md.
+# Settings of each family member for the noise-free paper-two-axle case (scenario noise floor R), on a
+# short record (SHORT_RECORD): measured 0.98 / 0.96 % (jis, ZOH: the one-sample-delay form),
+# 0.97 / 0.96 % (jis-smoother, ZOH), 1.08 / 0.73 % (jis-smoother, FOH: the direct form), 1.28 / 1.28 %
+# (dkf), 1.15 / 1.09 % (gplfm), 1.16 / 1.16 % (gplfm-smoother); see docs/estimation.md.
 NOISE_FREE = {
     "jis": ("jis", ["model.discretization=zoh"], {}),
     "jis-smoother": ("jis-smoother", ["model.discretization=zoh"], {}),
@@ -449,7 +453,7 @@ def test_noise_free_paper_two_axle_within_three_percent(case):
     from vbitools.pipeline.estimate import ERROR_START, measurement_covariance
 
     method, overrides, settings = NOISE_FREE[case]
-    problem = prepare_estimation(load_scenario("paper-two-axle", overrides))
+    problem = prepare_estimation(load_scenario("paper-two-axle", [*overrides, *SHORT_RECORD]))
     result = estimate(problem.system, problem.measurements.values, method=method,
                       measurement_variance=measurement_covariance(problem.measurements, "noise"),
                       **{"state_variance": 4e-11, **settings})
@@ -473,7 +477,8 @@ def test_noise_free_jis_filter_on_the_sprung_mass_within_three_percent():
     assert outcome.metrics["relative_rms_error"][0] <= 0.03
 
 
-def test_family_with_two_percent_noise_on_paper_two_axle():
+@pytest.mark.slow   # the same five members, defaults and bounds: tests/test_compare.py::
+def test_family_with_two_percent_noise_on_paper_two_axle():   # test_compare_lists_the_whole_family_with_two_percent_noise
     # Every member runs with its own documented defaults (Scenario.for_estimator: Q_u and gplfm's
     # hyperparameters by maximum likelihood, jis on ZOH, dkf with Q_u = 1); all errors are finite and the
     # best is within the noisy-smoother target, 15 %.
