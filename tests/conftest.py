@@ -31,10 +31,10 @@ settings.load_profile("vbitools")
 #: ``--dist=loadscope`` xdist hands whole modules to the workers in collection order (the scheduler below
 #: keeps that order; xdist itself would put the modules with the most tests first); starting the long
 #: ones first keeps both workers busy to the end instead of leaving one to finish a long module alone.
-_LONG_MODULES = ("test_examples", "test_symbolic_generic", "test_studies", "test_bridge_likelihood", "test_mhe",
-                 "test_estimator_family", "test_cli", "test_compare", "test_identification", "test_monitor",
-                 "test_defaults", "test_cli_errors", "test_derivations", "test_estimation", "test_missing_samples",
-                 "test_simulation", "test_properties", "test_measured", "test_estimation_accuracy")
+_LONG_MODULES = ("test_examples", "test_symbolic_generic", "test_studies", "test_mhe", "test_bridge_likelihood",
+                 "test_compare", "test_cli", "test_identification", "test_estimator_family", "test_estimation",
+                 "test_cli_errors", "test_missing_samples", "test_defaults", "test_monitor", "test_measured",
+                 "test_simulation", "test_properties", "test_derivations")
 
 #: Modules that run in one xdist work unit, one after the other in the same worker process, because
 #: they share an in-process cache: the articulated-truck example and `vbitools derive` on its scenario
