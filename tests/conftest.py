@@ -52,7 +52,10 @@ def pytest_xdist_make_scheduler(config, log):
     """``--dist=loadscope`` with the collection order above and the shared work units; other modes as xdist's."""
     if config.getvalue("dist") != "loadscope":
         return None
-    from xdist.scheduler import LoadScopeScheduling
+    try:   # xdist's scheduler classes are not a public API: without this one, xdist's own schedule runs
+        from xdist.scheduler import LoadScopeScheduling
+    except ImportError:
+        return None
 
     class Scheduling(LoadScopeScheduling):
         def _split_scope(self, nodeid: str) -> str:
