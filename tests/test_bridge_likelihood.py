@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.stats
 
 import vbitools.identification.likelihood as bl
 import vbitools.pipeline.identify as identify_pipeline
@@ -84,6 +85,76 @@ def test_one_pass_at_ten_metres_per_second_and_one_percent_finds_f1():
     scenario = _scenario(0.01, seed=3, speed=10.0)
     fit = _fit(_passes(scenario), scenario, search_band=0.1, scan_points=9)
     assert fit.sound[0] and fit.frequencies[0] == pytest.approx(F1, rel=0.01)
+
+
+def test_per_pass_log_likelihoods_of_a_shared_recursion_are_those_of_each_pass_alone(noisy_pass):
+    # Two passes share one covariance recursion (same positions and missing samples); the log-likelihood of
+    # each must be the one of its own set-up, and their sum the total -- to round-off (the Kalman recursion
+    # with one or two data columns).
+    scenario, runs = noisy_pass
+    rng = np.random.default_rng(3)
+    other = runs[0]["measurements"] + rng.standard_normal(runs[0]["measurements"].shape) * runs[0]["noise_std"]
+    second = dict(runs[0], measurements=other)                                       # other data, same positions
+    # floor 0: the noise scale is the sensors' alone, the same for both (the shared recursion uses their mean)
+    passes = [bl.prepare_pass(item, decimation=20, noise_std=runs[0]["noise_std"], floor=0.0)
+              for item in (runs[0], second)]
+    corner = 2 * math.pi / (4.0 * passes[0].time_step)
+    shapes, mass = bl.simply_supported_shapes(30.0, 1), [36000.0 * 15.0]
+
+    def setup(members):
+        return bl._setup(members, scenario.vehicle_model(), tuple(runs[0]["channels"]), shapes, mass, corner, 16e-6)
+
+    joint = setup(passes)
+    assert len(joint.groups) == 1
+    each = bl.log_likelihood(joint, [F1], [0.02], per_pass=True)
+    alone = [bl.log_likelihood(setup([p]), [F1], [0.02]) for p in passes]
+    assert each == pytest.approx(alone, rel=1e-9)
+    assert bl.log_likelihood(joint, [F1], [0.02]) == pytest.approx(sum(alone), rel=1e-9)
+    assert each[0] != pytest.approx(each[1], rel=1e-3)            # the passes' own values, not one shared
+
+
+def _two_lobes(heights):
+    """Per-pass log-likelihoods of two Gaussian lobes at 10 and 12 (width 0.2): pass i peaks heights[i] higher
+    at 10 than at 12 (the damping argument is ignored). Returns ll(f, z) -> sum and its per-pass memo."""
+    heights = np.asarray(heights, float)
+    memo = {}
+
+    def ll(f, z, active=True):
+        each = (heights * np.exp(-0.5 * ((f - 10.0) / 0.2) ** 2) + 5.0 * np.exp(-0.5 * ((f - 12.0) / 0.2) ** 2)
+                - 5.0)
+        memo[(float(f), float(z), bool(active))] = each
+        return float(np.sum(each))
+    return ll, memo
+
+
+@pytest.mark.parametrize("spread, ambiguous", [(0.1, False), (20.0, True)])
+def test_a_rival_lobe_is_ruled_out_only_beyond_the_scatter_of_the_passes(spread, ambiguous):
+    # Twenty passes prefer the lobe at 10 over the one at 12 by 2 (l_10 - l_12) = 2 (h_i - 5), on average 2.
+    # Consistent passes (spread 0.1): t = 2 / (0.2 / sqrt(20)) ~ 45, the rival is ruled out. Scattered passes
+    # (spread 20, the mean the same): t ~ 2 / (40 / sqrt(20)) ~ 0.2, far below t_0.99(19) = 2.54: ambiguous,
+    # though the summed 2 x log-likelihood gap (40) is far beyond the absolute rule's 2 ln(1/p) = 9.2.
+    rng = np.random.default_rng(5)
+    noise = rng.standard_normal(20)
+    heights = 6.0 + spread * (noise - noise.mean()) / noise.std(ddof=1)
+    ll, memo = _two_lobes(heights)
+    grid = np.linspace(9.0, 13.0, 21)
+    values = np.array([ll(g, bl._START_DAMPING) for g in grid])
+    f, z, best, rival, t = bl._rival_lobes(ll, memo, grid, values, grid[5], bl._START_DAMPING, values[5],
+                                           grid[1] - grid[0], 9.0, 13.0, 0.5, 0.01, 20)
+    assert f == pytest.approx(10.0, abs=1e-6)                       # the best lobe stays the best
+    assert 2 * (best - rival) == pytest.approx(2 * 20.0, rel=1e-3)
+    assert (t < scipy.stats.t.ppf(0.99, 19)) == ambiguous
+
+
+def test_a_rival_lobe_that_climbs_above_the_best_becomes_the_best():
+    # Started on the lower lobe (12; every pass 1 lower there than at 10), the comparison climbs the lobe at 10,
+    # finds it higher, and moves there: the reported maximum is the band's, the lobe at 12 its rival.
+    ll, memo = _two_lobes(np.full(20, 6.0))
+    grid = np.linspace(9.0, 13.0, 21)
+    values = np.array([ll(g, bl._START_DAMPING) for g in grid])
+    f, z, best, rival, t = bl._rival_lobes(ll, memo, grid, values, grid[15], bl._START_DAMPING, values[15],
+                                           grid[1] - grid[0], 9.0, 13.0, 0.5, 0.01, 20)
+    assert f == pytest.approx(10.0, abs=1e-3) and 2 * (best - rival) == pytest.approx(2 * 20.0, rel=1e-3)
 
 
 def test_a_mode_outside_its_band_is_not_reported(noisy_pass):

@@ -47,6 +47,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 import scipy.signal
+import scipy.stats
 
 from vbitools._validation import check_positive
 from vbitools.errors import ParameterError
@@ -70,6 +71,8 @@ SEARCH_BAND = 0.2
 # Damping ratios searched (the bounds of the fit), -.
 _DAMPING_BOUNDS = (0.002, 0.2)
 _START_DAMPING = 0.02
+# Passes from which their scatter (paired rival test, sandwich std) is used: fewer give too rough a scatter.
+_PAIRED_PASSES = 5
 # A standard deviation above this fraction of the frequency is not sound.
 _MAX_RELATIVE_STD = 0.05
 # Road: ISO 8608 reference wavenumber (cycle/m) and class A geometric mean G_d(n0) (m^3).
@@ -566,6 +569,7 @@ class _Problem:
     shapes: list
     modal_mass: np.ndarray
     evaluations: int = 0
+    members: list = None    # per group, the indices of its passes in the order given
 
 
 def _setup(passes: Sequence[PreparedPass], vehicle, channels, shapes, modal_mass, road_corner, road_roughness,
@@ -573,12 +577,14 @@ def _setup(passes: Sequence[PreparedPass], vehicle, channels, shapes, modal_mass
     first = passes[0]
     h, v = first.time_step, first.speed
     groups = {}
-    for p in passes:
+    indices = {}
+    for index, p in enumerate(passes):
         if not math.isclose(p.time_step, h, rel_tol=1e-9) or not math.isclose(p.speed, v, rel_tol=1e-12):
             key = None
         else:
             key = p.key()
         groups.setdefault(key if key is not None else id(p), []).append(p)
+        indices.setdefault(key if key is not None else id(p), []).append(index)
     st_cache = {}
     out = []
     structure = None
@@ -606,10 +612,12 @@ def _setup(passes: Sequence[PreparedPass], vehicle, channels, shapes, modal_mass
                      H=grid.H / scale[None, :, None], residual_force=residual_force, offset=offset)
         Y = np.stack([m.values / scale for m in members], axis=-1)
         out.append((st, grid, Y, p0.time_step, p0.speed, p0.static_axle_loads))
-    return _Problem(structure=structure, groups=out, shapes=list(shapes), modal_mass=np.asarray(modal_mass, float))
+    return _Problem(structure=structure, groups=out, shapes=list(shapes), modal_mass=np.asarray(modal_mass, float),
+                    members=list(indices.values()))
 
 
-def _group_log_likelihood(st, grid, Y, h, v, loads, omega, zeta, inv_mass, record=None) -> float:
+def _group_log_likelihood(st, grid, Y, h, v, loads, omega, zeta, inv_mass, record=None) -> np.ndarray:
+    """Log-likelihood of each pass of a group (shape (P,)), one shared covariance recursion."""
     cache = {}
     x, P = _initial(st)
     X = np.repeat(x[:, None], Y.shape[2], axis=1)
@@ -627,9 +635,8 @@ def _group_log_likelihood(st, grid, Y, h, v, loads, omega, zeta, inv_mass, recor
     m = st.n_modes
     P[n_bridge:n_bridge + 2 * m] = 0.0          # the bridge is at rest before the vehicle arrives
     P[:, n_bridge:n_bridge + 2 * m] = 0.0
-    total = 0.0
+    total = np.zeros(Y.shape[2])
     n = Y.shape[0]
-    count = Y.shape[2]
     for k in range(n):
         y = Y[k]
         seen = np.isfinite(y[:, 0])
@@ -647,14 +654,14 @@ def _group_log_likelihood(st, grid, Y, h, v, loads, omega, zeta, inv_mass, recor
             gain = PHt @ S_inv
             X = X + gain @ e
             P = P - gain @ PHt.T
-            total -= 0.5 * (count * (logdet + H.shape[0] * math.log(2 * math.pi)) + float(np.sum(e * (S_inv @ e))))
+            total -= 0.5 * (logdet + H.shape[0] * math.log(2 * math.pi) + np.sum(e * (S_inv @ e), axis=0))
         if k < n - 1:
             F_p, u_p = _transition(st, grid, k, v, h, omega, zeta, inv_mass, loads, cache)
             P, X = _propagate(P, X, F_p, u_p, Fr, Qr, source, n_p)
     return total
 
 
-def log_likelihood(problem: _Problem, frequencies, damping_ratios, *, active=None) -> float:
+def log_likelihood(problem: _Problem, frequencies, damping_ratios, *, active=None, per_pass: bool = False):
     """Gaussian log-likelihood of the prepared passes for given modal parameters.
 
     Parameters
@@ -666,6 +673,9 @@ def log_likelihood(problem: _Problem, frequencies, damping_ratios, *, active=Non
         -.
     active : array_like of bool, optional
         Modes in the model; an inactive mode is decoupled (the "no mode" model).
+    per_pass : bool
+        Return the log-likelihood of each pass (ndarray, in the order of
+        the passes) instead of their sum (float).
     """
     omega = 2 * np.pi * np.asarray(frequencies, float)
     zeta = np.asarray(damping_ratios, float)
@@ -673,8 +683,14 @@ def log_likelihood(problem: _Problem, frequencies, damping_ratios, *, active=Non
     if active is not None:
         inv_mass = np.where(np.asarray(active, bool), inv_mass, 0.0)
     problem.evaluations += 1
-    return float(sum(_group_log_likelihood(st, grid, Y, h, v, loads, omega, zeta, inv_mass)
-                     for st, grid, Y, h, v, loads in problem.groups))
+    parts = [_group_log_likelihood(st, grid, Y, h, v, loads, omega, zeta, inv_mass)
+             for st, grid, Y, h, v, loads in problem.groups]
+    if not per_pass:
+        return float(sum(float(np.sum(part)) for part in parts))
+    out = np.empty(sum(part.size for part in parts))
+    for part, members in zip(parts, problem.members):
+        out[members] = part
+    return out
 
 
 # ---------------------------------------------------------------------------
@@ -714,7 +730,13 @@ class LikelihoodFit:
         First and last decimated time of the first pass, s.
     ambiguous : ndarray of bool, shape (m,)
         Another lobe of the band's scan, beyond half the sideband spacing
-        n v/(2L), is within 2 ln(1/p) of the maximum (2 x log-likelihood).
+        n v/(2L), is within 2 ln(1/p) of the maximum (2 x log-likelihood),
+        or (five passes or more) is not ruled out by the passes' paired
+        t test (``rival_statistic``).
+    rival_statistic : ndarray, shape (m,)
+        Smallest t statistic over the rival lobes of the passes' paired
+        log-likelihood ratios (``inf`` with fewer than five passes or no
+        rival).
     """
 
     frequencies: np.ndarray
@@ -732,6 +754,7 @@ class LikelihoodFit:
     evaluations: int
     window: tuple
     ambiguous: np.ndarray = None
+    rival_statistic: np.ndarray = None
 
     @property
     def detected(self) -> np.ndarray:
@@ -857,6 +880,7 @@ def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, referen
     best = -np.inf
     rates = []
     rival = np.full(m, -np.inf)
+    rival_t = np.full(m, np.inf)
     ambiguous = np.zeros(m, dtype=bool)
     samples = 0
     window = (float("nan"), float("nan"))
@@ -882,29 +906,38 @@ def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, referen
         samples = int(sum(p.time.size for p in prepared))
         window = (float(prepared[0].time[0]), float(prepared[0].time[-1]))
 
-        def ll(fj, zj, active=True, j=j, problem=problem):
+        memo = {}
+
+        def ll(fj, zj, active=True, j=j, problem=problem, memo=memo):
             calls[0] += 1
             if progress is not None:
                 progress(min(calls[0] / budget, 0.99))
             trial_f = np.append(f[:j], fj)
             trial_z = np.append(z[:j], zj)
-            return log_likelihood(problem, trial_f, trial_z, active=np.append(np.ones(j, bool), active))
+            each = log_likelihood(problem, trial_f, trial_z, active=np.append(np.ones(j, bool), active),
+                                  per_pass=True)
+            memo[(float(fj), float(zj), bool(active))] = each
+            return float(np.sum(each))
 
         grid = np.linspace(lo[j], hi[j], int(scan_points))
         values = [ll(g, z[j]) for g in grid]
         i = int(np.argmax(values))
-        f[j], best = grid[i], values[i]
         step = grid[1] - grid[0]
-        f[j], best = _refine(lambda g: ll(g, z[j]), f[j], step, lo[j], hi[j], best)
-        log_z, best = _refine(lambda a: ll(f[j], math.exp(a)), math.log(z[j]), 1.0, math.log(_DAMPING_BOUNDS[0]),
-                              math.log(_DAMPING_BOUNDS[1]), best)
-        z[j] = math.exp(log_z)
-        f[j], best = _refine(lambda g: ll(g, z[j]), f[j], 0.25 * step, lo[j], hi[j], best)
-        # Another lobe of the scan nearly as likely (beyond half the sideband spacing n v / (2L)) makes the
-        # frequency ambiguous: the local curvature would then give a confident wrong answer.
-        away = np.abs(grid - f[j]) > max(0.5 * (j + 1) * speed / (2 * length), 1.5 * step)
-        rival[j] = float(np.max(np.asarray(values)[away])) if np.any(away) else -np.inf
+        f[j], z[j], best = _climb(ll, grid[i], z[j], values[i], step, lo[j], hi[j])
+        # Other lobes of the band (beyond half the sideband spacing n v / (2L)) nearly as likely make the frequency
+        # ambiguous: the local curvature would then give a confident wrong answer. Each lobe of the scan that is
+        # not clearly worse is climbed like the best one (frequency and damping), so lobes are compared at their
+        # peaks; a lobe that climbs above the best one becomes the best.
+        lobes = _rival_lobes(ll, memo, grid, np.asarray(values), f[j], z[j], best, step, lo[j], hi[j],
+                             max(0.5 * (j + 1) * speed / (2 * length), 1.5 * step), float(false_alarm), len(items))
+        f[j], z[j], best, rival[j], rival_t[j] = lobes
         ambiguous[j] = 2.0 * (best - rival[j]) < 2.0 * math.log(1.0 / float(false_alarm))
+        # The same across passes (independent roads and noise): a rival lobe is ruled out only when the passes'
+        # log-likelihood ratios d_i = 2 (l_i(best) - l_i(rival)) are positive beyond their own scatter, a paired
+        # one-sided t test at level p (the ratio test of non-nested models, Vuong 1989). It needs no correct model:
+        # where the likelihood's curvature overstates the information, the scatter of d_i says so.
+        if len(items) >= _PAIRED_PASSES:
+            ambiguous[j] |= rival_t[j] < scipy.stats.t.ppf(1.0 - float(false_alarm), len(items) - 1)
         # Observed Fisher information on (f_j, zeta_j), central differences.
         hf, hz = 2e-3 * f[j], 0.15 * z[j]
         fpp, fmm = ll(f[j] + hf, z[j]), ll(f[j] - hf, z[j])
@@ -917,7 +950,17 @@ def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, referen
         info = -np.array([[h_ff, h_fz], [h_fz, h_zz]])
         if np.all(np.isfinite(info)) and info[0, 0] > 0 and info[1, 1] > 0 and np.linalg.det(info) > 0:
             cov = np.linalg.inv(info)
-            f_std[j], z_std[j] = math.sqrt(cov[0, 0]), math.sqrt(cov[1, 1])
+            if len(items) >= _PAIRED_PASSES:
+                # sandwich (Huber 1967): the scatter of the passes' scores J against the curvature; the larger
+                # of the two is reported, so a model that overstates its information does not shrink the std
+                score = np.column_stack([(memo[(f[j] + hf, z[j], True)] - memo[(f[j] - hf, z[j], True)]) / (2 * hf),
+                                         (memo[(f[j], z[j] + hz, True)] - memo[(f[j], z[j] - hz, True)]) / (2 * hz)])
+                J = np.cov(score, rowvar=False) * len(items)
+                robust = cov @ J @ cov
+                f_std[j] = math.sqrt(max(cov[0, 0], robust[0, 0]))
+                z_std[j] = math.sqrt(max(cov[1, 1], robust[1, 1]))
+            else:
+                f_std[j], z_std[j] = math.sqrt(cov[0, 0]), math.sqrt(cov[1, 1])
         # Likelihood-ratio test against the model without mode j (the lower modes at their estimates).
         statistic[j] = 2.0 * (best - ll(f[j], z[j], active=False))
     trials = np.maximum(2.0 * band * reference * duration, 1.0)
@@ -928,7 +971,77 @@ def fit_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, referen
     return LikelihoodFit(frequencies=f, frequency_std=f_std, damping_ratios=z, damping_ratio_std=z_std,
                          log_likelihood=best, statistic=statistic, threshold=threshold, at_band_edge=edge,
                          reference_frequencies=reference, sample_rate=float(rates[-1]), passes=len(items),
-                         samples=samples, evaluations=calls[0], window=window, ambiguous=ambiguous)
+                         samples=samples, evaluations=calls[0], window=window, ambiguous=ambiguous,
+                         rival_statistic=rival_t)
+
+
+def _climb(ll, f0, z0, value, step, lo, hi):
+    """From a scan point: bounded Brent on the frequency, on log damping, and on the frequency again."""
+    f, best = _refine(lambda g: ll(g, z0), float(f0), step, lo, hi, float(value))
+    log_z, best = _refine(lambda a: ll(f, math.exp(a)), math.log(z0), 1.0, math.log(_DAMPING_BOUNDS[0]),
+                          math.log(_DAMPING_BOUNDS[1]), best)
+    z = math.exp(log_z)
+    f, best = _refine(lambda g: ll(g, z), f, 0.25 * step, lo, hi, best)
+    return f, z, best
+
+
+def _rival_lobes(ll, memo, grid, values, f_best, z_best, best, step, lo, hi, spacing, p, passes):
+    """Compare the best lobe with the other lobes of the scan, each climbed to its peak.
+
+    Returns ``(f, zeta, l, l_rival, t)``: the best peak (a climbed lobe may take over), the highest rival peak's
+    log-likelihood, and the smallest paired t statistic of the passes' ratios 2 (l_i(best) - l_i(rival)) over
+    the rivals (``inf`` with fewer than :data:`_PAIRED_PASSES` passes or no rival). A lobe is climbed unless its
+    scan point is already far below the best: by more than three times 2 ln(1/p) in 2 x log-likelihood and, with
+    enough passes, with a t statistic above three times the critical one.
+    """
+    def each_at(fj, zj):
+        key = (float(fj), float(zj), True)
+        if key not in memo:
+            ll(fj, zj)
+        return memo[key]
+
+    paired = passes >= _PAIRED_PASSES
+    critical = scipy.stats.t.ppf(1.0 - p, passes - 1) if paired else np.inf
+    margin = 3.0 * 2.0 * math.log(1.0 / p)
+
+    def t_of(each, best_each):
+        if not paired:
+            return np.inf
+        d = 2.0 * (best_each - each)
+        spread = float(np.std(d, ddof=1))
+        return float(np.mean(d) / (spread / math.sqrt(passes))) if spread > 0 else math.copysign(np.inf, np.mean(d))
+
+    peaks = [i for i in range(grid.size)
+             if (i == 0 or values[i] >= values[i - 1]) and (i == grid.size - 1 or values[i] >= values[i + 1])]
+    climbed = {}          # scan index -> (f, zeta, l) at its lobe's peak
+    for _ in range(3):    # a climbed lobe that beats the best becomes the best; then the others are checked again
+        best_each = each_at(f_best, z_best)
+        moved = False
+        for i in peaks:
+            if abs(grid[i] - f_best) <= spacing:
+                continue
+            if i in climbed:
+                g, zg, value = climbed[i]
+            else:
+                g, zg, value = float(grid[i]), float(_START_DAMPING), float(values[i])
+                if 2.0 * (best - value) < margin or t_of(each_at(g, zg), best_each) < 3.0 * critical:
+                    g, zg, value = _climb(ll, g, zg, value, step, lo, hi)
+                    climbed[i] = (g, zg, value)
+            if value > best:
+                climbed[int(np.argmin(np.abs(grid - f_best)))] = (f_best, z_best, best)
+                f_best, z_best, best, moved = g, zg, value, True
+                break
+        if not moved:
+            break
+    # rivals: the climbed lobes and the other scan points, away from the best
+    best_each = each_at(f_best, z_best)
+    rival, smallest = -np.inf, np.inf
+    for i in range(grid.size):
+        g, zg, value = climbed.get(i, (float(grid[i]), float(_START_DAMPING), float(values[i])))
+        if abs(g - f_best) > spacing and abs(grid[i] - f_best) > spacing:
+            rival = max(rival, value)
+            smallest = min(smallest, t_of(each_at(g, zg), best_each))
+    return f_best, z_best, best, rival, smallest
 
 
 def _refine(function, x0, step, lo, hi, best):
