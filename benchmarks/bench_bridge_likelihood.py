@@ -52,6 +52,7 @@ def run_cell(noise: float, passes: int, trials: int, speed: float, modes: int) -
                                        reference_frequencies=reference, mass_per_length=36000.0)
         rows.append({"found": fit.sound.tolist(), "error": (fit.frequencies / reference - 1).tolist(),
                      "std": (fit.frequency_std / reference).tolist(), "ambiguous": fit.ambiguous.tolist(),
+                     "rival_t": fit.rival_statistic.tolist(),
                      "cpu_s": time.process_time() - started, "evaluations": fit.evaluations})
     out = {"noise": noise, "passes": passes, "trials": rows}
     for j in range(modes):
