@@ -21,10 +21,14 @@ log-likelihood of the (anti-alias filtered and decimated) measurements;
 it is summed over passes and maximised over the modal frequencies and
 damping ratios. The numerical Hessian of the log-likelihood at its
 maximum is the observed Fisher information: its inverse is the
-Cramér-Rao bound, reported as the standard deviation. A mode is reported
+Cramér-Rao bound, reported as the standard deviation (from five passes on
+the sandwich of the passes' scores when it is larger). A mode is reported
 only where a likelihood-ratio test against the model without it passes
 (false-alarm probability :data:`FALSE_ALARM`, corrected for the search
-over the band). See ``docs/analysis.md``.
+over the band) and no other lobe of the band is nearly as likely -- from
+five passes on judged by the scatter of the passes' own log-likelihood
+ratios, a paired t test [5], and with the sandwich standard deviation [6]
+when it is the larger. See ``docs/analysis.md``.
 
 References
 ----------
@@ -35,6 +39,10 @@ References
 .. [3] ISO 8608:2016, Mechanical vibration -- Road surface profiles.
 .. [4] R. B. Davies, "Hypothesis testing when a nuisance parameter is
    present only under the alternative", Biometrika 74(1) (1987) 33-43.
+.. [5] Q. H. Vuong, "Likelihood ratio tests for model selection and
+   non-nested hypotheses", Econometrica 57(2) (1989) 307-333.
+.. [6] P. J. Huber, "The behavior of maximum likelihood estimates under
+   nonstandard conditions", Proc. Fifth Berkeley Symposium 1 (1967) 221-233.
 """
 
 from __future__ import annotations
@@ -707,7 +715,9 @@ class LikelihoodFit:
     frequencies : ndarray, shape (m,)
         Maximum-likelihood undamped natural frequencies, Hz.
     frequency_std : ndarray, shape (m,)
-        Cramér-Rao standard deviations (inverse observed Fisher information), Hz.
+        Standard deviations, Hz: the Cramér-Rao bound (inverse observed Fisher
+        information), or from five passes on the sandwich of the passes'
+        scores where it is larger.
     damping_ratios, damping_ratio_std : ndarray, shape (m,)
         -.
     log_likelihood : float
@@ -1115,8 +1125,8 @@ def identify_bridge_likelihood(passes, *, vehicle_model, channels, noise_std, mo
     -------
     vbitools.identification.moving_observer.CombinedIdentification
         ``identified_hz`` the joint maximum-likelihood frequencies (``nan``
-        where the mode is not sound), ``uncertainty_hz`` their Cramér-Rao
-        standard deviations, ``spread_hz`` ``nan`` (one joint fit),
+        where the mode is not sound), ``uncertainty_hz`` their standard
+        deviations (Cramér-Rao, or the sandwich), ``spread_hz`` ``nan`` (one joint fit),
         ``passes_used`` the number of passes where the mode is sound, and
         one :class:`~vbitools.identification.moving_observer.BridgeIdentification` holding
         the fit (its ``fit.significance`` the likelihood-ratio statistic).
