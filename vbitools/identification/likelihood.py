@@ -1000,9 +1000,10 @@ def _rival_lobes(ll, memo, grid, values, f_best, z_best, best, step, lo, hi, spa
 
     Returns ``(f, zeta, l, l_rival, t)``: the best peak (a climbed lobe may take over), the highest rival peak's
     log-likelihood, and the smallest paired t statistic of the passes' ratios 2 (l_i(best) - l_i(rival)) over
-    the rivals (``inf`` with fewer than :data:`_PAIRED_PASSES` passes or no rival). A lobe is climbed unless its
-    scan point is already far below the best: by more than three times 2 ln(1/p) in 2 x log-likelihood and, with
-    enough passes, with a t statistic above three times the critical one.
+    the rivals (``inf`` with fewer than :data:`_PAIRED_PASSES` passes or no rival). The lobes are taken from the
+    likeliest down; one is climbed unless its scan point is already far below the best (by more than three times
+    2 ln(1/p) in 2 x log-likelihood and, with enough passes, with a t statistic above three times the critical
+    one) or a lobe before it has already made the mode ambiguous (the others then keep their scan values).
     """
     def each_at(fj, zj):
         key = (float(fj), float(zj), True)
@@ -1023,10 +1024,11 @@ def _rival_lobes(ll, memo, grid, values, f_best, z_best, best, step, lo, hi, spa
 
     peaks = [i for i in range(grid.size)
              if (i == 0 or values[i] >= values[i - 1]) and (i == grid.size - 1 or values[i] >= values[i + 1])]
+    peaks.sort(key=lambda i: -values[i])      # the likeliest lobes first
     climbed = {}          # scan index -> (f, zeta, l) at its lobe's peak
     for _ in range(3):    # a climbed lobe that beats the best becomes the best; then the others are checked again
         best_each = each_at(f_best, z_best)
-        moved = False
+        moved = settled = False
         for i in peaks:
             if abs(grid[i] - f_best) <= spacing:
                 continue
@@ -1034,13 +1036,17 @@ def _rival_lobes(ll, memo, grid, values, f_best, z_best, best, step, lo, hi, spa
                 g, zg, value = climbed[i]
             else:
                 g, zg, value = float(grid[i]), float(_START_DAMPING), float(values[i])
-                if 2.0 * (best - value) < margin or t_of(each_at(g, zg), best_each) < 3.0 * critical:
+                # once one rival makes the mode ambiguous, the others need not be climbed
+                if not settled and (2.0 * (best - value) < margin
+                                    or t_of(each_at(g, zg), best_each) < 3.0 * critical):
                     g, zg, value = _climb(ll, g, zg, value, step, lo, hi)
                     climbed[i] = (g, zg, value)
             if value > best:
                 climbed[int(np.argmin(np.abs(grid - f_best)))] = (f_best, z_best, best)
                 f_best, z_best, best, moved = g, zg, value, True
                 break
+            settled |= (2.0 * (best - value) < 2.0 * math.log(1.0 / p)
+                        or t_of(each_at(g, zg), best_each) < critical)
         if not moved:
             break
     # rivals: the climbed lobes and the other scan points, away from the best
