@@ -157,6 +157,21 @@ def test_a_rival_lobe_that_climbs_above_the_best_becomes_the_best():
     assert f == pytest.approx(10.0, abs=1e-3) and 2 * (best - rival) == pytest.approx(2 * 20.0, rel=1e-3)
 
 
+@pytest.mark.slow
+def test_five_passes_judge_the_rival_lobes_of_f1_by_their_scatter(noisy_pass):
+    # Five recordings of one crossing with independent sensor noise (0.5 %): from five passes on the fit compares
+    # the lobes by the passes' paired t test. f1 is sharp there (one pass: std 0.3 %), every pass prefers it by
+    # far, so the rivals are ruled out (t beyond t_0.99(4) = 3.75) and f1 is reported. Slow (several seconds);
+    # the comparison itself is checked in the default run on known lobes (the tests above).
+    scenario, runs = noisy_pass
+    rng = np.random.default_rng(11)
+    passes = [dict(runs[0], measurements=runs[0]["measurements"]
+                   + rng.standard_normal(runs[0]["measurements"].shape) * runs[0]["noise_std"]) for _ in range(5)]
+    fit = _fit(passes, scenario, search_band=0.06, scan_points=5)
+    assert np.isfinite(fit.rival_statistic[0]) and fit.rival_statistic[0] > scipy.stats.t.ppf(0.99, 4)
+    assert fit.sound[0] and fit.frequencies[0] == pytest.approx(F1, rel=0.01)
+
+
 def test_a_mode_outside_its_band_is_not_reported(noisy_pass):
     # The first mode searched in 2.5 Hz +- 10 %: the bridge has no mode there; the fit ends on a band edge or
     # fails the test, and is reported as not found rather than as a frequency.
