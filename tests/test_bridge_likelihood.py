@@ -230,7 +230,7 @@ def _share_within(fits, mode, reference, tolerance):
 def test_target_two_percent_noise_twenty_passes():
     # f1 meets the target; a reported f2 must not be confidently wrong (see the 0.5 % test). The trial of seed
     # 101 has its global maximum on a rival lobe, f2 = 15.59 Hz (-6.4 %); the passes' paired test of the lobes
-    # (t = 0.1 against 2.54) makes it not found (docs/analysis.md).
+    # (t = 0.3 against 2.54) makes it not found (docs/analysis.md).
     fits = _trials(0.02, 20, 6)
     assert _share_within(fits, 0, F1, 0.01) >= 0.9
     for fit in fits:
