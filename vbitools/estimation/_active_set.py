@@ -121,6 +121,9 @@ class SchurActiveSet:
         # Whole refined columns K^-1 e_i (row i), kept from a matrix's second problem on (a
         # matrix used again is a stationary record's): the final answer is then a product.
         self._full = None
+        # Whole rough columns (row i) of the first problem, so that a second problem refines them
+        # with one more solve instead of two; dropped by release_rough (the matrix no longer used).
+        self._rough_full = None
 
     def solve_kkt(self, rhs: np.ndarray) -> np.ndarray:
         """:math:`\\mathbf K^{-1}` times ``rhs`` (a vector or columns), with one step of iterative refinement.
@@ -152,7 +155,20 @@ class SchurActiveSet:
             unit = np.zeros((self.kkt.shape[0], missing.size))
             unit[self.bounded[missing], np.arange(missing.size)] = 1.0
             rough = self._problems <= 1
-            columns = self.factors.solve(unit) if rough else self.solve_kkt(unit)
+            if rough:
+                columns = self.factors.solve(unit)
+                if self._rough_full is None:
+                    self._rough_full = np.empty((self.bounded.size, self.kkt.shape[0]))
+                self._rough_full[missing] = columns.T
+            else:
+                # solve_kkt's two solves, the first of them kept from the first problem if it was made.
+                kept = self._rough[missing] if self._rough_full is not None else np.zeros(missing.size, dtype=bool)
+                columns = np.empty_like(unit)
+                if np.any(kept):
+                    columns[:, kept] = self._rough_full[missing[kept]].T
+                if not np.all(kept):
+                    columns[:, ~kept] = self.factors.solve(unit[:, ~kept])
+                columns += self.factors.solve(unit - self.kkt @ columns)
             self._rows[missing] = columns[self.bounded].T
             if not rough:
                 if self._full is None:
@@ -161,6 +177,10 @@ class SchurActiveSet:
             self._known[missing] = True
             self._rough[missing] = rough
             self._precision_matrix = None         # from the new columns when next needed
+
+    def release_rough(self) -> None:
+        """Drop the whole rough columns kept for a second problem (call when the matrix is no longer in use)."""
+        self._rough_full = None       # a later problem recomputes the rough columns it uses afresh
 
     def _precision(self):
         """Inverse of the matrix of all columns (the precision of the bounded variables), or None."""
@@ -268,8 +288,57 @@ class SchurActiveSet:
             equalities (:math:`\\mathbf S_{\\mathcal W}` not positive definite) or the dual
             method exceeds its iteration limit.
         """
+        found = self.find(np.asarray(unconstrained)[self.bounded], lower, upper, warm)
+        if found is None:
+            return None
+        low, high, active, values, nu = found
+        if not active.size:
+            return self.solve_kkt(rhs), (low, high)
+        # The answer of the final set: w = K^-1 (r - E_W^T nu) = w_0 - K^-1 E_W^T nu, from the
+        # refined columns if kept and the whole unconstrained solution w_0 was given.
+        index = self.bounded[active]
+        if (self._full is not None and np.asarray(unconstrained).size == rhs.size
+                and not np.any(self._rough[active])):
+            padded = np.zeros(self.bounded.size)
+            padded[active] = nu                   # a product with all rows: no copy of the active ones
+            w = np.asarray(unconstrained) - padded @ self._full
+            # No step of iterative refinement with K here: nu is consistent with the columns (it
+            # puts z_W at its bounds through them), a refinement with K alone is not, and on the
+            # noise-free two-axle windows it moved the window's states by 1e-5 (relative) away
+            # from the exact minimiser, to which this product is within 3e-9.
+            w[index] = values
+            return w, (low, high)
+        extended = rhs.copy()
+        extended[index] -= nu
+        w = self.solve_kkt(extended)
+        if np.any(self._rough[active]):
+            # Columns without refinement: one refinement step of nu on the extended system,
+            # S_W d = E_W w - v.
+            extended[index] -= self._schur_solver(active)(w[index] - values)
+            w = self.solve_kkt(extended)
+        w[index] = values
+        return w, (low, high)
+
+    def find(self, z0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+             warm: tuple[np.ndarray, np.ndarray] | None = None):
+        """The optimal active sets and their multipliers (:meth:`solve` without the final answer).
+
+        Parameters
+        ----------
+        z0 : ndarray, shape (len(bounded),)
+            The bounded variables of the minimiser without bounds.
+        lower, upper, warm
+            As for :meth:`solve`.
+
+        Returns
+        -------
+        tuple or None
+            ``(low, high, active, values, nu)``: the lower and upper sets (bool over the bounded
+            variables), the indices of the active ones (into the bounded variables), their bound
+            values and the multipliers :math:`\\boldsymbol\\nu` of the fixed variables; ``None``
+            as for :meth:`solve`.
+        """
         self._problems += 1
-        z0 = np.asarray(unconstrained)[self.bounded]
         has_lower, has_upper = np.isfinite(lower), np.isfinite(upper)
         if warm is None:
             low, high = z0 < lower, z0 > upper
@@ -322,32 +391,21 @@ class SchurActiveSet:
             if fixed is None:
                 return None
             z, nu = fixed
-        if not active.size:
-            return self.solve_kkt(rhs), (low, high)
-        # The answer of the final set: w = K^-1 (r - E_W^T nu) = w_0 - K^-1 E_W^T nu, from the
-        # refined columns if kept and the whole unconstrained solution w_0 was given.
-        index = self.bounded[active]
-        if (self._full is not None and np.asarray(unconstrained).size == rhs.size
-                and not np.any(self._rough[active])):
-            padded = np.zeros(self.bounded.size)
-            padded[active] = nu                   # a product with all rows: no copy of the active ones
-            w = np.asarray(unconstrained) - padded @ self._full
-            # One step of iterative refinement on K w = r - E_W^T nu (as solve_kkt's).
-            extended = rhs.copy()
-            extended[index] -= nu
-            w += self.factors.solve(extended - self.kkt @ w)
-            w[index] = values
-            return w, (low, high)
-        extended = rhs.copy()
-        extended[index] -= nu
-        w = self.solve_kkt(extended)
-        if np.any(self._rough[active]):
-            # Columns without refinement: one refinement step of nu on the extended system,
-            # S_W d = E_W w - v.
-            extended[index] -= self._schur_solver(active)(w[index] - values)
-            w = self.solve_kkt(extended)
-        w[index] = values
-        return w, (low, high)
+        return low, high, active, values, nu
+
+    def dense_ready(self) -> bool:
+        """Whether every column is kept whole and refined (from a matrix's second problem on, normally)."""
+        return self._full is not None and bool(self._known.all()) and not bool(self._rough.any())
+
+    def refined_rows(self, indices: np.ndarray) -> np.ndarray:
+        """Rows ``indices`` of :math:`\\mathbf K^{-1}` (whole, refined), shape (len(indices), n_kkt)."""
+        unit = np.zeros((self.kkt.shape[0], len(indices)))
+        unit[indices, np.arange(len(indices))] = 1.0
+        return self.solve_kkt(unit).T
+
+    def full_rows(self) -> np.ndarray:
+        """The whole refined rows :math:`\\mathbf K^{-1}` of the bounded variables (:meth:`dense_ready`)."""
+        return self._full
 
     def dual_active_set(self, z0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                         low: np.ndarray, high: np.ndarray):

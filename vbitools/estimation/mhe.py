@@ -410,6 +410,27 @@ class _Shape:
         self.covariance = self.covariance_key = None
         self.backends: dict = {}
         self.last = None        # the last bounded solution of this shape (start of the next one)
+        self.bounds = None      # (lbx, ubx) of the record's bounds on this shape's variables
+        self._bound_scale = None
+
+    def variable_bounds(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds on z (the same for every window of the shape: computed once)."""
+        if self.bounds is None:
+            self.bounds = self.qp.variable_bounds(lower, upper)
+        return self.bounds
+
+    def bound_scale(self, scale: np.ndarray) -> np.ndarray:
+        """The scale of each state's bound interval (``scale``, per state) on z, 1 off the states."""
+        if self._bound_scale is None:
+            self._bound_scale = np.ones(self.qp.n_z)
+            self._bound_scale[self.qp.x_index] = np.tile(scale, self.qp.L + 1)
+        return self._bound_scale
+
+    def release(self) -> None:
+        """Free what the back-ends keep only for the next window of this shape."""
+        for backend in self.backends.values():
+            if hasattr(backend, "release"):
+                backend.release()
 
     def backend(self, name: str, iterations: int | None = None):
         if (name, iterations) not in self.backends:
@@ -427,13 +448,26 @@ class _WindowSolver:
         self.count = self.constrained = self.factorisations = self.fallbacks = 0
         self.cpu_seconds = self.max_cpu_seconds = 0.0
         self._active = None
-        self.objective = float("nan")
+        self._last_solution = None     # (qp, z, g) of the last window: its objective when asked
+        self._shape = None             # the shape of the last window
         self.cache: OrderedDict = OrderedDict()
         self.shared: dict = {}   # process-noise factor and per-pattern measurement weights
+        self.present = np.isfinite(setup.measurements)     # the channels present at each sample
+
+    @property
+    def objective(self) -> float:
+        """Objective value of the last window solved (NaN before the first), computed when asked."""
+        if self._last_solution is None:
+            return float("nan")
+        qp, z, g = self._last_solution
+        if callable(z):         # a window solved by the dense path: its whole solution when asked
+            z = z()
+            self._last_solution = (qp, z, g)
+        return float(0.5 * z @ (qp.H @ z) + g @ z)
 
     def structure(self, start: int, stop: int, covariance_key, covariance: np.ndarray) -> _Shape:
         """The window shape; reused while the arrival covariance changes by round-off only."""
-        present = np.isfinite(self.setup.measurements[start:stop + 1])
+        present = self.present[start:stop + 1]
         key = (stop - start, present.tobytes())
         cached = self.cache.get(key)
         if cached is not None and (cached.covariance_key == covariance_key
@@ -477,18 +511,67 @@ class _WindowSolver:
 
         ``covariance_key`` identifies the arrival covariance (equal keys: equal covariances).
         """
+        return self._solve(start, stop, prior_mean, covariance_key, covariance, last_only=False)
+
+    def solve_last(self, start: int, stop: int, prior_mean: np.ndarray, covariance_key="P0",
+                   covariance: np.ndarray | None = None) -> np.ndarray:
+        """The last state x_L of the window, shape (n,) (the moving horizon's estimate).
+
+        Where the active-set method keeps every refined column of the window shape
+        (from its second bounded window on: a stationary record's windows), by dense
+        products alone (:meth:`ActiveSetBackend.dense_unconstrained`), without the
+        window's other states.
+        """
+        return self._solve(start, stop, prior_mean, covariance_key, covariance, last_only=True)
+
+    def _dense_last(self, shape: _Shape, start: int, g: np.ndarray, b: np.ndarray):
+        """The last state by the dense path, or None (not applicable to the shape, or a degenerate window)."""
+        backend = shape.backends.get(("active-set", None))
+        if backend is None or not backend.dense_ready():
+            return None
+        qp = shape.qp
+        lbx, ubx = shape.variable_bounds(self.lower, self.upper)
+        bounded, lower, upper = backend.bounded_variables(lbx, ubx)
+        z0, x_last = backend.dense_unconstrained(g, b)
+        scale = shape.bound_scale(self.scale)[bounded]
+        if not np.any((z0 < lower - _BOUND_TOLERANCE * scale) | (z0 > upper + _BOUND_TOLERANCE * scale)):
+            self.count += 1
+            self._last_solution = (qp, lambda: shape.factors.unconstrained(g, b), g)
+            return x_last
+        unconstrained = np.zeros(qp.n_z)
+        unconstrained[bounded] = z0             # the bounded variables are all _warm reads
+        solved = backend.dense_solve_last(lbx, ubx, z0, x_last, self._warm(qp, start, unconstrained))
+        if solved is None:
+            return None
+        x_last, masks, answer = solved
+        self.count += 1
+        self.constrained += 1
+        self._active = (start, qp, masks)
+        self._last_solution = (qp, lambda: backend.dense_window(g, b, *answer), g)
+        return np.clip(x_last, self.lower, self.upper)
+
+    def _solve(self, start: int, stop: int, prior_mean: np.ndarray, covariance_key, covariance,
+               last_only: bool) -> np.ndarray:
         started = time.process_time()
         covariance = self.setup.P0 if covariance is None else covariance
         shape = self.structure(start, stop, covariance_key, covariance)
+        if shape is not self._shape:
+            if self._shape is not None:
+                self._shape.release()
+            self._shape = shape
         qp = shape.qp
         g, b = qp.vectors(self.setup.measurements[start:stop + 1], prior_mean)
+        if (last_only and self.bounded and self.solver == "active-set" and _window_log is None
+                and (x := self._dense_last(shape, start, g, b)) is not None):
+            self._timed(started)
+            return x
         z = shape.factors.unconstrained(g, b)
         self.count += 1
         x = qp.states(z)
         if self.bounded and np.any((x < self.lower - _BOUND_TOLERANCE * self.scale)
                                    | (x > self.upper + _BOUND_TOLERANCE * self.scale)):
             self.constrained += 1
-            lbx, ubx = qp.variable_bounds(self.lower, self.upper)
+            lbx, ubx = shape.variable_bounds(self.lower, self.upper)
             if self.solver == "active-set":
                 solved = shape.backend("active-set").solve(g, b, lbx, ubx, z, self._warm(qp, start, z))
                 if solved is not None:
@@ -505,13 +588,18 @@ class _WindowSolver:
                 z = shape.backend(self.solver).solve(g, b, lbx, ubx, warm)
                 shape.last = (start, z)
             x = np.clip(qp.states(z), self.lower, self.upper)
-        self.objective = float(0.5 * z @ (qp.H @ z) + g @ z)
+        self._last_solution = (qp, z, g)
+        elapsed = self._timed(started)
+        if _window_log is not None:
+            _window_log.append(((start, stop, prior_mean, covariance_key, covariance), x, elapsed))
+        return x[-1] if last_only else x
+
+    def _timed(self, started: float) -> float:
+        """Add the CPU time since ``started`` to the window timers; returns it, s."""
         elapsed = time.process_time() - started
         self.cpu_seconds += elapsed
         self.max_cpu_seconds = max(self.max_cpu_seconds, elapsed)
-        if _window_log is not None:
-            _window_log.append(((start, stop, prior_mean, covariance_key, covariance), x, elapsed))
-        return x
+        return elapsed
 
 
 def _sliding(windows: _WindowSolver, setup: StateSpaceProblem, forward, horizon: int) -> np.ndarray:
@@ -533,7 +621,7 @@ def _sliding(windows: _WindowSolver, setup: StateSpaceProblem, forward, horizon:
             mean = model.A @ filtered[start - 1]
             key = int(forward.covariance_index[start - 1])
             covariance = forward.next_predicted_covariances[key]
-        filtered[T] = windows.solve(start, T, mean, key, covariance)[-1]
+        filtered[T] = windows.solve_last(start, T, mean, key, covariance)
     report("MHE windows", 1.0)
     return filtered
 

@@ -95,7 +95,7 @@ class KKTFactors:
         # One step of iterative refinement: a noise-free record's KKT matrix spans many
         # decades (Q_y at 1e-4 of the channel RMS), and a plain LU solve loses digits.
         solution += self.lu.solve(rhs - self.qp.kkt @ solution)
-        self.last = (rhs, solution)
+        self.last = (rhs, solution, g, b)
         return solution[: self.qp.n_z]
 
 
@@ -113,6 +113,98 @@ class ActiveSetBackend:
     def __init__(self, factors: KKTFactors):
         self.factors = factors
         self._active_set = None
+        self._bounds = None         # (lbx, ubx, bounded indices, their bounds) of the last call
+        self._dense = None          # the maps of the dense path (:meth:`dense_unconstrained`)
+
+    def release(self) -> None:
+        """Free what is kept only for the next problem of this window shape (its rough columns)."""
+        if self._active_set is not None:
+            self._active_set.release_rough()
+
+    def bounded_variables(self, lbx, ubx):
+        """(bounded indices, their lower and upper bounds), kept for the bound arrays of the last call."""
+        cached = self._bounds
+        if cached is None or cached[0] is not lbx or cached[1] is not ubx:
+            # The same bound arrays are passed for every window of a shape: their indices are kept.
+            bounded = np.flatnonzero(np.isfinite(lbx) | np.isfinite(ubx))
+            cached = self._bounds = (lbx, ubx, bounded, lbx[bounded], ubx[bounded])
+        return cached[2:]
+
+    def dense_ready(self) -> bool:
+        """Whether the dense path can solve this shape's windows (:meth:`dense_unconstrained`):
+        every refined column of the bounded variables is kept (from the shape's second bounded window on)."""
+        return self._active_set is not None and self._active_set.dense_ready()
+
+    def dense_unconstrained(self, g, b) -> tuple[np.ndarray, np.ndarray]:
+        """The bounded variables and the last state of the minimiser without bounds, by dense products.
+
+        The rows of :math:`\\mathbf K^{-1}` of the bounded variables (kept by the active-set
+        method) and of the last state (computed once, refined) at the entries where the right-hand
+        side :math:`[-\\mathbf g; \\mathbf b]` can be non-zero (the states' gradients and the
+        arrival mean) replace the two sparse solves of :meth:`KKTFactors.unconstrained`: a window
+        then needs no solve with the factors. Only for :meth:`dense_ready` shapes.
+
+        Returns
+        -------
+        z0 : ndarray, shape (len(bounded),)
+        x_last : ndarray, shape (n,)
+        """
+        qp = self.factors.qp
+        if self._dense is None:
+            last = qp.x_index[-qp.n:]
+            rows = np.vstack([self._active_set.full_rows(), self._active_set.refined_rows(last)])
+            self._dense = (np.ascontiguousarray(rows[:, qp.x_index]),
+                           np.ascontiguousarray(rows[:, qp.n_z:qp.n_z + qp.n]),
+                           np.ascontiguousarray(self._active_set.full_rows()[:, last]), last[0])
+        states, arrival = self._dense[:2]
+        # rhs = [-g; b]: -g on the states, the arrival mean in b's first n entries (the rest zero).
+        z = arrival @ b[:qp.n] - states @ g[qp.x_index]
+        size = self._active_set.bounded.size
+        return z[:size], z[size:]
+
+    def dense_solve_last(self, lbx, ubx, z0, x_last, warm=None):
+        """The last state of the bounded minimiser from :meth:`dense_unconstrained` (no solve with the factors).
+
+        Returns
+        -------
+        tuple or None
+            ``(x_last, (lower_set, upper_set), (active, values, nu))`` (the sets as masks over z;
+            ``active`` indices into the bounded variables, the fixed values and their multipliers),
+            or ``None`` as for :meth:`solve`.
+        """
+        bounded, lower, upper = self.bounded_variables(lbx, ubx)
+        found = self._active_set.find(z0, lower, upper,
+                                      None if warm is None else (warm[0][bounded], warm[1][bounded]))
+        if found is None:
+            return None
+        low, high, active, values, nu = found
+        columns, first = self._dense[2:]
+        # x_L - (K^-1 E_W^T nu) at the last state: the rows of the active bounded variables there.
+        x = x_last - nu @ columns[active]
+        index = bounded[active]
+        at_last = index >= first
+        x[index[at_last] - first] = values[at_last]
+        return x, self._masks(bounded, low, high), (active, values, nu)
+
+    def dense_window(self, g, b, active, values, nu) -> np.ndarray:
+        """The whole solution z of a window solved by :meth:`dense_solve_last` (for its objective)."""
+        qp = self.factors.qp
+        rhs = np.concatenate([-g, b])
+        w0 = self.factors.lu.solve(rhs)
+        w0 += self.factors.lu.solve(rhs - qp.kkt @ w0)
+        padded = np.zeros(self._active_set.bounded.size)
+        padded[active] = nu
+        w = w0 - padded @ self._active_set.full_rows()
+        w[self._active_set.bounded[active]] = values
+        return w[: qp.n_z]
+
+    def _masks(self, bounded, low, high):
+        masks = []
+        for mask in (low, high):
+            full = np.zeros(self.factors.qp.n_z, dtype=bool)
+            full[bounded] = mask
+            masks.append(full)
+        return tuple(masks)
 
     def solve(self, g, b, lbx, ubx, unconstrained, warm=None):
         """Bounded minimiser.
@@ -136,24 +228,23 @@ class ActiveSetBackend:
             window) or the dual active-set method exceeds its step limit.
         """
         qp = self.factors.qp
-        bounded = np.flatnonzero(np.isfinite(lbx) | np.isfinite(ubx))
+        bounded, lower, upper = self.bounded_variables(lbx, ubx)
         if self._active_set is None or not np.array_equal(self._active_set.bounded, bounded):
             self._active_set = SchurActiveSet(qp.kkt, self.factors.lu, bounded)
-        rhs = np.concatenate([-g, b])
         last = self.factors.last
-        if last is not None and np.array_equal(last[0], rhs):
+        if last is not None and last[2] is g and last[3] is b:
+            rhs = last[0]
             unconstrained = last[1]           # with the multipliers: the final answer is then a product
-        solved = self._active_set.solve(rhs, unconstrained, lbx[bounded], ubx[bounded],
+        else:
+            rhs = np.concatenate([-g, b])
+            if last is not None and np.array_equal(last[0], rhs):
+                unconstrained = last[1]
+        solved = self._active_set.solve(rhs, unconstrained, lower, upper,
                                         None if warm is None else (warm[0][bounded], warm[1][bounded]))
         if solved is None:
             return None
         w, (low, high) = solved
-        masks = []
-        for mask in (low, high):
-            full = np.zeros(qp.n_z, dtype=bool)
-            full[bounded] = mask
-            masks.append(full)
-        return w[: qp.n_z], tuple(masks)
+        return w[: qp.n_z], self._masks(bounded, low, high)
 
 
 class CasadiBackend:
