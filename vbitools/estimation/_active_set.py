@@ -314,8 +314,14 @@ class SchurActiveSet:
         if np.any(self._rough[active]):
             # Columns without refinement: one refinement step of nu on the extended system,
             # S_W d = E_W w - v.
-            extended[index] -= self._schur_solver(active)(w[index] - values)
-            w = self.solve_kkt(extended)
+            correction = self._schur_solver(active)(w[index] - values)
+            if self._rough_full is not None and np.all(self._rough[active]):
+                # w - K^-1 E_W^T d from the whole columns of this problem: d is a correction (the
+                # columns' own error enters the answer times |d|, not |nu|), so no new solve.
+                w -= correction @ self._rough_full[active]
+            else:
+                extended[index] -= correction
+                w = self.solve_kkt(extended)
         w[index] = values
         return w, (low, high)
 

@@ -129,7 +129,8 @@ class WindowQP:
         h_rows = np.concatenate([unit, block_rows])
         h_cols = np.concatenate([unit, block_cols])
         h_vals = np.concatenate([np.ones(unit.size), blocks.ravel()])
-        self.H = scipy.sparse.csc_matrix((h_vals, (h_rows, h_cols)), shape=(self.n_z, self.n_z))
+        self._h_entries = (h_vals, h_rows, h_cols)
+        self._H = self._A_eq = None     # built when first used (the KKT matrix is what a window needs)
         # Equalities, rows of stage j: x_0 - S xi = x_bar; x_{j+1} - A x_j - L_Q e_j = 0.
         i_n, k_n = np.divmod(np.arange(n * n), n)
         i_r, k_r = np.divmod(np.arange(n * r), r)
@@ -144,12 +145,29 @@ class WindowQP:
         vals = [-S.ravel(), np.ones(n), np.tile(-A.ravel(), L), np.ones(L * n), np.tile(-L_Q.ravel(), L)]
         a_rows, a_cols, a_vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
         n_eq = (L + 1) * n
-        self.A_eq = scipy.sparse.csc_matrix((a_vals, (a_rows, a_cols)), shape=(n_eq, self.n_z))
+        self.n_eq = n_eq
+        self._a_entries = (a_vals, a_rows, a_cols)
         # KKT matrix [[H, A_eq^T], [A_eq, 0]], from the same entries.
         kkt_rows = np.concatenate([h_rows, self.n_z + a_rows, a_cols])
         kkt_cols = np.concatenate([h_cols, a_cols, self.n_z + a_rows])
         self.kkt = scipy.sparse.csc_matrix((np.concatenate([h_vals, a_vals, a_vals]), (kkt_rows, kkt_cols)),
                                            shape=(self.n_z + n_eq, self.n_z + n_eq))
+
+    @property
+    def H(self) -> scipy.sparse.csc_matrix:
+        """The Hessian, n_z x n_z."""
+        if self._H is None:
+            vals, rows, cols = self._h_entries
+            self._H = scipy.sparse.csc_matrix((vals, (rows, cols)), shape=(self.n_z, self.n_z))
+        return self._H
+
+    @property
+    def A_eq(self) -> scipy.sparse.csc_matrix:
+        """The equality matrix, (L + 1) n x n_z."""
+        if self._A_eq is None:
+            vals, rows, cols = self._a_entries
+            self._A_eq = scipy.sparse.csc_matrix((vals, (rows, cols)), shape=(self.n_eq, self.n_z))
+        return self._A_eq
 
     def vectors(self, y_window: np.ndarray, prior_mean: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Gradient g and equality right-hand side b of the window's measurements and arrival mean.
@@ -169,7 +187,7 @@ class WindowQP:
         y = np.where(np.isfinite(y_window), y_window, 0.0)
         g = np.zeros(self.n_z)
         g[self.x_index] = -np.einsum("jnm,jm->jn", self.weight_stack, y).ravel()
-        b = np.zeros(self.A_eq.shape[0])
+        b = np.zeros(self.n_eq)
         b[: self.n] = prior_mean
         return g, b
 
