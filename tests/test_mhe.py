@@ -19,7 +19,9 @@ from scipy.signal import dlsim
 
 from vbitools.modelling import contact_point as contact_model
 from vbitools.physics import vehicles
-from vbitools.estimation import Crossing, EstimationResult, estimate, estimator_names, get_estimator
+from vbitools.estimation import Crossing, EstimationResult, estimate, estimator_names, get_estimator, mhe
+from vbitools.estimation.akf import kalman_setup
+from vbitools.estimation.kalman import kalman_filter
 
 DT = 1e-3  # s
 SETTINGS = dict(input_variance=1.0, state_variance=0.0, measurement_variance=1e-4)
@@ -77,6 +79,31 @@ def test_bounds_are_respected(sprung_record):
     assert np.all(bounded.input_estimate >= lo) and np.all(bounded.input_estimate <= hi)
     assert bounded.details["mhe"].constrained_windows > 0
     assert np.isnan(bounded.log_likelihood)  # no Gaussian likelihood once a bound is active
+
+
+def test_dense_path_of_a_stationary_window_shape_equals_the_sparse_solves(sprung_record, monkeypatch):
+    # From a window shape's second bounded window on, the moving horizon solves the window by
+    # products with the refined columns the active-set method keeps, without sparse solves or the
+    # window's other states (_WindowSolver.solve_last). The window log switches it off, so a run
+    # with the log is the sparse path (unconstrained minimiser and answer from the KKT factors) on
+    # the same windows. Both are accurate to about 1e-13 relative on this record (measured
+    # difference 1e-13, the arrival means feeding each difference on); 1e-9 leaves room.
+    system, y, _ = sprung_record
+    y = y[:400]
+    free = estimate(system, y, method="mhe", horizon=10, **SETTINGS).input_estimate
+    lo, hi = np.quantile(free, [0.2, 0.8])
+    setup = kalman_setup(system, y, **SETTINGS)
+    forward = kalman_filter(setup.model, setup.measurements, x0=setup.x0, P0=setup.P0)
+    lower, upper = mhe._bounds(setup.model, [lo, hi], None)
+    dense = mhe._WindowSolver(setup, lower, upper, "active-set")
+    x_dense = mhe._sliding(dense, setup, forward, 10)
+    monkeypatch.setattr(mhe, "_window_log", [])
+    sparse = mhe._WindowSolver(setup, lower, upper, "active-set")
+    x_sparse = mhe._sliding(sparse, setup, forward, 10)
+    assert sparse.dense_windows == 0 and dense.dense_windows > 0.8 * dense.constrained
+    assert dense.constrained == sparse.constrained > 100
+    assert relative(x_dense, x_sparse) < 1e-9
+    assert dense.objective == pytest.approx(sparse.objective, rel=1e-9)
 
 
 def test_bounds_that_are_never_active_change_nothing(sprung_record):

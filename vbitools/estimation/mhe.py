@@ -446,6 +446,7 @@ class _WindowSolver:
         self.bounded = bool(np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
         self.scale = np.where(np.isfinite(upper - lower), np.abs(upper - lower), 1.0)
         self.count = self.constrained = self.factorisations = self.fallbacks = 0
+        self.dense_windows = 0      # bounded windows solved by the dense path (:meth:`solve_last`)
         self.cpu_seconds = self.max_cpu_seconds = 0.0
         self._active = None
         self._last_solution = None     # (qp, z, g) of the last window: its objective when asked
@@ -546,6 +547,7 @@ class _WindowSolver:
         x_last, masks, answer = solved
         self.count += 1
         self.constrained += 1
+        self.dense_windows += 1
         self._active = (start, qp, masks)
         self._last_solution = (qp, lambda: backend.dense_window(g, b, *answer), g)
         return np.clip(x_last, self.lower, self.upper)
