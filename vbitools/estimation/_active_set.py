@@ -105,8 +105,12 @@ class SchurActiveSet:
         Indices :math:`\\mathcal B` of the variables that have a finite bound.
     """
 
-    def __init__(self, kkt, factors, bounded: np.ndarray):
+    def __init__(self, kkt, factors, bounded: np.ndarray, update=None):
         self.kkt, self.factors = kkt, factors
+        # (columns, P, M): whole columns (rows) of the bounded variables of a matrix K_old with
+        # K = K_old + P M P^T; the first problem's columns then come from them (_updated_columns).
+        self._update = update
+        self._update_solve = None
         self.bounded = np.asarray(bounded, dtype=np.intp)
         size = self.bounded.size
         # Rows B of K^-1 e_i, stored as row i (K is symmetric: a row per variable keeps the memory
@@ -156,7 +160,7 @@ class SchurActiveSet:
             unit[self.bounded[missing], np.arange(missing.size)] = 1.0
             rough = self._problems <= 1
             if rough:
-                columns = self.factors.solve(unit)
+                columns = self.factors.solve(unit) if self._update is None else self._updated_columns(missing)
                 if self._rough_full is None:
                     self._rough_full = np.empty((self.bounded.size, self.kkt.shape[0]))
                 self._rough_full[missing] = columns.T
@@ -177,6 +181,34 @@ class SchurActiveSet:
             self._known[missing] = True
             self._rough[missing] = rough
             self._precision_matrix = None         # from the new columns when next needed
+
+    def _updated_columns(self, positions: np.ndarray) -> np.ndarray:
+        """Whole columns of ``positions`` from those of K_old: K^-1 = K_old^-1 - K^-1 P M P^T K_old^-1.
+
+        With the columns :math:`\\mathbf C_{old} = \\mathbf K_{old}^{-1}\\mathbf E^T` kept,
+        :math:`\\mathbf K^{-1}\\mathbf E^T = \\mathbf C_{old} - (\\mathbf K^{-1}\\mathbf P)
+        \\mathbf M (\\mathbf P^T\\mathbf C_{old})`: one solve with |P| right-hand sides (the
+        arrival's: 2 n for a window whose arrival covariance changed) instead of one per column.
+        As accurate as a plain solve (the columns are rough, refined by a second problem).
+        """
+        old, index, change = self._update
+        if self._update_solve is None:
+            unit = np.zeros((self.kkt.shape[0], index.size))
+            unit[index, np.arange(index.size)] = 1.0
+            self._update_solve = self.factors.solve(unit)
+        rows = old[positions]
+        return rows.T - self._update_solve @ (change @ rows[:, index].T)
+
+    def whole_columns(self):
+        """The whole columns of all bounded variables (as rows: refined if kept so, else those of the
+        first problem), or None if some were never computed or the first problem's were dropped."""
+        if not self._known.all():
+            return None
+        if self._full is not None and not self._rough.any():
+            return self._full
+        if self._rough_full is not None and self._rough.all():
+            return self._rough_full
+        return None
 
     def release_rough(self) -> None:
         """Drop the whole rough columns kept for a second problem (call when the matrix is no longer in use)."""
@@ -531,6 +563,8 @@ def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, up
         ``(low, high)``, or ``None`` after ``10 len(z0) + 100`` steps or with a
         singular free block.
     """
+    # (Written for few numpy calls per step: the windows take thousands of steps. np.minimum of
+    # np.maximum is np.clip, without its wrapper; products and comparisons are those of the rule.)
     size = z0.size
     has_lower, has_upper = np.isfinite(lower), np.isfinite(upper)
     best, best_objective = None, np.inf
@@ -540,41 +574,47 @@ def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, up
             return None
         # The rule is not monotone (it can wander far from a nearly optimal start): it stops
         # at the first set whose point, projected on the box, is no better than the best so far.
-        projected = np.clip(x, lower, upper)
-        objective = _box_objective(precision, z0, projected)
+        projected = np.minimum(np.maximum(x, lower), upper)
+        d = projected - z0
+        objective = float(d @ (precision @ d))
         if objective >= best_objective:
             break
         best, best_objective = projected, objective
         gradient = precision @ (x - z0)
-        new_low = has_lower & ~high & ((low & (gradient > 0)) | (~low & (x < lower)))
-        new_high = has_upper & ~low & ((high & (gradient < 0)) | (~high & (x > upper)))
-        if np.array_equal(new_low, low) and np.array_equal(new_high, high):
+        not_low, not_high = ~low, ~high
+        new_low = has_lower & not_high & ((low & (gradient > 0)) | (not_low & (x < lower)))
+        new_high = has_upper & not_low & ((high & (gradient < 0)) | (not_high & (x > upper)))
+        if not (new_low ^ low).any() and not (new_high ^ high).any():
             return low, high
         low, high = new_low, new_high
     # Primal active-set method from the last point, projected on the box.
-    x = np.clip(z0, lower, upper) if best is None else best
-    low, high = has_lower & (x <= lower), has_upper & ~(x <= lower) & (x >= upper)
+    x = np.minimum(np.maximum(z0, lower), upper) if best is None else best
+    at_lower = x <= lower
+    low, high = has_lower & at_lower, has_upper & ~at_lower & (x >= upper)
     for _ in range(10 * size + 100):
         fixed = low | high
         newton = _box_minimiser(precision, z0, x, fixed)
         if newton is None:
             return None
         step = newton - x
-        free = np.flatnonzero(~fixed)
+        free = (~fixed).nonzero()[0]
         # Ratio test: the first bound the step meets.
         s = step[free]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(s < 0, (lower[free] - x[free]) / s, np.where(s > 0, (upper[free] - x[free]) / s, np.inf))
-        j = int(np.argmin(ratio)) if free.size else -1
+        x_free = x[free]
+        ratio = np.full(free.size, np.inf)
+        np.divide(lower[free] - x_free, s, out=ratio, where=s < 0)
+        np.divide(upper[free] - x_free, s, out=ratio, where=s > 0)
+        j = int(ratio.argmin()) if free.size else -1
         if free.size and ratio[j] < 1.0:
             # The Newton step projected on the box fixes every bound it crosses at once; taken
             # if it lowers the objective more than the step cut at the first bound.
-            projected = np.clip(newton, lower, upper)
+            projected = np.minimum(np.maximum(newton, lower), upper)
             cut = x.copy()
             cut[free] += max(ratio[j], 0.0) * s
             if _box_objective(precision, z0, projected) < _box_objective(precision, z0, cut):
                 x = projected
-                low, high = has_lower & (x <= lower), has_upper & ~(x <= lower) & (x >= upper)
+                at_lower = x <= lower
+                low, high = has_lower & at_lower, has_upper & ~at_lower & (x >= upper)
                 continue
             alpha = max(ratio[j], 0.0)
             x[free] += alpha * s
@@ -587,7 +627,7 @@ def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, up
         x = newton
         gradient = precision @ (x - z0)
         wrong = np.where(low, -gradient, np.where(high, gradient, 0.0))
-        k = int(np.argmax(wrong))
+        k = int(wrong.argmax())
         if wrong[k] <= 0:
             return low, high
         low[k] = high[k] = False
@@ -602,7 +642,7 @@ def _box_objective(precision: np.ndarray, z0: np.ndarray, x: np.ndarray) -> floa
 def _box_minimiser(precision: np.ndarray, z0: np.ndarray, values: np.ndarray, fixed: np.ndarray):
     """Minimiser of 1/2 (x - z0)^T Lambda (x - z0) with x fixed at ``values`` where ``fixed``; None if singular."""
     x = np.where(fixed, values, z0)
-    free = np.flatnonzero(~fixed)
+    free = (~fixed).nonzero()[0]
     if free.size and free.size < z0.size:
         rows = precision[free]
         # Lambda is symmetric (from _precision), so its block is factorised as it is.

@@ -404,9 +404,19 @@ def window_problem(setup: StateSpaceProblem, start: int, stop: int, prior_mean, 
 class _Shape:
     """One window shape (length, arrival factor, missing pattern): its QP, KKT factors and back-ends."""
 
-    def __init__(self, setup: StateSpaceProblem, L: int, S: np.ndarray, present: np.ndarray, shared: dict):
+    def __init__(self, setup: StateSpaceProblem, L: int, S: np.ndarray, present: np.ndarray, shared: dict,
+                 previous: "_Shape | None" = None):
         self.qp = WindowQP(setup.model, L, S, present, shared)
+        self.S = S
         self.factors = KKTFactors(self.qp)
+        # The shape this one replaces (same length and missing pattern, another arrival covariance):
+        # its active-set columns give this shape's by a low-rank update (ActiveSetBackend.predecessor).
+        self.predecessor = None
+        if previous is not None and previous.S.shape == S.shape:
+            backend = previous.backends.get(("active-set", None))
+            columns = None if backend is None else backend.whole_columns()
+            if columns is not None:
+                self.predecessor = (columns, previous.S)
         self.covariance = self.covariance_key = None
         self.backends: dict = {}
         self.last = None        # the last bounded solution of this shape (start of the next one)
@@ -435,6 +445,9 @@ class _Shape:
     def backend(self, name: str, iterations: int | None = None):
         if (name, iterations) not in self.backends:
             self.backends[name, iterations] = make_backend(name, self.qp, self.factors, iterations)
+            if name == "active-set" and self.predecessor is not None:
+                self.backends[name, iterations].predecessor = _arrival_change(self.qp, *self.predecessor)
+            self.predecessor = None
         return self.backends[name, iterations]
 
 
@@ -475,7 +488,7 @@ class _WindowSolver:
                                    or _scaled_change(covariance, cached.covariance) <= _REUSE_TOLERANCE):
             self.cache.move_to_end(key)
             return cached
-        built = _Shape(self.setup, stop - start, _square_root(covariance), present, self.shared)
+        built = _Shape(self.setup, stop - start, _arrival_factor(covariance), present, self.shared, cached)
         built.covariance, built.covariance_key = covariance, covariance_key
         self.factorisations += 1
         self.cache[key] = built
@@ -602,6 +615,40 @@ class _WindowSolver:
         self.cpu_seconds += elapsed
         self.max_cpu_seconds = max(self.max_cpu_seconds, elapsed)
         return elapsed
+
+
+def _arrival_factor(covariance: np.ndarray) -> np.ndarray:
+    """The arrival factor S (S S^T = covariance), n x n: the directions of zero variance as zero columns.
+
+    Every arrival covariance then gives the window the same variables (xi of n entries; one whose
+    column is zero has the minimiser 0 and no other effect), so a window whose covariance changed
+    differs from the one before only in the entries of S (:func:`_arrival_change`), even where
+    round-off moves an eigenvalue of a singular covariance across zero.
+    """
+    factor = _square_root(covariance)
+    n = covariance.shape[0]
+    if factor.shape[1] == n:
+        return factor
+    # square_root keeps the positive eigenvalues, the last ones in eigh's ascending order.
+    padded = np.zeros((n, n))
+    padded[:, n - factor.shape[1]:] = factor
+    return padded
+
+
+def _arrival_change(qp: WindowQP, columns: np.ndarray, S_old: np.ndarray):
+    """What changes in the KKT matrix from a window of the same shape with the arrival factor ``S_old``.
+
+    Only the entries :math:`-\\mathbf S` of the arrival rows (``x_0 - S xi = x_bar``) differ: the
+    change is :math:`\\mathbf P\\mathbf M\\mathbf P^T` on the indices ``P`` of xi and of those rows.
+    Returns ``(columns, P, M)`` for :class:`vbitools.estimation._active_set.SchurActiveSet`.
+    """
+    n, n_xi = qp.n, qp.n_xi
+    index = np.r_[np.arange(n_xi), qp.n_z + np.arange(n)]
+    change = np.zeros((index.size, index.size))
+    delta = -(qp.S - S_old)
+    change[n_xi:, :n_xi] = delta
+    change[:n_xi, n_xi:] = delta.T
+    return columns, index, change
 
 
 def _sliding(windows: _WindowSolver, setup: StateSpaceProblem, forward, horizon: int) -> np.ndarray:

@@ -115,6 +115,14 @@ class ActiveSetBackend:
         self._active_set = None
         self._bounds = None         # (lbx, ubx, bounded indices, their bounds) of the last call
         self._dense = None          # the maps of the dense path (:meth:`dense_unconstrained`)
+        # (columns, P, M): the whole columns of the shape this one replaces and the change P M P^T
+        # of the KKT matrix since (SchurActiveSet's update), or None.
+        self.predecessor = None
+
+    def whole_columns(self):
+        """The whole columns of the bounded variables kept by the active-set method (rows, refined or
+        not), or None if not all are kept (a low-rank update of them gives a replacing shape's)."""
+        return None if self._active_set is None else self._active_set.whole_columns()
 
     def release(self) -> None:
         """Free what is kept only for the next problem of this window shape (its rough columns)."""
@@ -230,7 +238,11 @@ class ActiveSetBackend:
         qp = self.factors.qp
         bounded, lower, upper = self.bounded_variables(lbx, ubx)
         if self._active_set is None or not np.array_equal(self._active_set.bounded, bounded):
-            self._active_set = SchurActiveSet(qp.kkt, self.factors.lu, bounded)
+            update = self.predecessor
+            if update is not None and update[0].shape != (bounded.size, qp.kkt.shape[0]):
+                update = None
+            self._active_set = SchurActiveSet(qp.kkt, self.factors.lu, bounded, update=update)
+            self.predecessor = None
         last = self.factors.last
         if last is not None and last[2] is g and last[3] is b:
             rhs = last[0]

@@ -99,6 +99,7 @@ class WindowQP:
         L_Q = shared["L_Q"]
         r = L_Q.shape[1]
         n_xi = S.shape[1]
+        self.S = S
         self.n, self.r, self.L, self.n_xi = n, r, L, n_xi
         self.n_z = n_xi + L * (n + r) + n
         stage = np.arange(L + 1)
