@@ -84,6 +84,9 @@ __all__ = ["ACTIVE_SET_ITERATIONS", "SchurActiveSet"]
 
 #: Iterations of the primal-dual active-set rule after which the dual method takes over.
 ACTIVE_SET_ITERATIONS = 30
+#: Most low-rank updates of refined columns in a row (SchurActiveSet's ``update``) before the next
+#: matrix's columns are refined by a solve again.
+UPDATE_DEPTH = 16
 #: Iterations of the primal-dual rule on the reduced problem before its primal active-set method.
 BOX_ITERATIONS = 30
 # The dual method stops when no bound is violated by more than this fraction of the bound
@@ -107,10 +110,17 @@ class SchurActiveSet:
 
     def __init__(self, kkt, factors, bounded: np.ndarray, update=None):
         self.kkt, self.factors = kkt, factors
-        # (columns, P, M): whole columns (rows) of the bounded variables of a matrix K_old with
-        # K = K_old + P M P^T; the first problem's columns then come from them (_updated_columns).
+        # (columns, P, M, refined, depth): whole columns (rows) of the bounded variables of a matrix K_old
+        # with K = K_old + P M P^T; the first problem's columns then come from them (_updated_columns).
+        if update is not None and update[3] and update[4] >= UPDATE_DEPTH:
+            # Refined columns carry the error of every update before: after UPDATE_DEPTH of them,
+            # these are taken as rough, and a second problem refines them.
+            update = update[:3] + (False, update[4])
         self._update = update
         self._update_solve = None
+        # Updates since refined columns were last computed by solves (their error grows by about
+        # 1e-10 relative per update on the two-axle windows).
+        self.depth = 0 if update is None or not update[3] else update[4] + 1
         self.bounded = np.asarray(bounded, dtype=np.intp)
         size = self.bounded.size
         # Rows B of K^-1 e_i, stored as row i (K is symmetric: a row per variable keeps the memory
@@ -155,12 +165,30 @@ class SchurActiveSet:
     def _compute_columns(self, positions: np.ndarray) -> None:
         """Compute the columns of ``positions`` not yet known (or known without refinement only)."""
         missing = positions[~self._known[positions] | (self._rough[positions] & (self._problems > 1))]
-        if missing.size:
+        if missing.size and self._update is not None and (self._update[3] or self._problems <= 1):
+            # From the columns of the matrix before (_updated_columns). From refined ones, with a
+            # refined solve, as accurate as refined columns (measured on the two-axle windows:
+            # 1e-10 relative, as a refined solve), so kept as refined from the first problem on.
+            refined = self._update[3]
+            rows = self._updated_columns(missing)
+            store = self._full if refined else self._rough_full
+            if store is None:
+                store = np.zeros((self.bounded.size, self.kkt.shape[0]))
+                if refined:
+                    self._full = store
+                else:
+                    self._rough_full = store
+            store[missing] = rows
+            self._rows[missing] = rows[:, self.bounded]
+            self._known[missing] = True
+            self._rough[missing] = not refined
+            self._precision_matrix = None
+        elif missing.size:
             unit = np.zeros((self.kkt.shape[0], missing.size))
             unit[self.bounded[missing], np.arange(missing.size)] = 1.0
             rough = self._problems <= 1
             if rough:
-                columns = self.factors.solve(unit) if self._update is None else self._updated_columns(missing)
+                columns = self.factors.solve(unit)
                 if self._rough_full is None:
                     self._rough_full = np.empty((self.bounded.size, self.kkt.shape[0]))
                 self._rough_full[missing] = columns.T
@@ -183,31 +211,33 @@ class SchurActiveSet:
             self._precision_matrix = None         # from the new columns when next needed
 
     def _updated_columns(self, positions: np.ndarray) -> np.ndarray:
-        """Whole columns of ``positions`` from those of K_old: K^-1 = K_old^-1 - K^-1 P M P^T K_old^-1.
+        """Whole columns of ``positions`` (as rows) from those of K_old: K^-1 = K_old^-1 - K^-1 P M P^T K_old^-1.
 
         With the columns :math:`\\mathbf C_{old} = \\mathbf K_{old}^{-1}\\mathbf E^T` kept,
         :math:`\\mathbf K^{-1}\\mathbf E^T = \\mathbf C_{old} - (\\mathbf K^{-1}\\mathbf P)
         \\mathbf M (\\mathbf P^T\\mathbf C_{old})`: one solve with |P| right-hand sides (the
         arrival's: 2 n for a window whose arrival covariance changed) instead of one per column.
-        As accurate as a plain solve (the columns are rough, refined by a second problem).
+        From rough columns the result is as accurate as a plain solve (rough, refined by a second
+        problem); from refined ones, with a refined solve, as a refined solve.
         """
-        old, index, change = self._update
+        old, index, change, refined, _ = self._update
         if self._update_solve is None:
             unit = np.zeros((self.kkt.shape[0], index.size))
             unit[index, np.arange(index.size)] = 1.0
-            self._update_solve = self.factors.solve(unit)
-        rows = old[positions]
-        return rows.T - self._update_solve @ (change @ rows[:, index].T)
+            self._update_solve = self.solve_kkt(unit) if refined else self.factors.solve(unit)
+        rows = old if positions.size == old.shape[0] else old[positions]   # all: positions = 0, 1, ...
+        # As rows: C_old^T - (P^T C_old)^T M^T (K^-1 P)^T, M symmetric.
+        return rows - (rows[:, index] @ change) @ self._update_solve.T
 
     def whole_columns(self):
-        """The whole columns of all bounded variables (as rows: refined if kept so, else those of the
-        first problem), or None if some were never computed or the first problem's were dropped."""
+        """``(columns, refined, depth)``: the whole columns of all bounded variables (as rows: refined if kept
+        so, else those of the first problem), or None if some were never computed or were dropped."""
         if not self._known.all():
             return None
         if self._full is not None and not self._rough.any():
-            return self._full
+            return self._full, True, self.depth
         if self._rough_full is not None and self._rough.all():
-            return self._rough_full
+            return self._rough_full, False, 0
         return None
 
     def release_rough(self) -> None:

@@ -411,12 +411,15 @@ class _Shape:
         self.factors = KKTFactors(self.qp)
         # The shape this one replaces (same length and missing pattern, another arrival covariance):
         # its active-set columns give this shape's by a low-rank update (ActiveSetBackend.predecessor).
+        # Or the shape of the window before, one sample shorter with the same arrival (start-up).
         self.predecessor = None
-        if previous is not None and previous.S.shape == S.shape:
-            backend = previous.backends.get(("active-set", None))
-            columns = None if backend is None else backend.whole_columns()
-            if columns is not None:
-                self.predecessor = (columns, previous.S)
+        backend = None if previous is None else previous.backends.get(("active-set", None))
+        columns = None if backend is None else backend.whole_columns()      # (columns, refined, depth)
+        if columns is not None:
+            if previous.qp.L == L and previous.S.shape == S.shape:
+                self.predecessor = (_arrival_change, columns, previous.S)
+            elif previous.qp.L == L - 1 and previous.S is S:
+                self.predecessor = (_growth_change, columns, previous.qp)
         self.covariance = self.covariance_key = None
         self.backends: dict = {}
         self.last = None        # the last bounded solution of this shape (start of the next one)
@@ -446,7 +449,8 @@ class _Shape:
         if (name, iterations) not in self.backends:
             self.backends[name, iterations] = make_backend(name, self.qp, self.factors, iterations)
             if name == "active-set" and self.predecessor is not None:
-                self.backends[name, iterations].predecessor = _arrival_change(self.qp, *self.predecessor)
+                change, columns, before = self.predecessor
+                self.backends[name, iterations].predecessor = change(self.qp, columns, before)
             self.predecessor = None
         return self.backends[name, iterations]
 
@@ -488,7 +492,17 @@ class _WindowSolver:
                                    or _scaled_change(covariance, cached.covariance) <= _REUSE_TOLERANCE):
             self.cache.move_to_end(key)
             return cached
-        built = _Shape(self.setup, stop - start, _arrival_factor(covariance), present, self.shared, cached)
+        previous = cached
+        if (cached is None and self._shape is not None and self._shape.qp.L == stop - start - 1
+                and self._shape.covariance_key == covariance_key and start == 0
+                and np.array_equal(self._shape.present, present[:-1])):
+            # A start-up window (from the first sample, one sample longer than the window before).
+            previous = self._shape
+            S = previous.S
+        else:
+            S = _arrival_factor(covariance)
+        built = _Shape(self.setup, stop - start, S, present, self.shared, previous)
+        built.present = present
         built.covariance, built.covariance_key = covariance, covariance_key
         self.factorisations += 1
         self.cache[key] = built
@@ -640,15 +654,61 @@ def _arrival_change(qp: WindowQP, columns: np.ndarray, S_old: np.ndarray):
 
     Only the entries :math:`-\\mathbf S` of the arrival rows (``x_0 - S xi = x_bar``) differ: the
     change is :math:`\\mathbf P\\mathbf M\\mathbf P^T` on the indices ``P`` of xi and of those rows.
-    Returns ``(columns, P, M)`` for :class:`vbitools.estimation._active_set.SchurActiveSet`.
+
+    Returns
+    -------
+    callable
+        ``bounded -> (columns, P, M, refined, depth)`` for
+        :class:`vbitools.estimation._active_set.SchurActiveSet`, or None if the columns are not those
+        of ``bounded``.
     """
+    columns, refined, depth = columns
     n, n_xi = qp.n, qp.n_xi
     index = np.r_[np.arange(n_xi), qp.n_z + np.arange(n)]
     change = np.zeros((index.size, index.size))
     delta = -(qp.S - S_old)
     change[n_xi:, :n_xi] = delta
     change[:n_xi, n_xi:] = delta.T
-    return columns, index, change
+    return lambda bounded: ((columns, index, change, refined, depth)
+                            if columns.shape == (bounded.size, qp.kkt.shape[0]) else None)
+
+
+def _growth_change(qp: WindowQP, columns: np.ndarray, before: WindowQP):
+    """What changes in the KKT matrix from the window one sample shorter (``before``, same arrival).
+
+    The window adds ``e_{L-1}``, ``x_L`` (appended to z) and the rows of the new stage (appended to
+    the multipliers). The block-diagonal matrix of the earlier KKT matrix and the block D of the new
+    entries has the columns of the earlier one (moved to this window's indices) and those of D^-1;
+    the window's matrix differs from it by :math:`\\mathbf P\\mathbf M\\mathbf P^T`, the couplings
+    :math:`-\\mathbf A^a` of ``x_{L-1}`` to the new rows.
+
+    Returns
+    -------
+    callable
+        ``bounded -> (columns, P, M, refined, depth)`` for
+        :class:`vbitools.estimation._active_set.SchurActiveSet`, or None if the bounded variables do
+        not extend the earlier ones.
+    """
+    columns, refined, depth = columns
+    n, n_before, n_kkt = qp.n, before.n_z, qp.kkt.shape[0]
+    new_rows = qp.n_z + before.n_eq + np.arange(n)                  # the new stage's multipliers
+    fresh = np.r_[np.arange(n_before, qp.n_z), new_rows]            # e_{L-1}, x_L; the new rows
+    coupled = np.r_[before.x_index[-n:], new_rows]                  # x_{L-1} and the new rows
+
+    def update(bounded: np.ndarray):
+        earlier = int(np.count_nonzero(bounded < n_before))
+        if earlier != columns.shape[0] or columns.shape[1] != before.kkt.shape[0]:
+            return None
+        rows = np.zeros((bounded.size, n_kkt))
+        rows[:earlier, :n_before] = columns[:, :n_before]
+        rows[:earlier, qp.n_z:qp.n_z + before.n_eq] = columns[:, n_before:]
+        inverse = np.linalg.inv(qp.kkt[fresh][:, fresh].toarray())
+        rows[earlier:, fresh] = inverse[:, np.searchsorted(fresh, bounded[earlier:])].T
+        change = qp.kkt[coupled][:, coupled].toarray()
+        change[:n, :n] = 0.0                     # x_{L-1}'s own block is the earlier matrix's
+        return rows, coupled, change, refined, depth
+
+    return update
 
 
 def _sliding(windows: _WindowSolver, setup: StateSpaceProblem, forward, horizon: int) -> np.ndarray:

@@ -115,8 +115,8 @@ class ActiveSetBackend:
         self._active_set = None
         self._bounds = None         # (lbx, ubx, bounded indices, their bounds) of the last call
         self._dense = None          # the maps of the dense path (:meth:`dense_unconstrained`)
-        # (columns, P, M): the whole columns of the shape this one replaces and the change P M P^T
-        # of the KKT matrix since (SchurActiveSet's update), or None.
+        # bounded -> (columns, P, M): the whole columns of the shape before and the change P M P^T of
+        # the KKT matrix since (SchurActiveSet's update; None if they do not fit), or None.
         self.predecessor = None
 
     def whole_columns(self):
@@ -238,9 +238,7 @@ class ActiveSetBackend:
         qp = self.factors.qp
         bounded, lower, upper = self.bounded_variables(lbx, ubx)
         if self._active_set is None or not np.array_equal(self._active_set.bounded, bounded):
-            update = self.predecessor
-            if update is not None and update[0].shape != (bounded.size, qp.kkt.shape[0]):
-                update = None
+            update = None if self.predecessor is None else self.predecessor(bounded)
             self._active_set = SchurActiveSet(qp.kkt, self.factors.lu, bounded, update=update)
             self.predecessor = None
         last = self.factors.last
