@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse.linalg
 from scipy.signal import dlsim
 
 from vbitools.modelling import contact_point as contact_model
 from vbitools.physics import vehicles
-from vbitools.estimation import estimate
+from vbitools.estimation import estimate, mhe
+from vbitools.estimation._active_set import SchurActiveSet
 from vbitools.estimation.akf import kalman_setup
 from vbitools.estimation.qp import ActiveSetBackend, CasadiBackend, KKTFactors, WindowQP, square_root
 
@@ -194,3 +196,45 @@ def test_degenerate_moving_windows_go_to_hpipm_within_the_bounds():
     assert np.max(np.abs(both[0] - both[1])) < 1e-7 * np.max(np.abs(both[1]))
     lower, upper = np.array(bounds["input_bounds"])
     assert np.all((mixed.input_estimate >= lower) & (mixed.input_estimate <= upper))
+
+
+def _kkt_rows(qp, bounded):
+    """Rows ``bounded`` of the inverse KKT matrix, by numpy's dense inverse (the reference)."""
+    return np.linalg.inv(qp.kkt.toarray())[bounded]
+
+
+@pytest.mark.parametrize("change", ["arrival", "growth"])
+def test_schur_columns_from_the_window_before_equal_the_inverse_kkt_matrix(window, change):
+    # A window whose arrival covariance changed (same length), or a start-up window one sample
+    # longer than the one before (same arrival), takes the columns K^-1 E_B^T of its bounded
+    # variables from the earlier window's by a low-rank change (mhe._arrival_change,
+    # mhe._growth_change) instead of a solve per column. Reference: numpy's dense inverse of the
+    # window's KKT matrix. Both are refined (a refined solve with the 2n changed indices; the earlier
+    # columns refined): they agree to 1e-15 relative here (measured); 1e-9 leaves room.
+    setup, y = window["setup"], window["y"]
+    present = np.isfinite(y)
+    S = mhe._arrival_factor(setup.P0)
+    if change == "arrival":
+        # Another arrival covariance of the same window: one Kalman prediction step from P0.
+        model = setup.model
+        P = model.A @ setup.P0 @ model.A.T + model.Q
+        before, after = WindowQP(model, L, S, present), WindowQP(model, L, mhe._arrival_factor(P), present)
+        update = mhe._arrival_change
+        argument = S
+    else:
+        before, after = WindowQP(setup.model, L - 1, S, present[:-1]), WindowQP(setup.model, L, S, present)
+        update = mhe._growth_change
+        argument = before
+
+    def bounded(qp):
+        return qp.x_index.reshape(qp.L + 1, qp.n)[:, -1]       # the input at every sample
+
+    earlier = SchurActiveSet(before.kkt, scipy.sparse.linalg.splu(before.kkt), bounded(before))
+    rows = earlier.refined_rows(bounded(before))
+    fitted = update(after, (rows, True, 0), argument)(bounded(after))
+    assert fitted is not None
+    later = SchurActiveSet(after.kkt, scipy.sparse.linalg.splu(after.kkt), bounded(after), update=fitted)
+    later._compute_columns(np.arange(bounded(after).size))
+    assert later.dense_ready()                 # refined from the first problem on
+    reference = _kkt_rows(after, bounded(after))
+    assert np.max(np.abs(later.full_rows() - reference)) < 1e-9 * np.max(np.abs(reference))
