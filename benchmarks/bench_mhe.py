@@ -34,7 +34,10 @@ Run on one core, from the checkout (its ``vbitools`` first on the path)::
 
     OMP_NUM_THREADS=1 PYTHONPATH=. python benchmarks/bench_mhe.py [--quick]
 
-``--quick``: N = 10 and 50 of the synthetic record only.
+``--quick``: N = 10 and 50 of the synthetic record only; ``--active-set-only``: the default
+solver alone. The active-set method is timed twice: as the estimator runs it (a stationary window
+shape by dense products, no window log) and in the logged reference run (every window by sparse
+solves: the log switches the dense path off), whose windows the other back-ends replay.
 """
 
 from __future__ import annotations
@@ -60,6 +63,8 @@ SETTINGS = dict(input_variance=1.0, state_variance=0.0, measurement_std=1e-3)
 # Windows replayed with the slow solvers: (first full-length window after the start-up, count).
 SLOW_STRETCH = {"qpoases": 10, "osqp": 10}
 SOLVERS = ("active-set", "hpipm", "qpoases", "osqp")
+# --active-set-only: the default solver alone (the others are slow to replay).
+ACTIVE_SET_ONLY = False
 
 
 def synthetic(n_time: int, seed: int = 0):
@@ -82,6 +87,15 @@ def reference_run(setup, lower, upper, horizon):
         return mhe._window_log, windows
     finally:
         mhe._window_log = None
+
+
+def timed_run(setup, lower, upper, horizon):
+    """The active-set run as the estimator makes it (no window log, so a stationary window shape takes
+    the dense path): (mean, max) CPU seconds per window from the MHE's own timers, and the run's windows."""
+    forward = kalman_filter(setup.model, setup.measurements, x0=setup.x0, P0=setup.P0)
+    windows = mhe._WindowSolver(setup, lower, upper, "active-set")
+    mhe._sliding(windows, setup, forward, horizon)
+    return windows.cpu_seconds / windows.count, windows.max_cpu_seconds, windows
 
 
 def replay(setup, lower, upper, solver, log, selection):
@@ -107,8 +121,13 @@ def compare(label, setup, lower, upper, horizon, slow_stretch=SLOW_STRETCH, hpip
           f"{reference.factorisations} factorisations, {reference.fallbacks} degenerate (to HPIPM); "
           f"reference run {time.process_time() - started:.1f} s CPU", flush=True)
     rows = []
-    for solver in SOLVERS:
+    mean, slowest, run = timed_run(setup, lower, upper, horizon)
+    print(f"    active-set as run ({run.dense_windows} of {run.constrained} bounded windows by the dense path): "
+          f"mean {1e3 * mean:8.2f} ms, max {1e3 * slowest:8.2f} ms CPU per window", flush=True)
+    rows.append(("active-set (as run)", f"all {run.count}", 1e3 * mean, 1e3 * slowest, 0.0))
+    for solver in (("active-set",) if ACTIVE_SET_ONLY else SOLVERS):
         if solver == "active-set":
+            # The logged run: every window by sparse solves (the window log switches the dense path off).
             seconds = np.array([entry[2] for entry in log])
             errors = np.zeros(len(log))
             what = f"all {len(log)}"
@@ -129,7 +148,9 @@ def compare(label, setup, lower, upper, horizon, slow_stretch=SLOW_STRETCH, hpip
 
 
 def main() -> None:
+    global ACTIVE_SET_ONLY
     quick = "--quick" in sys.argv
+    ACTIVE_SET_ONLY = "--active-set-only" in sys.argv
     print(f"load average at start: {os.getloadavg()}")
     for horizon in ((10, 50) if quick else (10, 50, 200)):
         system, y = synthetic(horizon + 300)
@@ -148,7 +169,7 @@ def main() -> None:
 
     # The paper record through the workflow, with the MHE's own per-window timers (a replay of its
     # 7,781 windows grew the process to 2 GB and was stopped).
-    for solver in ("active-set", "hpipm"):
+    for solver in (("active-set",) if ACTIVE_SET_ONLY else ("active-set", "hpipm")):
         problem = prepare_estimation(load_scenario("paper-two-axle", [
             "estimator.method=mhe", "estimator.input_bounds=[-5.0, 5.0]", f"estimator.solver={solver}"]))
         try:

@@ -60,14 +60,23 @@ continues from its last set and terminates. The answer of the final set is
 W}^T\\boldsymbol\\nu)` from the factors, or, from a matrix's second problem
 on (when the whole columns :math:`\\mathbf K^{-1}\\mathbf e_i` are kept)
 and given the whole unconstrained solution :math:`\\mathbf w_0`,
-:math:`\\mathbf w_0 - \\mathbf K^{-1}\\mathbf E_{\\mathcal W}^T\\boldsymbol\\nu`
-with one refinement step. Every solve with the factors
+:math:`\\mathbf w_0 - \\mathbf K^{-1}\\mathbf E_{\\mathcal W}^T\\boldsymbol\\nu`,
+a product without a refinement step (the multipliers fix the active
+variables through the same columns; a refinement with K alone moved the
+answer away from the exact minimiser, by 1e-5 of the states on noise-free
+two-axle windows). A matrix that differs from one whose columns are kept by
+a low-rank change :math:`\\mathbf P\\mathbf M\\mathbf P^T` (``update``:
+another arrival covariance, or one more sample) takes its columns from
+those, :math:`\\mathbf K^{-1}\\mathbf E^T = \\mathbf K_{old}^{-1}\\mathbf
+E^T - (\\mathbf K^{-1}\\mathbf P)\\mathbf M(\\mathbf P^T\\mathbf
+K_{old}^{-1}\\mathbf E^T)`, one solve with the |P| columns of
+:math:`\\mathbf P`. Every solve with the factors
 takes one step of iterative refinement (the window KKT matrices span many
 decades), except the columns for the first problem with a matrix: the
 start-up windows of a record each have a matrix of their own, so those
 columns come from a plain solve and the multipliers take one refinement
 step on the extended system instead; a second problem with the matrix
-recomputes the columns it uses with refinement.
+refines the columns it uses (one more solve, from the kept first ones).
 
 References
 ----------

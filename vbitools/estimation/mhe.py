@@ -54,6 +54,14 @@ through a Schur complement :math:`\\mathbf E_W\\mathbf K^{-1}\\mathbf E_W^T`
 whose columns are kept with the factorisation
 (:mod:`vbitools.estimation._active_set`); a window whose active bounds are
 linearly dependent on the equalities (a degenerate window) goes to HPIPM.
+Once those columns are kept whole and refined (from a shape's second bounded
+window on), a window of the shape needs no sparse solve at all: its
+unconstrained minimiser at the bounded variables and the last state, and its
+bounded estimate, are dense products with the kept rows of the inverse KKT
+matrix (:meth:`_WindowSolver.solve_last`). A window whose arrival covariance
+changed, or a start-up window one sample longer than the one before, takes
+its columns from the window before by the low-rank change of its KKT matrix
+(one solve with 2n right-hand sides instead of one per bounded variable).
 HPIPM, hot-started qpOASES and OSQP (CasADi ``conic``) can be chosen instead;
 their answers are checked against the bounds and equalities. The default was
 chosen by measurement (benchmarks/bench_mhe.py, docs/performance.md): on the
