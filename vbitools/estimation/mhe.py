@@ -207,7 +207,8 @@ class MovingHorizonRecord:
         Bounded windows the active-set method could not finish (active
         bounds linearly dependent on the equalities), solved by HPIPM instead.
     cpu_seconds : float
-        CPU time of all window solves, s (``time.process_time``).
+        CPU time of all window solves, s (``time.process_time``; with the
+        whole solution of the last window, computed once for ``objective``).
     max_window_cpu_seconds : float
         CPU time of the slowest window, s.
     """
@@ -486,9 +487,13 @@ class _WindowSolver:
         if self._last_solution is None:
             return float("nan")
         qp, z, g = self._last_solution
-        if callable(z):         # a window solved by the dense path: its whole solution when asked
+        if callable(z):
+            # A window solved by the dense path: its whole solution when asked (counted in
+            # cpu_seconds, not as a window).
+            started = time.process_time()
             z = z()
             self._last_solution = (qp, z, g)
+            self.cpu_seconds += time.process_time() - started
         return float(0.5 * z @ (qp.H @ z) + g @ z)
 
     def structure(self, start: int, stop: int, covariance_key, covariance: np.ndarray) -> _Shape:
