@@ -182,12 +182,14 @@ class SchurActiveSet:
             rows = self._updated_columns(missing)
             store = self._full if refined else self._rough_full
             if store is None:
-                store = np.zeros((self.bounded.size, self.kkt.shape[0]))
+                # All columns at once (the usual case) are kept as computed, without a copy.
+                store = rows if missing.size == self.bounded.size else np.zeros((self.bounded.size, self.kkt.shape[0]))
                 if refined:
                     self._full = store
                 else:
                     self._rough_full = store
-            store[missing] = rows
+            if store is not rows:
+                store[missing] = rows
             self._rows[missing] = rows[:, self.bounded]
             self._known[missing] = True
             self._rough[missing] = not refined

@@ -715,9 +715,9 @@ def _growth_change(qp: WindowQP, columns: np.ndarray, before: WindowQP):
         rows = np.zeros((bounded.size, n_kkt))
         rows[:earlier, :n_before] = columns[:, :n_before]
         rows[:earlier, qp.n_z:qp.n_z + before.n_eq] = columns[:, n_before:]
-        inverse = np.linalg.inv(qp.kkt[fresh][:, fresh].toarray())
+        inverse = np.linalg.inv(qp.kkt[:, fresh].toarray()[fresh])     # (column slices of a CSC matrix)
         rows[earlier:, fresh] = inverse[:, np.searchsorted(fresh, bounded[earlier:])].T
-        change = qp.kkt[coupled][:, coupled].toarray()
+        change = qp.kkt[:, coupled].toarray()[coupled]
         change[:n, :n] = 0.0                     # x_{L-1}'s own block is the earlier matrix's
         return rows, coupled, change, refined, depth
 
