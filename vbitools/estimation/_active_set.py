@@ -194,6 +194,8 @@ class SchurActiveSet:
             self._known[missing] = True
             self._rough[missing] = not refined
             self._precision_matrix = None
+            if self._known.all():
+                self._update = self._update_solve = None     # the earlier matrix's columns are not kept
         elif missing.size:
             unit = np.zeros((self.kkt.shape[0], missing.size))
             unit[self.bounded[missing], np.arange(missing.size)] = 1.0
@@ -254,6 +256,7 @@ class SchurActiveSet:
     def release_rough(self) -> None:
         """Drop the whole rough columns kept for a second problem (call when the matrix is no longer in use)."""
         self._rough_full = None       # a later problem recomputes the rough columns it uses afresh
+        self._update = self._update_solve = None
 
     def _precision(self):
         """Inverse of the matrix of all columns (the precision of the bounded variables), or None."""
