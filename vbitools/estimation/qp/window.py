@@ -149,10 +149,27 @@ class WindowQP:
         self.n_eq = n_eq
         self._a_entries = (a_vals, a_rows, a_cols)
         # KKT matrix [[H, A_eq^T], [A_eq, 0]], from the same entries.
-        kkt_rows = np.concatenate([h_rows, self.n_z + a_rows, a_cols])
-        kkt_cols = np.concatenate([h_cols, a_cols, self.n_z + a_rows])
-        self.kkt = scipy.sparse.csc_matrix((np.concatenate([h_vals, a_vals, a_vals]), (kkt_rows, kkt_cols)),
-                                           shape=(self.n_z + n_eq, self.n_z + n_eq))
+        kkt_vals = np.concatenate([h_vals, a_vals, a_vals])
+        size = (self.n_z + n_eq, self.n_z + n_eq)
+        # Its compressed structure depends on L and n_xi only: kept in ``shared`` (with the order of
+        # the entries above in it), a window shape then needs no conversion of coordinates.
+        key = ("kkt", L, n_xi)
+        structure = shared.get(key)
+        if structure is None:
+            kkt_rows = np.concatenate([h_rows, self.n_z + a_rows, a_cols])
+            kkt_cols = np.concatenate([h_cols, a_cols, self.n_z + a_rows])
+            probe = scipy.sparse.csc_matrix((np.arange(1.0, kkt_vals.size + 1.0), (kkt_rows, kkt_cols)), shape=size)
+            # (Without repeated coordinates every entry keeps its own place.)
+            structure = ((probe.indices, probe.indptr, probe.data.astype(np.intp) - 1)
+                         if probe.nnz == kkt_vals.size else False)
+            shared[key] = structure
+        if structure:
+            indices, indptr, order = structure
+            self.kkt = scipy.sparse.csc_matrix((kkt_vals[order], indices.copy(), indptr.copy()), shape=size)
+        else:
+            kkt_rows = np.concatenate([h_rows, self.n_z + a_rows, a_cols])
+            kkt_cols = np.concatenate([h_cols, a_cols, self.n_z + a_rows])
+            self.kkt = scipy.sparse.csc_matrix((kkt_vals, (kkt_rows, kkt_cols)), shape=size)
 
     @property
     def H(self) -> scipy.sparse.csc_matrix:
