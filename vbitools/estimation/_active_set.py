@@ -87,7 +87,7 @@ References
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 
 __all__ = ["ACTIVE_SET_ITERATIONS", "SchurActiveSet"]
 
@@ -119,12 +119,12 @@ class SchurActiveSet:
 
     def __init__(self, kkt, factors, bounded: np.ndarray, update=None):
         self.kkt, self.factors = kkt, factors
-        # (columns, P, M, refined, depth): whole columns (rows) of the bounded variables of a matrix K_old
+        # (columns, P, M, refined, depth, owned): whole columns (rows) of the bounded variables of K_old
         # with K = K_old + P M P^T; the first problem's columns then come from them (_updated_columns).
         if update is not None and update[3] and update[4] >= UPDATE_DEPTH:
             # Refined columns carry the error of every update before: after UPDATE_DEPTH of them,
             # these are taken as rough, and a second problem refines them.
-            update = update[:3] + (False, update[4])
+            update = update[:3] + (False,) + update[4:]
         self._update = update
         self._update_solve = None
         # Updates since refined columns were last computed by solves (their error grows by about
@@ -233,14 +233,21 @@ class SchurActiveSet:
         From rough columns the result is as accurate as a plain solve (rough, refined by a second
         problem); from refined ones, with a refined solve, as a refined solve.
         """
-        old, index, change, refined, _ = self._update
+        old, index, change, refined, _, owned = self._update
         if self._update_solve is None:
             unit = np.zeros((self.kkt.shape[0], index.size))
             unit[index, np.arange(index.size)] = 1.0
             self._update_solve = self.solve_kkt(unit) if refined else self.factors.solve(unit)
-        rows = old if positions.size == old.shape[0] else old[positions]   # all: positions = 0, 1, ...
-        # As rows: C_old^T - (P^T C_old)^T M^T (K^-1 P)^T, M symmetric.
-        return rows - (rows[:, index] @ change) @ self._update_solve.T
+        # A copy of the rows (the earlier matrix's stay as they are), all of them (positions 0, 1, ...)
+        # or those asked for.
+        if positions.size != old.shape[0]:
+            rows = old[positions]
+        else:
+            rows = old if owned else old.copy()     # owned: made for this matrix alone (then dropped)
+        # As rows: C_old^T - (P^T C_old)^T M^T (K^-1 P)^T with M symmetric, in place: the columns
+        # C^T (Fortran order) -= (K^-1 P) (M P^T C_old).
+        return blas.dgemm(-1.0, self._update_solve, change @ rows[:, index].T, beta=1.0, c=rows.T,
+                          overwrite_c=True).T
 
     def whole_columns(self):
         """``(columns, refined, depth)``: the whole columns of all bounded variables (as rows: refined if kept
@@ -394,7 +401,9 @@ class SchurActiveSet:
             if self._rough_full is not None and np.all(self._rough[active]):
                 # w - K^-1 E_W^T d from the whole columns of this problem: d is a correction (the
                 # columns' own error enters the answer times |d|, not |nu|), so no new solve.
-                w -= correction @ self._rough_full[active]
+                padded = np.zeros(self.bounded.size)
+                padded[active] = correction       # a product with all rows: no copy of the active ones
+                w -= padded @ self._rough_full
             else:
                 extended[index] -= correction
                 w = self.solve_kkt(extended)

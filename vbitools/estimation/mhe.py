@@ -671,7 +671,7 @@ def _arrival_change(qp: WindowQP, columns: np.ndarray, S_old: np.ndarray):
     Returns
     -------
     callable
-        ``bounded -> (columns, P, M, refined, depth)`` for
+        ``bounded -> (columns, P, M, refined, depth, owned)`` for
         :class:`vbitools.estimation._active_set.SchurActiveSet`, or None if the columns are not those
         of ``bounded``.
     """
@@ -682,7 +682,7 @@ def _arrival_change(qp: WindowQP, columns: np.ndarray, S_old: np.ndarray):
     delta = -(qp.S - S_old)
     change[n_xi:, :n_xi] = delta
     change[:n_xi, n_xi:] = delta.T
-    return lambda bounded: ((columns, index, change, refined, depth)
+    return lambda bounded: ((columns, index, change, refined, depth, False)
                             if columns.shape == (bounded.size, qp.kkt.shape[0]) else None)
 
 
@@ -698,7 +698,7 @@ def _growth_change(qp: WindowQP, columns: np.ndarray, before: WindowQP):
     Returns
     -------
     callable
-        ``bounded -> (columns, P, M, refined, depth)`` for
+        ``bounded -> (columns, P, M, refined, depth, owned)`` for
         :class:`vbitools.estimation._active_set.SchurActiveSet`, or None if the bounded variables do
         not extend the earlier ones.
     """
@@ -719,7 +719,7 @@ def _growth_change(qp: WindowQP, columns: np.ndarray, before: WindowQP):
         rows[earlier:, fresh] = inverse[:, np.searchsorted(fresh, bounded[earlier:])].T
         change = qp.kkt[:, coupled].toarray()[coupled]
         change[:n, :n] = 0.0                     # x_{L-1}'s own block is the earlier matrix's
-        return rows, coupled, change, refined, depth
+        return rows, coupled, change, refined, depth, True
 
     return update
 
