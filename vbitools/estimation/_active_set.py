@@ -95,7 +95,9 @@ __all__ = ["ACTIVE_SET_ITERATIONS", "SchurActiveSet"]
 ACTIVE_SET_ITERATIONS = 30
 #: Most low-rank updates of refined columns in a row (SchurActiveSet's ``update``) before the next
 #: matrix's columns are refined by a solve again.
-UPDATE_DEPTH = 16
+UPDATE_DEPTH = 64
+# A first problem with at most this many bounded variables computes its columns refined.
+_REFINED_FIRST = 8
 #: Iterations of the primal-dual rule on the reduced problem before its primal active-set method.
 BOX_ITERATIONS = 30
 # The dual method stops when no bound is violated by more than this fraction of the bound
@@ -128,7 +130,7 @@ class SchurActiveSet:
         self._update = update
         self._update_solve = None
         # Updates since refined columns were last computed by solves (their error grows by about
-        # 1e-10 relative per update on the two-axle windows).
+        # 1e-10 relative per update on the two-axle windows, 7e-9 after 80).
         self.depth = 0 if update is None or not update[3] else update[4] + 1
         self.bounded = np.asarray(bounded, dtype=np.intp)
         size = self.bounded.size
@@ -199,7 +201,9 @@ class SchurActiveSet:
         elif missing.size:
             unit = np.zeros((self.kkt.shape[0], missing.size))
             unit[self.bounded[missing], np.arange(missing.size)] = 1.0
-            rough = self._problems <= 1
+            # A first problem's columns are rough, except for a matrix with few bounded variables
+            # (cheap either way): the windows grown from it then keep refined columns.
+            rough = self._problems <= 1 and self.bounded.size > _REFINED_FIRST
             if rough:
                 columns = self.factors.solve(unit)
                 if self._rough_full is None:
