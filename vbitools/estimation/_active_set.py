@@ -207,7 +207,7 @@ class SchurActiveSet:
             if rough:
                 columns = self.factors.solve(unit)
                 if self._rough_full is None:
-                    self._rough_full = np.empty((self.bounded.size, self.kkt.shape[0]))
+                    self._rough_full = np.zeros((self.bounded.size, self.kkt.shape[0]))   # (products use all rows)
                 self._rough_full[missing] = columns.T
             else:
                 # solve_kkt's two solves, the first of them kept from the first problem if it was made.
