@@ -264,10 +264,13 @@ class SchurActiveSet:
             return self._rough_full, False, 0
         return None
 
-    def release_rough(self) -> None:
-        """Drop the whole rough columns kept for a second problem (call when the matrix is no longer in use)."""
+    def release_rough(self, everything: bool = False) -> None:
+        """Drop the whole rough columns kept for a second problem (call when the matrix is no longer in use),
+        and with ``everything`` the whole refined ones too (a later problem then solves with the factors)."""
         self._rough_full = None       # a later problem recomputes the rough columns it uses afresh
         self._update = self._update_solve = None
+        if everything:
+            self._full = None
 
     def _precision(self):
         """Inverse of the matrix of all columns (the precision of the bounded variables), or None."""

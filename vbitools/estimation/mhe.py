@@ -113,7 +113,9 @@ MHE_SOLVERS = BACKENDS
 #: Longest window accepted, samples.  Every start-up window (and every missing-sample pattern) is
 #: a KKT factorisation of its own, so time and memory grow like N^2: on the two-axle model
 #: (10 augmented states, 6 channels) N = 200 took 6 s and 0.5 GB, N = 500 39 s and 2 GB on two
-#: shared cores; ``horizon = "full"`` is the one batch problem over the record.
+#: shared cores (with the dense path and the column updates: 400 samples, input bounds, N = 200,
+#: 2.2–2.7 s and a resident peak of 0.86–0.96 GB, against 0.48 GB before them);
+#: ``horizon = "full"`` is the one batch problem over the record.
 MAX_HORIZON = 250
 #: Most windows a record may have when its bounded windows go to qpOASES or OSQP with a moving
 #: horizon: each bounded window takes them a large fraction of a second or more (two-axle model,
@@ -448,11 +450,12 @@ class _Shape:
             self._bound_scale[self.qp.x_index] = np.tile(scale, self.qp.L + 1)
         return self._bound_scale
 
-    def release(self) -> None:
-        """Free what the back-ends keep only for the next window of this shape."""
+    def release(self, everything: bool = False) -> None:
+        """Free what the back-ends keep only for the next window of this shape (``everything``: also
+        the whole columns kept for its later windows, for a start-up shape, not used again)."""
         for backend in self.backends.values():
             if hasattr(backend, "release"):
-                backend.release()
+                backend.release(everything)
 
     def backend(self, name: str, iterations: int | None = None):
         if (name, iterations) not in self.backends:
@@ -599,7 +602,8 @@ class _WindowSolver:
         shape = self.structure(start, stop, covariance_key, covariance)
         if shape is not self._shape:
             if self._shape is not None:
-                self._shape.release()
+                # A shorter window before this one is a start-up window: no later window has its shape.
+                self._shape.release(everything=self._shape.qp.L < shape.qp.L)
             self._shape = shape
         qp = shape.qp
         g, b = qp.vectors(self.setup.measurements[start:stop + 1], prior_mean)

@@ -124,10 +124,13 @@ class ActiveSetBackend:
         not), or None if not all are kept (a low-rank update of them gives a replacing shape's)."""
         return None if self._active_set is None else self._active_set.whole_columns()
 
-    def release(self) -> None:
-        """Free what is kept only for the next problem of this window shape (its rough columns)."""
+    def release(self, everything: bool = False) -> None:
+        """Free what is kept only for the next problem of this window shape (its rough columns), and
+        with ``everything`` the whole columns and the dense path's maps too (a shape not used again)."""
         if self._active_set is not None:
-            self._active_set.release_rough()
+            self._active_set.release_rough(everything)
+        if everything:
+            self._dense = None
 
     def bounded_variables(self, lbx, ubx):
         """(bounded indices, their lower and upper bounds), kept for the bound arrays of the last call."""

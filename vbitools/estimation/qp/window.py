@@ -152,9 +152,11 @@ class WindowQP:
         kkt_vals = np.concatenate([h_vals, a_vals, a_vals])
         size = (self.n_z + n_eq, self.n_z + n_eq)
         # Its compressed structure depends on L and n_xi only: kept in ``shared`` (with the order of
-        # the entries above in it), a window shape then needs no conversion of coordinates.
-        key = ("kkt", L, n_xi)
-        structure = shared.get(key)
+        # the entries above in it; the last length's alone, the start-up windows' are used once), a
+        # window shape of that length then needs no conversion of coordinates.
+        key = (L, n_xi)
+        cached = shared.get("kkt")
+        structure = cached[1] if cached is not None and cached[0] == key else None
         if structure is None:
             kkt_rows = np.concatenate([h_rows, self.n_z + a_rows, a_cols])
             kkt_cols = np.concatenate([h_cols, a_cols, self.n_z + a_rows])
@@ -162,7 +164,7 @@ class WindowQP:
             # (Without repeated coordinates every entry keeps its own place.)
             structure = ((probe.indices, probe.indptr, probe.data.astype(np.intp) - 1)
                          if probe.nnz == kkt_vals.size else False)
-            shared[key] = structure
+            shared["kkt"] = (key, structure)
         if structure:
             indices, indptr, order = structure
             self.kkt = scipy.sparse.csc_matrix((kkt_vals[order], indices.copy(), indptr.copy()), shape=size)
