@@ -60,14 +60,23 @@ continues from its last set and terminates. The answer of the final set is
 W}^T\\boldsymbol\\nu)` from the factors, or, from a matrix's second problem
 on (when the whole columns :math:`\\mathbf K^{-1}\\mathbf e_i` are kept)
 and given the whole unconstrained solution :math:`\\mathbf w_0`,
-:math:`\\mathbf w_0 - \\mathbf K^{-1}\\mathbf E_{\\mathcal W}^T\\boldsymbol\\nu`
-with one refinement step. Every solve with the factors
+:math:`\\mathbf w_0 - \\mathbf K^{-1}\\mathbf E_{\\mathcal W}^T\\boldsymbol\\nu`,
+a product without a refinement step (the multipliers fix the active
+variables through the same columns; a refinement with K alone moved the
+answer away from the exact minimiser, by 1e-5 of the states on noise-free
+two-axle windows). A matrix that differs from one whose columns are kept by
+a low-rank change :math:`\\mathbf P\\mathbf M\\mathbf P^T` (``update``:
+another arrival covariance, or one more sample) takes its columns from
+those, :math:`\\mathbf K^{-1}\\mathbf E^T = \\mathbf K_{old}^{-1}\\mathbf
+E^T - (\\mathbf K^{-1}\\mathbf P)\\mathbf M(\\mathbf P^T\\mathbf
+K_{old}^{-1}\\mathbf E^T)`, one solve with the |P| columns of
+:math:`\\mathbf P`. Every solve with the factors
 takes one step of iterative refinement (the window KKT matrices span many
 decades), except the columns for the first problem with a matrix: the
 start-up windows of a record each have a matrix of their own, so those
 columns come from a plain solve and the multipliers take one refinement
 step on the extended system instead; a second problem with the matrix
-recomputes the columns it uses with refinement.
+refines the columns it uses (one more solve, from the kept first ones).
 
 References
 ----------
@@ -78,12 +87,17 @@ References
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 
 __all__ = ["ACTIVE_SET_ITERATIONS", "SchurActiveSet"]
 
 #: Iterations of the primal-dual active-set rule after which the dual method takes over.
 ACTIVE_SET_ITERATIONS = 30
+#: Most low-rank updates of refined columns in a row (SchurActiveSet's ``update``) before the next
+#: matrix's columns are refined by a solve again.
+UPDATE_DEPTH = 64
+# A first problem with at most this many bounded variables computes its columns refined.
+_REFINED_FIRST = 8
 #: Iterations of the primal-dual rule on the reduced problem before its primal active-set method.
 BOX_ITERATIONS = 30
 # The dual method stops when no bound is violated by more than this fraction of the bound
@@ -105,8 +119,19 @@ class SchurActiveSet:
         Indices :math:`\\mathcal B` of the variables that have a finite bound.
     """
 
-    def __init__(self, kkt, factors, bounded: np.ndarray):
+    def __init__(self, kkt, factors, bounded: np.ndarray, update=None):
         self.kkt, self.factors = kkt, factors
+        # (columns, P, M, refined, depth, owned): whole columns (rows) of the bounded variables of K_old
+        # with K = K_old + P M P^T; the first problem's columns then come from them (_updated_columns).
+        if update is not None and update[3] and update[4] >= UPDATE_DEPTH:
+            # Refined columns carry the error of every update before: after UPDATE_DEPTH of them,
+            # these are taken as rough, and a second problem refines them.
+            update = update[:3] + (False,) + update[4:]
+        self._update = update
+        self._update_solve = None
+        # Updates since refined columns were last computed by solves (their error grows by about
+        # 1e-10 relative per update on the two-axle windows, 7e-9 after 80).
+        self.depth = 0 if update is None or not update[3] else update[4] + 1
         self.bounded = np.asarray(bounded, dtype=np.intp)
         size = self.bounded.size
         # Rows B of K^-1 e_i, stored as row i (K is symmetric: a row per variable keeps the memory
@@ -121,6 +146,9 @@ class SchurActiveSet:
         # Whole refined columns K^-1 e_i (row i), kept from a matrix's second problem on (a
         # matrix used again is a stationary record's): the final answer is then a product.
         self._full = None
+        # Whole rough columns (row i) of the first problem, so that a second problem refines them
+        # with one more solve instead of two; dropped by release_rough (the matrix no longer used).
+        self._rough_full = None
 
     def solve_kkt(self, rhs: np.ndarray) -> np.ndarray:
         """:math:`\\mathbf K^{-1}` times ``rhs`` (a vector or columns), with one step of iterative refinement.
@@ -148,11 +176,48 @@ class SchurActiveSet:
     def _compute_columns(self, positions: np.ndarray) -> None:
         """Compute the columns of ``positions`` not yet known (or known without refinement only)."""
         missing = positions[~self._known[positions] | (self._rough[positions] & (self._problems > 1))]
-        if missing.size:
+        if missing.size and self._update is not None and (self._update[3] or self._problems <= 1):
+            # From the columns of the matrix before (_updated_columns). From refined ones, with a
+            # refined solve, as accurate as refined columns (measured on the two-axle windows:
+            # 1e-10 relative, as a refined solve), so kept as refined from the first problem on.
+            refined = self._update[3]
+            rows = self._updated_columns(missing)
+            store = self._full if refined else self._rough_full
+            if store is None:
+                # All columns at once (the usual case) are kept as computed, without a copy.
+                store = rows if missing.size == self.bounded.size else np.zeros((self.bounded.size, self.kkt.shape[0]))
+                if refined:
+                    self._full = store
+                else:
+                    self._rough_full = store
+            if store is not rows:
+                store[missing] = rows
+            self._rows[missing] = rows[:, self.bounded]
+            self._known[missing] = True
+            self._rough[missing] = not refined
+            self._precision_matrix = None
+            if self._known.all():
+                self._update = self._update_solve = None     # the earlier matrix's columns are not kept
+        elif missing.size:
             unit = np.zeros((self.kkt.shape[0], missing.size))
             unit[self.bounded[missing], np.arange(missing.size)] = 1.0
-            rough = self._problems <= 1
-            columns = self.factors.solve(unit) if rough else self.solve_kkt(unit)
+            # A first problem's columns are rough, except for a matrix with few bounded variables
+            # (cheap either way): the windows grown from it then keep refined columns.
+            rough = self._problems <= 1 and self.bounded.size > _REFINED_FIRST
+            if rough:
+                columns = self.factors.solve(unit)
+                if self._rough_full is None:
+                    self._rough_full = np.zeros((self.bounded.size, self.kkt.shape[0]))   # (products use all rows)
+                self._rough_full[missing] = columns.T
+            else:
+                # solve_kkt's two solves, the first of them kept from the first problem if it was made.
+                kept = self._rough[missing] if self._rough_full is not None else np.zeros(missing.size, dtype=bool)
+                columns = np.empty_like(unit)
+                if np.any(kept):
+                    columns[:, kept] = self._rough_full[missing[kept]].T
+                if not np.all(kept):
+                    columns[:, ~kept] = self.factors.solve(unit[:, ~kept])
+                columns += self.factors.solve(unit - self.kkt @ columns)
             self._rows[missing] = columns[self.bounded].T
             if not rough:
                 if self._full is None:
@@ -161,6 +226,51 @@ class SchurActiveSet:
             self._known[missing] = True
             self._rough[missing] = rough
             self._precision_matrix = None         # from the new columns when next needed
+
+    def _updated_columns(self, positions: np.ndarray) -> np.ndarray:
+        """Whole columns of ``positions`` (as rows) from those of K_old: K^-1 = K_old^-1 - K^-1 P M P^T K_old^-1.
+
+        With the columns :math:`\\mathbf C_{old} = \\mathbf K_{old}^{-1}\\mathbf E^T` kept,
+        :math:`\\mathbf K^{-1}\\mathbf E^T = \\mathbf C_{old} - (\\mathbf K^{-1}\\mathbf P)
+        \\mathbf M (\\mathbf P^T\\mathbf C_{old})`: one solve with |P| right-hand sides (the
+        arrival's: 2 n for a window whose arrival covariance changed) instead of one per column.
+        From rough columns the result is as accurate as a plain solve (rough, refined by a second
+        problem); from refined ones, with a refined solve, as a refined solve.
+        """
+        old, index, change, refined, _, owned = self._update
+        if self._update_solve is None:
+            unit = np.zeros((self.kkt.shape[0], index.size))
+            unit[index, np.arange(index.size)] = 1.0
+            self._update_solve = self.solve_kkt(unit) if refined else self.factors.solve(unit)
+        # A copy of the rows (the earlier matrix's stay as they are), all of them (positions 0, 1, ...)
+        # or those asked for.
+        if positions.size != old.shape[0]:
+            rows = old[positions]
+        else:
+            rows = old if owned else old.copy()     # owned: made for this matrix alone (then dropped)
+        # As rows: C_old^T - (P^T C_old)^T M^T (K^-1 P)^T with M symmetric, in place: the columns
+        # C^T (Fortran order) -= (K^-1 P) (M P^T C_old).
+        return blas.dgemm(-1.0, self._update_solve, change @ rows[:, index].T, beta=1.0, c=rows.T,
+                          overwrite_c=True).T
+
+    def whole_columns(self):
+        """``(columns, refined, depth)``: the whole columns of all bounded variables (as rows: refined if kept
+        so, else those of the first problem), or None if some were never computed or were dropped."""
+        if not self._known.all():
+            return None
+        if self._full is not None and not self._rough.any():
+            return self._full, True, self.depth
+        if self._rough_full is not None and self._rough.all():
+            return self._rough_full, False, 0
+        return None
+
+    def release_rough(self, everything: bool = False) -> None:
+        """Drop the whole rough columns kept for a second problem (call when the matrix is no longer in use),
+        and with ``everything`` the whole refined ones too (a later problem then solves with the factors)."""
+        self._rough_full = None       # a later problem recomputes the rough columns it uses afresh
+        self._update = self._update_solve = None
+        if everything:
+            self._full = None
 
     def _precision(self):
         """Inverse of the matrix of all columns (the precision of the bounded variables), or None."""
@@ -268,8 +378,65 @@ class SchurActiveSet:
             equalities (:math:`\\mathbf S_{\\mathcal W}` not positive definite) or the dual
             method exceeds its iteration limit.
         """
+        found = self.find(np.asarray(unconstrained)[self.bounded], lower, upper, warm)
+        if found is None:
+            return None
+        low, high, active, values, nu = found
+        if not active.size:
+            return self.solve_kkt(rhs), (low, high)
+        # The answer of the final set: w = K^-1 (r - E_W^T nu) = w_0 - K^-1 E_W^T nu, from the
+        # refined columns if kept and the whole unconstrained solution w_0 was given.
+        index = self.bounded[active]
+        if (self._full is not None and np.asarray(unconstrained).size == rhs.size
+                and not np.any(self._rough[active])):
+            padded = np.zeros(self.bounded.size)
+            padded[active] = nu                   # a product with all rows: no copy of the active ones
+            w = np.asarray(unconstrained) - padded @ self._full
+            # No step of iterative refinement with K here: nu is consistent with the columns (it
+            # puts z_W at its bounds through them), a refinement with K alone is not, and on the
+            # noise-free two-axle windows it moved the window's states by 1e-5 (relative) away
+            # from the exact minimiser, to which this product is within 3e-9.
+            w[index] = values
+            return w, (low, high)
+        extended = rhs.copy()
+        extended[index] -= nu
+        w = self.solve_kkt(extended)
+        if np.any(self._rough[active]):
+            # Columns without refinement: one refinement step of nu on the extended system,
+            # S_W d = E_W w - v.
+            correction = self._schur_solver(active)(w[index] - values)
+            if self._rough_full is not None and np.all(self._rough[active]):
+                # w - K^-1 E_W^T d from the whole columns of this problem: d is a correction (the
+                # columns' own error enters the answer times |d|, not |nu|), so no new solve.
+                padded = np.zeros(self.bounded.size)
+                padded[active] = correction       # a product with all rows: no copy of the active ones
+                w -= padded @ self._rough_full
+            else:
+                extended[index] -= correction
+                w = self.solve_kkt(extended)
+        w[index] = values
+        return w, (low, high)
+
+    def find(self, z0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+             warm: tuple[np.ndarray, np.ndarray] | None = None):
+        """The optimal active sets and their multipliers (:meth:`solve` without the final answer).
+
+        Parameters
+        ----------
+        z0 : ndarray, shape (len(bounded),)
+            The bounded variables of the minimiser without bounds.
+        lower, upper, warm
+            As for :meth:`solve`.
+
+        Returns
+        -------
+        tuple or None
+            ``(low, high, active, values, nu)``: the lower and upper sets (bool over the bounded
+            variables), the indices of the active ones (into the bounded variables), their bound
+            values and the multipliers :math:`\\boldsymbol\\nu` of the fixed variables; ``None``
+            as for :meth:`solve`.
+        """
         self._problems += 1
-        z0 = np.asarray(unconstrained)[self.bounded]
         has_lower, has_upper = np.isfinite(lower), np.isfinite(upper)
         if warm is None:
             low, high = z0 < lower, z0 > upper
@@ -322,32 +489,21 @@ class SchurActiveSet:
             if fixed is None:
                 return None
             z, nu = fixed
-        if not active.size:
-            return self.solve_kkt(rhs), (low, high)
-        # The answer of the final set: w = K^-1 (r - E_W^T nu) = w_0 - K^-1 E_W^T nu, from the
-        # refined columns if kept and the whole unconstrained solution w_0 was given.
-        index = self.bounded[active]
-        if (self._full is not None and np.asarray(unconstrained).size == rhs.size
-                and not np.any(self._rough[active])):
-            padded = np.zeros(self.bounded.size)
-            padded[active] = nu                   # a product with all rows: no copy of the active ones
-            w = np.asarray(unconstrained) - padded @ self._full
-            # One step of iterative refinement on K w = r - E_W^T nu (as solve_kkt's).
-            extended = rhs.copy()
-            extended[index] -= nu
-            w += self.factors.solve(extended - self.kkt @ w)
-            w[index] = values
-            return w, (low, high)
-        extended = rhs.copy()
-        extended[index] -= nu
-        w = self.solve_kkt(extended)
-        if np.any(self._rough[active]):
-            # Columns without refinement: one refinement step of nu on the extended system,
-            # S_W d = E_W w - v.
-            extended[index] -= self._schur_solver(active)(w[index] - values)
-            w = self.solve_kkt(extended)
-        w[index] = values
-        return w, (low, high)
+        return low, high, active, values, nu
+
+    def dense_ready(self) -> bool:
+        """Whether every column is kept whole and refined (from a matrix's second problem on, normally)."""
+        return self._full is not None and bool(self._known.all()) and not bool(self._rough.any())
+
+    def refined_rows(self, indices: np.ndarray) -> np.ndarray:
+        """Rows ``indices`` of :math:`\\mathbf K^{-1}` (whole, refined), shape (len(indices), n_kkt)."""
+        unit = np.zeros((self.kkt.shape[0], len(indices)))
+        unit[indices, np.arange(len(indices))] = 1.0
+        return self.solve_kkt(unit).T
+
+    def full_rows(self) -> np.ndarray:
+        """The whole refined rows :math:`\\mathbf K^{-1}` of the bounded variables (:meth:`dense_ready`)."""
+        return self._full
 
     def dual_active_set(self, z0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                         low: np.ndarray, high: np.ndarray):
@@ -467,6 +623,8 @@ def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, up
         ``(low, high)``, or ``None`` after ``10 len(z0) + 100`` steps or with a
         singular free block.
     """
+    # (Written for few numpy calls per step: the windows take thousands of steps. np.minimum of
+    # np.maximum is np.clip, without its wrapper; products and comparisons are those of the rule.)
     size = z0.size
     has_lower, has_upper = np.isfinite(lower), np.isfinite(upper)
     best, best_objective = None, np.inf
@@ -476,41 +634,47 @@ def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, up
             return None
         # The rule is not monotone (it can wander far from a nearly optimal start): it stops
         # at the first set whose point, projected on the box, is no better than the best so far.
-        projected = np.clip(x, lower, upper)
-        objective = _box_objective(precision, z0, projected)
+        projected = np.minimum(np.maximum(x, lower), upper)
+        d = projected - z0
+        objective = float(d @ (precision @ d))
         if objective >= best_objective:
             break
         best, best_objective = projected, objective
         gradient = precision @ (x - z0)
-        new_low = has_lower & ~high & ((low & (gradient > 0)) | (~low & (x < lower)))
-        new_high = has_upper & ~low & ((high & (gradient < 0)) | (~high & (x > upper)))
-        if np.array_equal(new_low, low) and np.array_equal(new_high, high):
+        not_low, not_high = ~low, ~high
+        new_low = has_lower & not_high & ((low & (gradient > 0)) | (not_low & (x < lower)))
+        new_high = has_upper & not_low & ((high & (gradient < 0)) | (not_high & (x > upper)))
+        if not (new_low ^ low).any() and not (new_high ^ high).any():
             return low, high
         low, high = new_low, new_high
     # Primal active-set method from the last point, projected on the box.
-    x = np.clip(z0, lower, upper) if best is None else best
-    low, high = has_lower & (x <= lower), has_upper & ~(x <= lower) & (x >= upper)
+    x = np.minimum(np.maximum(z0, lower), upper) if best is None else best
+    at_lower = x <= lower
+    low, high = has_lower & at_lower, has_upper & ~at_lower & (x >= upper)
     for _ in range(10 * size + 100):
         fixed = low | high
         newton = _box_minimiser(precision, z0, x, fixed)
         if newton is None:
             return None
         step = newton - x
-        free = np.flatnonzero(~fixed)
+        free = (~fixed).nonzero()[0]
         # Ratio test: the first bound the step meets.
         s = step[free]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(s < 0, (lower[free] - x[free]) / s, np.where(s > 0, (upper[free] - x[free]) / s, np.inf))
-        j = int(np.argmin(ratio)) if free.size else -1
+        x_free = x[free]
+        ratio = np.full(free.size, np.inf)
+        np.divide(lower[free] - x_free, s, out=ratio, where=s < 0)
+        np.divide(upper[free] - x_free, s, out=ratio, where=s > 0)
+        j = int(ratio.argmin()) if free.size else -1
         if free.size and ratio[j] < 1.0:
             # The Newton step projected on the box fixes every bound it crosses at once; taken
             # if it lowers the objective more than the step cut at the first bound.
-            projected = np.clip(newton, lower, upper)
+            projected = np.minimum(np.maximum(newton, lower), upper)
             cut = x.copy()
             cut[free] += max(ratio[j], 0.0) * s
             if _box_objective(precision, z0, projected) < _box_objective(precision, z0, cut):
                 x = projected
-                low, high = has_lower & (x <= lower), has_upper & ~(x <= lower) & (x >= upper)
+                at_lower = x <= lower
+                low, high = has_lower & at_lower, has_upper & ~at_lower & (x >= upper)
                 continue
             alpha = max(ratio[j], 0.0)
             x[free] += alpha * s
@@ -523,7 +687,7 @@ def _box_active_set(precision: np.ndarray, z0: np.ndarray, lower: np.ndarray, up
         x = newton
         gradient = precision @ (x - z0)
         wrong = np.where(low, -gradient, np.where(high, gradient, 0.0))
-        k = int(np.argmax(wrong))
+        k = int(wrong.argmax())
         if wrong[k] <= 0:
             return low, high
         low[k] = high[k] = False
@@ -538,7 +702,7 @@ def _box_objective(precision: np.ndarray, z0: np.ndarray, x: np.ndarray) -> floa
 def _box_minimiser(precision: np.ndarray, z0: np.ndarray, values: np.ndarray, fixed: np.ndarray):
     """Minimiser of 1/2 (x - z0)^T Lambda (x - z0) with x fixed at ``values`` where ``fixed``; None if singular."""
     x = np.where(fixed, values, z0)
-    free = np.flatnonzero(~fixed)
+    free = (~fixed).nonzero()[0]
     if free.size and free.size < z0.size:
         rows = precision[free]
         # Lambda is symmetric (from _precision), so its block is factorised as it is.

@@ -54,6 +54,14 @@ through a Schur complement :math:`\\mathbf E_W\\mathbf K^{-1}\\mathbf E_W^T`
 whose columns are kept with the factorisation
 (:mod:`vbitools.estimation._active_set`); a window whose active bounds are
 linearly dependent on the equalities (a degenerate window) goes to HPIPM.
+Once those columns are kept whole and refined (from a shape's second bounded
+window on), a window of the shape needs no sparse solve at all: its
+unconstrained minimiser at the bounded variables and the last state, and its
+bounded estimate, are dense products with the kept rows of the inverse KKT
+matrix (:meth:`_WindowSolver.solve_last`). A window whose arrival covariance
+changed, or a start-up window one sample longer than the one before, takes
+its columns from the window before by the low-rank change of its KKT matrix
+(one solve with 2n right-hand sides instead of one per bounded variable).
 HPIPM, hot-started qpOASES and OSQP (CasADi ``conic``) can be chosen instead;
 their answers are checked against the bounds and equalities. The default was
 chosen by measurement (benchmarks/bench_mhe.py, docs/performance.md): on the
@@ -105,7 +113,9 @@ MHE_SOLVERS = BACKENDS
 #: Longest window accepted, samples.  Every start-up window (and every missing-sample pattern) is
 #: a KKT factorisation of its own, so time and memory grow like N^2: on the two-axle model
 #: (10 augmented states, 6 channels) N = 200 took 6 s and 0.5 GB, N = 500 39 s and 2 GB on two
-#: shared cores; ``horizon = "full"`` is the one batch problem over the record.
+#: shared cores (with the dense path and the column updates: 400 samples, input bounds, N = 200,
+#: 2.2–2.7 s and a resident peak of 0.86–0.96 GB, against 0.48 GB before them);
+#: ``horizon = "full"`` is the one batch problem over the record.
 MAX_HORIZON = 250
 #: Most windows a record may have when its bounded windows go to qpOASES or OSQP with a moving
 #: horizon: each bounded window takes them a large fraction of a second or more (two-axle model,
@@ -199,7 +209,8 @@ class MovingHorizonRecord:
         Bounded windows the active-set method could not finish (active
         bounds linearly dependent on the equalities), solved by HPIPM instead.
     cpu_seconds : float
-        CPU time of all window solves, s (``time.process_time``).
+        CPU time of all window solves, s (``time.process_time``; with the
+        whole solution of the last window, computed once for ``objective``).
     max_window_cpu_seconds : float
         CPU time of the slowest window, s.
     """
@@ -404,16 +415,55 @@ def window_problem(setup: StateSpaceProblem, start: int, stop: int, prior_mean, 
 class _Shape:
     """One window shape (length, arrival factor, missing pattern): its QP, KKT factors and back-ends."""
 
-    def __init__(self, setup: StateSpaceProblem, L: int, S: np.ndarray, present: np.ndarray, shared: dict):
+    def __init__(self, setup: StateSpaceProblem, L: int, S: np.ndarray, present: np.ndarray, shared: dict,
+                 previous: "_Shape | None" = None):
         self.qp = WindowQP(setup.model, L, S, present, shared)
+        self.S = S
         self.factors = KKTFactors(self.qp)
+        # The shape this one replaces (same length and missing pattern, another arrival covariance):
+        # its active-set columns give this shape's by a low-rank update (ActiveSetBackend.predecessor).
+        # Or the shape of the window before, one sample shorter with the same arrival (start-up).
+        self.predecessor = None
+        backend = None if previous is None else previous.backends.get(("active-set", None))
+        columns = None if backend is None else backend.whole_columns()      # (columns, refined, depth)
+        if columns is not None:
+            if previous.qp.L == L and previous.S.shape == S.shape:
+                self.predecessor = (_arrival_change, columns, previous.S)
+            elif previous.qp.L == L - 1 and previous.S is S:
+                self.predecessor = (_growth_change, columns, previous.qp)
         self.covariance = self.covariance_key = None
         self.backends: dict = {}
         self.last = None        # the last bounded solution of this shape (start of the next one)
+        self.bounds = None      # (lbx, ubx) of the record's bounds on this shape's variables
+        self._bound_scale = None
+
+    def variable_bounds(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds on z (the same for every window of the shape: computed once)."""
+        if self.bounds is None:
+            self.bounds = self.qp.variable_bounds(lower, upper)
+        return self.bounds
+
+    def bound_scale(self, scale: np.ndarray) -> np.ndarray:
+        """The scale of each state's bound interval (``scale``, per state) on z, 1 off the states."""
+        if self._bound_scale is None:
+            self._bound_scale = np.ones(self.qp.n_z)
+            self._bound_scale[self.qp.x_index] = np.tile(scale, self.qp.L + 1)
+        return self._bound_scale
+
+    def release(self, everything: bool = False) -> None:
+        """Free what the back-ends keep only for the next window of this shape (``everything``: also
+        the whole columns kept for its later windows, for a start-up shape, not used again)."""
+        for backend in self.backends.values():
+            if hasattr(backend, "release"):
+                backend.release(everything)
 
     def backend(self, name: str, iterations: int | None = None):
         if (name, iterations) not in self.backends:
             self.backends[name, iterations] = make_backend(name, self.qp, self.factors, iterations)
+            if name == "active-set" and self.predecessor is not None:
+                change, columns, before = self.predecessor
+                self.backends[name, iterations].predecessor = change(self.qp, columns, before)
+            self.predecessor = None
         return self.backends[name, iterations]
 
 
@@ -425,22 +475,50 @@ class _WindowSolver:
         self.bounded = bool(np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
         self.scale = np.where(np.isfinite(upper - lower), np.abs(upper - lower), 1.0)
         self.count = self.constrained = self.factorisations = self.fallbacks = 0
+        self.dense_windows = 0      # bounded windows solved by the dense path (:meth:`solve_last`)
         self.cpu_seconds = self.max_cpu_seconds = 0.0
         self._active = None
-        self.objective = float("nan")
+        self._last_solution = None     # (qp, z, g) of the last window: its objective when asked
+        self._shape = None             # the shape of the last window
         self.cache: OrderedDict = OrderedDict()
         self.shared: dict = {}   # process-noise factor and per-pattern measurement weights
+        self.present = np.isfinite(setup.measurements)     # the channels present at each sample
+
+    @property
+    def objective(self) -> float:
+        """Objective value of the last window solved (NaN before the first), computed when asked."""
+        if self._last_solution is None:
+            return float("nan")
+        qp, z, g = self._last_solution
+        if callable(z):
+            # A window solved by the dense path: its whole solution when asked (counted in
+            # cpu_seconds, not as a window).
+            started = time.process_time()
+            z = z()
+            self._last_solution = (qp, z, g)
+            self.cpu_seconds += time.process_time() - started
+        return float(0.5 * z @ (qp.H @ z) + g @ z)
 
     def structure(self, start: int, stop: int, covariance_key, covariance: np.ndarray) -> _Shape:
         """The window shape; reused while the arrival covariance changes by round-off only."""
-        present = np.isfinite(self.setup.measurements[start:stop + 1])
+        present = self.present[start:stop + 1]
         key = (stop - start, present.tobytes())
         cached = self.cache.get(key)
         if cached is not None and (cached.covariance_key == covariance_key
                                    or _scaled_change(covariance, cached.covariance) <= _REUSE_TOLERANCE):
             self.cache.move_to_end(key)
             return cached
-        built = _Shape(self.setup, stop - start, _square_root(covariance), present, self.shared)
+        previous = cached
+        if (cached is None and self._shape is not None and self._shape.qp.L == stop - start - 1
+                and self._shape.covariance_key == covariance_key and start == 0
+                and np.array_equal(self._shape.present, present[:-1])):
+            # A start-up window (from the first sample, one sample longer than the window before).
+            previous = self._shape
+            S = previous.S
+        else:
+            S = _arrival_factor(covariance)
+        built = _Shape(self.setup, stop - start, S, present, self.shared, previous)
+        built.present = present
         built.covariance, built.covariance_key = covariance, covariance_key
         self.factorisations += 1
         self.cache[key] = built
@@ -477,18 +555,69 @@ class _WindowSolver:
 
         ``covariance_key`` identifies the arrival covariance (equal keys: equal covariances).
         """
+        return self._solve(start, stop, prior_mean, covariance_key, covariance, last_only=False)
+
+    def solve_last(self, start: int, stop: int, prior_mean: np.ndarray, covariance_key="P0",
+                   covariance: np.ndarray | None = None) -> np.ndarray:
+        """The last state x_L of the window, shape (n,) (the moving horizon's estimate).
+
+        Where the active-set method keeps every refined column of the window shape
+        (from its second bounded window on: a stationary record's windows), by dense
+        products alone (:meth:`ActiveSetBackend.dense_unconstrained`), without the
+        window's other states.
+        """
+        return self._solve(start, stop, prior_mean, covariance_key, covariance, last_only=True)
+
+    def _dense_last(self, shape: _Shape, start: int, g: np.ndarray, b: np.ndarray):
+        """The last state by the dense path, or None (not applicable to the shape, or a degenerate window)."""
+        backend = shape.backends.get(("active-set", None))
+        if backend is None or not backend.dense_ready():
+            return None
+        qp = shape.qp
+        lbx, ubx = shape.variable_bounds(self.lower, self.upper)
+        bounded, lower, upper = backend.bounded_variables(lbx, ubx)
+        z0, x_last = backend.dense_unconstrained(g, b)
+        scale = shape.bound_scale(self.scale)[bounded]
+        if not np.any((z0 < lower - _BOUND_TOLERANCE * scale) | (z0 > upper + _BOUND_TOLERANCE * scale)):
+            self.count += 1
+            self._last_solution = (qp, lambda: shape.factors.unconstrained(g, b), g)
+            return x_last
+        unconstrained = np.zeros(qp.n_z)
+        unconstrained[bounded] = z0             # the bounded variables are all _warm reads
+        solved = backend.dense_solve_last(lbx, ubx, z0, x_last, self._warm(qp, start, unconstrained))
+        if solved is None:
+            return None
+        x_last, masks, answer = solved
+        self.count += 1
+        self.constrained += 1
+        self.dense_windows += 1
+        self._active = (start, qp, masks)
+        self._last_solution = (qp, lambda: backend.dense_window(g, b, *answer), g)
+        return np.clip(x_last, self.lower, self.upper)
+
+    def _solve(self, start: int, stop: int, prior_mean: np.ndarray, covariance_key, covariance,
+               last_only: bool) -> np.ndarray:
         started = time.process_time()
         covariance = self.setup.P0 if covariance is None else covariance
         shape = self.structure(start, stop, covariance_key, covariance)
+        if shape is not self._shape:
+            if self._shape is not None:
+                # A shorter window before this one is a start-up window: no later window has its shape.
+                self._shape.release(everything=self._shape.qp.L < shape.qp.L)
+            self._shape = shape
         qp = shape.qp
         g, b = qp.vectors(self.setup.measurements[start:stop + 1], prior_mean)
+        if (last_only and self.bounded and self.solver == "active-set" and _window_log is None
+                and (x := self._dense_last(shape, start, g, b)) is not None):
+            self._timed(started)
+            return x
         z = shape.factors.unconstrained(g, b)
         self.count += 1
         x = qp.states(z)
         if self.bounded and np.any((x < self.lower - _BOUND_TOLERANCE * self.scale)
                                    | (x > self.upper + _BOUND_TOLERANCE * self.scale)):
             self.constrained += 1
-            lbx, ubx = qp.variable_bounds(self.lower, self.upper)
+            lbx, ubx = shape.variable_bounds(self.lower, self.upper)
             if self.solver == "active-set":
                 solved = shape.backend("active-set").solve(g, b, lbx, ubx, z, self._warm(qp, start, z))
                 if solved is not None:
@@ -505,13 +634,98 @@ class _WindowSolver:
                 z = shape.backend(self.solver).solve(g, b, lbx, ubx, warm)
                 shape.last = (start, z)
             x = np.clip(qp.states(z), self.lower, self.upper)
-        self.objective = float(0.5 * z @ (qp.H @ z) + g @ z)
+        self._last_solution = (qp, z, g)
+        elapsed = self._timed(started)
+        if _window_log is not None:
+            _window_log.append(((start, stop, prior_mean, covariance_key, covariance), x, elapsed))
+        return x[-1] if last_only else x
+
+    def _timed(self, started: float) -> float:
+        """Add the CPU time since ``started`` to the window timers; returns it, s."""
         elapsed = time.process_time() - started
         self.cpu_seconds += elapsed
         self.max_cpu_seconds = max(self.max_cpu_seconds, elapsed)
-        if _window_log is not None:
-            _window_log.append(((start, stop, prior_mean, covariance_key, covariance), x, elapsed))
-        return x
+        return elapsed
+
+
+def _arrival_factor(covariance: np.ndarray) -> np.ndarray:
+    """The arrival factor S (S S^T = covariance), n x n: the directions of zero variance as zero columns.
+
+    Every arrival covariance then gives the window the same variables (xi of n entries; one whose
+    column is zero has the minimiser 0 and no other effect), so a window whose covariance changed
+    differs from the one before only in the entries of S (:func:`_arrival_change`), even where
+    round-off moves an eigenvalue of a singular covariance across zero.
+    """
+    factor = _square_root(covariance)
+    n = covariance.shape[0]
+    if factor.shape[1] == n:
+        return factor
+    # square_root keeps the positive eigenvalues, the last ones in eigh's ascending order.
+    padded = np.zeros((n, n))
+    padded[:, n - factor.shape[1]:] = factor
+    return padded
+
+
+def _arrival_change(qp: WindowQP, columns: np.ndarray, S_old: np.ndarray):
+    """What changes in the KKT matrix from a window of the same shape with the arrival factor ``S_old``.
+
+    Only the entries :math:`-\\mathbf S` of the arrival rows (``x_0 - S xi = x_bar``) differ: the
+    change is :math:`\\mathbf P\\mathbf M\\mathbf P^T` on the indices ``P`` of xi and of those rows.
+
+    Returns
+    -------
+    callable
+        ``bounded -> (columns, P, M, refined, depth, owned)`` for
+        :class:`vbitools.estimation._active_set.SchurActiveSet`, or None if the columns are not those
+        of ``bounded``.
+    """
+    columns, refined, depth = columns
+    n, n_xi = qp.n, qp.n_xi
+    index = np.r_[np.arange(n_xi), qp.n_z + np.arange(n)]
+    change = np.zeros((index.size, index.size))
+    delta = -(qp.S - S_old)
+    change[n_xi:, :n_xi] = delta
+    change[:n_xi, n_xi:] = delta.T
+    return lambda bounded: ((columns, index, change, refined, depth, False)
+                            if columns.shape == (bounded.size, qp.kkt.shape[0]) else None)
+
+
+def _growth_change(qp: WindowQP, columns: np.ndarray, before: WindowQP):
+    """What changes in the KKT matrix from the window one sample shorter (``before``, same arrival).
+
+    The window adds ``e_{L-1}``, ``x_L`` (appended to z) and the rows of the new stage (appended to
+    the multipliers). The block-diagonal matrix of the earlier KKT matrix and the block D of the new
+    entries has the columns of the earlier one (moved to this window's indices) and those of D^-1;
+    the window's matrix differs from it by :math:`\\mathbf P\\mathbf M\\mathbf P^T`, the couplings
+    :math:`-\\mathbf A^a` of ``x_{L-1}`` to the new rows.
+
+    Returns
+    -------
+    callable
+        ``bounded -> (columns, P, M, refined, depth, owned)`` for
+        :class:`vbitools.estimation._active_set.SchurActiveSet`, or None if the bounded variables do
+        not extend the earlier ones.
+    """
+    columns, refined, depth = columns
+    n, n_before, n_kkt = qp.n, before.n_z, qp.kkt.shape[0]
+    new_rows = qp.n_z + before.n_eq + np.arange(n)                  # the new stage's multipliers
+    fresh = np.r_[np.arange(n_before, qp.n_z), new_rows]            # e_{L-1}, x_L; the new rows
+    coupled = np.r_[before.x_index[-n:], new_rows]                  # x_{L-1} and the new rows
+
+    def update(bounded: np.ndarray):
+        earlier = int(np.count_nonzero(bounded < n_before))
+        if earlier != columns.shape[0] or columns.shape[1] != before.kkt.shape[0]:
+            return None
+        rows = np.zeros((bounded.size, n_kkt))
+        rows[:earlier, :n_before] = columns[:, :n_before]
+        rows[:earlier, qp.n_z:qp.n_z + before.n_eq] = columns[:, n_before:]
+        inverse = np.linalg.inv(qp.kkt[:, fresh].toarray()[fresh])     # (column slices of a CSC matrix)
+        rows[earlier:, fresh] = inverse[:, np.searchsorted(fresh, bounded[earlier:])].T
+        change = qp.kkt[:, coupled].toarray()[coupled]
+        change[:n, :n] = 0.0                     # x_{L-1}'s own block is the earlier matrix's
+        return rows, coupled, change, refined, depth, True
+
+    return update
 
 
 def _sliding(windows: _WindowSolver, setup: StateSpaceProblem, forward, horizon: int) -> np.ndarray:
@@ -533,7 +747,7 @@ def _sliding(windows: _WindowSolver, setup: StateSpaceProblem, forward, horizon:
             mean = model.A @ filtered[start - 1]
             key = int(forward.covariance_index[start - 1])
             covariance = forward.next_predicted_covariances[key]
-        filtered[T] = windows.solve(start, T, mean, key, covariance)[-1]
+        filtered[T] = windows.solve_last(start, T, mean, key, covariance)
     report("MHE windows", 1.0)
     return filtered
 
