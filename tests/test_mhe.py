@@ -317,6 +317,7 @@ def test_paper_two_axle_with_noise_mhe_is_as_good_as_the_akf():
     assert max(mhe) <= 1.2 * max(akf) + 0.01
 
 
+@pytest.mark.slow   # a new interpreter; test_project's import check covers vbitools.cli and vbitools.estimation
 def test_import_of_the_cli_does_not_import_casadi():
     code = "import sys, vbitools.cli, vbitools.estimation; print('casadi' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
