@@ -17,9 +17,9 @@ numbers). Each (noise, passes) cell of each trial is identified jointly by
 The script prints, per cell and mode, how many trials reported the mode,
 how many of those are within 1 % (f1) or 2 % (f2) and beyond the tolerance
 or beyond three reported standard deviations ("wrong"), the RMS error of
-the reported frequencies and the mean reported standard deviation over all
-trials of the cell (the Cramér–Rao bound; from five passes on the larger
-of it and the sandwich), and saves the figure
+the reported frequencies and the mean reported standard deviation of the
+reported ones (the Cramér–Rao bound; from five passes on the larger of it
+and the sandwich), in brackets over every trial with a finite one, and saves the figure
 ``docs/figures/bridge_likelihood_passes_noise.png``. ``--json`` keeps every
 fit as it ends; ``--from-json`` redraws the table and figure from such a
 file (only trials complete in every cell are counted).
@@ -129,7 +129,8 @@ def summarise(fits: list, noises, passes_list, modes: int) -> tuple[list, list]:
                     "wrong": int(np.sum(found & (off > TOLERANCE[j]))),
                     "beyond_3_std": int(np.sum(found & (off > 3 * std))),
                     "rms_error": float(np.sqrt(np.mean(error[found] ** 2))) if found.any() else None,
-                    "mean_bound": float(np.mean(std[np.isfinite(std)])) if np.isfinite(std).any() else None,
+                    "mean_bound": float(np.mean(std[found])) if found.any() else None,
+                    "mean_bound_all": float(np.mean(std[np.isfinite(std)])) if np.isfinite(std).any() else None,
                     "maximum_within_tol": int(np.sum(off <= TOLERANCE[j])),
                 }
             cell["cpu_s"] = float(np.mean([r["cpu_s"] for r in rows])) if rows else None
@@ -139,7 +140,7 @@ def summarise(fits: list, noises, passes_list, modes: int) -> tuple[list, list]:
 
 def table(cells: list, modes: int) -> str:
     head = "| noise | passes | trials | " + " | ".join(
-        f"f{j + 1} found | f{j + 1} within 1 % / 2 % | f{j + 1} wrong | f{j + 1} RMS error | f{j + 1} CRB"
+        f"f{j + 1} found | f{j + 1} within 1 % / 2 % | f{j + 1} beyond tol. / 3σ | f{j + 1} RMS error | f{j + 1} CRB"
         for j in range(modes)) + " |"
     lines = [head, "|" + "---|" * (3 + 5 * modes)]
     for c in cells:
@@ -147,8 +148,9 @@ def table(cells: list, modes: int) -> str:
         for j in range(modes):
             m = c[f"mode{j + 1}"]
             rms = "—" if m["rms_error"] is None else f"{100 * m['rms_error']:.2f} %"
-            bound = "—" if m["mean_bound"] is None else f"{100 * m['mean_bound']:.2f} %"
-            parts.append(f"{m['found']}/{c['trials']} | {m['within_1']} / {m['within_2']} | {m['wrong']} | {rms} "
+            bound = ("—" if m["mean_bound"] is None else f"{100 * m['mean_bound']:.2f} %") + (
+                "" if m["mean_bound_all"] is None else f" ({100 * m['mean_bound_all']:.2f} %)")
+            parts.append(f"{m['found']}/{c['trials']} | {m['within_1']} / {m['within_2']} | {m['wrong']} / {m['beyond_3_std']} | {rms} "
                          f"| {bound}")
         lines.append(f"| {c['noise']:g} % | {c['passes']} | {c['trials']} | " + " | ".join(parts) + " |")
     return "\n".join(lines)
@@ -157,6 +159,7 @@ def table(cells: list, modes: int) -> str:
 def figure(cells: list, modes: int, path: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FormatStrFormatter, NullFormatter
 
     fig = Figure(figsize=(4.6 * modes, 7.0))
     FigureCanvasAgg(fig)
@@ -174,9 +177,11 @@ def figure(cells: list, modes: int, path: Path) -> None:
                            "o-", color=colour, label=f"{noise:g} % noise")
             rms = np.array([np.nan if x["rms_error"] is None else 100 * x["rms_error"] for x in m])
             bound = np.array([np.nan if x["mean_bound"] is None else 100 * x["mean_bound"] for x in m])
-            err.loglog(p, rms, "o-", color=colour, label=f"{noise:g} %: RMS error of the reported")
-            err.loglog(p, bound, "--", color=colour, lw=1.0, label=f"{noise:g} %: mean CRB std")
+            err.loglog(p, rms, "o-", color=colour)
+            err.loglog(p, bound, "s--", color=colour, lw=1.0, ms=3, mfc="none")
         share.set_ylim(-0.05, 1.05)
+        share.set_xlim(0.8, 40)
+        share.xaxis.set_minor_formatter(NullFormatter())
         share.set_xticks([1, 3, 10, 30], ["1", "3", "10", "30"])
         share.set_ylabel(f"share of trials reporting f{j + 1}")
         share.set_title(f"mode {j + 1} ({trials} trials per cell)")
@@ -185,7 +190,14 @@ def figure(cells: list, modes: int, path: Path) -> None:
         err.set_xticks([1, 3, 10, 30], ["1", "3", "10", "30"])
         err.set_xlabel("passes")
         err.set_ylabel(f"f{j + 1} error, std (% of f{j + 1})")
-        err.legend(fontsize=6)
+        err.set_xlim(0.8, 40)
+        err.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+        err.yaxis.set_minor_formatter(NullFormatter())
+        err.xaxis.set_minor_formatter(NullFormatter())
+        err.plot([], [], "ko-", label="RMS error of the reported")
+        err.plot([], [], "ks--", lw=1.0, ms=3, mfc="none", label="mean reported std (CRB)")
+        err.plot([], [], "k-", lw=0.8, label=f"{100 * TOLERANCE[j]:g} % target")
+        err.legend(fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
