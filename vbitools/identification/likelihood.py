@@ -175,8 +175,35 @@ def _get(item, *names, default=None):
     return default
 
 
+def _bridge_short_gaps(values: np.ndarray, longest: int) -> np.ndarray:
+    """``values`` (n, channels) with runs of at most ``longest`` missing samples between two finite ones
+    filled by linear interpolation; longer runs, and runs at either end, stay NaN."""
+
+    out = np.array(values, dtype=float, copy=True)
+    index = np.arange(out.shape[0])
+    for column in out.T:
+        missing = ~np.isfinite(column)
+        if not missing.any() or missing.all():
+            continue
+        edges = np.diff(np.concatenate(([0], missing.astype(np.int8), [0])))
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)     # run [start, end)
+        short = (ends - starts <= longest) & (starts > 0) & (ends < column.size)
+        if not short.any():
+            continue
+        fill = np.zeros(column.size, bool)
+        for start, end in zip(starts[short], ends[short]):
+            fill[start:end] = True
+        column[fill] = np.interp(index[fill], index[~missing], column[~missing])
+    return out
+
+
 def prepare_pass(item, *, decimation: int, noise_std, floor: float = 1e-3) -> PreparedPass:
     """Anti-alias filter and decimate one pass.
+
+    Gaps of at most ``decimation // 4`` missing samples between finite ones
+    are bridged by linear interpolation before the filter; a decimated
+    sample whose filter window reaches a longer gap (or the record's ends)
+    is missing (NaN).
 
     Parameters
     ----------
@@ -198,7 +225,7 @@ def prepare_pass(item, *, decimation: int, noise_std, floor: float = 1e-3) -> Pr
     else:
         crossing = measured = item
     time = np.asarray(_get(crossing, "time"), dtype=float)
-    values = _get(measured, "measurements", "values")
+    values = measured if isinstance(measured, np.ndarray) else _get(measured, "measurements", "values")
     if hasattr(values, "values") and not isinstance(values, np.ndarray):
         values = values.values
     values = np.asarray(values, dtype=float)
@@ -224,8 +251,13 @@ def prepare_pass(item, *, decimation: int, noise_std, floor: float = 1e-3) -> Pr
     r = int(decimation)
     if r > 1:
         taps = scipy.signal.firwin(40 * r + 1, 0.5 / r)      # cutoff half the new Nyquist frequency
-        missing = ~np.isfinite(values)
-        filled = np.where(missing, 0.0, values)
+        # Short gaps (a quarter of a model step at most, as scattered empty cells are) are bridged by linear
+        # interpolation: below the filter's cutoff, a quarter of the new sampling rate, a straight line over
+        # h/4 misses the signal by less than 1 - cos(pi/8) = 8 % of its amplitude there, on a few samples
+        # of the filter's 40 r; otherwise every filtered sample within 20 r of an empty cell would be lost.
+        bridged = _bridge_short_gaps(values, max(1, r // 4))
+        missing = ~np.isfinite(bridged)
+        filled = np.where(missing, 0.0, bridged)
         filtered = scipy.signal.fftconvolve(filled, taps[:, None], mode="same", axes=0)
         touched = scipy.signal.fftconvolve(missing.astype(float), np.abs(taps)[:, None], mode="same", axes=0)
         filtered[touched > 1e-9] = np.nan
