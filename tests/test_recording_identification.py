@@ -254,3 +254,34 @@ def test_identify_data_mistakes_are_one_line(crossing_run, tmp_path, capsys):
     coarse.write_text(text[0] + "\n" + "\n".join(f"{1000 * float(t):.6g},{rest}" for t, rest in rows) + "\n")
     user_error(capsys, [*base, "--set", "run.entry_time=1000.0", "--set", "run.speed=0.02", "--data", coarse],
                "sampled at 1 Hz", "is 'time' in seconds?")
+
+
+# --- the likelihood method on recordings -----------------------------------------------------------------
+
+def test_identify_data_by_likelihood_finds_f1_through_empty_cells(crossing_run, capsys):
+    # The 2 % noise recording with 1 % of its cells empty, without and with the position column, jointly.
+    # One pass at 2 % noise (docs/analysis.md, the likelihood grid): f1 reported in every trial, RMS error
+    # 1.1 %, reported std about 0.85 % and 1.3 times too small from one pass; two copies of the same samples
+    # carry no more information than one, so the std is of that order: 3 reported std and 3 % bound the error.
+    _, _, files = crossing_run
+    argv = ["identify", "paper-two-axle", *sum((["--set", o] for o in RUN), []), "--set", "sensors.noise=0.02",
+            "--method", "likelihood", "--modes", "1", "--json", "--data", str(files["noisy"])]
+    assert main(argv) == 0
+    document = json.loads(capsys.readouterr().out)
+    assert document["method"] == "likelihood" and document["passes_run"] == 1
+    f1, std = document["identified_hz"][0], document["uncertainty_hz"][0]
+    reference = document["bridge_frequencies_hz"][0]
+    assert f1 is not None and abs(f1 - reference) <= min(3 * std, 0.03 * reference), (f1, std)
+
+
+def test_short_gaps_are_bridged_before_the_anti_alias_filter():
+    from vbitools.identification.likelihood import _bridge_short_gaps
+
+    # A straight line is interpolated exactly; a gap longer than the limit and one at the end stay empty.
+    line = 0.5 * np.arange(12.0)
+    values = line.copy()
+    values[[2, 5, 6, 9, 10, 11]] = np.nan
+    bridged = _bridge_short_gaps(values[:, None], 2)[:, 0]
+    np.testing.assert_allclose(bridged[:9], line[:9], rtol=0, atol=1e-15)
+    assert np.isnan(bridged[9:]).all()
+    assert np.isnan(_bridge_short_gaps(values[:, None], 1)[5:7, 0]).all()

@@ -20,6 +20,7 @@ from vbitools.pipeline.identify import (
     identification_method,
     identification_method_names,
     identify_recordings,
+    identify_recordings_likelihood,
 )
 from vbitools.pipeline.scenario import load_scenario
 from vbitools.plotting import plot_identification
@@ -80,9 +81,6 @@ def run(args) -> int:
 
 def _run_on_recordings(args) -> int:
     """`vbitools identify SCENARIO --data FILE ...`: the bridge frequencies from recordings, combined."""
-    if args.method != "moving-observer":
-        raise UsageError(f"--method {args.method} runs on simulated passes; recordings (--data) are identified "
-                         f"with --method moving-observer")
     given = [option for option, value in (("--passes", args.passes), ("--speeds", args.speeds)) if value is not None]
     if given:
         raise UsageError(f"--data takes the passes from the recordings: give --data or {' and '.join(given)}, "
@@ -99,11 +97,16 @@ def _run_on_recordings(args) -> int:
     recordings, crossings = [r for r, _ in checked], [c for _, c in checked]
     workers = min(default_workers(), len(recordings))
     parallel = len(recordings) >= IDENTIFY_PARALLEL_FROM and workers > 1
-    with ProgressBar(f"identify {scenario.name}", stage="identification passes"), \
-            (ProcessExecutor(workers=workers) if parallel else SerialExecutor()) as executor:
-        combined = identify_recordings(scenario, recordings, method=args.estimator, modes=args.modes,
-                                       crossings=crossings, executor=executor)
-    method = args.estimator or scenario["estimator"]["method"]
+    if args.method == "likelihood":     # no estimator runs: the raw measurements of all recordings, jointly
+        with ProgressBar(f"identify {scenario.name}", stage="likelihood"):
+            combined = identify_recordings_likelihood(scenario, recordings, modes=args.modes, crossings=crossings)
+        method = args.method
+    else:
+        with ProgressBar(f"identify {scenario.name}", stage="identification passes"), \
+                (ProcessExecutor(workers=workers) if parallel else SerialExecutor()) as executor:
+            combined = identify_recordings(scenario, recordings, method=args.estimator, modes=args.modes,
+                                           crossings=crossings, executor=executor)
+        method = args.estimator or scenario["estimator"]["method"]
     count = len(recordings)
     document = {"scenario": scenario.name, "estimator": method, "method": args.method, "passes_run": count,
                 "data": [str(path) for path in args.data], **combined.to_dict()}

@@ -41,6 +41,7 @@ __all__ = [
     "check_recording",
     "scenario_passes",
     "identify_scenario_likelihood",
+    "identify_recordings_likelihood",
     "IdentificationMethod",
     "IDENTIFICATION_METHODS",
     "DEFAULT_IDENTIFICATION_METHOD",
@@ -447,6 +448,71 @@ def identify_scenario_likelihood(scenario, *, passes: int = 1, speeds=None, mode
                                       mode_shapes=shapes, modal_mass=unit_mass,
                                       mass_per_length=float(bridge.mass_per_length),
                                       progress=tell("likelihood", 0.7, 0.3), **options)
+
+
+def identify_recordings_likelihood(scenario, recordings, *, modes: int = 2, crossings=None, progress=None,
+                                   **options):
+    """Identify the bridge jointly from recordings by :func:`identify_bridge_likelihood` (no estimator runs).
+
+    Every recording is checked against the scenario first (channels,
+    sampling, crossing: :func:`check_recording`); the raw channels of all
+    recordings then enter one likelihood, maximised over the modal
+    frequencies and damping ratios. The measurement noise of each channel
+    is the scenario's ``[sensors]`` noise (its fraction of the channel's RMS
+    on the recording, or its absolute std or density), as the estimators
+    take it for R.
+
+    Parameters
+    ----------
+    scenario : vbitools.pipeline.scenario.Scenario or str
+        Scenario object, built-in name or TOML path, with ``[vehicle]``,
+        ``[sensors]`` and ``[bridge]`` (see :func:`identify_recording`).
+    recordings : sequence of Recording, str or Path
+        The recordings (one crossing each).
+    modes : int
+        Number of bridge modes searched, around the scenario bridge's
+        frequencies.
+    crossings : sequence of Crossing, optional
+        One per recording (default from each recording and the scenario).
+    progress : callable, optional
+        ``progress(fraction)``; default the :mod:`vbitools.progress` listener.
+    **options
+        Passed to :func:`identify_bridge_likelihood`.
+
+    Returns
+    -------
+    vbitools.identification.moving_observer.CombinedIdentification
+    """
+
+    base = _recording_scenario(scenario, None)
+    recordings = list(recordings)
+    if not recordings:
+        raise ParameterError("identify_recordings_likelihood needs at least one recording")
+    if isinstance(modes, bool) or not isinstance(modes, (int, np.integer)) or modes < 1:
+        raise ParameterError(f"modes must be a positive integer, got {modes!r}")
+    crossings = [None] * len(recordings) if crossings is None else list(crossings)
+    if len(crossings) != len(recordings):
+        raise ParameterError(f"crossings must hold one crossing per recording ({len(recordings)}), "
+                             f"got {len(crossings)}")
+    checked = [check_recording(base, recording, crossing=crossing)
+               for recording, crossing in zip(recordings, crossings)]       # every file before any heavy work
+    spec = SensorSpec.from_section(base["sensors"])
+    pairs, noise = [], []
+    for recording, crossing in checked:
+        values = recording.select(spec.names, what="the scenario's sensors.accelerations and sensors.elongations")
+        finite = np.isfinite(values)
+        rms = np.sqrt(np.sum(np.where(finite, values, 0.0) ** 2, axis=0) / np.maximum(finite.sum(axis=0), 1))
+        noise.append(spec.noise_std(rms, recording.time_step))
+        pairs.append((crossing, values))
+    bridge = base.bridge_model()
+    shapes, unit_mass = _scenario_shapes(bridge, int(modes))
+    tell = progress if progress is not None else (lambda fraction: report("likelihood", fraction))
+    return identify_bridge_likelihood(pairs, vehicle_model=base.vehicle_model(), channels=spec.names,
+                                      noise_std=np.mean(noise, axis=0), modes=modes,
+                                      reference_frequencies=bridge.natural_frequencies(int(modes)),
+                                      bridge_length=float(bridge.length), mode_shapes=shapes,
+                                      modal_mass=unit_mass, mass_per_length=float(bridge.mass_per_length),
+                                      progress=tell, **options)
 
 
 # ---------------------------------------------------------------------------
