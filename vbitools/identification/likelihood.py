@@ -60,6 +60,7 @@ import scipy.stats
 from vbitools._validation import check_positive
 from vbitools.errors import ParameterError
 from vbitools.identification.moving_observer import BridgeIdentification, CombinedIdentification, ModalFit
+from vbitools.sensing.sensors import channel_rms
 
 __all__ = [
     "FALSE_ALARM",
@@ -269,8 +270,7 @@ def prepare_pass(item, *, decimation: int, noise_std, floor: float = 1e-3) -> Pr
         filtered, gain = values.copy(), 1.0
     keep = slice(0, None, r)
     decimated = filtered[keep]
-    finite = np.isfinite(values)
-    rms = np.sqrt(np.sum(np.where(finite, values, 0.0) ** 2, axis=0) / np.maximum(finite.sum(axis=0), 1))
+    rms = channel_rms(values)
     scale = np.sqrt(sigma ** 2 * gain + (floor * rms) ** 2)
     scale = np.where(scale > 0, scale, 1.0)
     return PreparedPass(time=time[keep], values=decimated, noise_scale=scale,

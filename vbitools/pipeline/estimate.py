@@ -47,13 +47,13 @@ from vbitools.sensing.recordings import (
     read_recording,
     sampling_interval,
 )
-from vbitools.sensing.sensors import Measurements, SensorSpec, measure
+from vbitools.sensing.sensors import Measurements, SensorSpec, channel_rms, measure
 from vbitools.signals.analysis import correlation, relative_rms_error, residual_metrics, residual_response
 from vbitools.simulation.coupled import SimulationResult, simulate
 
 __all__ = ["MeasurementSource", "EstimationProblem", "EstimationOutcome", "RecordingOutcome", "prepare_estimation",
            "solve_estimation",
-           "run_estimation", "estimate_recording", "check_simulation_matches", "estimator_settings",
+           "run_estimation", "estimate_recording", "recording_measurements", "check_simulation_matches", "estimator_settings",
            "measurement_covariance", "estimate_columns", "save_estimate", "NOISE_FLOOR", "ERROR_START",
            "MATCH_TOLERANCE", "CONTACT_TOLERANCE", "ESTIMATE_SUFFIXES"]
 
@@ -411,6 +411,32 @@ def _simulation_crossing(simulation, scenario):
         return None
 
 
+def recording_measurements(spec: SensorSpec, recording: Recording, values=None) -> Measurements:
+    """A recording's channels of ``spec`` with the noise std that ``spec`` gives each, as the estimators take it for R.
+
+    Parameters
+    ----------
+    spec : vbitools.sensing.sensors.SensorSpec
+        The scenario's sensors: the channels and their noise (a fraction of
+        the channel's RMS on the recording, or absolute).
+    recording : vbitools.sensing.recordings.Recording
+        The recording.
+    values : ndarray, shape (n, n_channels), optional
+        The channels already selected from the recording, in ``spec.names``
+        order.
+
+    Returns
+    -------
+    vbitools.sensing.sensors.Measurements
+    """
+
+    if values is None:
+        values = recording.select(spec.names, what="the scenario's sensors.accelerations and sensors.elongations")
+    step = float(np.median(np.diff(recording.time))) if recording.time.size > 1 else 1.0
+    return Measurements(time=recording.time, values=values, names=spec.names,
+                        noise_std=spec.noise_std(channel_rms(values), step))
+
+
 def _prepare_recording(scenario, recording, *, crossing=None, method: str | None = None) -> EstimationProblem:
     """The :class:`EstimationProblem` of a recording (see :func:`estimate_recording`)."""
     import warnings
@@ -427,11 +453,7 @@ def _prepare_recording(scenario, recording, *, crossing=None, method: str | None
     if unused:
         warnings.warn(f"{recording.source}: column(s) {', '.join(unused)} not used (not in the scenario's "
                       f"[sensors]: {', '.join(spec.names)})", stacklevel=3)
-    finite = np.isfinite(values)
-    rms = np.sqrt(np.sum(np.where(finite, values, 0.0) ** 2, axis=0) / np.maximum(finite.sum(axis=0), 1))
-    step = float(np.median(np.diff(recording.time))) if recording.time.size > 1 else 1.0
-    measurements = Measurements(time=recording.time, values=values, names=spec.names,
-                                noise_std=spec.noise_std(rms, step))
+    measurements = recording_measurements(spec, recording, values)
 
     start = _time.perf_counter()
     vehicle = scenario.vehicle_model()

@@ -26,7 +26,13 @@ from vbitools.identification.moving_observer import (
     identify_bridge_frequencies,
 )
 from vbitools.modelling.contact_point import contact_point_model, discretize
-from vbitools.pipeline.estimate import _check_observable, _check_settings_finish, estimate_recording, run_estimation
+from vbitools.pipeline.estimate import (
+    _check_observable,
+    _check_settings_finish,
+    estimate_recording,
+    recording_measurements,
+    run_estimation,
+)
 from vbitools.pipeline.scenario import Scenario, load_scenario
 from vbitools.progress import report
 from vbitools.sensing.crossing import Crossing, crossing_for_recording
@@ -497,18 +503,13 @@ def identify_recordings_likelihood(scenario, recordings, *, modes: int = 2, cros
     checked = [check_recording(base, recording, crossing=crossing)
                for recording, crossing in zip(recordings, crossings)]       # every file before any heavy work
     spec = SensorSpec.from_section(base["sensors"])
-    pairs, noise = [], []
-    for recording, crossing in checked:
-        values = recording.select(spec.names, what="the scenario's sensors.accelerations and sensors.elongations")
-        finite = np.isfinite(values)
-        rms = np.sqrt(np.sum(np.where(finite, values, 0.0) ** 2, axis=0) / np.maximum(finite.sum(axis=0), 1))
-        noise.append(spec.noise_std(rms, recording.time_step))
-        pairs.append((crossing, values))
+    measured = [recording_measurements(spec, recording) for recording, _ in checked]
+    pairs = [(crossing, m.values) for m, (_, crossing) in zip(measured, checked)]
     bridge = base.bridge_model()
     shapes, unit_mass = _scenario_shapes(bridge, int(modes))
     tell = progress if progress is not None else (lambda fraction: report("likelihood", fraction))
     return identify_bridge_likelihood(pairs, vehicle_model=base.vehicle_model(), channels=spec.names,
-                                      noise_std=np.mean(noise, axis=0), modes=modes,
+                                      noise_std=np.mean([m.noise_std for m in measured], axis=0), modes=modes,
                                       reference_frequencies=bridge.natural_frequencies(int(modes)),
                                       bridge_length=float(bridge.length), mode_shapes=shapes,
                                       modal_mass=unit_mass, mass_per_length=float(bridge.mass_per_length),

@@ -35,7 +35,7 @@ import numpy as np
 from vbitools._validation import check_nonnegative
 from vbitools.errors import ParameterError
 
-__all__ = ["SensorSpec", "Measurements", "measure", "channel_names"]
+__all__ = ["SensorSpec", "Measurements", "measure", "channel_names", "channel_rms"]
 
 
 @dataclass(frozen=True)
@@ -179,6 +179,25 @@ def channel_names(accelerations: Sequence[str], elongations: Sequence[str] = ())
         f"{name}_elongation" for name in elongations)
 
 
+def channel_rms(values) -> np.ndarray:
+    """RMS of each channel over its finite samples, missing samples (NaN) left out.
+
+    Parameters
+    ----------
+    values : array_like, shape (n, n_channels)
+        Samples, channel units.
+
+    Returns
+    -------
+    ndarray, shape (n_channels,)
+        RMS per channel, channel units (0 for a channel with no finite sample).
+    """
+
+    values = np.asarray(values, dtype=float)
+    finite = np.isfinite(values)
+    return np.sqrt(np.sum(np.where(finite, values, 0.0) ** 2, axis=0) / np.maximum(finite.sum(axis=0), 1))
+
+
 def measure(simulation, spec: SensorSpec) -> Measurements:
     """Take the channels of ``spec`` from ``simulation`` and add seeded noise.
 
@@ -207,8 +226,7 @@ def measure(simulation, spec: SensorSpec) -> Measurements:
         columns.append(np.asarray(simulation.suspension_elongation)[:, suspensions.index(name)])
     clean = np.column_stack(columns)
     # NaN marks a missing sample (e.g. in a loaded simulation file); it stays missing.
-    finite = np.isfinite(clean)
-    rms = np.sqrt(np.sum(np.where(finite, clean, 0.0) ** 2, axis=0) / np.maximum(finite.sum(axis=0), 1))
+    rms = channel_rms(clean)
     time = np.asarray(simulation.time, float)
     noise_std = spec.noise_std(rms, time[1] - time[0]) if time.size > 1 else float(spec.noise) * rms
     rng = np.random.default_rng(spec.seed)
