@@ -616,15 +616,11 @@ def _setup(passes: Sequence[PreparedPass], vehicle, channels, shapes, modal_mass
            residual=None):
     first = passes[0]
     h, v = first.time_step, first.speed
-    groups = {}
-    indices = {}
+    indices = {}          # group key -> the indices of its passes, in the order given
     for index, p in enumerate(passes):
-        if not math.isclose(p.time_step, h, rel_tol=1e-9) or not math.isclose(p.speed, v, rel_tol=1e-12):
-            key = None
-        else:
-            key = p.key()
-        groups.setdefault(key if key is not None else id(p), []).append(p)
-        indices.setdefault(key if key is not None else id(p), []).append(index)
+        shared = math.isclose(p.time_step, h, rel_tol=1e-9) and math.isclose(p.speed, v, rel_tol=1e-12)
+        indices.setdefault(p.key() if shared else id(p), []).append(index)
+    groups = {key: [passes[i] for i in members] for key, members in indices.items()}
     st_cache = {}
     out = []
     structure = None
