@@ -488,9 +488,7 @@ def learn_baseline(frequencies, std=None, temperature=None, *, passes=None, weig
 def _weighted_baseline(f, s, valid, dt, t_ref, spread, terms, minimum) -> Baseline:
     """:func:`learn_baseline` with the passes weighted by their standard deviations (``weighted=True``)."""
     n, m = f.shape
-    design = np.ones((n, terms))
-    if terms == 2:
-        design[:, 1] = dt
+    design = _design_rows(dt, terms)
     mean, slope, tau2 = np.full(m, np.nan), np.zeros(m), np.zeros(m)
     kept = np.zeros((n, m), dtype=bool)
     residual = np.full((n, m), np.nan)
