@@ -842,11 +842,7 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
                 limit[on] = bound_z[latest[on]]
             else:
                 limit[on] = quantile * np.sqrt(variance[latest[on]])
-    above = np.nan_to_num(statistic, nan=-np.inf) > limit
-    alarms = np.flatnonzero(above)
-    return Chart(method=method, statistic=statistic, limit=limit, alarms=alarms,
-                 first_detection=int(alarms[0]) if alarms.size else None, contributions=contributions,
-                 residuals_hz=residual, false_alarm_rate=alpha, smoothing=lam)
+    return _finish(method, statistic, limit, contributions, residual, alpha, lam)
 
 
 def _bootstrap_limit(baseline: Baseline, u: np.ndarray, dt: np.ndarray, lam: float, bound: float, alpha: float,
