@@ -816,11 +816,7 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
                 u[np.ix_(rows, S)] = weighted / norm
         seen = np.flatnonzero(valid.any(axis=1))     # passes without any mode leave the EWMA as it was
         if seen.size:
-            terms = u[seen] * filled[seen]
-            y = terms.sum(axis=1)
-            scale = np.minimum(1.0, bound / np.maximum(np.abs(y), 1e-300))   # clip, each mode's share alike
-            terms *= scale[:, None]
-            y = y * scale
+            y, terms = _clipped_inputs(u[seen] * filled[seen], bound)
 
             def smooth(values, gain=lam, pole=1.0 - lam):
                 return lfilter([gain], [1.0, -pole], values, axis=0)
@@ -843,6 +839,17 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
             else:
                 limit[on] = quantile * np.sqrt(variance[latest[on]])
     return _finish(method, statistic, limit, contributions, residual, alpha, lam)
+
+
+def _clipped_inputs(terms: np.ndarray, bound: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each pass's EWMA input, the sum of its modes' ``terms``, clipped to ``±bound``, each mode's share alike.
+
+    Returns ``(y, terms)``: the clipped inputs, shape (p,), and the modes' terms scaled as their pass's
+    input, shape (p, m).
+    """
+    y = terms.sum(axis=1)
+    scale = np.minimum(1.0, bound / np.maximum(np.abs(y), 1e-300))
+    return y * scale, terms * scale[:, None]
 
 
 def _bootstrap_limit(baseline: Baseline, u: np.ndarray, dt: np.ndarray, lam: float, bound: float, alpha: float,
@@ -973,11 +980,7 @@ def _weighted_chart(baseline: Baseline, residual, s, valid, t, *, method, alpha,
         u[np.ix_(rows[good], S)] = weighted[good] / norm[good, None]
     seen = np.flatnonzero(valid.any(axis=1))
     if seen.size:
-        terms_y = u[seen] * standardised[seen]
-        y = terms_y.sum(axis=1)
-        factor = np.minimum(1.0, bound / np.maximum(np.abs(y), 1e-300))     # Huber's clip, each mode's share alike
-        terms_y *= factor[:, None]
-        y = y * factor
+        y, terms_y = _clipped_inputs(u[seen] * standardised[seen], bound)     # Huber's clip
 
         def smooth(values, gain=lam, pole=1.0 - lam):
             return lfilter([gain], [1.0, -pole], values, axis=0)
