@@ -852,20 +852,32 @@ def _clipped_inputs(terms: np.ndarray, bound: float) -> tuple[np.ndarray, np.nda
     return y * scale, terms * scale[:, None]
 
 
-def _bootstrap_limit(baseline: Baseline, u: np.ndarray, dt: np.ndarray, lam: float, bound: float, alpha: float,
-                     resamples: int, seed: int) -> np.ndarray:
-    """The 1 - alpha quantile of the EWMA of each charted pass under the bootstrap (:func:`control_chart`)."""
+def _bootstrap_rows(baseline: Baseline) -> tuple[np.ndarray, np.ndarray, float]:
+    r"""The bootstrap's baseline rows: ``(complete, clean, inflation)``.
+
+    ``complete``: the passes with every mode found (the future passes' pool); ``clean``: those of them
+    with no mode an outlier (what a baseline fit keeps); ``inflation``: :math:`\sqrt{k / (k - terms)}`
+    over the ``k`` clean rows, which undoes the fit's shrinkage of the residuals.
+    """
     residual = baseline.residuals_hz
     found = np.all(np.isfinite(residual), axis=1) if residual.size else np.zeros(0, bool)
-    complete = np.flatnonzero(found)                                       # the future passes' pool
-    clean = np.flatnonzero(found & ~baseline.outliers.any(axis=1))         # what a baseline fit keeps
+    complete = np.flatnonzero(found)
+    clean = np.flatnonzero(found & ~baseline.outliers.any(axis=1))
     minimum = baseline.n_modes + 3
     if clean.size < minimum:
         raise ParameterError(f"limits='bootstrap' needs at least {minimum} baseline passes with every mode kept, "
                              f"the baseline has {clean.size}")
     terms = 2 if baseline.with_temperature else 1
+    return complete, clean, math.sqrt(clean.size / (clean.size - terms))
+
+
+def _bootstrap_limit(baseline: Baseline, u: np.ndarray, dt: np.ndarray, lam: float, bound: float, alpha: float,
+                     resamples: int, seed: int) -> np.ndarray:
+    """The 1 - alpha quantile of the EWMA of each charted pass under the bootstrap (:func:`control_chart`)."""
+    residual = baseline.residuals_hz
+    complete, clean, inflation = _bootstrap_rows(baseline)
+    terms = 2 if baseline.with_temperature else 1
     k = clean.size
-    inflation = math.sqrt(k / (k - terms))                     # undo the fit's shrinkage of the residuals
     fitted = residual[clean] * inflation
     pool = residual[complete] * inflation
     t_base = baseline.temperature_deviation[clean]
@@ -1018,15 +1030,8 @@ def _weighted_bootstrap_limit(baseline: Baseline, u, scale, dt, lam, bound, alph
     """``limits="bootstrap"`` of a weighted baseline: the standardised residuals resampled."""
     m = baseline.n_modes
     terms = 2 if baseline.with_temperature else 1
-    found = np.all(np.isfinite(baseline.residuals_hz), axis=1) if baseline.residuals_hz.size else np.zeros(0, bool)
-    complete = np.flatnonzero(found)
-    clean = np.flatnonzero(found & ~baseline.outliers.any(axis=1))
-    minimum = m + 3
-    if clean.size < minimum:
-        raise ParameterError(f"limits='bootstrap' needs at least {minimum} baseline passes with every mode kept, "
-                             f"the baseline has {clean.size}")
+    complete, clean, inflation = _bootstrap_rows(baseline)
     k = clean.size
-    inflation = math.sqrt(k / (k - terms))
     rho = baseline.scale_hz
     standardised = baseline.residuals_hz / np.where(np.isfinite(rho), rho, 1.0)
     pool = standardised[complete] * inflation
