@@ -488,9 +488,7 @@ def learn_baseline(frequencies, std=None, temperature=None, *, passes=None, weig
 def _weighted_baseline(f, s, valid, dt, t_ref, spread, terms, minimum) -> Baseline:
     """:func:`learn_baseline` with the passes weighted by their standard deviations (``weighted=True``)."""
     n, m = f.shape
-    design = np.ones((n, terms))
-    if terms == 2:
-        design[:, 1] = dt
+    design = _design_rows(dt, terms)
     mean, slope, tau2 = np.full(m, np.nan), np.zeros(m), np.zeros(m)
     kept = np.zeros((n, m), dtype=bool)
     residual = np.full((n, m), np.nan)
@@ -535,8 +533,8 @@ def _weighted_baseline(f, s, valid, dt, t_ref, spread, terms, minimum) -> Baseli
                              f"passes; the covariance needs at least {minimum}")
     scale = np.where(valid, np.sqrt(np.where(valid, s, 0.0) ** 2 + tau2[None, :]), np.nan)
     filled = np.where(kept, residual, 0.0)
-    covariance = _positive_definite(0.5 * ((filled.T @ filled) / (pairs - terms)
-                                           + ((filled.T @ filled) / (pairs - terms)).T))
+    covariance = (filled.T @ filled) / (pairs - terms)
+    covariance = _positive_definite(0.5 * (covariance + covariance.T))
     standardised = np.where(kept, residual / np.where(valid, scale, 1.0), 0.0)
     correlation = (standardised.T @ standardised) / (pairs - terms)
     root = np.sqrt(np.diag(correlation))
@@ -818,11 +816,7 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
                 u[np.ix_(rows, S)] = weighted / norm
         seen = np.flatnonzero(valid.any(axis=1))     # passes without any mode leave the EWMA as it was
         if seen.size:
-            terms = u[seen] * filled[seen]
-            y = terms.sum(axis=1)
-            scale = np.minimum(1.0, bound / np.maximum(np.abs(y), 1e-300))   # clip, each mode's share alike
-            terms *= scale[:, None]
-            y = y * scale
+            y, terms = _clipped_inputs(u[seen] * filled[seen], bound)
 
             def smooth(values, gain=lam, pole=1.0 - lam):
                 return lfilter([gain], [1.0, -pole], values, axis=0)
@@ -844,27 +838,46 @@ def control_chart(baseline: Baseline, frequencies, std=None, temperature=None, *
                 limit[on] = bound_z[latest[on]]
             else:
                 limit[on] = quantile * np.sqrt(variance[latest[on]])
-    above = np.nan_to_num(statistic, nan=-np.inf) > limit
-    alarms = np.flatnonzero(above)
-    return Chart(method=method, statistic=statistic, limit=limit, alarms=alarms,
-                 first_detection=int(alarms[0]) if alarms.size else None, contributions=contributions,
-                 residuals_hz=residual, false_alarm_rate=alpha, smoothing=lam)
+    return _finish(method, statistic, limit, contributions, residual, alpha, lam)
+
+
+def _clipped_inputs(terms: np.ndarray, bound: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each pass's EWMA input, the sum of its modes' ``terms``, clipped to ``±bound``, each mode's share alike.
+
+    Returns ``(y, terms)``: the clipped inputs, shape (p,), and the modes' terms scaled as their pass's
+    input, shape (p, m).
+    """
+    y = terms.sum(axis=1)
+    scale = np.minimum(1.0, bound / np.maximum(np.abs(y), 1e-300))
+    return y * scale, terms * scale[:, None]
+
+
+def _bootstrap_rows(baseline: Baseline) -> tuple[np.ndarray, np.ndarray, float]:
+    r"""The bootstrap's baseline rows: ``(complete, clean, inflation)``.
+
+    ``complete``: the passes with every mode found (the future passes' pool); ``clean``: those of them
+    with no mode an outlier (what a baseline fit keeps); ``inflation``: :math:`\sqrt{k / (k - terms)}`
+    over the ``k`` clean rows, which undoes the fit's shrinkage of the residuals.
+    """
+    residual = baseline.residuals_hz
+    found = np.all(np.isfinite(residual), axis=1) if residual.size else np.zeros(0, bool)
+    complete = np.flatnonzero(found)
+    clean = np.flatnonzero(found & ~baseline.outliers.any(axis=1))
+    minimum = baseline.n_modes + 3
+    if clean.size < minimum:
+        raise ParameterError(f"limits='bootstrap' needs at least {minimum} baseline passes with every mode kept, "
+                             f"the baseline has {clean.size}")
+    terms = 2 if baseline.with_temperature else 1
+    return complete, clean, math.sqrt(clean.size / (clean.size - terms))
 
 
 def _bootstrap_limit(baseline: Baseline, u: np.ndarray, dt: np.ndarray, lam: float, bound: float, alpha: float,
                      resamples: int, seed: int) -> np.ndarray:
     """The 1 - alpha quantile of the EWMA of each charted pass under the bootstrap (:func:`control_chart`)."""
     residual = baseline.residuals_hz
-    found = np.all(np.isfinite(residual), axis=1) if residual.size else np.zeros(0, bool)
-    complete = np.flatnonzero(found)                                       # the future passes' pool
-    clean = np.flatnonzero(found & ~baseline.outliers.any(axis=1))         # what a baseline fit keeps
-    minimum = baseline.n_modes + 3
-    if clean.size < minimum:
-        raise ParameterError(f"limits='bootstrap' needs at least {minimum} baseline passes with every mode kept, "
-                             f"the baseline has {clean.size}")
+    complete, clean, inflation = _bootstrap_rows(baseline)
     terms = 2 if baseline.with_temperature else 1
     k = clean.size
-    inflation = math.sqrt(k / (k - terms))                     # undo the fit's shrinkage of the residuals
     fitted = residual[clean] * inflation
     pool = residual[complete] * inflation
     t_base = baseline.temperature_deviation[clean]
@@ -979,11 +992,7 @@ def _weighted_chart(baseline: Baseline, residual, s, valid, t, *, method, alpha,
         u[np.ix_(rows[good], S)] = weighted[good] / norm[good, None]
     seen = np.flatnonzero(valid.any(axis=1))
     if seen.size:
-        terms_y = u[seen] * standardised[seen]
-        y = terms_y.sum(axis=1)
-        factor = np.minimum(1.0, bound / np.maximum(np.abs(y), 1e-300))     # Huber's clip, each mode's share alike
-        terms_y *= factor[:, None]
-        y = y * factor
+        y, terms_y = _clipped_inputs(u[seen] * standardised[seen], bound)     # Huber's clip
 
         def smooth(values, gain=lam, pole=1.0 - lam):
             return lfilter([gain], [1.0, -pole], values, axis=0)
@@ -1021,15 +1030,8 @@ def _weighted_bootstrap_limit(baseline: Baseline, u, scale, dt, lam, bound, alph
     """``limits="bootstrap"`` of a weighted baseline: the standardised residuals resampled."""
     m = baseline.n_modes
     terms = 2 if baseline.with_temperature else 1
-    found = np.all(np.isfinite(baseline.residuals_hz), axis=1) if baseline.residuals_hz.size else np.zeros(0, bool)
-    complete = np.flatnonzero(found)
-    clean = np.flatnonzero(found & ~baseline.outliers.any(axis=1))
-    minimum = m + 3
-    if clean.size < minimum:
-        raise ParameterError(f"limits='bootstrap' needs at least {minimum} baseline passes with every mode kept, "
-                             f"the baseline has {clean.size}")
+    complete, clean, inflation = _bootstrap_rows(baseline)
     k = clean.size
-    inflation = math.sqrt(k / (k - terms))
     rho = baseline.scale_hz
     standardised = baseline.residuals_hz / np.where(np.isfinite(rho), rho, 1.0)
     pool = standardised[complete] * inflation
