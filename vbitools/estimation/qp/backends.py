@@ -200,9 +200,7 @@ class ActiveSetBackend:
     def dense_window(self, g, b, active, values, nu) -> np.ndarray:
         """The whole solution z of a window solved by :meth:`dense_solve_last` (for its objective)."""
         qp = self.factors.qp
-        rhs = np.concatenate([-g, b])
-        w0 = self.factors.lu.solve(rhs)
-        w0 += self.factors.lu.solve(rhs - qp.kkt @ w0)
+        w0 = self._active_set.solve_kkt(np.concatenate([-g, b]))
         padded = np.zeros(self._active_set.bounded.size)
         padded[active] = nu
         w = w0 - padded @ self._active_set.full_rows()
