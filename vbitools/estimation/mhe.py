@@ -418,7 +418,7 @@ class _Shape:
     def __init__(self, setup: StateSpaceProblem, L: int, S: np.ndarray, present: np.ndarray, shared: dict,
                  previous: "_Shape | None" = None):
         self.qp = WindowQP(setup.model, L, S, present, shared)
-        self.S = S
+        self.present = present
         self.factors = KKTFactors(self.qp)
         # The shape this one replaces (same length and missing pattern, another arrival covariance):
         # its active-set columns give this shape's by a low-rank update (ActiveSetBackend.predecessor).
@@ -427,9 +427,9 @@ class _Shape:
         backend = None if previous is None else previous.backends.get(("active-set", None))
         columns = None if backend is None else backend.whole_columns()      # (columns, refined, depth)
         if columns is not None:
-            if previous.qp.L == L and previous.S.shape == S.shape:
-                self.predecessor = (_arrival_change, columns, previous.S)
-            elif previous.qp.L == L - 1 and previous.S is S:
+            if previous.qp.L == L and previous.qp.S.shape == S.shape:
+                self.predecessor = (_arrival_change, columns, previous.qp.S)
+            elif previous.qp.L == L - 1 and previous.qp.S is S:
                 self.predecessor = (_growth_change, columns, previous.qp)
         self.covariance = self.covariance_key = None
         self.backends: dict = {}
@@ -514,11 +514,10 @@ class _WindowSolver:
                 and np.array_equal(self._shape.present, present[:-1])):
             # A start-up window (from the first sample, one sample longer than the window before).
             previous = self._shape
-            S = previous.S
+            S = previous.qp.S
         else:
             S = _arrival_factor(covariance)
         built = _Shape(self.setup, stop - start, S, present, self.shared, previous)
-        built.present = present
         built.covariance, built.covariance_key = covariance, covariance_key
         self.factorisations += 1
         self.cache[key] = built
