@@ -86,10 +86,12 @@ References
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from scipy.linalg import blas, lapack
 
-__all__ = ["ACTIVE_SET_ITERATIONS", "SchurActiveSet"]
+__all__ = ["ACTIVE_SET_ITERATIONS", "ColumnUpdate", "SchurActiveSet"]
 
 #: Iterations of the primal-dual active-set rule after which the dual method takes over.
 ACTIVE_SET_ITERATIONS = 30
@@ -105,6 +107,33 @@ BOX_ITERATIONS = 30
 _VIOLATION_TOLERANCE = 1e-12
 
 
+class ColumnUpdate(NamedTuple):
+    """The kept columns of an earlier KKT matrix and its low-rank change, K = K_old + P M P^T.
+
+    Attributes
+    ----------
+    columns : ndarray, shape (len(bounded), n_kkt)
+        Whole columns :math:`\\mathbf K_{old}^{-1}\\mathbf e_i` of the bounded variables, as rows.
+    index : ndarray of int
+        The indices :math:`\\mathbf P` of the change (into the KKT matrix).
+    change : ndarray, shape (len(index), len(index))
+        The symmetric block :math:`\\mathbf M` of the change.
+    refined : bool
+        Whether ``columns`` are refined (else a first problem's plain solves).
+    depth : int
+        Updates in a row that the refined ``columns`` came from.
+    owned : bool
+        Whether ``columns`` were made for this matrix alone (then updated in place).
+    """
+
+    columns: np.ndarray
+    index: np.ndarray
+    change: np.ndarray
+    refined: bool
+    depth: int
+    owned: bool
+
+
 class SchurActiveSet:
     """Bounded minimiser on a factorised KKT matrix, for one matrix and many right-hand sides.
 
@@ -117,21 +146,22 @@ class SchurActiveSet:
         Its LU factorisation.
     bounded : ndarray of int
         Indices :math:`\\mathcal B` of the variables that have a finite bound.
+    update : ColumnUpdate, optional
+        The columns of an earlier matrix that this one changes by low rank: the first
+        problem's columns then come from them (``_updated_columns``).
     """
 
-    def __init__(self, kkt, factors, bounded: np.ndarray, update=None):
+    def __init__(self, kkt, factors, bounded: np.ndarray, update: ColumnUpdate | None = None):
         self.kkt, self.factors = kkt, factors
-        # (columns, P, M, refined, depth, owned): whole columns (rows) of the bounded variables of K_old
-        # with K = K_old + P M P^T; the first problem's columns then come from them (_updated_columns).
-        if update is not None and update[3] and update[4] >= UPDATE_DEPTH:
+        if update is not None and update.refined and update.depth >= UPDATE_DEPTH:
             # Refined columns carry the error of every update before: after UPDATE_DEPTH of them,
             # these are taken as rough, and a second problem refines them.
-            update = update[:3] + (False,) + update[4:]
+            update = update._replace(refined=False)
         self._update = update
         self._update_solve = None
         # Updates since refined columns were last computed by solves (their error grows by about
         # 1e-10 relative per update on the two-axle windows, 7e-9 after 80).
-        self.depth = 0 if update is None or not update[3] else update[4] + 1
+        self.depth = 0 if update is None or not update.refined else update.depth + 1
         self.bounded = np.asarray(bounded, dtype=np.intp)
         size = self.bounded.size
         # Rows B of K^-1 e_i, stored as row i (K is symmetric: a row per variable keeps the memory
@@ -176,11 +206,11 @@ class SchurActiveSet:
     def _compute_columns(self, positions: np.ndarray) -> None:
         """Compute the columns of ``positions`` not yet known (or known without refinement only)."""
         missing = positions[~self._known[positions] | (self._rough[positions] & (self._problems > 1))]
-        if missing.size and self._update is not None and (self._update[3] or self._problems <= 1):
+        if missing.size and self._update is not None and (self._update.refined or self._problems <= 1):
             # From the columns of the matrix before (_updated_columns). From refined ones, with a
             # refined solve, as accurate as refined columns (measured on the two-axle windows:
             # 1e-10 relative, as a refined solve), so kept as refined from the first problem on.
-            refined = self._update[3]
+            refined = self._update.refined
             rows = self._updated_columns(missing)
             store = self._full if refined else self._rough_full
             if store is None:

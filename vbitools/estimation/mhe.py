@@ -92,6 +92,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vbitools.errors import ParameterError
+from vbitools.estimation._active_set import ColumnUpdate
 from vbitools.estimation.akf import kalman_setup, result_from_estimates
 from vbitools.estimation.covariances import _scaled_change
 from vbitools.estimation.problem import StateSpaceProblem
@@ -665,31 +666,33 @@ def _arrival_factor(covariance: np.ndarray) -> np.ndarray:
     return padded
 
 
-def _arrival_change(qp: WindowQP, columns: np.ndarray, S_old: np.ndarray):
+def _arrival_change(qp: WindowQP, kept: tuple, S_old: np.ndarray):
     """What changes in the KKT matrix from a window of the same shape with the arrival factor ``S_old``.
 
     Only the entries :math:`-\\mathbf S` of the arrival rows (``x_0 - S xi = x_bar``) differ: the
     change is :math:`\\mathbf P\\mathbf M\\mathbf P^T` on the indices ``P`` of xi and of those rows.
 
+    ``kept`` is the earlier window's ``(columns, refined, depth)`` (``SchurActiveSet.whole_columns``).
+
     Returns
     -------
     callable
-        ``bounded -> (columns, P, M, refined, depth, owned)`` for
+        ``bounded ->`` :class:`vbitools.estimation._active_set.ColumnUpdate` for
         :class:`vbitools.estimation._active_set.SchurActiveSet`, or None if the columns are not those
         of ``bounded``.
     """
-    columns, refined, depth = columns
+    columns, refined, depth = kept
     n, n_xi = qp.n, qp.n_xi
     index = np.r_[np.arange(n_xi), qp.n_z + np.arange(n)]
     change = np.zeros((index.size, index.size))
     delta = -(qp.S - S_old)
     change[n_xi:, :n_xi] = delta
     change[:n_xi, n_xi:] = delta.T
-    return lambda bounded: ((columns, index, change, refined, depth, False)
+    return lambda bounded: (ColumnUpdate(columns, index, change, refined, depth, owned=False)
                             if columns.shape == (bounded.size, qp.kkt.shape[0]) else None)
 
 
-def _growth_change(qp: WindowQP, columns: np.ndarray, before: WindowQP):
+def _growth_change(qp: WindowQP, kept: tuple, before: WindowQP):
     """What changes in the KKT matrix from the window one sample shorter (``before``, same arrival).
 
     The window adds ``e_{L-1}``, ``x_L`` (appended to z) and the rows of the new stage (appended to
@@ -698,14 +701,16 @@ def _growth_change(qp: WindowQP, columns: np.ndarray, before: WindowQP):
     the window's matrix differs from it by :math:`\\mathbf P\\mathbf M\\mathbf P^T`, the couplings
     :math:`-\\mathbf A^a` of ``x_{L-1}`` to the new rows.
 
+    ``kept`` is the earlier window's ``(columns, refined, depth)`` (``SchurActiveSet.whole_columns``).
+
     Returns
     -------
     callable
-        ``bounded -> (columns, P, M, refined, depth, owned)`` for
+        ``bounded ->`` :class:`vbitools.estimation._active_set.ColumnUpdate` for
         :class:`vbitools.estimation._active_set.SchurActiveSet`, or None if the bounded variables do
         not extend the earlier ones.
     """
-    columns, refined, depth = columns
+    columns, refined, depth = kept
     n, n_before, n_kkt = qp.n, before.n_z, qp.kkt.shape[0]
     new_rows = qp.n_z + before.n_eq + np.arange(n)                  # the new stage's multipliers
     fresh = np.r_[np.arange(n_before, qp.n_z), new_rows]            # e_{L-1}, x_L; the new rows
@@ -722,7 +727,7 @@ def _growth_change(qp: WindowQP, columns: np.ndarray, before: WindowQP):
         rows[earlier:, fresh] = inverse[:, np.searchsorted(fresh, bounded[earlier:])].T
         change = qp.kkt[:, coupled].toarray()[coupled]
         change[:n, :n] = 0.0                     # x_{L-1}'s own block is the earlier matrix's
-        return rows, coupled, change, refined, depth, True
+        return ColumnUpdate(rows, coupled, change, refined, depth, owned=True)
 
     return update
 

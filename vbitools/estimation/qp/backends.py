@@ -115,7 +115,7 @@ class ActiveSetBackend:
         self._active_set = None
         self._bounds = None         # (lbx, ubx, bounded indices, their bounds) of the last call
         self._dense = None          # the maps of the dense path (:meth:`dense_unconstrained`)
-        # bounded -> (columns, P, M, ...): the whole columns of the shape before and the change P M P^T of
+        # bounded -> ColumnUpdate: the whole columns of the shape before and the change P M P^T of
         # the KKT matrix since (SchurActiveSet's update; None if they do not fit), or None.
         self.predecessor = None
 
