@@ -92,6 +92,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vbitools.errors import ParameterError
+from vbitools.estimation._active_set import ColumnUpdate
 from vbitools.estimation.akf import kalman_setup, result_from_estimates
 from vbitools.estimation.covariances import _scaled_change
 from vbitools.estimation.problem import StateSpaceProblem
@@ -418,7 +419,7 @@ class _Shape:
     def __init__(self, setup: StateSpaceProblem, L: int, S: np.ndarray, present: np.ndarray, shared: dict,
                  previous: "_Shape | None" = None):
         self.qp = WindowQP(setup.model, L, S, present, shared)
-        self.S = S
+        self.present = present
         self.factors = KKTFactors(self.qp)
         # The shape this one replaces (same length and missing pattern, another arrival covariance):
         # its active-set columns give this shape's by a low-rank update (ActiveSetBackend.predecessor).
@@ -427,9 +428,9 @@ class _Shape:
         backend = None if previous is None else previous.backends.get(("active-set", None))
         columns = None if backend is None else backend.whole_columns()      # (columns, refined, depth)
         if columns is not None:
-            if previous.qp.L == L and previous.S.shape == S.shape:
-                self.predecessor = (_arrival_change, columns, previous.S)
-            elif previous.qp.L == L - 1 and previous.S is S:
+            if previous.qp.L == L and previous.qp.S.shape == S.shape:
+                self.predecessor = (_arrival_change, columns, previous.qp.S)
+            elif previous.qp.L == L - 1 and previous.qp.S is S:
                 self.predecessor = (_growth_change, columns, previous.qp)
         self.covariance = self.covariance_key = None
         self.backends: dict = {}
@@ -514,11 +515,10 @@ class _WindowSolver:
                 and np.array_equal(self._shape.present, present[:-1])):
             # A start-up window (from the first sample, one sample longer than the window before).
             previous = self._shape
-            S = previous.S
+            S = previous.qp.S
         else:
             S = _arrival_factor(covariance)
         built = _Shape(self.setup, stop - start, S, present, self.shared, previous)
-        built.present = present
         built.covariance, built.covariance_key = covariance, covariance_key
         self.factorisations += 1
         self.cache[key] = built
@@ -666,31 +666,33 @@ def _arrival_factor(covariance: np.ndarray) -> np.ndarray:
     return padded
 
 
-def _arrival_change(qp: WindowQP, columns: np.ndarray, S_old: np.ndarray):
+def _arrival_change(qp: WindowQP, kept: tuple, S_old: np.ndarray):
     """What changes in the KKT matrix from a window of the same shape with the arrival factor ``S_old``.
 
     Only the entries :math:`-\\mathbf S` of the arrival rows (``x_0 - S xi = x_bar``) differ: the
     change is :math:`\\mathbf P\\mathbf M\\mathbf P^T` on the indices ``P`` of xi and of those rows.
 
+    ``kept`` is the earlier window's ``(columns, refined, depth)`` (``SchurActiveSet.whole_columns``).
+
     Returns
     -------
     callable
-        ``bounded -> (columns, P, M, refined, depth, owned)`` for
+        ``bounded ->`` :class:`vbitools.estimation._active_set.ColumnUpdate` for
         :class:`vbitools.estimation._active_set.SchurActiveSet`, or None if the columns are not those
         of ``bounded``.
     """
-    columns, refined, depth = columns
+    columns, refined, depth = kept
     n, n_xi = qp.n, qp.n_xi
     index = np.r_[np.arange(n_xi), qp.n_z + np.arange(n)]
     change = np.zeros((index.size, index.size))
     delta = -(qp.S - S_old)
     change[n_xi:, :n_xi] = delta
     change[:n_xi, n_xi:] = delta.T
-    return lambda bounded: ((columns, index, change, refined, depth, False)
+    return lambda bounded: (ColumnUpdate(columns, index, change, refined, depth, owned=False)
                             if columns.shape == (bounded.size, qp.kkt.shape[0]) else None)
 
 
-def _growth_change(qp: WindowQP, columns: np.ndarray, before: WindowQP):
+def _growth_change(qp: WindowQP, kept: tuple, before: WindowQP):
     """What changes in the KKT matrix from the window one sample shorter (``before``, same arrival).
 
     The window adds ``e_{L-1}``, ``x_L`` (appended to z) and the rows of the new stage (appended to
@@ -699,14 +701,16 @@ def _growth_change(qp: WindowQP, columns: np.ndarray, before: WindowQP):
     the window's matrix differs from it by :math:`\\mathbf P\\mathbf M\\mathbf P^T`, the couplings
     :math:`-\\mathbf A^a` of ``x_{L-1}`` to the new rows.
 
+    ``kept`` is the earlier window's ``(columns, refined, depth)`` (``SchurActiveSet.whole_columns``).
+
     Returns
     -------
     callable
-        ``bounded -> (columns, P, M, refined, depth, owned)`` for
+        ``bounded ->`` :class:`vbitools.estimation._active_set.ColumnUpdate` for
         :class:`vbitools.estimation._active_set.SchurActiveSet`, or None if the bounded variables do
         not extend the earlier ones.
     """
-    columns, refined, depth = columns
+    columns, refined, depth = kept
     n, n_before, n_kkt = qp.n, before.n_z, qp.kkt.shape[0]
     new_rows = qp.n_z + before.n_eq + np.arange(n)                  # the new stage's multipliers
     fresh = np.r_[np.arange(n_before, qp.n_z), new_rows]            # e_{L-1}, x_L; the new rows
@@ -723,7 +727,7 @@ def _growth_change(qp: WindowQP, columns: np.ndarray, before: WindowQP):
         rows[earlier:, fresh] = inverse[:, np.searchsorted(fresh, bounded[earlier:])].T
         change = qp.kkt[:, coupled].toarray()[coupled]
         change[:n, :n] = 0.0                     # x_{L-1}'s own block is the earlier matrix's
-        return rows, coupled, change, refined, depth, True
+        return ColumnUpdate(rows, coupled, change, refined, depth, owned=True)
 
     return update
 
